@@ -1,0 +1,79 @@
+# The reference sled of Brauns & Melkus (1961) in the configuration of the paper's Fig. 11,
+# as reconstructed in MODEL.md (SI units; the paper's imperial values in the comments).
+# A ROS 2 parameter file: `ros2 run sled_ros params --ros-args --params-file <this file>`,
+# or `sled run --config <this file>`.
+sled_params:
+  ros__parameters:
+    slipper:
+      play_inner: 0.00079248        # 0.0026 ft
+      play_outer: 0.00079248        # 0.0026 ft
+      front:
+        stiffness: 1459390.3        # N/m per slipper; front beam 2e5 lb/ft
+      rear:
+        stiffness: 2918780.6        # N/m per slipper; rear beam 4e5 lb/ft
+    lateral:
+      mass: 508.0                   # kg (34.81 slug: 8960 lb of thrust give 8 g)
+      inertia_z: 1151.4             # kg m^2 (849.2 slug ft^2)
+      l_front: 1.3271               # m (4.354 ft)
+      l_rear: 1.3950                # m (4.577 ft)
+      l_coupling: 1.8791            # m (6.165 ft)
+      gauge: 2.1336                 # m (7 ft)
+    aero:
+      rho: 1.0728                   # kg/m^3 (0.0020816 slug/ft^3, Holloman's altitude)
+      c_y_beta: 0.5
+      c_n_beta: -0.075
+      c_n_r: -0.0914                # the paper's U c = -0.64 ft
+      drag_area: 0.3615             # m^2 (3.891 ft^2)
+    vertical:                       # the monorail damper sled of MODEL.md part B
+      mass_body: 14.69
+      inertia_y: 1.154
+      mass_slipper: 0.79
+      damper:
+        stiffness: 370000.0
+        damping: 29.94
+      contact:
+        stiffness: 197600.0
+      a1: 0.450
+      a2: 0.393
+      e1: 0.285
+      e2: 0.195
+    profile:                        # paper Fig. 6: 200 ft/s, +8 g to 1800 ft/s, 15 s, -8 g; 27.43 s
+      u0: 60.96
+      u_max: 548.64
+      accel: 78.4532
+      brake: 78.4532
+      hold_s: 15.0
+      file: ''
+    initial:
+      y: 0.0
+      psi: 0.0
+      z: 0.0
+      theta: 0.0
+    wind:
+      force: 0.0
+      gust:
+        amplitude: 0.0
+        start: 0.0
+        duration: 0.0
+    rail:                           # Holloman's alignment tolerances, read as RMS amplitudes
+      amplitude: 0.000127           # master (left) rail: 0.005 in
+      right_ratio: 2.0              # other rail: 0.01 in
+      vertical_amplitude: 0.000127
+      seed: 1961
+      psd_cutoff: 2.7050525         # rad/m: FRA Omega_c = 0.8245 rad/ft
+      wavelength_min: 1.0
+      wavelength_max: 100.0
+      spacing: 0.25
+      file: ''
+    integration:
+      step: 0.001
+      vertical_step: 0.0005
+    limits:
+      small_angle: 0.0174
+      max_angle: 0.1
+      max_displacement: 0.1
+
+sled_simulator:
+  ros__parameters:
+    model: both
+    rate_hz: 1000.0

@@ -1,0 +1,77 @@
+"""Per-channel summaries of a run: dominant frequency, peak and RMS, overall and per phase.
+
+A run's telemetry is a dict of equally long arrays: 't' [s], 'u' [m/s], 'psi', 'theta'
+[rad], ... and '<joint>.position|velocity|effort' for the JointState entries of
+/sled/slippers. It comes from a simulation block (`telemetry_from_block`) or from a bag
+(`sled_ros.bag.read_telemetry`), so both are analysed by the same code.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from ..messages import joints_for
+from ..model.profile import PHASE_NAMES
+from .spectrum import channel_stats
+
+# analysed channel -> telemetry key (INTERFACE.md: /sled/analysis names)
+ANALYSED = {
+    'front_beam': 'front_beam.effort', 'rear_beam': 'rear_beam.effort',
+    'front_left': 'front_left.effort', 'front_right': 'front_right.effort',
+    'rear_left': 'rear_left.effort', 'rear_right': 'rear_right.effort',
+    'yaw': 'psi',
+    'front_vertical': 'front_vertical.effort', 'rear_vertical': 'rear_vertical.effort',
+    'pitch': 'theta',
+}
+KINEMATICS = {
+    'common': ('x', 'u', 'accel'),
+    'lateral': ('y', 'y_rate', 'y_accel', 'psi', 'psi_rate', 'psi_accel'),
+    'vertical': ('z', 'z_rate', 'z_accel', 'theta', 'theta_rate', 'theta_accel'),
+}
+
+
+def telemetry_from_block(block, model: str) -> dict[str, np.ndarray]:
+    """Telemetry of a simulation Block, as the messages of the run carry it."""
+    tel = {'t': block['t'], 'phase': block['phase'].astype(int)}  # views into the block
+    groups = ['common'] + (['lateral', 'vertical'] if model == 'both' else [model])
+    for group in groups:
+        for key in KINEMATICS[group]:
+            tel[key] = block[key]
+    for joint, channels in joints_for(model).items():
+        for kind, channel in zip(('position', 'velocity', 'effort'), channels):
+            tel[f'{joint}.{kind}'] = block[channel]
+    return tel
+
+
+def sample_rate(t: np.ndarray) -> float:
+    """Sample rate [Hz] from the stamps (median spacing)."""
+    if len(t) < 2:
+        return float('nan')
+    return float(1.0 / np.median(np.diff(t)))
+
+
+def summarize(tel: Mapping[str, np.ndarray], rate_hz: float | None = None,
+              mask: np.ndarray | None = None) -> dict[str, dict[str, float]]:
+    """{channel: {dominant_hz, peak, rms}} for the analysed channels present in `tel`,
+    over the samples selected by `mask` (all by default)."""
+    rate_hz = sample_rate(tel['t']) if rate_hz is None else rate_hz
+    out = {}
+    for channel, key in ANALYSED.items():
+        if key in tel:
+            signal = tel[key] if mask is None else tel[key][mask]
+            out[channel] = channel_stats(signal, rate_hz)
+    return out
+
+
+def summarize_by_phase(tel: Mapping[str, np.ndarray], phase: np.ndarray,
+                       rate_hz: float | None = None) -> dict[str, dict[str, dict[str, float]]]:
+    """{phase name: summary} for the phases present (accelerate, coast, brake)."""
+    rate_hz = sample_rate(tel['t']) if rate_hz is None else rate_hz
+    out = {}
+    for code, name in enumerate(PHASE_NAMES[:3]):
+        mask = phase == code
+        if mask.sum() >= 4:
+            out[name] = summarize(tel, rate_hz, mask)
+    return out

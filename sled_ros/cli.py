@@ -1,0 +1,230 @@
+"""The offline command `sled` (INTERFACE.md): run, modes, ...
+
+Bad input (missing file, unknown parameter, invalid value, bad arguments) prints one line
+on stderr and exits with status 2; nothing prints a traceback for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Sequence
+
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(Exception):
+    """Bad input: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line instead of usage + message
+        raise UsageError(f'{self.prog}: {message}')
+
+
+def _parse_set(items: Sequence[str]) -> dict[str, Any]:
+    """NAME=VALUE pairs; VALUE is read as YAML (numbers, booleans, strings)."""
+    import yaml
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            raise UsageError(f'--set {item!r}: expected NAME=VALUE')
+        try:
+            out[name.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise UsageError(f'--set {item!r}: cannot read the value') from None
+    return out
+
+
+def _config(path: str, overrides: dict[str, Any] | None = None):
+    from .model.parameters import ConfigError, load_config, resolve
+    try:
+        cfg = load_config(path)
+        return resolve({**cfg, **(overrides or {})}, source=f'{path} (--set)') if overrides else cfg
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _simulator_settings(path: str) -> dict[str, Any]:
+    """model / rate_hz from the file's sled_simulator section, if it has one."""
+    from .model.parameters import ConfigError, read_parameter_file
+    try:
+        return read_parameter_file(path, 'sled_simulator')
+    except ConfigError:
+        return {}
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _emit_json(obj) -> None:
+    print(json.dumps(_json_safe(obj), indent=2))
+
+
+def default_bag_path(stem: str, root: str | Path = 'bags') -> Path:
+    """bags/<stem>_<date-time>, with a counter if that exists already."""
+    base = f'{stem}_{datetime.now().strftime("%Y%m%d-%H%M%S")}'
+    path, i = Path(root) / base, 1
+    while path.exists():
+        path, i = Path(root) / f'{base}_{i}', i + 1
+    return path
+
+
+# ---- sled run --------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    import numpy as np
+
+    from . import messages as msgs
+    from .analysis.summary import summarize, telemetry_from_block
+    from .bag import BagError, BagWriter
+    from .model.parameters import to_parameter_yaml
+    from .model.simulation import Block, Simulation
+    from .stream import TelemetryStream
+
+    cfg = _config(args.config, _parse_set(args.set))
+    settings = _simulator_settings(args.config)
+    model = args.model or settings.get('model', 'both')
+    rate_hz = args.rate_hz or float(settings.get('rate_hz', 1000.0))
+    try:
+        sim = Simulation(cfg, model=model, rate_hz=rate_hz)
+    except ValueError as exc:
+        raise UsageError(f'{args.config}: {exc}') from None
+    out = Path(args.out) if args.out else default_bag_path(Path(args.config).stem)
+    run_id = out.name
+    try:
+        writer = BagWriter(out, storage=args.storage)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+
+    stream = TelemetryStream(sim, run_id)
+    start = time.perf_counter()
+    blocks = []
+    with writer:
+        for topic in msgs.SAMPLE_TOPICS:
+            writer.add_topic(topic)
+        writer.write(msgs.CONFIG, 0, msgs.string_message(to_parameter_yaml(sim.cfg)))
+        while not sim.done:
+            chunk = stream.next(5000)
+            for topic, raw in chunk.messages.items():
+                writer.write_many(topic, chunk.stamps, raw)
+            for topic, stamp, raw in chunk.events:
+                writer.write(topic, stamp, raw)
+            blocks.append(chunk.samples.data)
+    wall = time.perf_counter() - start
+
+    block = Block(0, np.concatenate(blocks))
+    channels = summarize(telemetry_from_block(block, model), rate_hz) if len(block) > 3 else {}
+    sim_s = len(block) / rate_hz
+    result = {'bag': str(out), 'storage': args.storage, 'model': model, 'rate_hz': rate_hz,
+              'samples': len(block), 'messages': writer.count, 'sim_s': sim_s, 'wall_s': wall,
+              'realtime_factor': sim_s / wall if wall > 0 else float('inf'),
+              'status': sim.status, 'reason': sim.reason, 'channels': channels}
+    if args.json:
+        _emit_json(result)
+    else:
+        print(f'sled run: {args.config} (model {model}, {rate_hz:g} Hz)')
+        print(f'  bag      {out} ({args.storage}, {len(block)} samples, {writer.count} messages)')
+        print(f'  run      {sim_s:.2f} s simulated in {wall:.2f} s: {result["realtime_factor"]:.1f} x real time')
+        if sim.reason:
+            print(f'  stopped  {sim.reason}')
+        print(f'  {"channel":<15}{"dominant [Hz]":>14}{"peak":>14}{"rms":>14}')
+        for name, stats in channels.items():
+            unit = 'rad' if name in ('yaw', 'pitch') else 'N'
+            print(f'  {name:<15}{stats["dominant_hz"]:>14.3f}{stats["peak"]:>10.4g} {unit:<3}{stats["rms"]:>10.4g} {unit}')
+    return 1 if sim.status == 'diverged' else 0
+
+
+# ---- sled modes ------------------------------------------------------------------------
+def cmd_modes(args) -> int:
+    from .analysis.linear import coast_thrust, lateral_analysis, rigid_body_frequencies
+    from .analysis.modal import vertical_modes
+
+    cfg = _config(args.config, _parse_set(args.set))
+    speed = cfg['profile.u_max'] if args.speed is None else args.speed
+    for name, value in (('--speed', speed), ('--thrust', args.thrust)):
+        if value is not None and not math.isfinite(value):
+            raise UsageError(f'sled modes: {name} must be a finite number')
+    if speed < 0:
+        raise UsageError('sled modes: --speed must not be negative')
+    thrust = coast_thrust(cfg, speed) if args.thrust is None else args.thrust
+    lat = lateral_analysis(cfg, speed, thrust)
+    vert = vertical_modes(cfg)
+    result = {
+        'lateral': {'speed': speed, 'thrust': thrust, 'stable': lat.stable, 'reason': lat.reason,
+                    'coefficients': dict(zip(('A4', 'A3', 'A2', 'A1', 'A0'), lat.coefficients)),
+                    'hurwitz': lat.hurwitz,
+                    'modes': [{'frequency_hz': m.frequency_hz, 'damping_per_s': m.damping_per_s} for m in lat.modes],
+                    'rigid_body_hz': list(rigid_body_frequencies(cfg))},
+        'vertical': {'modes': [{'frequency_hz': m.frequency_hz, 'shape': list(m.shape),
+                                'damped_frequency_hz': m.damped_frequency_hz, 'damping_ratio': m.damping_ratio}
+                               for m in vert]},
+    }
+    if args.json:
+        _emit_json(result)
+        return 0
+    print(f'lateral/yaw, linearized at U = {speed:.2f} m/s, T* = {thrust:.1f} N: '
+          + ('stable' if lat.stable else f'UNSTABLE ({lat.reason})'))
+    for i, m in enumerate(lat.modes, 1):
+        print(f'  n{i} = {m.frequency_hz:8.3f} Hz   nu{i} = {m.damping_per_s:9.4f} 1/s')
+    rb = rigid_body_frequencies(cfg)
+    print(f'  rigid body on the slipper springs (no aerodynamics): {rb[0]:.2f} Hz, {rb[1]:.2f} Hz')
+    print('vertical/pitch modes (shape: z_b [m], theta_b [rad], z_w1, z_w2; unit norm)')
+    for i, m in enumerate(vert, 1):
+        shape = ', '.join(f'{v:6.3f}' for v in m.shape)
+        print(f'  f{i} = {m.frequency_hz:8.3f} Hz   damping ratio {m.damping_ratio:.4f}   [{shape}]')
+    return 0
+
+
+# ---- entry point -----------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog='sled', description='Rocket-sled telemetry emulation: offline commands.')
+    sub = parser.add_subparsers(dest='command', parser_class=_Parser)
+    sub.required = True
+
+    run = sub.add_parser('run', help='a whole run without DDS, straight into a bag')
+    run.add_argument('--config', required=True, help='ROS parameter file (section sled_params)')
+    run.add_argument('--out', help='bag folder to create (default: bags/<config>_<date-time>)')
+    run.add_argument('--json', action='store_true', help='print one JSON object')
+    run.add_argument('--model', choices=('lateral', 'vertical', 'both'), help="default: the file's sled_simulator.model, else both")
+    run.add_argument('--rate-hz', type=float, help="sample rate (default: the file's sled_simulator.rate_hz, else 1000)")
+    run.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    run.add_argument('--set', action='append', metavar='NAME=VALUE', help='override a parameter (repeatable)')
+    run.set_defaults(func=cmd_run)
+
+    modes = sub.add_parser('modes', help='linearized lateral modes and stability; vertical modes')
+    modes.add_argument('--config', required=True)
+    modes.add_argument('--speed', type=float, help='U [m/s] (default: profile.u_max)')
+    modes.add_argument('--thrust', type=float, help='T* [N] (default: the drag at that speed)')
+    modes.add_argument('--json', action='store_true')
+    modes.add_argument('--set', action='append', metavar='NAME=VALUE')
+    modes.set_defaults(func=cmd_modes)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except UsageError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,255 @@
+"""The project's messages as serialized CDR, without rclpy: built once, patched per sample.
+
+Every telemetry message of one topic has the same layout (same frame ids, same joint names,
+fixed-size arrays), so each topic has a template: a message serialized once by rosbags with
+a distinct sentinel in every numeric field, from which the byte offset of each field is
+read. A block of samples is then encoded by copying the template and writing the columns
+at those offsets, which is fast enough for 20 000 samples/s. The same bytes are published
+live (rclpy publishes raw bytes) and written to bags by `sled run`, so both are identical.
+Rare messages (/diagnostics, /sled/config, /sled/analysis) are serialized by rosbags directly.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+
+from .model.dynamics import CH
+
+TYPESTORE = get_typestore(Stores.ROS2_KILTED)
+T = TYPESTORE.types
+
+CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
+CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
+TOPIC_TYPES = {
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    ODOM: 'nav_msgs/msg/Odometry',
+    ACCEL: 'geometry_msgs/msg/AccelStamped',
+    SLIPPERS: 'sensor_msgs/msg/JointState',
+    CONFIG: 'std_msgs/msg/String',
+    ANALYSIS: 'diagnostic_msgs/msg/DiagnosticArray',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
+}
+SAMPLE_TOPICS = (ODOM, ACCEL, SLIPPERS, CLOCK)  # one message each per sample
+TRACK_FRAME, SLED_FRAME = 'track', 'sled'
+
+# JointState entries: name -> (position, velocity, effort) channels of the simulation
+LATERAL_JOINTS = {
+    'front_left': ('e1', 'e1_rate', 's1'), 'front_right': ('e2', 'e2_rate', 's2'),
+    'rear_left': ('e3', 'e3_rate', 's3'), 'rear_right': ('e4', 'e4_rate', 's4'),
+    'front_beam': ('y_front', 'y_front_rate', 's_front'), 'rear_beam': ('y_rear', 'y_rear_rate', 's_rear'),
+}
+VERTICAL_JOINTS = {
+    'front_vertical': ('gap1', 'gap1_rate', 'contact1'), 'rear_vertical': ('gap2', 'gap2_rate', 'contact2'),
+}
+
+
+def joints_for(model: str) -> dict[str, tuple[str, str, str]]:
+    """The JointState entries published for a model ('lateral', 'vertical' or 'both')."""
+    joints = {}
+    if model in ('lateral', 'both'):
+        joints.update(LATERAL_JOINTS)
+    if model in ('vertical', 'both'):
+        joints.update(VERTICAL_JOINTS)
+    return joints
+
+
+class _Slots:
+    """Hands out unique sentinel values while a template message is built."""
+
+    def __init__(self):
+        self.names: list[tuple[str, str]] = []  # (slot name, numpy dtype)
+
+    def f64(self, name: str) -> float:
+        self.names.append((name, '<f8'))
+        return float(np.array([0x7FE0DEAD00000000 + len(self.names)], dtype='<u8').view('<f8')[0])
+
+    def i32(self, name: str) -> int:
+        self.names.append((name, '<i4'))
+        return 0x5A5A0000 + len(self.names)
+
+    def u32(self, name: str) -> int:
+        self.names.append((name, '<u4'))
+        return 0x5A5A0000 + len(self.names)
+
+
+class Template:
+    """A fixed-layout message type: encode columns of values into serialized messages, and
+    decode them back."""
+
+    def __init__(self, msgtype: str, build: Callable[[_Slots], object]):
+        self.msgtype = msgtype
+        slots = _Slots()
+        msg = build(slots)
+        self.data = np.frombuffer(TYPESTORE.serialize_cdr(msg, msgtype), dtype=np.uint8).copy()
+        raw = self.data.tobytes()
+        self.fields: dict[str, tuple[int, str]] = {}
+        probe = _Slots()
+        for name, dtype in slots.names:
+            value = getattr(probe, {'<f8': 'f64', '<i4': 'i32', '<u4': 'u32'}[dtype])(name)
+            pattern = np.array([value], dtype=dtype).tobytes()
+            offset = raw.find(pattern)
+            if offset < 0 or raw.find(pattern, offset + 1) >= 0:
+                raise RuntimeError(f'{msgtype}: cannot locate field {name}')  # layout assumption broken
+            self.fields[name] = (offset, dtype)
+        for name, (offset, dtype) in self.fields.items():  # the template itself holds zeros
+            self.data[offset:offset + np.dtype(dtype).itemsize] = 0
+
+    @property
+    def size(self) -> int:
+        return len(self.data)
+
+    def encode(self, values: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+        """n serialized messages as an (n, size) uint8 array; values: field -> array of n."""
+        out = np.tile(self.data, (n, 1))
+        for name, (offset, dtype) in self.fields.items():
+            if name in values:
+                width = np.dtype(dtype).itemsize
+                out[:, offset:offset + width] = np.asarray(values[name], dtype=dtype).reshape(n, 1).view(np.uint8)
+        return out
+
+    def matches(self, raw: bytes | memoryview) -> bool:
+        """True if `raw` has this template's layout (same length and same fixed bytes)."""
+        if len(raw) != self.size:
+            return False
+        mask = self._fixed_mask()
+        return bool(np.array_equal(np.frombuffer(raw, dtype=np.uint8)[mask], self.data[mask]))
+
+    def _fixed_mask(self) -> np.ndarray:
+        if not hasattr(self, '_mask'):
+            mask = np.ones(self.size, bool)
+            for offset, dtype in self.fields.values():
+                mask[offset:offset + np.dtype(dtype).itemsize] = False
+            self._mask = mask
+        return self._mask
+
+    def decode(self, messages: Sequence[bytes]) -> dict[str, np.ndarray]:
+        """Field arrays from messages of this layout (check with `matches` first)."""
+        buf = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(messages), self.size)
+        return {name: buf[:, offset:offset + np.dtype(dtype).itemsize].copy().view(dtype).ravel()
+                for name, (offset, dtype) in self.fields.items()}
+
+
+def _stamp(v: _Slots):
+    return T['builtin_interfaces/msg/Time'](sec=v.i32('sec'), nanosec=v.u32('nanosec'))
+
+
+def _header(v: _Slots, frame: str):
+    return T['std_msgs/msg/Header'](stamp=_stamp(v), frame_id=frame)
+
+
+def _vector(cls: str, v: _Slots, names: tuple[str, str, str]):
+    return T[cls](x=v.f64(names[0]), y=v.f64(names[1]), z=v.f64(names[2]))
+
+
+def _odometry(v: _Slots):
+    point = T['geometry_msgs/msg/Point'](x=v.f64('x'), y=v.f64('y'), z=v.f64('z'))
+    quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
+    twist = T['geometry_msgs/msg/Twist'](linear=_vector('geometry_msgs/msg/Vector3', v, ('u', 'y_rate', 'z_rate')),
+                                         angular=_vector('geometry_msgs/msg/Vector3', v, ('roll_rate', 'theta_rate', 'psi_rate')))
+    return T['nav_msgs/msg/Odometry'](
+        header=_header(v, TRACK_FRAME), child_frame_id=SLED_FRAME,
+        pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=T['geometry_msgs/msg/Pose'](position=point, orientation=quat),
+                                                        covariance=np.zeros(36)),
+        twist=T['geometry_msgs/msg/TwistWithCovariance'](twist=twist, covariance=np.zeros(36)))
+
+
+def _accel(v: _Slots):
+    accel = T['geometry_msgs/msg/Accel'](linear=_vector('geometry_msgs/msg/Vector3', v, ('accel', 'y_accel', 'z_accel')),
+                                         angular=_vector('geometry_msgs/msg/Vector3', v, ('roll_accel', 'theta_accel', 'psi_accel')))
+    return T['geometry_msgs/msg/AccelStamped'](header=_header(v, SLED_FRAME), accel=accel)
+
+
+def _joint_state(joints: Mapping[str, tuple[str, str, str]]):
+    def build(v: _Slots):
+        columns = [np.array([v.f64(f'{k}.{joint}') for joint in joints]) for k in ('position', 'velocity', 'effort')]
+        return T['sensor_msgs/msg/JointState'](header=_header(v, SLED_FRAME), name=list(joints),
+                                               position=columns[0], velocity=columns[1], effort=columns[2])
+    return build
+
+
+def _clock(v: _Slots):
+    return T['rosgraph_msgs/msg/Clock'](clock=_stamp(v))
+
+
+def orientation(psi: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Quaternion (x, y, z, w) of yaw psi about z, then pitch theta about y, no roll."""
+    cy, sy, cp, sp = np.cos(psi / 2), np.sin(psi / 2), np.cos(theta / 2), np.sin(theta / 2)
+    return -sy * sp, cy * sp, sy * cp, cy * cp
+
+
+class TelemetryEncoder:
+    """Serializes blocks of simulation samples into the messages of SAMPLE_TOPICS."""
+
+    def __init__(self, model: str):
+        self.model = model
+        self.joints = joints_for(model)
+        self.templates = {
+            ODOM: Template(TOPIC_TYPES[ODOM], _odometry),
+            ACCEL: Template(TOPIC_TYPES[ACCEL], _accel),
+            SLIPPERS: Template(TOPIC_TYPES[SLIPPERS], _joint_state(self.joints)),
+            CLOCK: Template(TOPIC_TYPES[CLOCK], _clock),
+        }
+
+    def encode(self, data: np.ndarray, stamps_ns: np.ndarray) -> dict[str, np.ndarray]:
+        """Per topic an (n, size) uint8 array of serialized messages for n samples.
+
+        data: samples x dynamics.CHANNELS; stamps_ns: the stamp of each sample."""
+        n = len(data)
+        col = {name: data[:, i] for name, i in CH.items()}
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        time = {'sec': stamps_ns // 1_000_000_000, 'nanosec': stamps_ns % 1_000_000_000}
+        qx, qy, qz, qw = orientation(col['psi'], col['theta'])
+        odom = dict(time, x=col['x'], y=col['y'], z=col['z'], qx=qx, qy=qy, qz=qz, qw=qw, u=col['u'],
+                    y_rate=col['y_rate'], z_rate=col['z_rate'], theta_rate=col['theta_rate'], psi_rate=col['psi_rate'])
+        accel = dict(time, accel=col['accel'], y_accel=col['y_accel'], z_accel=col['z_accel'],
+                     theta_accel=col['theta_accel'], psi_accel=col['psi_accel'])
+        slippers = dict(time)
+        for joint, channels in self.joints.items():
+            for kind, channel in zip(('position', 'velocity', 'effort'), channels):
+                slippers[f'{kind}.{joint}'] = col[channel]
+        return {ODOM: self.templates[ODOM].encode(odom, n), ACCEL: self.templates[ACCEL].encode(accel, n),
+                SLIPPERS: self.templates[SLIPPERS].encode(slippers, n), CLOCK: self.templates[CLOCK].encode(time, n)}
+
+
+def stamp_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _time(ns: int):
+    return T['builtin_interfaces/msg/Time'](sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3  # diagnostic_msgs/DiagnosticStatus levels
+
+
+def status(name: str, level: int, message: str, values: Mapping[str, object], hardware_id: str = 'sled'):
+    kv = [T['diagnostic_msgs/msg/KeyValue'](key=str(k), value=_format(v)) for k, v in values.items()]
+    return T['diagnostic_msgs/msg/DiagnosticStatus'](level=level, name=name, message=message,
+                                                     hardware_id=hardware_id, values=kv)
+
+
+def _format(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def diagnostic_array(stamp: int, statuses: Sequence) -> bytes:
+    """A serialized diagnostic_msgs/DiagnosticArray."""
+    msg = T['diagnostic_msgs/msg/DiagnosticArray'](header=T['std_msgs/msg/Header'](stamp=_time(stamp), frame_id=''),
+                                                   status=list(statuses))
+    return bytes(TYPESTORE.serialize_cdr(msg, 'diagnostic_msgs/msg/DiagnosticArray'))
+
+
+def string_message(text: str) -> bytes:
+    return bytes(TYPESTORE.serialize_cdr(T['std_msgs/msg/String'](data=text), 'std_msgs/msg/String'))
+
+
+def deserialize(raw: bytes, topic_or_type: str):
+    return TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES.get(topic_or_type, topic_or_type))

@@ -1,0 +1,291 @@
+"""The sled configuration: every parameter of `sled_params`, its unit, range and default.
+
+One table (`SPECS`) drives everything that knows about parameters: the parameter-file
+loader, validation, the ROS parameter descriptors of the `sled_params` node and the
+README's table. Defaults are the reference sled of MODEL.md in the 1961 paper's Fig. 11
+configuration (`config/holloman_1961.yaml` lists the same values) plus the monorail
+damper sled of MODEL.md part B for the vertical model. SI units throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+FT = 0.3048  # m
+LB = 4.4482216  # N
+G = 9.80665  # m/s^2
+LB_PER_FT = LB / FT  # N/m
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: Any
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False  # True: the value must be strictly greater than `low`
+    live: bool = True  # False: takes effect at the next start/reset, not mid-run
+
+    @property
+    def kind(self) -> type:
+        return type(self.default)
+
+    def describe(self) -> str:
+        unit = f' [{self.unit}]' if self.unit else ''
+        when = '' if self.live else ' (applies at the next start/reset)'
+        return f'{self.description}{unit}{when}'
+
+    def range_text(self) -> str:
+        if self.low is None and self.high is None:
+            return ''
+        lo = '-inf' if self.low is None else f'{self.low:g}'
+        hi = 'inf' if self.high is None else f'{self.high:g}'
+        return f'{"(" if self.low_open else "["}{lo}, {hi}]'
+
+
+def _p(name, default, unit, description, low=None, high=None, low_open=False, live=True):
+    return ParamSpec(name, default, unit, description, low, high, low_open, live)
+
+
+PLAY_FIG11 = 0.0026 * FT  # 0.792 mm
+SPECS: tuple[ParamSpec, ...] = (
+    # slippers (paper: inner and outer play, beam stiffness per slipper)
+    _p('slipper.play_inner', PLAY_FIG11, 'm', 'play of each slipper on the -e side (dead zone)', 0.0, 0.05),
+    _p('slipper.play_outer', PLAY_FIG11, 'm', 'play of each slipper on the +e side (dead zone)', 0.0, 0.05),
+    _p('slipper.front.stiffness', 1e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each front slipper beam', 0.0, 1e10, True),
+    _p('slipper.rear.stiffness', 2e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each rear slipper beam', 0.0, 1e10, True),
+    # lateral/yaw rigid body (MODEL.md part A)
+    _p('lateral.mass', 508.0, 'kg', 'sled (forebody) mass', 0.0, 1e6, True),
+    _p('lateral.inertia_z', 1151.4, 'kg m^2', 'yaw moment of inertia about the c.g.', 0.0, 1e7, True),
+    _p('lateral.l_front', 1.3271, 'm', 'front slipper beam ahead of the c.g. (l1)', 0.0, 50.0, True),
+    _p('lateral.l_rear', 1.3950, 'm', 'rear slipper beam behind the c.g. (l2)', 0.0, 50.0, True),
+    _p('lateral.l_coupling', 1.8791, 'm', 'pusher coupling point behind the c.g. (l3)', 0.0, 50.0),
+    _p('lateral.gauge', 7 * FT, 'm', 'rail gauge D, also the aerodynamic reference length', 0.0, 10.0, True),
+    # aerodynamics: Y = q D^2 c_y_beta beta, N = q D^3 (c_n_beta beta + c_n_r psidot D / U)
+    _p('aero.rho', 1.0728, 'kg/m^3', 'air density', 0.0, 10.0),
+    _p('aero.c_y_beta', 0.5, '1/rad', 'side-force derivative', -20.0, 20.0),
+    _p('aero.c_n_beta', -0.075, '1/rad', 'yaw-moment derivative (negative: weathercock-stable)', -20.0, 20.0),
+    _p('aero.c_n_r', -0.0914, '1/rad', 'yaw damping derivative of the fins (negative: damping)', -20.0, 20.0),
+    _p('aero.drag_area', 0.3615, 'm^2', 'drag area: F_drag = q drag_area', 0.0, 100.0),
+    # vertical/pitch 4-DOF monorail sled with elastomer dampers (MODEL.md part B)
+    _p('vertical.mass_body', 14.69, 'kg', 'body mass m_b', 0.0, 1e6, True),
+    _p('vertical.inertia_y', 1.154, 'kg m^2', 'body pitch inertia I_yy', 0.0, 1e7, True),
+    _p('vertical.mass_slipper', 0.79, 'kg', 'mass of each slipper m_w', 0.0, 1e5, True),
+    _p('vertical.damper.stiffness', 370e3, 'N/m', 'elastomer damper stiffness k_b (each)', 0.0, 1e10, True),
+    _p('vertical.damper.damping', 29.94, 'N s/m', 'elastomer damper damping c_b (each)', 0.0, 1e8),
+    _p('vertical.contact.stiffness', 197.6e3, 'N/m', 'slipper-rail contact stiffness k_t (each)', 0.0, 1e10, True),
+    _p('vertical.a1', 0.450, 'm', 'front slipper position a1 (lever arm L1 = a1 - e1)', -10.0, 10.0),
+    _p('vertical.a2', 0.393, 'm', 'rear slipper position a2 (lever arm L2 = a2 - e2)', -10.0, 10.0),
+    _p('vertical.e1', 0.285, 'm', 'front offset e1 (lever arm L1 = a1 - e1)', -10.0, 10.0),
+    _p('vertical.e2', 0.195, 'm', 'rear offset e2 (lever arm L2 = a2 - e2)', -10.0, 10.0),
+    # velocity profile (paper Fig. 6): u0 -> accelerate -> u_max, hold, brake -> u0
+    _p('profile.u0', 200 * FT, 'm/s', 'start and end speed', 0.0, 3000.0, live=False),
+    _p('profile.u_max', 1800 * FT, 'm/s', 'top speed (u0 = u_max: constant speed for hold_s)', 0.0, 3000.0, True, live=False),
+    _p('profile.accel', 8 * G, 'm/s^2', 'acceleration while the pusher burns', 0.0, 2000.0, True, live=False),
+    _p('profile.brake', 8 * G, 'm/s^2', 'deceleration while braking (positive)', 0.0, 2000.0, True, live=False),
+    _p('profile.hold_s', 15.0, 's', 'time at top speed', 0.0, 3600.0, live=False),
+    _p('profile.file', '', '', 'measured profile CSV (columns t [s], u [m/s]); overrides the phases when set', live=False),
+    # initial state
+    _p('initial.y', 0.0, 'm', 'initial lateral c.g. offset', -0.05, 0.05, live=False),
+    _p('initial.psi', 0.0, 'rad', 'initial yaw angle', -0.0174, 0.0174, live=False),
+    _p('initial.z', 0.0, 'm', 'initial vertical body offset', -0.05, 0.05, live=False),
+    _p('initial.theta', 0.0, 'rad', 'initial pitch angle', -0.0174, 0.0174, live=False),
+    # side wind at the c.g.: constant plus an optional 1-cosine gust
+    _p('wind.force', 0.0, 'N', 'constant side-wind force (+y)', -1e6, 1e6),
+    _p('wind.gust.amplitude', 0.0, 'N', 'peak of a 1-cosine gust added to wind.force', -1e6, 1e6),
+    _p('wind.gust.start', 0.0, 's', 'time the gust begins', 0.0, 1e5),
+    _p('wind.gust.duration', 0.0, 's', 'gust length (0: no gust)', 0.0, 1e4),
+    # rail irregularity: random profiles from the FRA spatial PSD, band-limited, scaled to an RMS
+    _p('rail.amplitude', 0.005 * 0.0254, 'm', 'RMS lateral irregularity of the left (master) rail; 0 = straight rails', 0.0, 0.01, live=False),
+    _p('rail.right_ratio', 2.0, '', 'RMS of the right rail relative to the left', 0.0, 100.0, live=False),
+    _p('rail.vertical_amplitude', 0.005 * 0.0254, 'm', 'RMS vertical irregularity of the rail under the vertical model', 0.0, 0.01, live=False),
+    _p('rail.seed', 1961, '', 'random seed of the rail profiles', 0, 2**31 - 1, live=False),
+    _p('rail.psd_cutoff', 0.8245 / FT, 'rad/m', 'FRA PSD corner wavenumber Omega_c', 0.0, 1e3, True, live=False),
+    _p('rail.wavelength_min', 1.0, 'm', 'shortest irregularity wavelength kept', 0.0, 1e4, True, live=False),
+    _p('rail.wavelength_max', 100.0, 'm', 'longest irregularity wavelength kept (longer is alignment the sled follows)', 0.0, 1e5, True, live=False),
+    _p('rail.spacing', 0.25, 'm', 'sampling interval of the generated rail profiles', 0.0, 10.0, True, live=False),
+    _p('rail.file', '', '', 'rail profile CSV (columns x [m], left, right, vertical [m]); overrides the generator', live=False),
+    # integration and limits
+    _p('integration.step', 1e-3, 's', 'largest RK4 step of the lateral model (a sample interval is split into equal steps)', 0.0, 0.01, True),
+    _p('integration.vertical_step', 5e-4, 's', 'largest exact step of the vertical model (it samples the rail under the slippers)', 0.0, 0.01, True),
+    _p('limits.small_angle', 0.0174, 'rad', 'yaw/pitch beyond which the small-angle regime of the paper is left (flagged)', 0.0, 1.0, True),
+    _p('limits.max_angle', 0.1, 'rad', 'yaw/pitch beyond which the run is declared diverged and stops', 0.0, 1.5, True),
+    _p('limits.max_displacement', 0.1, 'm', 'lateral/vertical offset beyond which the run is declared diverged and stops', 0.0, 10.0, True),
+)
+
+SPEC: dict[str, ParamSpec] = {s.name: s for s in SPECS}
+NODE_NAME = 'sled_params'
+
+
+def defaults() -> dict[str, Any]:
+    return {s.name: s.default for s in SPECS}
+
+
+def check_value(name: str, value: Any) -> str | None:
+    """Return why `value` cannot be the value of parameter `name`, or None if it can."""
+    spec = SPEC.get(name)
+    if spec is None:
+        return f'unknown parameter {name!r}'
+    kind = spec.kind
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'expected a number, got {type(value).__name__} {value!r}'
+        value = float(value)
+        if not math.isfinite(value):
+            return f'{value} is not a finite number'
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f'expected an integer, got {type(value).__name__} {value!r}'
+    elif kind is str:
+        if not isinstance(value, str):
+            return f'expected a string, got {type(value).__name__} {value!r}'
+        return None
+    if spec.low is not None and (value < spec.low or (spec.low_open and value == spec.low)):
+        return f'{value:g} {spec.unit} is out of range {spec.range_text()}'.replace('  ', ' ')
+    if spec.high is not None and value > spec.high:
+        return f'{value:g} {spec.unit} is out of range {spec.range_text()}'.replace('  ', ' ')
+    return None
+
+
+def check_consistency(cfg: Mapping[str, Any]) -> list[str]:
+    """Reasons why a complete configuration is inconsistent (empty when it is fine)."""
+    reasons = []
+    if not cfg['profile.file']:
+        if cfg['profile.u_max'] < cfg['profile.u0']:
+            reasons.append('profile.u_max must not be below profile.u0')
+        if cfg['profile.u_max'] == cfg['profile.u0'] and cfg['profile.hold_s'] <= 0:
+            reasons.append('a constant-speed profile (u0 = u_max) needs profile.hold_s > 0')
+    if cfg['vertical.a1'] - cfg['vertical.e1'] <= 0:
+        reasons.append('vertical.a1 - vertical.e1 (front lever arm L1) must be positive')
+    if cfg['vertical.a2'] - cfg['vertical.e2'] <= 0:
+        reasons.append('vertical.a2 - vertical.e2 (rear lever arm L2) must be positive')
+    if cfg['rail.wavelength_min'] >= cfg['rail.wavelength_max']:
+        reasons.append('rail.wavelength_min must be below rail.wavelength_max')
+    if cfg['rail.spacing'] > cfg['rail.wavelength_min'] / 2:
+        reasons.append('rail.spacing must be at most half of rail.wavelength_min (Nyquist)')
+    if cfg['limits.small_angle'] >= cfg['limits.max_angle']:
+        reasons.append('limits.small_angle must be below limits.max_angle')
+    for key in ('initial.y', 'initial.z'):
+        if abs(cfg[key]) >= cfg['limits.max_displacement']:
+            reasons.append(f'{key} must be inside limits.max_displacement')
+    return reasons
+
+
+def normalize(name: str, value: Any) -> Any:
+    """The stored form of a valid value (integers given for float parameters become floats)."""
+    return float(value) if SPEC[name].kind is float else value
+
+
+def resolve(overrides: Mapping[str, Any] | None = None, source: str = 'configuration') -> dict[str, Any]:
+    """Defaults updated by `overrides`, every value and the whole checked.
+
+    Raises ConfigError naming `source` and the offending key.
+    """
+    cfg = defaults()
+    for name, value in (overrides or {}).items():
+        reason = check_value(name, value)
+        if reason:
+            raise ConfigError(f'{source}: {name}: {reason}')
+        cfg[name] = normalize(name, value)
+    reasons = check_consistency(cfg)
+    if reasons:
+        raise ConfigError(f'{source}: {reasons[0]}')
+    return cfg
+
+
+def _flatten(tree: Mapping, prefix: str = '') -> dict[str, Any]:
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
+    """The flattened `ros__parameters` of `node` in a ROS 2 parameter file.
+
+    Sections for `node`, `/node` and the wildcard `/**` are merged (the node's own win),
+    as rcl does. Missing file, empty file, invalid YAML: ConfigError naming the file.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f'{path}: no such file') from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise ConfigError(f'{path}: cannot read: {exc.__class__.__name__}') from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark else ''
+        raise ConfigError(f'{path}: invalid YAML{where}: {getattr(exc, "problem", exc)}') from None
+    if doc is None:
+        raise ConfigError(f'{path}: the file is empty')
+    if not isinstance(doc, Mapping):
+        raise ConfigError(f'{path}: expected a mapping of node names to ros__parameters')
+    merged: dict[str, Any] = {}
+    found = False
+    for section in ('/**', node, f'/{node}'):
+        body = doc.get(section)
+        if body is None:
+            continue
+        if not isinstance(body, Mapping) or not isinstance(body.get('ros__parameters'), Mapping):
+            raise ConfigError(f'{path}: {section}: expected a ros__parameters mapping')
+        merged.update(_flatten(body['ros__parameters']))
+        found = True
+    if not found and not any(isinstance(v, Mapping) and 'ros__parameters' in v for v in doc.values()):
+        raise ConfigError(f'{path}: no ros__parameters section (expected "{node}: ros__parameters: ...")')
+    return merged
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """The complete, checked sled configuration from a parameter file (section sled_params).
+
+    Unknown names, wrong types and invalid values raise ConfigError with the file and key.
+    Relative `profile.file` / `rail.file` paths are taken relative to the parameter file.
+    """
+    path = Path(path)
+    values = read_parameter_file(path, NODE_NAME)
+    values.pop('use_sim_time', None)  # a standard ROS parameter every node has
+    for key in ('profile.file', 'rail.file'):
+        value = values.get(key)
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            values[key] = str((path.parent / value).resolve())
+    return resolve(values, source=str(path))
+
+
+def to_parameter_yaml(cfg: Mapping[str, Any], node: str = NODE_NAME) -> str:
+    """A complete configuration as a ROS parameter file (nested keys)."""
+    tree: dict[str, Any] = {}
+    for name in SPEC:
+        node_dict = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node_dict = node_dict.setdefault(part, {})
+        node_dict[leaf] = cfg[name]
+    return yaml.safe_dump({node: {'ros__parameters': tree}}, sort_keys=False)
+
+
+def markdown_table() -> str:
+    """The parameters of sled_params as the README's table (a test keeps the two equal)."""
+    lines = ['| parameter | default | unit | range | meaning |', '|---|---|---|---|---|']
+    for s in SPECS:
+        default = f'`{s.default!r}`' if isinstance(s.default, str) else f'{s.default:.6g}'
+        live = '' if s.live else ' (next run)'
+        lines.append(f'| `{s.name}` | {default} | {s.unit} | {s.range_text()} | {s.description}{live} |')
+    return '\n'.join(lines)

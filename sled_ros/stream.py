@@ -1,0 +1,77 @@
+"""A run as a stream of serialized messages: what the simulator node publishes and what
+`sled run` writes to a bag, produced by one piece of code so that both are identical.
+
+Per sample: /sled/odom, /sled/accel, /sled/slippers and /clock, stamped t0 + k / rate_hz.
+Besides: /diagnostics (node health) at the start, at every phase change, when the sled
+leaves or re-enters the small-angle regime, once per simulated second, and at the end
+(OK when finished, ERROR with the reason when the run diverged).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import messages as msgs
+from .model.profile import PHASE_NAMES, STOPPED
+from .model.simulation import Block, Simulation, Status
+
+NODE = 'sled_simulator'
+
+
+@dataclass
+class Chunk:
+    samples: Block
+    stamps: np.ndarray  # int64 ns, one per sample
+    messages: dict[str, np.ndarray]  # topic -> (samples, size) serialized messages
+    events: list[tuple[str, int, bytes]] = field(default_factory=list)  # (topic, stamp, raw)
+
+
+class TelemetryStream:
+    def __init__(self, sim: Simulation, run_id: str, status_period_s: float = 1.0):
+        self.sim = sim
+        self.run_id = run_id
+        self.encoder = msgs.TelemetryEncoder(sim.model)
+        self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
+        self._phase = None
+        self._small = False
+        self._final_sent = False
+
+    def next(self, n: int | None = None) -> Chunk:
+        """The next n samples (all that remain if None) and the messages they make."""
+        sim = self.sim
+        block = sim.advance(n)
+        stamps = sim.stamp_ns(np.arange(block.k0, block.k0 + len(block)))
+        chunk = Chunk(block, stamps, self.encoder.encode(block.data, stamps) if len(block) else {})
+        if len(block):
+            phase = block['phase'].astype(int)
+            small = block['small_angle'] > 0
+            k = np.arange(block.k0, block.k0 + len(block))
+            prev_phase = np.concatenate(([-1 if self._phase is None else self._phase], phase[:-1]))
+            prev_small = np.concatenate(([self._small], small[:-1]))
+            events = (phase != prev_phase) | (small != prev_small) | (k % self.status_every == 0)
+            for i in np.nonzero(events)[0]:
+                chunk.events.append((msgs.DIAGNOSTICS, int(stamps[i]),
+                                     self.status(int(stamps[i]), int(k[i]), int(phase[i]), bool(small[i]))))
+            self._phase, self._small = int(phase[-1]), bool(small[-1])
+        if sim.done and not self._final_sent:
+            self._final_sent = True
+            stamp = int(sim.stamp_ns(sim.k))
+            chunk.events.append((msgs.DIAGNOSTICS, stamp, self.status(stamp, sim.k, STOPPED, self._small)))
+        return chunk
+
+    def status(self, stamp: int, sample: int, phase: int, small_angle: bool) -> bytes:
+        """/diagnostics: one DiagnosticStatus for the simulator."""
+        sim = self.sim
+        state = sim.status if phase == STOPPED else Status.RUNNING
+        if state == Status.DIVERGED:
+            level, text = msgs.ERROR, f'run stopped: {sim.reason}'
+        elif small_angle:
+            level, text = msgs.WARN, f'outside the small-angle regime (> {sim.cfg["limits.small_angle"]} rad)'
+        else:
+            level, text = msgs.OK, 'run finished' if state == Status.FINISHED else PHASE_NAMES[phase]
+        values = {'run_id': self.run_id, 'phase': PHASE_NAMES[phase], 't_s': sample / sim.rate_hz,
+                  'sample': sample, 'model': sim.model, 'state': state, 'small_angle': small_angle,
+                  'reason': sim.reason}
+        return msgs.diagnostic_array(stamp, [msgs.status(NODE, level, text, values)])

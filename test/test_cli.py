@@ -1,0 +1,92 @@
+"""The offline command `sled`: run and modes, and how it refuses bad input."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from conftest import MONORAIL, REFERENCE, write_params
+from sled_ros.bag import Bag
+
+SHORT = '    profile:\n      hold_s: 1.0\n      u_max: 300.0\n'
+
+
+def sled(*args, cwd=None):
+    return subprocess.run([sys.executable, '-m', 'sled_ros.cli', *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_run_writes_a_bag_and_reports_json(tmp_path):
+    config = write_params(tmp_path / 'short.yaml', SHORT)
+    out = tmp_path / 'bag'
+    result = sled('run', '--config', config, '--out', out, '--json')
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    for key in ('bag', 'samples', 'sim_s', 'wall_s', 'realtime_factor', 'channels'):
+        assert key in report
+    assert report['bag'] == str(out) and report['samples'] == round(report['sim_s'] * 1000)
+    assert set(report['channels']) >= {'front_beam', 'rear_beam', 'front_left', 'yaw', 'front_vertical', 'pitch'}
+    assert set(report['channels']['front_beam']) == {'dominant_hz', 'peak', 'rms'}
+    with AnyReader([out]) as reader:  # a complete rosbag2 bag, by another reader
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    n = report['samples']
+    assert counts['/sled/slippers'] == counts['/sled/odom'] == counts['/sled/accel'] == counts['/clock'] == n
+    assert counts['/sled/config'] == 1 and counts['/diagnostics'] >= 4
+    assert Bag(out).topics['/sled/slippers'].count == n
+
+
+def test_run_prints_a_summary_and_uses_the_files_simulator_section(tmp_path):
+    result = sled('run', '--config', MONORAIL, '--out', tmp_path / 'bag')
+    assert result.returncode == 0, result.stderr
+    assert 'model vertical' in result.stdout and 'x real time' in result.stdout
+    assert 'front_vertical' in result.stdout and 'front_beam' not in result.stdout
+
+
+def test_run_default_output_is_under_bags(tmp_path):
+    config = write_params(tmp_path / 'short.yaml', SHORT)
+    result = sled('run', '--config', config, '--json', cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    bag = json.loads(result.stdout)['bag']
+    assert bag.startswith('bags/short_') and (tmp_path / bag / 'metadata.yaml').exists()
+
+
+def test_modes_json_lists_the_lateral_and_vertical_modes():
+    result = sled('modes', '--config', REFERENCE, '--speed', 152.4, '--json')
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    lateral = [m['frequency_hz'] for m in report['lateral']['modes']]
+    vertical = [m['frequency_hz'] for m in report['vertical']['modes']]
+    assert report['lateral']['stable'] is True and lateral == sorted(lateral, reverse=True)
+    assert vertical == sorted(vertical) and len(vertical) == 4
+    assert len(report['vertical']['modes'][0]['shape']) == 4
+
+
+def test_modes_reports_the_unstable_case():
+    result = sled('modes', '--config', REFERENCE, '--speed', 457.2, '--thrust', 18074 * 4.4482216,
+                  '--set', 'slipper.front.stiffness=29187.8', '--set', 'slipper.rear.stiffness=58375.6',
+                  '--set', 'aero.c_y_beta=1.0')
+    assert result.returncode == 0, result.stderr
+    assert 'UNSTABLE' in result.stdout and 'A0' in result.stdout
+
+
+@pytest.mark.parametrize('make_args, fragment', [
+    (lambda d: ['run', '--config', d / 'missing.yaml'], 'no such file'),
+    (lambda d: ['run', '--config', write_params(d / 'p.yaml', '    slipper:\n      play: 1.0\n')], 'slipper.play: unknown parameter'),
+    (lambda d: ['run', '--config', write_params(d / 'p.yaml', '    aero:\n      rho: -1.0\n')], 'aero.rho: -1 kg/m^3 is out of range'),
+    (lambda d: ['run', '--config', write_params(d / 'p.yaml', '    lateral:\n      mass: .inf\n')], 'not a finite number'),
+    (lambda d: ['run', '--config', REFERENCE, '--set', 'slipper.play_inner=abc'], 'expected a number'),
+    (lambda d: ['run', '--config', REFERENCE, '--set', 'nonsense'], 'expected NAME=VALUE'),
+    (lambda d: ['run', '--config', REFERENCE, '--out', d], 'exists already'),
+    (lambda d: ['run'], 'required: --config'),
+    (lambda d: ['modes', '--config', REFERENCE, '--speed', 'fast'], 'invalid float value'),
+    (lambda d: ['modes', '--config', REFERENCE, '--speed', 'nan'], 'finite'),
+    (lambda d: ['fly'], 'invalid choice'),
+])
+def test_bad_input_gives_one_line_and_exit_status_2(tmp_path, make_args, fragment):
+    result = sled(*make_args(tmp_path))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], result.stderr
+    assert 'Traceback' not in result.stderr and result.stdout == ''

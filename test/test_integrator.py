@@ -1,0 +1,234 @@
+"""The integrated time response: against the linear theory, an independent integrator,
+conservation laws and the symmetries of the model (MODEL.md part A and B).
+
+Two regimes appear below. With straight rails and a steady side wind (the paper's own
+disturbance: its analog computer's drift "can be interpreted as a moderate side wind") the
+motion settles into a regular limit cycle and everything converges. With rough rails or a
+free initial offset the impacting motion is chaotic (see test_rough_rails_make_the_motion_chaotic):
+trajectories then agree only until rounding-level differences have grown, so those cases
+are compared over short windows.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from sled_ros.analysis.linear import lateral_analysis
+from sled_ros.analysis.spectrum import dominant_frequency
+from sled_ros.model import Simulation
+from sled_ros.model.dynamics import P_VL1, P_VL2, reference_lateral_rhs, vertical_state_space
+from sled_ros.model.parameters import FT, LB_PER_FT, defaults
+
+STRAIGHT = {'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}
+WIND = dict(STRAIGHT, **{'wind.force': 2000.0})  # the regular regime
+
+
+def run(overrides, model='lateral', rate_hz=1000.0):
+    sim = Simulation(overrides, model=model, rate_hz=rate_hz)
+    return sim, sim.run()
+
+
+def prony(signals, dt, order=4):
+    """Poles s of a linear system from its free response (linear prediction, least squares)."""
+    rows, rhs = [], []
+    for x in signals:
+        x = x / np.abs(x).max()
+        for k in range(len(x) - order):
+            rows.append(x[k:k + order][::-1])
+            rhs.append(-x[k + order])
+    coeffs, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
+    return np.log(np.roots(np.concatenate(([1.0], coeffs))).astype(complex)) / dt
+
+
+@pytest.mark.parametrize('k_total_lb_ft', [6e5, 6e4, 6e3])
+def test_zero_play_response_matches_the_linear_quartic(k_total_lb_ft):
+    speed = 1000 * FT
+    k_front = k_total_lb_ft / 3 * LB_PER_FT
+    cfg = dict(STRAIGHT, **{
+        'aero.c_y_beta': 1.0, 'slipper.front.stiffness': k_front, 'slipper.rear.stiffness': 2 * k_front,
+        'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0,
+        'profile.u0': speed, 'profile.u_max': speed, 'profile.hold_s': 4.0,
+        'initial.y': 1e-4, 'initial.psi': 1e-4})
+    sim, block = run(cfg)
+    poles = sorted((s for s in prony([block['y'], block['psi']], 1 / sim.rate_hz) if s.imag > 0), key=lambda s: -s.imag)
+    predicted = lateral_analysis(sim.cfg, speed).modes  # thrust surplus = drag at constant speed
+    assert len(poles) == 2
+    for pole, mode in zip(poles, predicted):
+        assert pole.imag / (2 * np.pi) == pytest.approx(mode.frequency_hz, abs=0.05)
+        assert pole.real == pytest.approx(mode.damping_per_s, rel=0.02)
+
+
+def _features(block):
+    return {'dominant_front_hz': dominant_frequency(block['s_front'], 1000.0),
+            'dominant_rear_hz': dominant_frequency(block['s_rear'], 1000.0),
+            **{f'peak_{c}': np.abs(block[c]).max() for c in ('s1', 's2', 's3', 's4', 's_front', 's_rear')},
+            'peak_contact1': np.abs(block['contact1']).max()}
+
+
+def test_halving_the_step_changes_frequencies_and_peak_forces_by_less_than_half_a_percent():
+    cfg = dict(WIND, **{'rail.vertical_amplitude': 1.27e-4})  # the vertical model rides rough rail
+    step, vstep = defaults()['integration.step'], defaults()['integration.vertical_step']
+    _, coarse = run(cfg, model='both')
+    _, fine = run(dict(cfg, **{'integration.step': step / 2, 'integration.vertical_step': vstep / 2}), model='both')
+    a, b = _features(coarse), _features(fine)
+    assert np.abs(coarse['s_front']).max() > 1000  # the slippers do hit the rails
+    for key in a:
+        assert a[key] == pytest.approx(b[key], rel=0.005), key
+
+
+def _contact_edges(block, i):
+    return np.nonzero(np.diff((block[f's{i}'] != 0).astype(int)))[0]
+
+
+def test_contact_changes_do_not_chatter():
+    sim_a, coarse = run(WIND)
+    sim_b, fine = run(dict(WIND, **{'integration.step': defaults()['integration.step'] / 2}))
+    seen = 0
+    for i in range(1, 5):  # the same contacts, to the sample (a change may fall either side of one)
+        a, b = _contact_edges(coarse, i), _contact_edges(fine, i)
+        assert len(a) == len(b) and np.abs(a - b).max() <= 1
+        seen += len(a)
+    assert seen > 100
+    # the integrator located exactly the changes the samples show: no flip-flopping
+    assert sim_a.contact_changes == sim_b.contact_changes == seen
+    dwell = np.concatenate([np.diff(_contact_edges(coarse, i)) for i in range(1, 5)])
+    assert dwell.min() >= 2  # samples (ms)
+
+
+def _energy_drift(step):
+    cfg = dict(STRAIGHT, **{'aero.rho': 0.0, 'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 5.0,
+                            'initial.y': 2e-3, 'initial.psi': 1e-3, 'integration.step': step})
+    sim, b = run(cfg)
+    c = sim.cfg
+    k = np.array([c['slipper.front.stiffness']] * 2 + [c['slipper.rear.stiffness']] * 2)
+    p_in, p_out = c['slipper.play_inner'], c['slipper.play_outer']
+    e = np.stack([b[f'e{i}'] for i in range(1, 5)])
+    dz = np.where(e > p_out, e - p_out, np.where(e < -p_in, e + p_in, 0.0))
+    energy = (0.5 * c['lateral.mass'] * b['y_rate']**2 + 0.5 * c['lateral.inertia_z'] * b['psi_rate']**2
+              + 0.5 * (k[:, None] * dz**2).sum(axis=0))
+    assert sim.contact_changes > 100
+    return np.abs(energy - energy[0]).max() / energy[0]
+
+
+def test_energy_is_conserved_without_aerodynamics_and_thrust():
+    """The contact forces are conservative: only RK4's own small dissipation remains, and it
+    falls with the fifth power of the step over a fixed time, contacts and all."""
+    step = defaults()['integration.step']
+    drift, finer = _energy_drift(step), _energy_drift(step / 2)
+    assert drift < 1e-4  # over 5 s and hundreds of impacts
+    assert finer < drift / 16
+
+
+def test_integrator_keeps_fourth_order_with_contacts():
+    cfg = dict(WIND, **{'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 1.0})
+    sim = Simulation(cfg, model='lateral')
+    t = sim.run()['t']
+    ref = solve_ivp(reference_lateral_rhs(sim), (0.0, t[-1]), [0.0] * 4, method='DOP853',
+                    rtol=1e-13, atol=1e-16, t_eval=t)
+    errors = []
+    for step in (1e-3, 5e-4, 2.5e-4):
+        s, b = run(dict(cfg, **{'integration.step': step}))
+        assert s.contact_changes > 100
+        errors.append(np.abs(b['y'] - ref.y[0]).max() / np.abs(ref.y[0]).max())
+    assert errors[0] < 1e-3
+    assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10  # 16 for fourth order
+
+
+@settings(max_examples=6, deadline=None)
+@given(factor=st.floats(0.25, 4.0))
+def test_response_scales_with_play_offsets_and_wind(factor):
+    base = dict(WIND, **{'wind.force': 500.0, 'initial.y': 2e-4, 'initial.psi': 1e-4})
+    play = defaults()['slipper.play_inner']
+    scaled = dict(base, **{'slipper.play_inner': play * factor, 'slipper.play_outer': play * factor,
+                           'wind.force': 500.0 * factor, 'initial.y': 2e-4 * factor, 'initial.psi': 1e-4 * factor})
+    _, a = run(base)
+    _, b = run(scaled)
+    for channel in ('s_front', 's_rear', 'y', 'psi'):
+        # exact but for the (D/2)(1 - cos psi) bow of the beams: ~1e-4 of the response
+        assert np.abs(b[channel] - factor * a[channel]).max() < 1e-3 * factor * np.abs(a[channel]).max()
+    assert dominant_frequency(a['s_front'], 1000.0) == pytest.approx(dominant_frequency(b['s_front'], 1000.0), rel=1e-3)
+
+
+def test_rough_rail_response_scales_until_chaos_sets_in():
+    play, amp = defaults()['slipper.play_inner'], defaults()['rail.amplitude']
+    _, a = run({})
+    _, b = run({'slipper.play_inner': 2 * play, 'slipper.play_outer': 2 * play, 'rail.amplitude': 2 * amp})
+    first_contact = a['t'][np.argmax(a['s_front'] != 0)]
+    window = a['t'] <= first_contact + 0.3
+    assert np.abs(b['s_front'][window] - 2 * a['s_front'][window]).max() < 1e-4 * 2 * np.abs(a['s_front'][window]).max()
+
+
+def _rail_files(tmp_path):
+    sim = Simulation({}, model='lateral')
+    r = sim.rail
+    x = r.x0 + r.dx * np.arange(len(r.left))
+    header = 'x,left,right,vertical'
+    np.savetxt(tmp_path / 'rail.csv', np.c_[x, r.left, r.right, r.vertical], delimiter=',', header=header, comments='')
+    np.savetxt(tmp_path / 'mirror.csv', np.c_[x, -r.right, -r.left, r.vertical], delimiter=',', header=header, comments='')
+    return tmp_path / 'rail.csv', tmp_path / 'mirror.csv'
+
+
+def test_mirror_image_run_mirrors_every_channel(tmp_path):
+    rail, mirror = _rail_files(tmp_path)
+    _, a = run({'rail.file': str(rail), 'slipper.play_inner': 6e-4, 'slipper.play_outer': 9e-4,
+                'initial.y': 1e-4, 'initial.psi': -2e-4, 'wind.force': 3000.0})
+    # mirrored: y -> -y, left and right rails swapped and negated, inner and outer play swapped
+    _, b = run({'rail.file': str(mirror), 'slipper.play_inner': 9e-4, 'slipper.play_outer': 6e-4,
+                'initial.y': -1e-4, 'initial.psi': 2e-4, 'wind.force': -3000.0})
+    window = a['t'] <= 2.0  # rough rails: chaotic later, see the module docstring
+    assert np.abs(a['s_front'][window]).max() > 1000
+    for ours, theirs in [('y', 'y'), ('psi', 'psi'), ('s1', 's2'), ('s2', 's1'), ('s3', 's4'), ('s4', 's3'),
+                         ('e1', 'e2'), ('s_front', 's_front'), ('s_rear', 's_rear')]:
+        scale = np.abs(a[ours][window]).max()
+        assert np.abs(b[theirs][window] + a[ours][window]).max() < 1e-9 * scale, ours
+
+
+def test_rough_rails_make_the_motion_chaotic():
+    """A 1e-12 m change of the initial offset grows to the size of the forces within 5 s."""
+    _, a = run({})
+    _, b = run({'initial.y': 1e-12})
+    peak = np.abs(a['s_front']).max()
+    early = a['t'] <= a['t'][np.argmax(a['s_front'] != 0)] + 0.1
+    late = (a['t'] > 4) & (a['t'] <= 5)
+    assert np.abs(a['s_front'][early] - b['s_front'][early]).max() < 1e-9 * peak
+    assert np.abs(a['s_front'][late] - b['s_front'][late]).max() > 0.1 * peak
+
+
+def test_agrees_with_an_independent_adaptive_integrator():
+    """The compiled kernel against a plain numpy right-hand side under scipy's RK45 (rtol
+    1e-10), in a rough-rail run with offsets and unequal play: close at the default step,
+    converging onto it as the step shrinks."""
+    cfg = {'initial.y': 4e-4, 'initial.psi': -3e-4, 'slipper.play_inner': 6e-4, 'wind.force': 500.0,
+           'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 0.4}
+    sim = Simulation(cfg, model='lateral')
+    t = sim.run()['t']
+    ref = solve_ivp(reference_lateral_rhs(sim), (0.0, t[-1]), [4e-4, -3e-4, 0.0, 0.0],
+                    method='RK45', rtol=1e-10, atol=1e-14, t_eval=t)
+    assert ref.success and sim.contact_changes > 20
+    step = defaults()['integration.step']
+    for factor, tolerance in ((1, 1e-2), (4, 1e-4)):
+        _, block = run(dict(cfg, **{'integration.step': step / factor}))
+        for i, channel in enumerate(('y', 'psi', 'y_rate', 'psi_rate')):
+            assert np.abs(block[channel] - ref.y[i]).max() < tolerance * np.abs(ref.y[i]).max(), (factor, channel)
+
+
+def test_vertical_model_agrees_with_an_independent_integrator():
+    sim = Simulation({'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 0.5,
+                      'initial.z': 1e-3, 'initial.theta': 2e-3}, model='vertical')
+    block = sim.run()
+    a, b = vertical_state_space(sim.cfg)
+    l1, l2 = sim.p[P_VL1], sim.p[P_VL2]  # lever arms
+
+    def rhs(t, x):
+        pos = float(sim.profile.at(t)[0])
+        z = [sim.rail.sample('vertical', pos + l1), sim.rail.sample('vertical', pos - l2)]
+        return a @ x + b @ z
+
+    x0 = np.zeros(8)
+    x0[0], x0[1] = 1e-3, 2e-3
+    ref = solve_ivp(rhs, (0, block['t'][-1]), x0, method='DOP853', rtol=1e-10, atol=1e-14,
+                    t_eval=block['t'], max_step=2e-4)
+    for i, channel in ((0, 'z'), (1, 'theta'), (4, 'z_rate'), (5, 'theta_rate')):
+        assert np.abs(block[channel] - ref.y[i]).max() < 2e-3 * np.abs(ref.y[i]).max(), channel

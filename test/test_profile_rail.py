@@ -1,0 +1,103 @@
+"""The prescribed motion (velocity profile) and the rail irregularity."""
+
+import numpy as np
+import pytest
+
+from conftest import write_params
+from sled_ros.model import Simulation, load_config
+from sled_ros.model.parameters import ConfigError, FT, G, defaults, resolve
+from sled_ros.model.profile import ACCELERATE, BRAKE, COAST, STOPPED, VelocityProfile
+from sled_ros.model.rail import RailProfile, fra_psd
+
+
+def test_reference_profile_is_the_papers_fig6():
+    profile = VelocityProfile.from_config(defaults())
+    assert profile.duration == pytest.approx(27.43, abs=0.005)
+    assert profile.t[1] == pytest.approx(6.215, abs=0.002)  # +8 g from 200 to 1800 ft/s
+    assert profile.u.max() == pytest.approx(1800 * FT)
+    assert list(profile.phases) == [ACCELERATE, COAST, BRAKE]
+    _, u, a = profile.at([1.0, 10.0, 25.0])
+    assert list(a) == pytest.approx([8 * G, 0.0, -8 * G])
+    assert profile.phase(30.0) == STOPPED
+
+
+def test_position_is_the_integral_of_speed():
+    profile = VelocityProfile.from_config(defaults())
+    t = np.linspace(0, profile.duration, 200001)
+    x, u, _ = profile.at(t)
+    integral = np.concatenate(([0], np.cumsum(0.5 * (u[1:] + u[:-1]) * np.diff(t))))
+    assert x == pytest.approx(integral, rel=1e-9, abs=1e-6)
+    assert profile.length == pytest.approx(12019, rel=1e-3)  # 1.9 km + 8.2 km + 1.9 km
+
+
+def test_constant_speed_profile():
+    profile = VelocityProfile.from_config(resolve({'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 3.0}))
+    assert profile.duration == 3.0 and list(profile.phases) == [COAST]
+
+
+def test_measured_profile_from_csv(tmp_path):
+    (tmp_path / 'u.csv').write_text('t,u\n0,50\n1,150\n2,150\n3,40\n')
+    cfg = load_config(write_params(tmp_path / 'p.yaml', '    profile:\n      file: u.csv\n'))
+    sim = Simulation(cfg, model='lateral', rate_hz=100.0)
+    block = sim.run()
+    assert len(block) == 301
+    assert list(sim.profile.phases) == [ACCELERATE, COAST, BRAKE]
+    assert block['u'][50] == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize('body, fragment', [
+    ('t,u\n', 'needs at least two rows'),
+    ('t,speed\n0,1\n1,2\n', "missing column 'u'"),
+    ('t,u\n0,1\n0,2\n', 'line 3: t is not increasing'),
+    ('t,u\n0,1\n1\n', 'line 3: missing or non-numeric'),
+    ('t,u\n0,1\n1,-5\n', 'line 3: u is negative'),
+    ('', 'empty'),
+])
+def test_bad_profile_files_name_the_file_and_line(tmp_path, body, fragment):
+    path = tmp_path / 'u.csv'
+    path.write_text(body)
+    with pytest.raises(ConfigError) as err:
+        VelocityProfile.from_csv(path)
+    assert str(path) in str(err.value) and fragment in str(err.value)
+
+
+def test_generated_rails_have_the_requested_rms_and_are_independent():
+    cfg = defaults()
+    rail = RailProfile.from_config(cfg, -10.0, 5000.0)
+    assert np.sqrt(np.mean(rail.left**2)) == pytest.approx(cfg['rail.amplitude'], rel=1e-9)
+    assert np.sqrt(np.mean(rail.right**2)) == pytest.approx(2 * cfg['rail.amplitude'], rel=1e-9)
+    assert abs(np.corrcoef(rail.left, rail.right)[0, 1]) < 0.2
+    again = RailProfile.from_config(cfg, -10.0, 5000.0)
+    assert np.array_equal(rail.left, again.left)  # the seed fixes the rails
+    other = RailProfile.from_config(dict(cfg, **{'rail.seed': 7}), -10.0, 5000.0)
+    assert not np.allclose(rail.left, other.left)
+
+
+def test_generated_rails_follow_the_fra_spectrum_in_band():
+    cfg = defaults()
+    rail = RailProfile.from_config(cfg, 0.0, 20000.0)
+    spectrum = np.abs(np.fft.rfft(rail.left))**2
+    k = 2 * np.pi * np.fft.rfftfreq(len(rail.left), rail.dx)
+    band = (k > 2 * np.pi / 50) & (k < 2 * np.pi / 2)
+    # the ratio of measured to FRA shape is flat in the band: its log-log slope is ~0
+    slope = np.polyfit(np.log(k[band]), np.log(spectrum[band] / fra_psd(k[band], cfg['rail.psd_cutoff'])), 1)[0]
+    assert abs(slope) < 0.1
+    outside = k > 2 * np.pi / cfg['rail.wavelength_min'] * 1.01
+    assert spectrum[outside].max() < 1e-20 * spectrum[band].max()
+
+
+def test_rail_file_is_resampled_and_must_cover_the_run(tmp_path):
+    path = tmp_path / 'rail.csv'
+    x = np.arange(-20.0, 200.0, 0.5)
+    np.savetxt(path, np.c_[x, 1e-4 * np.sin(x), -1e-4 * np.sin(x), np.zeros_like(x)], delimiter=',',
+               header='x,left,right,vertical', comments='')
+    rail = RailProfile.from_csv(path, -10.0, 100.0, 0.25)
+    assert rail.sample('left', 3.0) == pytest.approx(1e-4 * np.sin(3.0), rel=0.02)
+    with pytest.raises(ConfigError, match='covers'):
+        RailProfile.from_csv(path, -10.0, 1000.0, 0.25)
+
+
+def test_straight_rails_leave_a_centred_sled_at_rest():
+    block = Simulation({'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}, model='both').run()
+    for channel in ('y', 'psi', 's_front', 's_rear', 'z', 'theta', 'contact1'):
+        assert np.abs(block[channel]).max() == 0.0

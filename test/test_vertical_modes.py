@@ -1,0 +1,58 @@
+"""The vertical/pitch modal analysis against the monorail paper (MODEL.md part B)."""
+
+import numpy as np
+import pytest
+
+from conftest import MONORAIL
+from sled_ros.analysis.modal import vertical_modes
+from sled_ros.model import load_config
+from sled_ros.model.dynamics import vertical_matrices
+
+
+@pytest.fixture
+def modes():
+    return vertical_modes(load_config(MONORAIL))
+
+
+def test_four_natural_frequencies_within_one_percent(modes):
+    printed = [13.48, 20.68, 136.1, 137.9]
+    assert [m.frequency_hz for m in modes] == pytest.approx(printed, rel=0.01)
+
+
+def test_mode_shape_pattern(modes):
+    pitch, bounce, slipper_a, slipper_b = (np.array(m.shape) for m in modes)
+    # 1: pitch of the body, the slippers in antiphase and small (paper u1 = [0, 0.99, -0.11, 0.11])
+    assert abs(pitch[1]) > 0.95 and pitch[2] * pitch[3] < 0 and max(abs(pitch[[0, 2, 3]])) < 0.2
+    assert pitch == pytest.approx([-0.03, 1.0, -0.13, 0.11], abs=0.02)
+    # 2: bounce, body and both slippers in phase (paper u2 = [-0.73, 0, -0.48, -0.48])
+    assert abs(bounce[0]) > 0.65 and bounce[0] * bounce[2] > 0 and bounce[2] * bounce[3] > 0
+    # 3, 4: slipper modes, the body nearly still; one antiphase (136 Hz), one in phase (138 Hz)
+    for shape in (slipper_a, slipper_b):
+        assert abs(shape[0]) < 0.1 and min(abs(shape[2]), abs(shape[3])) > 0.6
+    assert slipper_a[2] * slipper_a[3] < 0 < slipper_b[2] * slipper_b[3]
+
+
+def test_shapes_are_unit_vectors_orthogonal_in_the_mass_metric(modes):
+    cfg = load_config(MONORAIL)
+    mass, _, _ = vertical_matrices(cfg)
+    shapes = np.array([m.shape for m in modes]).T
+    assert np.linalg.norm(shapes, axis=0) == pytest.approx(1.0)
+    gram = shapes.T @ mass @ shapes
+    assert np.abs(gram - np.diag(np.diag(gram))).max() < 1e-9 * np.abs(gram).max()
+
+
+def test_damped_eigenvalues_are_lightly_damped_and_stable(modes):
+    for m in modes:
+        assert m.eigenvalue.real < 0
+        assert 0 < m.damping_ratio < 0.05
+        assert m.damped_frequency_hz == pytest.approx(m.frequency_hz, rel=0.01)
+
+
+def test_stiffness_without_contact_springs_is_singular():
+    # MODEL.md: the paper's K (no k_t on the slipper diagonal) has a free rigid translation
+    cfg = dict(load_config(MONORAIL))
+    _, _, with_kt = vertical_matrices(cfg)
+    without = with_kt.copy()
+    without[2, 2] -= cfg['vertical.contact.stiffness']
+    without[3, 3] -= cfg['vertical.contact.stiffness']
+    assert abs(np.linalg.det(without)) < 1e-6 * abs(np.linalg.det(with_kt))
