@@ -111,13 +111,15 @@ def cmd_run(args) -> int:
 
     stream = TelemetryStream(sim, run_id)
     start = time.perf_counter()
-    blocks = []
+    blocks, integration = [], 0.0
     with writer:
         for topic in msgs.SAMPLE_TOPICS:
             writer.add_topic(topic)
         writer.write(msgs.CONFIG, 0, msgs.string_message(to_parameter_yaml(sim.cfg)))
         while not sim.done:
+            tick = time.perf_counter()
             chunk = stream.next(5000)
+            integration += time.perf_counter() - tick
             for topic, raw in chunk.messages.items():
                 writer.write_many(topic, chunk.stamps, raw)
             for topic, stamp, raw in chunk.events:
@@ -131,13 +133,15 @@ def cmd_run(args) -> int:
     result = {'bag': str(out), 'storage': args.storage, 'model': model, 'rate_hz': rate_hz,
               'samples': len(block), 'messages': writer.count, 'sim_s': sim_s, 'wall_s': wall,
               'realtime_factor': sim_s / wall if wall > 0 else float('inf'),
+              'integration_wall_s': integration,  # integrating and serializing, without the bag
               'status': sim.status, 'reason': sim.reason, 'channels': channels}
     if args.json:
         _emit_json(result)
     else:
         print(f'sled run: {args.config} (model {model}, {rate_hz:g} Hz)')
         print(f'  bag      {out} ({args.storage}, {len(block)} samples, {writer.count} messages)')
-        print(f'  run      {sim_s:.2f} s simulated in {wall:.2f} s: {result["realtime_factor"]:.1f} x real time')
+        print(f'  run      {sim_s:.2f} s simulated in {wall:.2f} s with the bag: {result["realtime_factor"]:.1f} x real time'
+              f' ({integration:.2f} s integrating and serializing: {sim_s / max(integration, 1e-9):.0f} x)')
         if sim.reason:
             print(f'  stopped  {sim.reason}')
         print(f'  {"channel":<15}{"dominant [Hz]":>14}{"peak":>14}{"rms":>14}')

@@ -103,13 +103,30 @@ class Template:
         return len(self.data)
 
     def encode(self, values: Mapping[str, np.ndarray], n: int) -> np.ndarray:
-        """n serialized messages as an (n, size) uint8 array; values: field -> array of n."""
+        """n serialized messages as an (n, size) uint8 array; values: field -> array of n
+        (fields not given keep the template's zeros)."""
         out = np.tile(self.data, (n, 1))
-        for name, (offset, dtype) in self.fields.items():
-            if name in values:
-                width = np.dtype(dtype).itemsize
-                out[:, offset:offset + width] = np.asarray(values[name], dtype=dtype).reshape(n, 1).view(np.uint8)
+        for names, dtype, positions in self._groups(tuple(name for name in self.fields if name in values)):
+            columns = np.empty((n, len(names)), dtype=dtype)
+            for i, name in enumerate(names):
+                columns[:, i] = values[name]
+            out[:, positions] = columns.view(np.uint8)
         return out
+
+    def _groups(self, names: tuple[str, ...]):
+        """Per dtype: (the names, their bytes' positions in a message), so that a block is
+        written with one scatter per dtype (cached for each set of names)."""
+        cache = self.__dict__.setdefault('_group_cache', {})
+        if names not in cache:
+            groups = []
+            for dtype in ('<f8', '<i4', '<u4'):
+                chosen = [n for n in names if self.fields[n][1] == dtype]
+                if chosen:
+                    width = np.dtype(dtype).itemsize
+                    positions = np.concatenate([np.arange(self.fields[n][0], self.fields[n][0] + width) for n in chosen])
+                    groups.append((chosen, dtype, positions))
+            cache[names] = groups
+        return cache[names]
 
     def matches(self, raw: bytes | memoryview) -> bool:
         """True if `raw` has this template's layout (same length and same fixed bytes)."""
@@ -163,10 +180,13 @@ def _accel(v: _Slots):
     return T['geometry_msgs/msg/AccelStamped'](header=_header(v, SLED_FRAME), accel=accel)
 
 
-def _joint_state(joints: Mapping[str, tuple[str, str, str]]):
+JOINT_FIELDS = ('position', 'velocity', 'effort')
+
+
+def _joint_state(names: Sequence[str]):
     def build(v: _Slots):
-        columns = [np.array([v.f64(f'{k}.{joint}') for joint in joints]) for k in ('position', 'velocity', 'effort')]
-        return T['sensor_msgs/msg/JointState'](header=_header(v, SLED_FRAME), name=list(joints),
+        columns = [np.array([v.f64(f'{joint}.{kind}') for joint in names]) for kind in JOINT_FIELDS]
+        return T['sensor_msgs/msg/JointState'](header=_header(v, SLED_FRAME), name=list(names),
                                                position=columns[0], velocity=columns[1], effort=columns[2])
     return build
 
@@ -190,7 +210,7 @@ class TelemetryEncoder:
         self.templates = {
             ODOM: Template(TOPIC_TYPES[ODOM], _odometry),
             ACCEL: Template(TOPIC_TYPES[ACCEL], _accel),
-            SLIPPERS: Template(TOPIC_TYPES[SLIPPERS], _joint_state(self.joints)),
+            SLIPPERS: Template(TOPIC_TYPES[SLIPPERS], _joint_state(list(self.joints))),
             CLOCK: Template(TOPIC_TYPES[CLOCK], _clock),
         }
 
@@ -209,10 +229,77 @@ class TelemetryEncoder:
                      theta_accel=col['theta_accel'], psi_accel=col['psi_accel'])
         slippers = dict(time)
         for joint, channels in self.joints.items():
-            for kind, channel in zip(('position', 'velocity', 'effort'), channels):
-                slippers[f'{kind}.{joint}'] = col[channel]
+            for kind, channel in zip(JOINT_FIELDS, channels):
+                slippers[f'{joint}.{kind}'] = col[channel]
         return {ODOM: self.templates[ODOM].encode(odom, n), ACCEL: self.templates[ACCEL].encode(accel, n),
                 SLIPPERS: self.templates[SLIPPERS].encode(slippers, n), CLOCK: self.templates[CLOCK].encode(time, n)}
+
+
+def yaw_pitch(qx, qy, qz, qw) -> tuple[np.ndarray, np.ndarray]:
+    """Yaw psi and pitch theta [rad] of quaternions (z-y-x Euler angles)."""
+    psi = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy**2 + qz**2))
+    theta = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
+    return psi, theta
+
+
+class TelemetryDecoder:
+    """Serialized telemetry back into arrays: the inverse of TelemetryEncoder, for messages
+    from the simulator or a bag. Messages of another layout (another publisher) are
+    deserialized one by one.
+
+    decode(topic, raws) -> {'stamp': int64 ns, ...}: /sled/odom gives x, y, z, u, y_rate,
+    z_rate, theta_rate, psi_rate, psi, theta; /sled/accel accel, y_accel, z_accel,
+    theta_accel, psi_accel; /sled/slippers '<joint>.position|velocity|effort'.
+    """
+
+    def __init__(self):
+        self.templates = {ODOM: Template(TOPIC_TYPES[ODOM], _odometry), ACCEL: Template(TOPIC_TYPES[ACCEL], _accel),
+                          CLOCK: Template(TOPIC_TYPES[CLOCK], _clock)}
+        self.joints: list[str] | None = None
+
+    def decode(self, topic: str, raws: Sequence[bytes]) -> dict[str, np.ndarray]:
+        if not raws:
+            return {'stamp': np.zeros(0, np.int64)}
+        if topic == SLIPPERS and SLIPPERS not in self.templates:
+            self.joints = list(deserialize(raws[0], SLIPPERS).name)
+            self.templates[SLIPPERS] = Template(TOPIC_TYPES[SLIPPERS], _joint_state(self.joints))
+        template = self.templates[topic]
+        if all(len(r) == template.size for r in raws) and template.matches(raws[0]) and template.matches(raws[-1]):
+            fields = template.decode(raws)
+        else:
+            fields = self._slow(topic, raws)
+        out = {'stamp': fields.pop('sec').astype(np.int64) * 1_000_000_000 + fields.pop('nanosec').astype(np.int64)}
+        if topic == ODOM:
+            out['psi'], out['theta'] = yaw_pitch(fields.pop('qx'), fields.pop('qy'), fields.pop('qz'), fields.pop('qw'))
+            fields.pop('roll_rate')
+        elif topic == ACCEL:
+            fields.pop('roll_accel')
+        out.update(fields)
+        return out
+
+    def _slow(self, topic: str, raws: Sequence[bytes]) -> dict[str, np.ndarray]:
+        """Field by field, through rosbags, for messages not of our own layout."""
+        names = [name for name, _ in self.templates[topic].fields.items()]
+        rows = {name: [] for name in names}
+        for raw in raws:
+            msg = deserialize(raw, topic)
+            stamp = msg.clock if topic == CLOCK else msg.header.stamp
+            values = {'sec': stamp.sec, 'nanosec': stamp.nanosec}
+            if topic == ODOM:
+                p, o, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+                values.update(x=p.x, y=p.y, z=p.z, qx=o.x, qy=o.y, qz=o.z, qw=o.w, u=tw.linear.x, y_rate=tw.linear.y,
+                              z_rate=tw.linear.z, roll_rate=tw.angular.x, theta_rate=tw.angular.y, psi_rate=tw.angular.z)
+            elif topic == ACCEL:
+                lin, ang = msg.accel.linear, msg.accel.angular
+                values.update(accel=lin.x, y_accel=lin.y, z_accel=lin.z, roll_accel=ang.x, theta_accel=ang.y,
+                              psi_accel=ang.z)
+            elif topic == SLIPPERS:
+                for kind in JOINT_FIELDS:
+                    data = dict(zip(msg.name, getattr(msg, kind)))
+                    values.update({f'{joint}.{kind}': data.get(joint, np.nan) for joint in self.joints})
+            for name in names:
+                rows[name].append(values[name])
+        return {name: np.array(v) for name, v in rows.items()}
 
 
 def stamp_ns(stamp) -> int:

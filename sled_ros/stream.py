@@ -10,6 +10,7 @@ leaves or re-enters the small-angle regime, once per simulated second, and at th
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -27,11 +28,26 @@ class Chunk:
     messages: dict[str, np.ndarray]  # topic -> (samples, size) serialized messages
     events: list[tuple[str, int, bytes]] = field(default_factory=list)  # (topic, stamp, raw)
 
+    def __len__(self):
+        return len(self.samples)
+
+    def part(self, start: int, stop: int) -> 'Chunk':
+        """Samples start..stop-1 with their messages; the events up to the last of them
+        (all remaining events, with the end of the run's, when the part reaches the end)."""
+        last = len(self) if stop >= len(self) else stop
+        hi = np.inf if last == len(self) else self.stamps[last - 1]
+        lo = -np.inf if start == 0 else self.stamps[start - 1]
+        return Chunk(Block(self.samples.k0 + start, self.samples.data[start:stop]), self.stamps[start:stop],
+                     {topic: rows[start:stop] for topic, rows in self.messages.items()},
+                     [e for e in self.events if lo < e[1] <= hi])
+
 
 class TelemetryStream:
-    def __init__(self, sim: Simulation, run_id: str, status_period_s: float = 1.0):
+    def __init__(self, sim: Simulation, run_id: str, status_period_s: float = 1.0,
+                 extra_values: Callable[[], dict] | None = None):
         self.sim = sim
         self.run_id = run_id
+        self.extra_values = extra_values  # more values for /diagnostics (the node's own)
         self.encoder = msgs.TelemetryEncoder(sim.model)
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
         self._phase = None
@@ -61,17 +77,28 @@ class TelemetryStream:
             chunk.events.append((msgs.DIAGNOSTICS, stamp, self.status(stamp, sim.k, STOPPED, self._small)))
         return chunk
 
-    def status(self, stamp: int, sample: int, phase: int, small_angle: bool) -> bytes:
-        """/diagnostics: one DiagnosticStatus for the simulator."""
+    def snapshot(self) -> tuple:
+        return self.sim.snapshot(), (self._phase, self._small, self._final_sent)
+
+    def restore(self, snapshot: tuple) -> None:
+        sim_state, (self._phase, self._small, self._final_sent) = snapshot
+        self.sim.restore(sim_state)
+
+    def status(self, stamp: int, sample: int, phase: int, small_angle: bool, state: str | None = None) -> bytes:
+        """/diagnostics: one DiagnosticStatus for the simulator. state: running, paused,
+        finished, diverged (default: running, or how the run ended once it has)."""
         sim = self.sim
-        state = sim.status if phase == STOPPED else Status.RUNNING
+        if state is None:
+            state = sim.status if phase == STOPPED else Status.RUNNING
         if state == Status.DIVERGED:
             level, text = msgs.ERROR, f'run stopped: {sim.reason}'
         elif small_angle:
             level, text = msgs.WARN, f'outside the small-angle regime (> {sim.cfg["limits.small_angle"]} rad)'
+        elif state == Status.RUNNING:
+            level, text = msgs.OK, PHASE_NAMES[phase]
         else:
-            level, text = msgs.OK, 'run finished' if state == Status.FINISHED else PHASE_NAMES[phase]
+            level, text = msgs.OK, f'run {state}'
         values = {'run_id': self.run_id, 'phase': PHASE_NAMES[phase], 't_s': sample / sim.rate_hz,
                   'sample': sample, 'model': sim.model, 'state': state, 'small_angle': small_angle,
-                  'reason': sim.reason}
+                  'reason': sim.reason, **(self.extra_values() if self.extra_values else {})}
         return msgs.diagnostic_array(stamp, [msgs.status(NODE, level, text, values)])

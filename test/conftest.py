@@ -24,3 +24,14 @@ def write_params(path: Path, body: str, node: str = 'sled_params') -> Path:
     """A ROS parameter file whose ros__parameters are `body` (YAML, indented by the caller)."""
     path.write_text(f'{node}:\n  ros__parameters:\n{body}')
     return path
+
+
+@pytest.fixture
+def ros():
+    """Nodes in this process on a domain of the test's own; all ended at teardown."""
+    from ros_harness import RosHarness
+    harness = RosHarness()
+    try:
+        yield harness
+    finally:
+        harness.close()

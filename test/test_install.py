@@ -59,3 +59,56 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
     assert probe.returncode == 0, probe.stderr
     module, ament = probe.stdout.split()
     assert module.startswith(str(prefix)) and str(prefix) in ament.split(os.pathsep)
+
+
+NODES = {'simulator': 'sled_simulator', 'params': 'sled_params', 'analyzer': 'sled_analyzer', 'bringup': 'sled_simulator'}
+
+
+def ros2_run_path(package: str, executable: str) -> Path:
+    """What `ros2 run PACKAGE EXECUTABLE` runs: the package's prefix from the ament index
+    (AMENT_PREFIX_PATH), then <prefix>/lib/PACKAGE/EXECUTABLE."""
+    from ament_index_python.packages import get_package_prefix
+    return Path(get_package_prefix(package)) / 'lib' / package / executable
+
+
+@needs_install
+@pytest.mark.parametrize('executable', sorted(NODES))
+def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch):
+    import signal
+    import time
+
+    from rcl_interfaces.srv import ListParameters
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(PREFIX))
+    path = ros2_run_path('sled_ros', executable)
+    assert os.access(path, os.X_OK), path
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    args = [str(path), '--ros-args', '-p', 'time_scale:=0.0', '-p', 'config_wait_s:=0.5']
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        node = NODES[executable]
+        deadline = time.monotonic() + 30
+        while True:  # the node answers on its parameter service: it is up, on our domain
+            try:
+                names = ros.call(f'/{node}/list_parameters', ListParameters, timeout=2.0).result.names
+                break
+            except TimeoutError:
+                assert proc.poll() is None, proc.stdout.read()
+                assert time.monotonic() < deadline, f'{executable} did not come up'
+        assert 'use_sim_time' in names
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_launch_file_is_installed_and_names_every_node():
+    import ast
+    source = (REPO / 'launch' / 'sled.launch.py').read_text()
+    ast.parse(source)  # valid Python (launch_ros is not on PyPI to run it here)
+    for executable, node in [('params', 'sled_params'), ('simulator', 'sled_simulator'),
+                             ('analyzer', 'sled_analyzer'), ('recorder', 'sled_recorder')]:
+        assert f"('{executable}', '{node}')" in source
+    if INSTALLED:
+        assert (PREFIX / 'share/sled_ros/launch/sled.launch.py').is_file()

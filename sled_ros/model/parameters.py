@@ -228,16 +228,21 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
         raise ConfigError(f'{path}: no such file') from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
         raise ConfigError(f'{path}: cannot read: {exc.__class__.__name__}') from None
+    return parse_parameters(text, node, str(path))
+
+
+def parse_parameters(text: str, node: str, source: str = 'configuration') -> dict[str, Any]:
+    """read_parameter_file on text (a parameter file's content, or a /sled/config message)."""
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark else ''
-        raise ConfigError(f'{path}: invalid YAML{where}: {getattr(exc, "problem", exc)}') from None
+        raise ConfigError(f'{source}: invalid YAML{where}: {getattr(exc, "problem", exc)}') from None
     if doc is None:
-        raise ConfigError(f'{path}: the file is empty')
+        raise ConfigError(f'{source}: the file is empty')
     if not isinstance(doc, Mapping):
-        raise ConfigError(f'{path}: expected a mapping of node names to ros__parameters')
+        raise ConfigError(f'{source}: expected a mapping of node names to ros__parameters')
     merged: dict[str, Any] = {}
     found = False
     for section in ('/**', node, f'/{node}'):
@@ -245,11 +250,11 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
         if body is None:
             continue
         if not isinstance(body, Mapping) or not isinstance(body.get('ros__parameters'), Mapping):
-            raise ConfigError(f'{path}: {section}: expected a ros__parameters mapping')
+            raise ConfigError(f'{source}: {section}: expected a ros__parameters mapping')
         merged.update(_flatten(body['ros__parameters']))
         found = True
     if not found and not any(isinstance(v, Mapping) and 'ros__parameters' in v for v in doc.values()):
-        raise ConfigError(f'{path}: no ros__parameters section (expected "{node}: ros__parameters: ...")')
+        raise ConfigError(f'{source}: no ros__parameters section (expected "{node}: ros__parameters: ...")')
     return merged
 
 

@@ -149,6 +149,15 @@ class Simulation:
                 return f'diverged {at}: {label} = {abs(value):.4g} {unit} > {limit} = {cfg[limit]:g} {unit}'
         return f'diverged {at}'
 
+    def snapshot(self) -> tuple:
+        """Everything that advance() changes, to return to later with restore()."""
+        return (self.lateral_state.copy(), self.vertical_state.copy(), self.k, self.counts.copy(),
+                self.status, self.reason)
+
+    def restore(self, snapshot: tuple) -> None:
+        lateral, vertical, self.k, counts, self.status, self.reason = snapshot
+        self.lateral_state[:], self.vertical_state[:], self.counts[:] = lateral, vertical, counts
+
     def set_parameters(self, changes: Mapping[str, Any]) -> list[str]:
         """Apply parameter changes at the next integration step, the state carrying on.
 

@@ -1,0 +1,28 @@
+"""`ros2 launch sled_ros sled.launch.py [params_file:=FILE] [time_scale:=1.0] [model:=both]`:
+the nodes of sled_ros, each in its own process (bringup runs them in one)."""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+NODES = [('params', 'sled_params'), ('simulator', 'sled_simulator'), ('analyzer', 'sled_analyzer'),
+         ('recorder', 'sled_recorder')]
+
+
+def generate_launch_description():
+    params_file = LaunchConfiguration('params_file')
+    arguments = [
+        DeclareLaunchArgument('params_file', default_value=PathJoinSubstitution(
+            [FindPackageShare('sled_ros'), 'config', 'holloman_1961.yaml']),
+            description='ROS parameter file (sections sled_params, sled_simulator, ...)'),
+        DeclareLaunchArgument('time_scale', default_value='1.0', description='1 real time, 0 as fast as possible'),
+        DeclareLaunchArgument('model', default_value='both', description='lateral, vertical or both'),
+    ]
+    nodes = [Node(package='sled_ros', executable=executable, name=name, output='screen',
+                  parameters=[params_file] + ([{'time_scale': LaunchConfiguration('time_scale'),
+                                                'model': LaunchConfiguration('model')}]
+                                              if name == 'sled_simulator' else []))
+             for executable, name in NODES]
+    return LaunchDescription(arguments + nodes)

@@ -1,0 +1,175 @@
+"""sled_analyzer: frequencies of the streamed telemetry, and those the linear models predict.
+
+Over sliding windows (`window_s` long, every `hop_s` of simulation time, by the samples'
+stamps) it publishes on /sled/analysis one DiagnosticStatus per channel (front_beam,
+rear_beam, front_left, ..., yaw, pitch, front_vertical, rear_vertical) with dominant_hz,
+rms, peak, window_s and stamp; one named lateral_linear with n1_hz, n2_hz, nu1_per_s,
+nu2_per_s and stable at the current speed and thrust surplus; one named vertical_modes with
+f1_hz .. f4_hz. It follows sled_params like the simulator does.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from .. import messages as msgs
+from ..analysis.linear import lateral_analysis
+from ..analysis.modal import vertical_modes
+from ..analysis.spectrum import channel_stats
+from ..analysis.summary import ANALYSED
+from . import ros
+
+STREAMS = (msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL)
+
+
+class AnalyzerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(ros.ANALYZER, **kwargs)
+        d = ros.simple_descriptor
+        self.declare_parameter('window_s', 2.0, d(float, 'length of the analysed window [s of simulation time]', 0.05, 60.0))
+        self.declare_parameter('hop_s', 0.5, d(float, 'interval between analyses [s of simulation time]', 0.01, 60.0))
+        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled'))
+        self.add_on_set_parameters_callback(self._check_own)
+        self._lock = threading.Lock()  # the analysis state, between the worker and the config callbacks
+        self._inbox = {topic: collections.deque() for topic in STREAMS}  # appended by the executor
+        self._data: dict[str, dict[str, np.ndarray]] = {}  # topic -> recent samples
+        self._decoder = msgs.TelemetryDecoder()
+        self._next_hop: int | None = None  # stamp [ns] of the next analysis
+        self._run_start: int | None = None
+        self.published = 0
+        self._pub = self.create_publisher(ros.message_type(msgs.ANALYSIS), msgs.ANALYSIS, ros.publisher_qos(msgs.ANALYSIS))
+        self._follower = ros.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
+        self._modes_msg = self._vertical_status()
+        for topic in STREAMS:
+            self.create_subscription(ros.message_type(topic), topic, lambda raw, q=self._inbox[topic]: q.append(raw),
+                                     ros.subscriber_qos(topic), raw=True)
+        # The analysis runs on a thread of its own: the executor only keeps the bytes, so
+        # the stream is taken at full speed while windows are analysed (in one process with
+        # the simulator at time_scale 0, a slow callback would throttle the whole run).
+        self._closing = threading.Event()
+        self._worker = threading.Thread(target=self._work, name='sled_analyzer', daemon=True)
+        self._worker.start()
+
+    def _check_own(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name in ('window_s', 'hop_s') and not (p.value == p.value and p.value > 0):
+                return SetParametersResult(successful=False, reason=f'{p.name} must be a positive number')
+        return SetParametersResult(successful=True)
+
+    def _work(self) -> None:
+        while not self._closing.wait(0.05):
+            try:
+                self._process()
+            except Exception as exc:  # noqa: BLE001 - keep analysing what comes next
+                self.get_logger().error(f'analysis failed: {exc!r}', throttle_duration_sec=5.0)
+
+    def close(self) -> None:
+        self._closing.set()
+        self._worker.join(timeout=5.0)
+
+    def _on_config_change(self, changes: dict) -> None:
+        with self._lock:
+            self._modes_msg = self._vertical_status()
+
+    @property
+    def config(self) -> dict:
+        return self._follower.config
+
+    def _process(self) -> None:
+        """Decode what arrived and publish an analysis for every hop it completes."""
+        with self._lock:
+            for topic in STREAMS:
+                inbox = self._inbox[topic]
+                raws = [inbox.popleft() for _ in range(len(inbox))]
+                if raws:
+                    self._append(topic, self._decoder.decode(topic, raws))
+            window = int(self.get_parameter('window_s').value * 1e9)
+            hop = int(self.get_parameter('hop_s').value * 1e9)
+            slippers = self._data.get(msgs.SLIPPERS)
+            if slippers is None or not len(slippers['stamp']):
+                return
+            newest = int(slippers['stamp'][-1])
+            if self._next_hop is None:
+                self._next_hop = int(slippers['stamp'][0]) + window
+            while self._next_hop <= newest:
+                self._analyse(self._next_hop, window)
+                self._next_hop += hop
+            self._trim(newest - window - hop)
+
+    def _append(self, topic: str, fields: dict[str, np.ndarray]) -> None:
+        old = self._data.get(topic)
+        if old is not None and len(old['stamp']) and len(fields['stamp']) and fields['stamp'][0] < old['stamp'][-1]:
+            old = None  # the stamps went back: a new run; start the windows afresh
+            self._data.clear()
+            self._next_hop = None
+        self._data[topic] = fields if old is None else {k: np.concatenate((old[k], fields[k])) for k in fields}
+
+    def _trim(self, before: int) -> None:
+        for topic, fields in self._data.items():
+            keep = fields['stamp'] > before
+            if not keep.all():
+                self._data[topic] = {k: v[keep] for k, v in fields.items()}
+
+    def _window(self, topic: str, end: int, length: int) -> dict[str, np.ndarray] | None:
+        fields = self._data.get(topic)
+        if fields is None:
+            return None
+        sel = (fields['stamp'] > end - length) & (fields['stamp'] <= end)
+        return {k: v[sel] for k, v in fields.items()} if sel.sum() >= 4 else None
+
+    def _analyse(self, end: int, window: int) -> None:
+        statuses = []
+        parts = {topic: self._window(topic, end, window) for topic in STREAMS}
+        if parts[msgs.SLIPPERS] is None:
+            return
+        sources = {}
+        for topic in (msgs.ACCEL, msgs.ODOM, msgs.SLIPPERS):  # the slippers' stamps last
+            if parts[topic] is not None:
+                sources.update(parts[topic])
+        rate = 1e9 / np.median(np.diff(sources['stamp']))
+        for channel, key in ANALYSED.items():
+            signal = sources.get(key)
+            if signal is None:
+                continue
+            stats = channel_stats(signal, rate)
+            statuses.append(msgs.status(channel, msgs.OK, f'{window / 1e9:g} s window', {
+                'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
+                'window_s': window / 1e9, 'stamp': end / 1e9}))
+        statuses.append(self._lateral_status(sources, end))
+        statuses.append(self._modes_msg)
+        self._pub.publish(msgs.diagnostic_array(end, statuses))
+        self.published += 1
+
+    def _lateral_status(self, sources: dict, end: int):
+        cfg = self.config
+        speed = float(sources['u'][-1]) if 'u' in sources else cfg['profile.u0']
+        accel = float(sources['accel'][-1]) if 'accel' in sources else 0.0
+        thrust = cfg['lateral.mass'] * accel + 0.5 * cfg['aero.rho'] * speed**2 * cfg['aero.drag_area']
+        result = lateral_analysis(cfg, speed, thrust)
+        modes = [m for m in result.modes if m.frequency_hz > 0] + [None, None]
+        values = {'n1_hz': modes[0].frequency_hz if modes[0] else float('nan'),
+                  'n2_hz': modes[1].frequency_hz if modes[1] else float('nan'),
+                  'nu1_per_s': modes[0].damping_per_s if modes[0] else float('nan'),
+                  'nu2_per_s': modes[1].damping_per_s if modes[1] else float('nan'),
+                  'stable': result.stable, 'speed': speed, 'thrust': thrust, 'stamp': end / 1e9}
+        level = msgs.OK if result.stable else msgs.WARN
+        text = 'stable' if result.stable else f'unstable: {result.reason}'
+        return msgs.status('lateral_linear', level, text, values)
+
+    def _vertical_status(self):
+        modes = vertical_modes(self.config)
+        return msgs.status('vertical_modes', msgs.OK, 'natural frequencies',
+                           {f'f{i}_hz': m.frequency_hz for i, m in enumerate(modes, 1)})
+
+
+def main(args=None):
+    return ros.run([AnalyzerNode], args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,91 @@
+"""sled_params: the sled's configuration as ROS parameters, changeable live.
+
+Loads a parameter file (the parameter `config_file`, config/holloman_1961.yaml by default;
+`--ros-args --params-file FILE` overrides on top of it, as for any node), declares every
+parameter of sled_ros.model.parameters with a descriptor (unit, range), refuses invalid
+values with a reason and changes nothing, and publishes the effective configuration as YAML
+on /sled/config (latched) at start and after every change.
+"""
+
+from __future__ import annotations
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from .. import ros_env
+from ..messages import CONFIG
+from ..model.parameters import SPECS, ConfigError, check_consistency, check_value, load_config, normalize, to_parameter_yaml
+from . import ros
+
+
+class ParamsNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(ros.PARAMS, **kwargs)
+        default_file = ros_env.config_file()
+        path = self.declare_parameter(
+            'config_file', str(default_file or ''),
+            ros.simple_descriptor(str, 'parameter file loaded at start (section sled_params); '
+                                  '--params-file overrides apply on top')).value
+        try:
+            base = load_config(path) if path else load_config(default_file) if default_file else None
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        if base is None:
+            from ..model.parameters import defaults
+            base = defaults()
+            self.get_logger().warning('config/holloman_1961.yaml not found: using the built-in reference values')
+        self._cfg = dict(base)
+        self._declaring = True
+        self.add_on_set_parameters_callback(self._check)
+        self.add_post_set_parameters_callback(self._applied)
+        self._pub = self.create_publisher(String, CONFIG, ros.publisher_qos(CONFIG))
+        for spec in SPECS:
+            self.declare_parameter(spec.name, base[spec.name], ros.descriptor(spec))
+        self._declaring = False
+        reasons = check_consistency(self._cfg)
+        if reasons:
+            raise ValueError(f'sled_params: inconsistent start-up parameters: {reasons[0]}')
+        self.get_logger().info(f'configuration from {path or "built-in defaults"}; {len(SPECS)} parameters')
+        self._publish()
+
+    @property
+    def config(self) -> dict:
+        return dict(self._cfg)
+
+    def _check(self, parameters) -> SetParametersResult:
+        """Refuse, with a reason and changing nothing, any value that is invalid on its own
+        or makes the configuration inconsistent."""
+        candidate = dict(self._cfg)
+        for param in parameters:
+            if param.name not in candidate:
+                continue  # config_file, use_sim_time, ...
+            reason = check_value(param.name, param.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=f'{param.name}: {reason}')
+            candidate[param.name] = normalize(param.name, param.value)
+        if not self._declaring:  # while declaring, the others still have their old values
+            reasons = check_consistency(candidate)
+            if reasons:
+                return SetParametersResult(successful=False, reason=reasons[0])
+        return SetParametersResult(successful=True)
+
+    def _applied(self, parameters) -> None:
+        changed = False
+        for param in parameters:
+            if param.name in self._cfg:
+                self._cfg[param.name] = normalize(param.name, param.value)
+                changed = True
+        if changed and not self._declaring:
+            self._publish()
+
+    def _publish(self) -> None:
+        self._pub.publish(String(data=to_parameter_yaml(self._cfg)))
+
+
+def main(args=None):
+    return ros.run([ParamsNode], args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

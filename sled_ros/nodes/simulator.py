@@ -1,0 +1,340 @@
+"""sled_simulator: integrates the models and streams the telemetry.
+
+Publishes /sled/odom, /sled/accel, /sled/slippers and /clock at `rate_hz` of simulation time
+(sample k stamped k / rate_hz), and /diagnostics. `time_scale` 1 paces the run by the wall
+clock (every deadline from one anchor, so no drift accumulates), 0.125 at the 1961 analog
+computer's pace, 0 as fast as the subscribers take the data: blocks of samples, each one
+acknowledged by every reliable subscriber before the next is sent, so nothing is lost.
+
+The configuration follows sled_params: the whole configuration from /sled/config (latched,
+so it arrives at start and again after sled_params restarts) and each change from
+/parameter_events. A change reaches the integrator before its next step, the state carrying
+on (profile, rail and initial state apply at the next run). Without sled_params the
+reference configuration is used, and the log says so.
+
+Services: ~/start (begin, or resume after a stop), ~/stop (pause), ~/reset (back to t = 0:
+the next start begins a new run with a new run id).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from datetime import datetime
+from typing import Any
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from .. import messages as msgs
+from ..model.parameters import ConfigError, defaults
+from ..model.profile import STOPPED
+from ..model.simulation import MODELS, Simulation
+from ..qos import TOPIC_QOS
+from ..stream import Chunk, TelemetryStream
+from . import ros
+
+MAX_RATE_HZ = 20000.0
+LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
+CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
+ACK_WARNING_S = 2.0  # a subscriber that has not acknowledged for this long is reported
+ACK_POLL_S = 0.0005
+NO_WAIT = Duration(nanoseconds=0)
+
+
+class Lookahead:
+    """Samples of a paced run computed a few at a time, ahead of being published: integrating
+    and serializing twenty samples costs little more than one. A configuration change rolls
+    the run back to the first sample not yet published, so that the change still takes
+    effect at the very next integration step."""
+
+    def __init__(self, stream: TelemetryStream, size: int = LOOKAHEAD):
+        self.stream, self.size = stream, size
+        self._chunk: Chunk | None = None
+        self._used = 0
+        self._snapshot = None
+
+    @property
+    def next_k(self) -> int:
+        """Index of the next sample to publish."""
+        return self.stream.sim.k - (len(self._chunk) - self._used if self._chunk is not None else 0)
+
+    @property
+    def done(self) -> bool:
+        return self.stream.sim.done and (self._chunk is None or self._used == len(self._chunk))
+
+    def take(self, n: int) -> Chunk:
+        if self._chunk is None or self._used == len(self._chunk):
+            self._snapshot = self.stream.snapshot()
+            self._chunk, self._used = self.stream.next(max(n, self.size)), 0
+        part = self._chunk.part(self._used, self._used + n)
+        self._used += len(part)
+        return part
+
+    def rollback(self) -> None:
+        """Forget the samples not yet published; the run continues from the next one."""
+        if self._chunk is not None and self._used < len(self._chunk):
+            self.stream.restore(self._snapshot)
+            if self._used:
+                self.stream.next(self._used)  # the same samples again, already published
+        self._chunk = None
+
+
+class SimulatorNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(ros.SIMULATOR, **kwargs)
+        d = ros.simple_descriptor
+        self.declare_parameter('rate_hz', 1000.0, d(float, 'samples per simulated second [Hz] (next run)', 0.0, MAX_RATE_HZ))
+        self.declare_parameter('time_scale', 1.0, d(float, 'simulated seconds per wall second: 1 real time, 0.125 '
+                                                     'the analog computer, 0 as fast as subscribers take it', 0.0, 1000.0))
+        self.declare_parameter('model', 'both', d(str, 'lateral, vertical or both (next run)', choices=tuple(MODELS)))
+        self.declare_parameter('autostart', True, d(bool, 'start a run once the configuration is known'))
+        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled'))
+        self.declare_parameter('config_wait_s', 2.0, d(float, 'wait for sled_params this long before '
+                                                        'using the reference configuration [s]', 0.0, 60.0))
+        self.declare_parameter('block_samples', 250, d(int, 'samples per acknowledged block at time_scale 0', 1, 1000))
+        self.declare_parameter('min_subscribers', 0, d(int, 'autostart waits until /sled/slippers has this many '
+                                                        'subscribers (so that they miss nothing)', 0, 100))
+        self.add_on_set_parameters_callback(self._check_own)
+
+        self._cond = threading.Condition()  # guards everything below that the run loop reads
+        self._cfg: dict[str, Any] = defaults()
+        self._config_source = 'reference'
+        self._pending: dict[str, Any] = {}  # configuration changes for the next step
+        self._running = False
+        self._closing = False
+        self._sim: Simulation | None = None
+        self._stream: TelemetryStream | None = None
+        self._ahead: Lookahead | None = None
+        self._runs = 0
+        self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
+        self._reanchor = True
+        self._autostart = bool(self.get_parameter('autostart').value)
+        self._wait_until = time.monotonic() + self.get_parameter('config_wait_s').value
+        self.dropped = 0  # samples a publisher could not take (a stalled subscriber in real time)
+        self.late_s = 0.0  # how long after its due time the last paced sample was published
+
+        self._pubs = {t: self.create_publisher(ros.message_type(t), t, ros.publisher_qos(t)) for t in msgs.SAMPLE_TOPICS}
+        # flow control at time_scale 0 waits on these (a best-effort writer is never acknowledged)
+        self._reliable = [self._pubs[t] for t in msgs.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
+        self._diag = self.create_publisher(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS,
+                                           ros.publisher_qos(msgs.DIAGNOSTICS))
+        self._follower = ros.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
+        self.create_service(Trigger, '~/start', self._srv_start)
+        self.create_service(Trigger, '~/stop', self._srv_stop)
+        self.create_service(Trigger, '~/reset', self._srv_reset)
+        self.create_timer(1.0, self._idle_status)
+        # load the compiled integrator now (a fraction of a second), not at the first sample
+        TelemetryStream(Simulation({'profile.hold_s': 0.01, 'profile.u_max': 100.0, 'profile.u0': 100.0}), 'warm-up').next()
+        self._thread = threading.Thread(target=self._loop, name='sled_simulator', daemon=True)
+        self._thread.start()
+
+    # ---- configuration -----------------------------------------------------------------
+    def _check_own(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name == 'model' and p.value not in MODELS:
+                return SetParametersResult(successful=False, reason=f'model must be one of {", ".join(MODELS)}')
+            if p.name in ('rate_hz', 'time_scale') and p.value != p.value:
+                return SetParametersResult(successful=False, reason=f'{p.name} must be a number, not NaN')
+            if p.name == 'rate_hz' and not 0 < p.value <= MAX_RATE_HZ:
+                return SetParametersResult(successful=False, reason=f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz')
+        if any(p.name == 'time_scale' for p in parameters):
+            with self._cond:
+                self._reanchor = True  # pace from the next sample at the new scale
+        return SetParametersResult(successful=True)
+
+    def _on_config_change(self, changes: dict) -> None:
+        """sled_params spoke: keep its changes for the next step and the next run."""
+        with self._cond:
+            self._cfg.update(changes)
+            self._pending.update(changes)
+            self._config_source = ros.PARAMS
+            self._cond.notify_all()
+
+    def _subscribed(self) -> bool:
+        return self._pubs[msgs.SLIPPERS].get_subscription_count() >= self.get_parameter('min_subscribers').value
+
+    # ---- services ----------------------------------------------------------------------
+    def _srv_start(self, request, response):
+        with self._cond:
+            response.success, response.message = self._start()
+        return response
+
+    def _srv_stop(self, request, response):
+        with self._cond:
+            response.success = self._running
+            response.message = f'{self._stream.run_id} stopped at t = {self.position_s:.3f} s' if self._running else 'not running'
+            self._running = False
+        self._publish_status()
+        return response
+
+    def _srv_reset(self, request, response):
+        with self._cond:
+            self._running = False
+            self._sim = self._stream = self._ahead = None
+        response.success, response.message = True, 'reset: the next start begins a new run at t = 0'
+        self._publish_status()
+        return response
+
+    def _start(self) -> tuple[bool, str]:
+        """Begin or resume a run (the lock is held)."""
+        if self._running:
+            return False, f'{self._stream.run_id} is already running'
+        if self._sim is None or self._ahead.done:
+            try:
+                self._new_run()
+            except (ConfigError, ValueError) as exc:
+                return False, f'cannot start: {exc}'
+        self._running = self._reanchor = True
+        self._cond.notify_all()
+        return True, f'{self._stream.run_id} started at t = {self.position_s:.3f} s'
+
+    def _new_run(self) -> None:
+        self._runs += 1
+        run_id = f'run_{datetime.now().strftime("%Y%m%d-%H%M%S")}_{self._runs}'
+        self._sim = Simulation(self._cfg, model=self.get_parameter('model').value,
+                               rate_hz=self.get_parameter('rate_hz').value)
+        self._stream = TelemetryStream(self._sim, run_id, extra_values=self._node_values)
+        self._ahead = Lookahead(self._stream)
+        self._pending.clear()
+        self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
+                               f'samples, time_scale {self.get_parameter("time_scale").value:g}, '
+                               f'configuration from {self._config_source}')
+
+    @property
+    def finished(self) -> bool:
+        """The current run has published its last sample (finished or diverged)."""
+        return self._ahead is not None and self._ahead.done
+
+    @property
+    def position_s(self) -> float:
+        """Simulation time of the next sample to publish [s]."""
+        return self._ahead.next_k / self._sim.rate_hz if self._ahead else 0.0
+
+    # ---- the run loop, on its own thread --------------------------------------------------
+    def _loop(self) -> None:
+        while self.context.ok():
+            with self._cond:
+                while not self._running and not self._closing:
+                    if self._autostart and self._subscribed():
+                        if self._config_source == ros.PARAMS:
+                            self._autostart = False
+                            self._start()
+                            break
+                        if time.monotonic() >= self._wait_until:
+                            self._autostart = False
+                            self.get_logger().warning(f'no {ros.PARAMS} within config_wait_s: running the reference '
+                                                      'configuration (config/holloman_1961.yaml)')
+                            self._start()
+                            break
+                    self._cond.wait(timeout=0.05)
+                if self._closing:
+                    return
+                sim, stream, ahead = self._sim, self._stream, self._ahead
+                scale = self.get_parameter('time_scale').value
+                if self._pending:
+                    changes, self._pending = self._pending, {}
+                    ahead.rollback()
+                    try:
+                        sim.set_parameters(changes)
+                    except ValueError as exc:
+                        self.get_logger().error(f'refused a configuration change: {exc}')
+                if self._reanchor or scale <= 0:
+                    ahead.rollback()  # fast runs and new paces start from what was published
+                if self._reanchor:
+                    self._anchor, self._reanchor = (time.monotonic(), ahead.next_k), False
+            if scale > 0:
+                self._paced_step(ahead, scale)
+            else:
+                self._publish(stream.next(self.get_parameter('block_samples').value), acknowledged=True)
+            if ahead.done:
+                with self._cond:
+                    if sim is self._sim:
+                        self._running = False
+                self.get_logger().info(f'{stream.run_id}: {sim.status}' + (f': {sim.reason}' if sim.reason else ''))
+
+    def _paced_step(self, ahead: Lookahead, scale: float) -> None:
+        """Publish every sample that is due, then sleep until the next one is."""
+        wall0, k0 = self._anchor
+        period = 1.0 / (ahead.stream.sim.rate_hz * scale)
+        due = int((time.monotonic() - wall0) / period) + k0 + 1 - ahead.next_k
+        if due > 0:
+            self._publish(ahead.take(min(due, CATCH_UP)), acknowledged=False)
+            self.late_s = time.monotonic() - (wall0 + (ahead.next_k - 1 - k0) * period)  # after its due time
+        wait = wall0 + (ahead.next_k - k0) * period - time.monotonic()
+        if wait > 0 and not ahead.done:
+            time.sleep(wait)
+
+    def _publish(self, chunk: Chunk, acknowledged: bool) -> None:
+        """Every message of the chunk, sample by sample; `acknowledged`: then wait until every
+        reliable subscriber has acknowledged them all (the flow control of time_scale 0)."""
+        pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items()]
+        try:
+            for i in range(len(chunk.samples)):
+                for pub, rows in pubs:
+                    pub.publish(rows[i].tobytes())
+            for _, _, raw in chunk.events:
+                self._diag.publish(raw)
+        except Exception as exc:  # noqa: BLE001 - rclpy's RCLError; anything at shutdown
+            if self.context.ok():
+                self.dropped += 1
+                self.get_logger().warning(f'a subscriber does not keep up, a message was lost: {exc}',
+                                          throttle_duration_sec=1.0)
+            return
+        if acknowledged:
+            for pub in self._reliable:
+                start = time.monotonic()
+                # poll: rclpy holds the GIL while it waits, which would starve the executor
+                # (and with it an in-process subscriber that has to take the data)
+                while not pub.wait_for_all_acked(NO_WAIT):
+                    if self._closing or not self._running or not self.context.ok():
+                        return
+                    if time.monotonic() - start > ACK_WARNING_S:
+                        self.get_logger().warning(f'waiting for a subscriber of {pub.topic_name} to take the data',
+                                                  throttle_duration_sec=5.0)
+                    time.sleep(ACK_POLL_S)
+
+    # ---- status --------------------------------------------------------------------------
+    def _node_values(self) -> dict:
+        values = {'config_source': self._config_source, 'time_scale': self.get_parameter('time_scale').value,
+                  'dropped': self.dropped, 'late_ms': round(self.late_s * 1e3, 3)}
+        scale, sim = self.get_parameter('time_scale').value, self._sim
+        if scale > 0 and sim is not None:  # wall clock (epoch ns) at which sample 0 was due
+            wall0, k0 = self._anchor
+            values['wall_start_ns'] = int((time.time() - (time.monotonic() - wall0) - k0 / (sim.rate_hz * scale)) * 1e9)
+        return values
+
+    def _idle_status(self) -> None:
+        if not self._running:
+            self._publish_status()
+
+    def _publish_status(self) -> None:
+        with self._cond:
+            sim, stream, running = self._sim, self._stream, self._running
+        if stream is None:
+            values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self._config_source}
+            raw = msgs.diagnostic_array(0, [msgs.status(ros.SIMULATOR, msgs.OK, 'idle: no run', values)])
+        else:
+            state = 'running' if running else ('paused' if not self._ahead.done else sim.status)
+            k = self._ahead.next_k
+            phase = STOPPED if not running else int(sim.profile.phase(k / sim.rate_hz))
+            raw = stream.status(int(sim.stamp_ns(k)), k, phase, False, state)
+        self._diag.publish(raw)
+
+    def close(self) -> None:
+        """Stop the run loop; called before the node is destroyed."""
+        with self._cond:
+            self._closing = True
+            self._running = False
+            self._cond.notify_all()
+        self._thread.join(timeout=5.0)
+
+
+def main(args=None):
+    return ros.run([SimulatorNode], args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

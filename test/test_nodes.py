@@ -1,0 +1,230 @@
+"""The nodes, started in this process, exchanging real messages and real parameters."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from sled_ros import messages as msgs
+from sled_ros.analysis.linear import lateral_analysis
+from sled_ros.model import resolve
+from sled_ros.model.parameters import LB_PER_FT, parse_parameters
+from sled_ros.nodes.analyzer import AnalyzerNode
+from sled_ros.nodes.params import ParamsNode
+from sled_ros.nodes.simulator import SimulatorNode
+
+SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 1.0}  # 1001 samples at 1 kHz
+
+
+def params_file(tmp_path, overrides):
+    from sled_ros.model.parameters import to_parameter_yaml
+    path = tmp_path / 'sled.yaml'
+    path.write_text(to_parameter_yaml(resolve(overrides)))
+    return str(path)
+
+
+def stamps(probe, topic=msgs.SLIPPERS):
+    return msgs.TelemetryDecoder().decode(topic, probe.received[topic])['stamp']
+
+
+def set_parameters(ros, node, **values):
+    request = SetParameters.Request()
+    request.parameters = [Parameter(name, value=value).to_parameter_msg() for name, value in values.items()]
+    return ros.call(f'/{node}/set_parameters', SetParameters, request).results
+
+
+def diagnostics(probe):
+    return [{kv.key: kv.value for kv in msg.status[0].values} | {'_level': msg.status[0].level, '_message': msg.status[0].message}
+            for msg in probe.decoded(msgs.DIAGNOSTICS) if msg.status[0].name == 'sled_simulator']
+
+
+def finished(sim_node):
+    return lambda: sim_node.finished
+
+
+def test_real_time_samples_arrive_at_the_rate_with_contiguous_stamps_and_clock(ros, tmp_path):
+    probe = ros.probe(msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL, msgs.CLOCK, msgs.DIAGNOSTICS)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
+    sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=1.0, rate_hz=1000.0)
+    ros.wait_for(finished(sim), 20, 'the run')
+    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 1001, 5, 'the last samples')
+    for topic in (msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL):  # every sample, stamps k / rate_hz
+        assert list(stamps(probe, topic)) == [k * 1_000_000 for k in range(1001)]
+    # paced by the wall clock: 1 s of simulation took about 1 s
+    diag = diagnostics(probe)
+    assert diag[0]['config_source'] == 'sled_params' and diag[-1]['state'] == 'finished'
+    clock = stamps(probe, msgs.CLOCK)  # best effort, as ROS expects: a subset, in order, to the end
+    assert len(clock) > 500 and set(clock) <= set(range(0, 1_001_000_000, 1_000_000))
+    assert np.all(np.diff(clock) > 0) and clock[-1] == 1_000_000_000
+    assert sim.dropped == 0
+
+
+def test_real_time_pacing_has_no_drift(ros, tmp_path):
+    ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 3.0})))
+    sim = ros.start(SimulatorNode, time_scale=1.0)
+    ros.wait_for(lambda: sim.position_s > 0, 10, 'the start')
+    import time
+    start = time.monotonic() - sim.position_s
+    ros.wait_for(finished(sim), 20, 'the run')
+    elapsed = time.monotonic() - start
+    assert elapsed == pytest.approx(3.001, abs=0.05)  # the last sample is due 3.000 s after the first
+
+
+def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_path):
+    probe = ros.probe(msgs.SLIPPERS, msgs.CONFIG)
+    cfg = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 4.0, 'rail.amplitude': 0.0, 'wind.force': 3000.0}
+    ros.start(ParamsNode, config_file=params_file(tmp_path, cfg))
+    sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=1.0)
+    ros.wait_for(lambda: sim.position_s > 1.5, 10, 'the first 1.5 s')
+    asked_at = sim.position_s
+    results = set_parameters(ros, 'sled_params', **{'slipper.play_inner': 1.5e-3, 'slipper.play_outer': 1.5e-3})
+    assert all(r.successful for r in results)
+    answered_at = sim.position_s
+    ros.wait_for(finished(sim), 20, 'the run')
+    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 4001, 5, 'every sample')
+    latest = parse_parameters(probe.decoded(msgs.CONFIG)[-1].data, 'sled_params')
+    assert latest['slipper.play_inner'] == 1.5e-3
+    # the play the slippers felt: e - (-S / k) for slippers in contact, before and after
+    tel = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, probe.received[msgs.SLIPPERS])
+    t = tel['stamp'] / 1e9
+    k = resolve(cfg)['slipper.front.stiffness']
+    for joint in ('front_left', 'front_right'):
+        e, force = tel[f'{joint}.position'], tel[f'{joint}.effort']
+        felt = np.abs(e) - np.abs(force) / k
+        contact = force != 0
+        before, after = contact & (t < asked_at), contact & (t > answered_at + 0.1)
+        assert before.sum() > 50 and after.sum() > 50
+        assert felt[before] == pytest.approx(0.0026 * 0.3048, rel=1e-6)
+        assert felt[after] == pytest.approx(1.5e-3, rel=1e-6)
+    assert list(tel['stamp']) == [i * 1_000_000 for i in range(4001)]  # the state carried on, nothing lost
+
+
+@pytest.mark.parametrize('name, value, fragment', [
+    ('slipper.play_inner', float('nan'), 'nan'),
+    ('slipper.play_inner', math.inf, ''),
+    ('slipper.play_inner', -math.inf, ''),
+    ('slipper.play_inner', -1e-3, ''),
+    ('slipper.front.stiffness', 0.0, 'out of range'),
+    ('lateral.mass', 1e300, ''),
+    ('lateral.mass', 'heavy', ''),
+    ('rail.seed', 1.5, ''),
+    ('profile.u_max', 10.0, 'u_max'),
+])
+def test_invalid_values_are_refused_with_a_reason_and_the_run_goes_on(ros, tmp_path, name, value, fragment):
+    probe = ros.probe(msgs.SLIPPERS, msgs.CONFIG)
+    params = ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
+    before = params.config
+    sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=2.0)
+    ros.wait_for(lambda: sim.position_s > 0.1, 10, 'the start')
+    result, = set_parameters(ros, 'sled_params', **{name: value})
+    assert not result.successful and result.reason and fragment in result.reason
+    assert params.config == before
+    ros.wait_for(finished(sim), 20, 'the run')
+    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 1001, 5, 'every sample')
+    assert list(stamps(probe)) == [k * 1_000_000 for k in range(1001)]
+    assert len(probe.received[msgs.CONFIG]) == 1  # nothing was republished: nothing changed
+
+
+def test_analyzer_frequency_equals_the_linear_prediction(ros, tmp_path):
+    cfg = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 4.0, 'rail.amplitude': 0.0,
+           'rail.vertical_amplitude': 0.0, 'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'initial.psi': 1e-3}
+    probe = ros.probe(msgs.ANALYSIS)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, cfg))
+    analyzer = ros.start(AnalyzerNode, window_s=2.0, hop_s=0.5)
+    sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=0.0)
+    ros.wait_for(finished(sim), 30, 'the run')
+    ros.wait_for(lambda: analyzer.published >= 5, 10, 'the analyses')
+    last = {s.name: {kv.key: kv.value for kv in s.values} for s in probe.decoded(msgs.ANALYSIS)[-1].status}
+    predicted = lateral_analysis(resolve(cfg), 300.0)
+    n1, n2 = (m.frequency_hz for m in predicted.modes[:2])
+    assert float(last['lateral_linear']['n1_hz']) == pytest.approx(n1, rel=1e-6)
+    assert float(last['lateral_linear']['n2_hz']) == pytest.approx(n2, rel=1e-6)
+    assert last['lateral_linear']['stable'] == 'true'
+    for channel in ('yaw', 'front_beam', 'rear_beam'):
+        dominant = float(last[channel]['dominant_hz'])
+        assert min(abs(dominant - n1), abs(dominant - n2)) < 0.25, channel
+    assert float(last['vertical_modes']['f1_hz']) == pytest.approx(13.48, abs=0.01)
+    assert float(last['yaw']['window_s']) == 2.0
+
+
+def test_unstable_configuration_stops_cleanly_with_an_error(ros, tmp_path):
+    unstable = {'slipper.front.stiffness': 2e3 * LB_PER_FT, 'slipper.rear.stiffness': 4e3 * LB_PER_FT,
+                'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'aero.c_y_beta': 1.0}
+    probe = ros.probe(msgs.SLIPPERS, msgs.ODOM, msgs.DIAGNOSTICS)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, unstable))
+    sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=0.0)
+    ros.wait_for(finished(sim), 30, 'the run')
+    ros.wait_for(lambda: any(d['_level'] == msgs.ERROR for d in diagnostics(probe)), 5, 'the error')
+    error = next(d for d in diagnostics(probe) if d['_level'] == msgs.ERROR)
+    assert 'diverged' in error['_message'] and error['state'] == 'diverged'
+    n = sim._sim.k
+    assert 0 < n < sim._sim.n_samples
+    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == n, 5, 'the samples')
+    tel = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, probe.received[msgs.SLIPPERS])
+    assert all(np.isfinite(v).all() for v in tel.values())
+
+
+def test_services_start_stop_reset(ros, tmp_path):
+    ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 5.0})))
+    sim = ros.start(SimulatorNode, autostart=False, time_scale=1.0)
+    assert not sim._running
+    started = ros.call('/sled_simulator/start', Trigger)
+    assert started.success and 'started' in started.message
+    ros.wait_for(lambda: sim.position_s > 0.3, 5, 'progress')
+    assert not ros.call('/sled_simulator/start', Trigger).success  # already running
+    stopped = ros.call('/sled_simulator/stop', Trigger)
+    assert stopped.success
+    t_stop = sim.position_s
+    import time
+    time.sleep(0.3)
+    assert sim.position_s == t_stop  # paused
+    run_id = sim._stream.run_id
+    assert ros.call('/sled_simulator/start', Trigger).success and sim._stream.run_id == run_id  # resumed
+    assert ros.call('/sled_simulator/reset', Trigger).success and sim._sim is None
+    assert ros.call('/sled_simulator/start', Trigger).success and sim._stream.run_id != run_id
+    assert sim.position_s < 0.2  # a new run from t = 0
+
+
+def test_without_sled_params_the_reference_configuration_runs(ros):
+    probe = ros.probe(msgs.DIAGNOSTICS)
+    sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=0.2)
+    ros.wait_for(lambda: sim.position_s > 1.0, 10, 'the run')
+    assert sim._config_source == 'reference'
+    ros.wait_for(lambda: any(d.get('config_source') == 'reference' for d in diagnostics(probe)), 5, 'diagnostics')
+
+
+def test_params_node_descriptors_have_units_and_ranges(ros):
+    params = ros.start(ParamsNode)
+    stiffness = params.describe_parameter('slipper.front.stiffness')
+    assert '[N/m]' in stiffness.description and stiffness.floating_point_range[0].to_value == 1e10
+    assert params.describe_parameter('rail.seed').integer_range[0].to_value == 2**31 - 1
+    assert params.get_parameter('slipper.play_inner').value == pytest.approx(0.0026 * 0.3048)
+
+
+def test_bringup_runs_the_nodes_in_one_process_and_passes_ros_args(ros, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    from sled_ros.model.parameters import to_parameter_yaml
+    path = tmp_path / 'short.yaml'
+    path.write_text(to_parameter_yaml(resolve(SHORT)) + 'sled_simulator:\n  ros__parameters:\n    rate_hz: 500.0\n')
+    probe = ros.probe(msgs.SLIPPERS, msgs.ANALYSIS)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
+    proc = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.bringup', '--ros-args', '--params-file',
+                             str(path), '-p', 'time_scale:=0.0', '-p', 'min_subscribers:=2', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 501, 60, 'the run (501 samples at 500 Hz)')
+        assert list(stamps(probe)) == [k * 2_000_000 for k in range(501)]  # rate_hz from the params file
+        ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= 1, 10, 'the analyzer in the same process')
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
