@@ -25,7 +25,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
         (f'share/{PACKAGE}/launch', sorted(glob('launch/*.py'))),
-        (f'lib/{PACKAGE}', [f'scripts/nodes/{name}' for name in NODES if glob(f'scripts/nodes/{name}')]),  # recorder: issue 4
+        (f'lib/{PACKAGE}', [f'scripts/nodes/{name}' for name in NODES]),
     ],
     install_requires=['setuptools'],  # the pinned dependencies are in requirements.txt
     zip_safe=False,

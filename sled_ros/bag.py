@@ -14,6 +14,7 @@ record by record up to the first incomplete record, sqlite3 databases are querie
 from __future__ import annotations
 
 import io
+import re
 import shutil
 import sqlite3
 import struct
@@ -28,6 +29,7 @@ import yaml
 import zstandard
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
 from .messages import TOPIC_TYPES, TYPESTORE
 from .qos import TOPIC_QOS, TopicQos
@@ -53,64 +55,120 @@ class BagWriter:
 
         with BagWriter('bags/run1') as bag:
             bag.write('/sled/slippers', stamp_ns, raw_cdr_bytes)
+
+    With split_duration_s or split_size_bytes the bag is written as several files (one
+    folder, one metadata.yaml listing them all, as rosbag2 splits): each file is written by
+    its own rosbags Writer in a hidden sub-folder, moved beside the metadata when it closes.
     """
 
-    def __init__(self, path: str | Path, storage: str = 'mcap', flush_interval_s: float = FLUSH_INTERVAL_S):
+    def __init__(self, path: str | Path, storage: str = 'mcap', flush_interval_s: float = FLUSH_INTERVAL_S,
+                 split_duration_s: float = 0.0, split_size_bytes: int = 0, compress: bool = False):
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {", ".join(STORAGES)}, not {storage!r}')
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f'{self.path}: exists already; a bag is never overwritten')
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if compress and storage != 'mcap':
+            raise BagError('compression needs the mcap storage')
         self.storage = storage
+        self.compress = compress  # zstd chunks (mcap)
         self.flush_interval_s = flush_interval_s
-        self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+        self.split_duration_ns = int(split_duration_s * 1e9)
+        self.split_size_bytes = int(split_size_bytes)
+        self.splitting = bool(self.split_duration_ns or self.split_size_bytes)
+        self._topics: dict[str, tuple[str, TopicQos]] = {}
+        self._parts: list[dict] = []  # metadata of the closed files
+        self.count = 0
+        self.bytes = 0
+        self.closed = False
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.splitting:
+                self.path.mkdir()
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+        self._open_part()
+
+    @property
+    def files(self) -> int:
+        return len(self._parts) + (0 if self.closed else 1)
+
+    def _part_dir(self, index: int) -> Path:
+        return self.path / f'.part_{index}' if self.splitting else self.path
+
+    def _open_part(self) -> None:
+        index = len(self._parts)
+        self._writer = Writer(self._part_dir(index), version=9, storage_plugin=STORAGES[self.storage])
+        if self.compress:
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         try:
             self._writer.open()
         except OSError as exc:
             raise BagError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
         self._connections = {}
+        for topic, (msgtype, qos) in self._topics.items():
+            self._connect(topic, msgtype, qos)
+        self._part_start: int | None = None
+        self._part_bytes = 0
         self._last_flush = time.monotonic()
-        self.count = 0
-        self.closed = False
+
+    def _connect(self, topic: str, msgtype: str, qos: TopicQos):
+        self._connections[topic] = self._writer.add_connection(
+            topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=rosbag_qos(qos))
+        return self._connections[topic]
 
     def add_topic(self, topic: str, msgtype: str | None = None, qos: TopicQos | None = None):
         """Register a topic (its type and offered QoS go into the bag's metadata)."""
-        if topic not in self._connections:
-            msgtype = msgtype or TOPIC_TYPES[topic]
-            qos = qos or TOPIC_QOS.get(topic, TopicQos(reliable=True, depth=10))
-            self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=rosbag_qos(qos))
+        if topic not in self._topics:
+            self._topics[topic] = (msgtype or TOPIC_TYPES[topic],
+                                   qos or TOPIC_QOS.get(topic, TopicQos(reliable=True, depth=10)))
+            self._connect(topic, *self._topics[topic])
         return self._connections[topic]
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        timestamp_ns = int(timestamp_ns)
+        if self.splitting:
+            self._maybe_split(timestamp_ns)
         connection = self._connections.get(topic) or self.add_topic(topic)
-        self._writer.write(connection, int(timestamp_ns), data)
+        try:
+            self._writer.write(connection, timestamp_ns, data)
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
         self.count += 1
+        self.bytes += len(data)
+        self._part_bytes += len(data)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
     def write_many(self, topic: str, timestamps_ns: Sequence[int], messages: np.ndarray) -> None:
         """Messages as rows of a uint8 array (TelemetryEncoder output)."""
-        connection = self._connections.get(topic) or self.add_topic(topic)
-        write = self._writer.write
         for stamp, row in zip(np.asarray(timestamps_ns).tolist(), messages):
-            write(connection, stamp, row.tobytes())
-        self.count += len(messages)
-        if time.monotonic() - self._last_flush >= self.flush_interval_s:
-            self.flush()
+            self.write(topic, stamp, row.tobytes())
+
+    def _maybe_split(self, timestamp_ns: int) -> None:
+        if self._part_start is None:
+            self._part_start = timestamp_ns
+            return
+        if ((self.split_duration_ns and timestamp_ns - self._part_start >= self.split_duration_ns)
+                or (self.split_size_bytes and self._part_bytes >= self.split_size_bytes)):
+            self._close_part()
+            self._open_part()
+            self._part_start = timestamp_ns
 
     def flush(self) -> None:
         """Hand every message written so far to the operating system."""
         storage = self._writer.storage
         if storage is None:
             return
-        if self.storage == 'mcap':
-            if storage.chunk.bio.tell():
-                storage.close_chunk()
-            storage.bio.flush()
-        else:
-            storage.conn.commit()
+        try:
+            if self.storage == 'mcap':
+                if storage.chunk.bio.tell():
+                    storage.close_chunk()
+                storage.bio.flush()
+            else:
+                storage.conn.commit()
+        except (OSError, sqlite3.Error) as exc:
+            raise BagError(f'{self.path}: cannot write: {getattr(exc, "strerror", None) or exc}') from None
         self._last_flush = time.monotonic()
 
     def maybe_flush(self) -> None:
@@ -118,17 +176,63 @@ class BagWriter:
         if not self.closed and time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
+    def _close_part(self) -> None:
+        try:
+            self._writer.close()
+        except (OSError, sqlite3.Error) as exc:
+            raise BagError(f'{self.path}: cannot close: {getattr(exc, "strerror", None) or exc}') from None
+        if not self.splitting:
+            return
+        folder = self._part_dir(len(self._parts))
+        info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        (old,) = info['relative_file_paths']
+        name = f'{self.path.name}_{len(self._parts)}{Path(old).suffix}'
+        (folder / old).rename(self.path / name)
+        (folder / 'metadata.yaml').unlink()
+        folder.rmdir()
+        for entry in info['files']:
+            entry['path'] = name
+        info['relative_file_paths'] = [name]
+        self._parts.append(info)
+
     def close(self) -> None:
         """Write the rest and the metadata: the bag is complete."""
-        if not self.closed:
-            self.closed = True
-            self._writer.close()
+        if self.closed:
+            return
+        self.closed = True
+        self._close_part()
+        if self.splitting:
+            (self.path / 'metadata.yaml').write_text(yaml.safe_dump(
+                {'rosbag2_bagfile_information': _merge_metadata(self._parts)}, sort_keys=False))
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _merge_metadata(parts: list[dict]) -> dict:
+    """One bag's metadata from the metadata of its files."""
+    merged = dict(parts[0])
+    starts = [p['starting_time']['nanoseconds_since_epoch'] for p in parts if p['message_count']]
+    ends = [p['starting_time']['nanoseconds_since_epoch'] + p['duration']['nanoseconds'] for p in parts if p['message_count']]
+    start = min(starts) if starts else 0
+    merged['starting_time'] = {'nanoseconds_since_epoch': start}
+    merged['duration'] = {'nanoseconds': (max(ends) - start) if ends else 0}
+    merged['message_count'] = sum(p['message_count'] for p in parts)
+    merged['relative_file_paths'] = [name for p in parts for name in p['relative_file_paths']]
+    merged['files'] = [entry for p in parts for entry in p['files']]
+    topics: dict[str, dict] = {}
+    for part in parts:
+        for entry in part['topics_with_message_count']:
+            name = entry['topic_metadata']['name']
+            if name in topics:
+                topics[name]['message_count'] += entry['message_count']
+            else:
+                topics[name] = {'message_count': entry['message_count'], 'topic_metadata': entry['topic_metadata']}
+    merged['topics_with_message_count'] = list(topics.values())
+    return merged
 
 
 # ---- reading ---------------------------------------------------------------------------
@@ -156,7 +260,8 @@ class Bag:
             self.files = [self.path]
             self.complete = False
         else:
-            self.files = sorted(self.path.glob('*.mcap')) + sorted(self.path.glob('*.db3'))
+            self.files = sorted((f for pattern in ('*.mcap', '*.db3', '.part_*/*.mcap', '.part_*/*.db3')
+                                 for f in self.path.glob(pattern)), key=_file_order)
             meta = self.path / 'metadata.yaml'
             self.complete = meta.exists()
             if self.complete:
@@ -260,6 +365,12 @@ class Bag:
                 yield from self._mcap_record(sub_op, sub_body, channels, schemas, wanted, with_data)
 
 
+def _file_order(path: Path):
+    """Files of a split bag in the order written: run_0, run_1, ..., run_10, then an open .part_N."""
+    match = re.search(r'(\d+)$', path.stem)
+    return (path.parent.name.startswith('.part_'), int(match.group(1)) if match else -1, path.name)
+
+
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 
@@ -317,3 +428,64 @@ def _parse_qos(text: str) -> TopicQos | None:
         return TopicQos(reliable=reliable, depth=int(first.get('depth', 10)) or 10, transient_local=transient)
     except (yaml.YAMLError, TypeError, KeyError, IndexError, ValueError):
         return None
+
+
+# ---- a recorded run, as the analysis wants it ---------------------------------------------
+@dataclass
+class RecordedRun:
+    path: Path
+    telemetry: dict[str, np.ndarray]  # 't' [s] and the fields of sled_ros.analysis.summary
+    configs: list[tuple[int, dict]]  # (log time, configuration) of every /sled/config
+    model: str  # lateral, vertical or both, from the recorded joints
+    rate_hz: float
+    complete: bool  # the bag was closed cleanly (else: cut short, read as far as it goes)
+
+    @property
+    def config(self) -> dict:
+        """The configuration the run started with (the reference one if none was recorded)."""
+        from .model.parameters import defaults
+        return self.configs[0][1] if self.configs else defaults()
+
+
+def read_run(path: str | Path) -> RecordedRun:
+    """The telemetry of a bag made by `sled run` or by the recorder, samples aligned by stamp."""
+    from .analysis.summary import sample_rate
+    from .messages import ACCEL, CONFIG, ODOM, SLIPPERS, TelemetryDecoder, deserialize
+    from .model.parameters import ConfigError, parse_parameters, resolve
+
+    bag = Bag(path)
+    raws: dict[str, list[bytes]] = {SLIPPERS: [], ODOM: [], ACCEL: []}
+    configs = []
+    for topic, stamp, raw in bag.messages([SLIPPERS, ODOM, ACCEL, CONFIG]):
+        if topic == CONFIG:
+            try:
+                configs.append((stamp, resolve(parse_parameters(deserialize(raw, CONFIG).data, 'sled_params'))))
+            except ConfigError:
+                pass
+        else:
+            raws[topic].append(raw)
+    if not raws[SLIPPERS]:
+        raise BagError(f'{bag.path}: no /sled/slippers messages: not a sled_ros run')
+    decoder = TelemetryDecoder()
+    slippers = decoder.decode(SLIPPERS, raws[SLIPPERS])
+    order = np.argsort(slippers['stamp'], kind='stable')
+    stamps = slippers['stamp'][order]
+    tel = {key: value[order] for key, value in slippers.items() if key != 'stamp'}
+    for topic in (ODOM, ACCEL):
+        if raws[topic]:
+            fields = decoder.decode(topic, raws[topic])
+            index = np.searchsorted(fields['stamp'], stamps)
+            index = np.clip(index, 0, len(fields['stamp']) - 1)
+            matched = fields['stamp'][index] == stamps
+            for key, value in fields.items():
+                if key != 'stamp':
+                    tel[key] = np.where(matched, value[index], np.nan)
+    tel['t'] = stamps / 1e9
+    joints = decoder.joints or []
+    model = 'both' if 'front_vertical' in joints and 'front_beam' in joints else \
+        'vertical' if 'front_vertical' in joints else 'lateral'
+    for key in ('y', 'y_rate', 'psi', 'psi_rate', 'y_accel', 'psi_accel') if model == 'vertical' else ():
+        tel.pop(key, None)
+    for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
+        tel.pop(key, None)
+    return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete)

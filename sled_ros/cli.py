@@ -88,6 +88,7 @@ def cmd_run(args) -> int:
     import numpy as np
 
     from . import messages as msgs
+    from .analysis.report import format_channels
     from .analysis.summary import summarize, telemetry_from_block
     from .bag import BagError, BagWriter
     from .model.parameters import to_parameter_yaml
@@ -105,7 +106,7 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else default_bag_path(Path(args.config).stem)
     run_id = out.name
     try:
-        writer = BagWriter(out, storage=args.storage)
+        writer = BagWriter(out, storage=args.storage, compress=args.compress)
     except BagError as exc:
         raise UsageError(str(exc)) from None
 
@@ -144,10 +145,7 @@ def cmd_run(args) -> int:
               f' ({integration:.2f} s integrating and serializing: {sim_s / max(integration, 1e-9):.0f} x)')
         if sim.reason:
             print(f'  stopped  {sim.reason}')
-        print(f'  {"channel":<15}{"dominant [Hz]":>14}{"peak":>14}{"rms":>14}')
-        for name, stats in channels.items():
-            unit = 'rad' if name in ('yaw', 'pitch') else 'N'
-            print(f'  {name:<15}{stats["dominant_hz"]:>14.3f}{stats["peak"]:>10.4g} {unit:<3}{stats["rms"]:>10.4g} {unit}')
+        print(format_channels(channels))
     return 1 if sim.status == 'diverged' else 0
 
 
@@ -192,6 +190,125 @@ def cmd_modes(args) -> int:
     return 0
 
 
+# ---- sled analyze ----------------------------------------------------------------------
+def _analyze_bag(path, plot: str | None):
+    from .analysis.plot import plot_run
+    from .analysis.report import analyze
+    from .bag import BagError, read_run
+    try:
+        run = read_run(path)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    report = analyze(run)
+    if plot:
+        report['plot'] = str(plot_run(run, report, plot))
+    return report
+
+
+def cmd_analyze(args) -> int:
+    from .analysis.report import format_report
+    report = _analyze_bag(args.bag, args.plot)
+    if args.json:
+        _emit_json(report)
+    else:
+        print(format_report(report))
+        if args.plot:
+            print(f'plot: {report["plot"]}')
+    return 0
+
+
+# ---- sled sweep ------------------------------------------------------------------------
+def cmd_sweep(args) -> int:
+    import csv
+
+    from .model.parameters import ConfigError
+    from .sweep import iter_axes, run_grid
+    cfg = _config(args.config, _parse_set(args.fix))
+    try:
+        axes = iter_axes(args.set)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    from .sweep import grid
+    cases = grid(axes)
+    settings = _simulator_settings(args.config)
+    model = args.model or settings.get('model', 'lateral')
+    rate_hz = args.rate_hz or float(settings.get('rate_hz', 1000.0))
+    out = Path(args.out) if args.out else Path('sweeps') / f'{Path(args.config).stem}_{datetime.now().strftime("%Y%m%d-%H%M%S")}.csv'
+    if out.exists():
+        raise UsageError(f'{out}: exists already; a sweep is never overwritten')
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        handle = out.open('x', newline='')
+    except OSError as exc:
+        raise UsageError(f'{out}: cannot create: {exc.strerror or exc}') from None
+    start = time.monotonic()
+    rows = []
+    with handle:
+        writer = None
+        for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=args.workers,
+                            progress=_progress_bar(len(cases), start)):
+            if writer is None:
+                writer = csv.DictWriter(handle, fieldnames=list(row), extrasaction='ignore')
+                writer.writeheader()
+            writer.writerow(row)
+            handle.flush()
+            rows.append(row)
+    print(file=sys.stderr)
+    from .analysis.plot import plot_sweep
+    plots = plot_sweep(rows, [a.name for a in axes], out)
+    failed = sum(r['status'] != 'finished' for r in rows)
+    print(f'sled sweep: {len(rows)} runs in {time.monotonic() - start:.1f} s'
+          + (f' ({failed} did not finish: see the status column)' if failed else ''))
+    print(f'  csv   {out}')
+    for plot in plots:
+        print(f'  plot  {plot}')
+    return 0
+
+
+def _progress_bar(total: int, start: float):
+    def show(done: int, _total: int) -> None:
+        elapsed = time.monotonic() - start
+        left = elapsed / done * (total - done)
+        bar = '#' * int(30 * done / total)
+        print(f'\r  [{bar:<30}] {done}/{total} runs, {elapsed:.1f} s, {left:.1f} s left ', end='', file=sys.stderr,
+              flush=True)
+    return show
+
+
+# ---- sled bag --------------------------------------------------------------------------
+def cmd_bag(args) -> int:
+    from .bag import Bag, BagError, repair
+    try:
+        if args.action == 'repair':
+            bag = Bag(args.bag)
+            if bag.complete:
+                print(f'{args.bag}: complete already (metadata.yaml present); nothing to do')
+                return 0
+            original = repair(args.bag)
+            print(f'{args.bag}: repaired ({sum(t.count for t in Bag(args.bag).topics.values())} messages); '
+                  f'the original is kept at {original}')
+        else:
+            bag = Bag(args.bag)
+            print(f'{args.bag}: {"complete" if bag.complete else "cut short (no metadata.yaml): sled bag repair"}; '
+                  f'files {", ".join(f.name for f in bag.files)}')
+            for topic in bag.topics.values():
+                print(f'  {topic.name:<20} {topic.msgtype:<40} {topic.count}')
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    return 0
+
+
+# ---- sled demo -------------------------------------------------------------------------
+def cmd_demo(args) -> int:
+    from . import ros_env
+    from .demo import run_demo
+    config = args.config or ros_env.config_file()
+    if config is None:
+        raise UsageError('sled demo: config/holloman_1961.yaml not found; give --config FILE')
+    _config(str(config))  # refuse a bad file before starting any node
+    return run_demo(str(config), real_time=args.real_time, root=args.out_dir, json_out=args.json)
+
+
 # ---- entry point -----------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog='sled', description='Rocket-sled telemetry emulation: offline commands.')
@@ -205,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--model', choices=('lateral', 'vertical', 'both'), help="default: the file's sled_simulator.model, else both")
     run.add_argument('--rate-hz', type=float, help="sample rate (default: the file's sled_simulator.rate_hz, else 1000)")
     run.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    run.add_argument('--compress', action='store_true', help='zstd-compressed mcap chunks')
     run.add_argument('--set', action='append', metavar='NAME=VALUE', help='override a parameter (repeatable)')
     run.set_defaults(func=cmd_run)
 
@@ -215,6 +333,36 @@ def build_parser() -> argparse.ArgumentParser:
     modes.add_argument('--json', action='store_true')
     modes.add_argument('--set', action='append', metavar='NAME=VALUE')
     modes.set_defaults(func=cmd_modes)
+
+    analyze = sub.add_parser('analyze', help='frequencies, peak and RMS forces of a recorded run, and a plot')
+    analyze.add_argument('bag', help='a bag folder (from sled run or the recorder; a cut-short one too)')
+    analyze.add_argument('--json', action='store_true')
+    analyze.add_argument('--plot', metavar='PNG', help='draw the run (as Fig. 11 of the 1961 paper) into PNG')
+    analyze.set_defaults(func=cmd_analyze)
+
+    sweep = sub.add_parser('sweep', help='a grid of runs, on every core, to a CSV and plots')
+    sweep.add_argument('--config', required=True)
+    sweep.add_argument('--set', action='append', required=True, metavar='NAME=START:STOP:COUNT',
+                       help='a varied parameter (repeatable; NAME=V1,V2,... works too)')
+    sweep.add_argument('--fix', action='append', metavar='NAME=VALUE', help='a parameter held at another value')
+    sweep.add_argument('--out', metavar='CSV', help='default: sweeps/<config>_<date-time>.csv')
+    sweep.add_argument('--model', choices=('lateral', 'vertical', 'both'), help="default: the file's, else lateral")
+    sweep.add_argument('--rate-hz', type=float)
+    sweep.add_argument('--workers', type=int, help='processes (default: every core)')
+    sweep.set_defaults(func=cmd_sweep)
+
+    bag = sub.add_parser('bag', help='inspect a bag, or complete one cut short by a crash')
+    bag.add_argument('action', choices=('info', 'repair'))
+    bag.add_argument('bag')
+    bag.set_defaults(func=cmd_bag)
+
+    demo = sub.add_parser('demo', help='the main job: every node in one process, the reference run recorded, '
+                          'analysed and plotted')
+    demo.add_argument('--config', default=None, help='default: config/holloman_1961.yaml of the installation')
+    demo.add_argument('--real-time', action='store_true', help='pace the run by the wall clock (27.43 s) to watch it')
+    demo.add_argument('--out-dir', default='bags', help='where the bag and the plot go (default: bags/)')
+    demo.add_argument('--json', action='store_true', help='print the analysis as one JSON object')
+    demo.set_defaults(func=cmd_demo)
     return parser
 
 

@@ -25,44 +25,57 @@ from .model.parameters import SPEC, ConfigError, check_value, resolve
 
 @dataclass(frozen=True)
 class Axis:
-    name: str
+    name: str  # the first parameter: the axis' label
     values: tuple
+    names: tuple = ()  # every parameter set to the axis' value (default: just `name`)
+
+    @property
+    def parameters(self) -> tuple:
+        return self.names or (self.name,)
 
 
 def parse_axis(text: str) -> Axis:
-    """NAME=START:STOP:COUNT (COUNT values from START to STOP inclusive) or NAME=V1,V2,..."""
+    """NAME=START:STOP:COUNT (COUNT values from START to STOP inclusive) or NAME=V1,V2,...;
+    NAME may list parameters that take the same value: slipper.play_inner,slipper.play_outer=..."""
     name, sep, spec = text.partition('=')
-    name = name.strip()
-    if not sep or not name or not spec:
+    names = tuple(n.strip() for n in name.split(',') if n.strip())
+    if not sep or not names or not spec:
         raise ConfigError(f'--set {text!r}: expected NAME=START:STOP:COUNT or NAME=V1,V2,...')
-    if name not in SPEC:
-        raise ConfigError(f'--set {text!r}: unknown parameter {name!r}')
+    for n in names:
+        if n not in SPEC:
+            raise ConfigError(f'--set {text!r}: unknown parameter {n!r}')
+    name = names[0]
     kind = SPEC[name].kind
     try:
         if ':' in spec:
             start, stop, count = spec.split(':')
-            count = int(count)
-            if count < 1:
-                raise ConfigError(f'--set {text!r}: COUNT must be at least 1 (an empty grid)')
-            values = np.linspace(float(start), float(stop), count).tolist()
+            start, stop, count = float(start), float(stop), int(count)
         else:
             values = [float(v) for v in spec.split(',') if v.strip()]
     except ValueError:
         raise ConfigError(f'--set {text!r}: cannot read the numbers') from None
+    if ':' in spec:
+        if count < 1:
+            raise ConfigError(f'--set {text!r}: COUNT must be at least 1 (an empty grid)')
+        values = np.linspace(start, stop, count).tolist()
     if not values:
         raise ConfigError(f'--set {text!r}: no values (an empty grid)')
     if kind is int:
         values = [int(round(v)) for v in values]
     for value in values:
-        reason = check_value(name, value)
-        if reason:
-            raise ConfigError(f'--set {text!r}: {name}: {reason}')
-    return Axis(name, tuple(values))
+        for n in names:
+            reason = check_value(n, value)
+            if reason:
+                raise ConfigError(f'--set {text!r}: {n}: {reason}')
+    return Axis(name, tuple(values), names if len(names) > 1 else ())
 
 
 def grid(axes: Sequence[Axis]) -> list[dict[str, Any]]:
     """Every combination of the axes' values, the last axis varying fastest."""
-    return [dict(zip((a.name for a in axes), combo)) for combo in itertools.product(*(a.values for a in axes))]
+    cases = []
+    for combo in itertools.product(*(a.values for a in axes)):
+        cases.append({name: value for axis, value in zip(axes, combo) for name in axis.parameters})
+    return cases
 
 
 SUMMARY_CHANNELS = {  # analysed channel -> simulation channel, per model
@@ -134,7 +147,7 @@ def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model:
 
 def iter_axes(texts: Iterable[str]) -> list[Axis]:
     axes = [parse_axis(t) for t in texts]
-    names = [a.name for a in axes]
+    names = [n for a in axes for n in a.parameters]
     if len(set(names)) != len(names):
         raise ConfigError(f'--set: a parameter is given twice ({", ".join(n for n in names if names.count(n) > 1)})')
     return axes

@@ -14,7 +14,7 @@ def test_readme_parameter_table_is_the_parameter_schema():
 
 
 def test_readme_has_the_two_setup_commands_and_ci_runs_the_test_one():
-    assert 'scripts/bootstrap && .venv/bin/sled run --config config/holloman_1961.yaml' in README
+    assert 'scripts/bootstrap && .venv/bin/sled demo' in README
     assert 'scripts/bootstrap && scripts/test' in README
     ci = (REPO / '.ci' / 'run').read_text()
     assert 'scripts/bootstrap' in ci and 'scripts/test' in ci

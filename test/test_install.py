@@ -61,7 +61,8 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
     assert module.startswith(str(prefix)) and str(prefix) in ament.split(os.pathsep)
 
 
-NODES = {'simulator': 'sled_simulator', 'params': 'sled_params', 'analyzer': 'sled_analyzer', 'bringup': 'sled_simulator'}
+NODES = {'simulator': 'sled_simulator', 'params': 'sled_params', 'analyzer': 'sled_analyzer', 'recorder': 'sled_recorder',
+         'bringup': 'sled_simulator'}
 
 
 def ros2_run_path(package: str, executable: str) -> Path:
@@ -73,7 +74,7 @@ def ros2_run_path(package: str, executable: str) -> Path:
 
 @needs_install
 @pytest.mark.parametrize('executable', sorted(NODES))
-def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch):
+def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch, tmp_path):
     import signal
     import time
 
@@ -83,7 +84,7 @@ def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch
     assert os.access(path, os.X_OK), path
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     args = [str(path), '--ros-args', '-p', 'time_scale:=0.0', '-p', 'config_wait_s:=0.5']
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     try:
         node = NODES[executable]
         deadline = time.monotonic() + 30

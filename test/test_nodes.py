@@ -216,12 +216,18 @@ def test_bringup_runs_the_nodes_in_one_process_and_passes_ros_args(ros, tmp_path
     probe = ros.probe(msgs.SLIPPERS, msgs.ANALYSIS)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
     proc = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.bringup', '--ros-args', '--params-file',
-                             str(path), '-p', 'time_scale:=0.0', '-p', 'min_subscribers:=2', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25'],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             str(path), '-p', 'time_scale:=0.0', '-p', 'min_subscribers:=3', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25',
+                             '-p', f'root:={tmp_path / "bags"}'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     try:
         ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 501, 60, 'the run (501 samples at 500 Hz)')
         assert list(stamps(probe)) == [k * 2_000_000 for k in range(501)]  # rate_hz from the params file
         ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= 1, 10, 'the analyzer in the same process')
+        from sled_ros.bag import Bag
+        ros.wait_for(lambda: any((p / 'metadata.yaml').exists() for p in (tmp_path / 'bags').glob('*')), 10,
+                     'the recorder in the same process')
+        (bag,) = (tmp_path / 'bags').iterdir()
+        assert Bag(bag).topics[msgs.SLIPPERS].count == 501
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     finally:

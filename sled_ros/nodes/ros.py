@@ -59,11 +59,26 @@ def subscriber_qos(topic: str) -> QoSProfile:
     profile = qos_profile(qos)
     if qos.reliable and not qos.transient_local:
         profile.history = HistoryPolicy.KEEP_ALL
+    elif not qos.reliable:
+        profile.depth = max(profile.depth, BEST_EFFORT_DEPTH)
     return profile
 
 
+# A best-effort subscription with a shallow history (rclcpp's ClockQoS for /clock: depth 1)
+# overwrites messages the executor has been told about; rclpy's EventsExecutor then stops
+# serving the node's other subscriptions (seen here: a reliable stream beside /clock stalled).
+BEST_EFFORT_DEPTH = 1000
+
 _PARAMETER_TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
-                    str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL}
+                    str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL,
+                    list: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+def message_class(msgtype: str):
+    """The rclpy class of 'pkg/msg/Type'."""
+    import importlib
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

@@ -1,0 +1,147 @@
+"""Report plots of a run (as the 1961 paper's Fig. 11) and of a sweep (its Figs. 15, 16, 20, 21)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use('Agg')  # files only, no screen
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy import signal  # noqa: E402
+
+from ..model.profile import PHASE_NAMES  # noqa: E402
+from .report import phases_from_accel  # noqa: E402
+
+PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
+
+# Fig. 11, top to bottom: (telemetry key, label, unit, scale from SI)
+LATERAL_TRACES = [
+    ('front_beam.position', 'front beam end $y_F$', 'mm', 1e3),
+    ('rear_beam.position', 'rear beam end $y_R$', 'mm', 1e3),
+    ('y', 'c.g. $y$', 'mm', 1e3),
+    ('psi', r'yaw $\psi$', 'mrad', 1e3),
+    ('y_rate', r'lateral velocity $\dot y$', 'mm/s', 1e3),
+    ('psi_rate', r'yaw rate $\dot\psi$', 'mrad/s', 1e3),
+    ('rear_beam.effort', 'rear beam force $S_R$', 'kN', 1e-3),
+    ('front_beam.effort', 'front beam force $S_F$', 'kN', 1e-3),
+]
+VERTICAL_TRACES = [
+    ('z', 'body $z_b$', 'mm', 1e3),
+    ('theta', r'pitch $\theta_b$', 'mrad', 1e3),
+    ('front_vertical.position', 'front slipper to rail', 'um', 1e6),
+    ('rear_vertical.position', 'rear slipper to rail', 'um', 1e6),
+    ('front_vertical.effort', 'front contact force', 'N', 1.0),
+    ('rear_vertical.effort', 'rear contact force', 'N', 1.0),
+]
+
+
+def _shade_phases(axes, t: np.ndarray, phase: np.ndarray, label_axis) -> None:
+    edges = np.concatenate(([0], np.nonzero(np.diff(phase))[0] + 1, [len(phase)]))
+    for start, stop in zip(edges[:-1], edges[1:]):
+        code = int(phase[start])
+        for ax in axes:
+            ax.axvspan(t[start], t[stop - 1], color=PHASE_COLOURS[code], zorder=0, lw=0)
+        label_axis.text((t[start] + t[stop - 1]) / 2, 1.02, PHASE_NAMES[code], transform=label_axis.get_xaxis_transform(),
+                        ha='center', va='bottom', fontsize=9)
+
+
+def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = None,
+             spectrogram_key: str | None = None) -> Path:
+    """The run's traces against time, the phases shaded, and a spectrogram underneath."""
+    tel = run.telemetry
+    if traces is None:
+        lateral = 'front_beam.effort' in tel
+        traces = LATERAL_TRACES if lateral else VERTICAL_TRACES
+        spectrogram_key = 'front_beam.effort' if lateral else 'front_vertical.effort'
+    traces = [tr for tr in traces if tr[0] in tel]
+    t = tel['t']
+    phase = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(t)))))
+    fig, axes = plt.subplots(len(traces) + 1, 1, figsize=(11, 1.35 * len(traces) + 3.2), sharex=True,
+                             gridspec_kw={'height_ratios': [1] * len(traces) + [2.2]})
+    for ax, (key, label, unit, scale) in zip(axes, traces):
+        ax.plot(t, tel[key] * scale, lw=0.5, color='k')
+        ax.set_ylabel(f'{label}\n[{unit}]', fontsize=8, rotation=0, ha='right', va='center')
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3, lw=0.5)
+    _shade_phases(axes[:-1], t, phase, axes[0])
+    freqs, times, power = signal.spectrogram(tel[spectrogram_key], fs=run.rate_hz, nperseg=int(run.rate_hz),
+                                             noverlap=int(0.75 * run.rate_hz), scaling='spectrum')
+    band = freqs <= 60.0
+    level = 10 * np.log10(power[band] + 1e-12)
+    top = float(level.max())
+    mesh = axes[-1].pcolormesh(times + t[0], freqs[band], level, shading='auto', cmap='viridis',
+                               vmin=top - 60.0, vmax=top)  # 60 dB of range: the sled at rest stays dark
+    axes[-1].set_ylabel(f'{spectrogram_key.split(".")[0].replace("_", " ")} force\nspectrogram [Hz]', fontsize=8,
+                        rotation=0, ha='right', va='center')
+    # the colour bar in an inset, so that every time axis keeps the same width
+    fig.colorbar(mesh, cax=axes[-1].inset_axes([1.01, 0.0, 0.015, 1.0]), label='power [dB N$^2$]')
+    axes[-1].set_xlabel('time [s]')
+    axes[-1].set_xlim(t[0], t[-1])
+    front = report['channels'].get('front_beam') or report['channels'].get('front_vertical') or {}
+    fig.suptitle(f'{Path(str(run.path)).name}: model {run.model}, {run.rate_hz:g} Hz'
+                 + (f'; front dominant {front["dominant_hz"]:.2f} Hz, peak {front["peak"] / 1e3:.2f} kN' if front else ''),
+                 fontsize=11)
+    fig.subplots_adjust(left=0.2, right=0.9, top=0.94, bottom=0.05, hspace=0.12)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | Path) -> list[Path]:
+    """Peak beam forces and dominant frequency against each varied parameter, one curve per
+    value of another varied parameter (the paper's Figs. 15/16 against play, 20/21 against
+    stiffness). One PNG per varied parameter: <path stem>_<parameter>.png."""
+    path = Path(path)
+    written = []
+    ok = [r for r in rows if r.get('status') == 'finished']
+    for name in axes_names:
+        others = [n for n in axes_names if n != name]
+        group_key = others[0] if others else None
+        groups: dict = {}
+        for row in ok:
+            groups.setdefault(row[group_key] if group_key else None, []).append(row)
+        fig, (ax_force, ax_freq) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
+        ordered = sorted(groups.items(), key=lambda kv: (kv[0] is None, kv[0]))
+        for colour, (value, members) in zip(plt.cm.viridis(np.linspace(0, 0.9, max(1, len(ordered)))), ordered):
+            members = _average_over_rest(members, name)
+            x = np.array([m[name] for m in members])
+            label = '' if group_key is None else f'{group_key} = {value:.4g}'
+            for channel, style in (('front_beam', '-'), ('rear_beam', '--')):  # the same colour, front solid
+                if f'{channel}.peak' in members[0]:
+                    ax_force.plot(x, [m[f'{channel}.peak'] / 1e3 for m in members], style, marker='o', ms=3,
+                                  color=colour, label=f'{channel.replace("_", " ")} {label}'.strip())
+            key = 'front_beam.dominant_hz' if 'front_beam.dominant_hz' in members[0] else 'front_vertical.dominant_hz'
+            if key in members[0]:
+                ax_freq.plot(x, [m[key] for m in members], marker='o', ms=3, color=colour, label=label or None)
+        ax_force.set_ylabel('peak beam force [kN]')
+        ax_freq.set_ylabel('dominant frequency [Hz]\n(front beam, coast phase)')
+        ax_freq.set_xlabel(name)
+        for ax in (ax_force, ax_freq):
+            ax.grid(alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7)
+        ax_force.set_title(f'{len(ok)} runs: peak forces and dominant frequency against {name}')
+        out = path.with_name(f'{path.stem}_{name}.png')
+        fig.tight_layout()
+        fig.savefig(out, dpi=110)
+        plt.close(fig)
+        written.append(out)
+    return written
+
+
+def _average_over_rest(members: Sequence[Mapping], name: str) -> list[dict]:
+    """Rows with the same value of `name` averaged (the axes not plotted), sorted by it."""
+    by_value: dict = {}
+    for m in members:
+        by_value.setdefault(m[name], []).append(m)
+    out = []
+    for value in sorted(by_value):
+        same = by_value[value]
+        keys = [k for k, v in same[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        out.append({k: float(np.nanmean([s[k] for s in same])) for k in keys} | {name: value})
+    return out

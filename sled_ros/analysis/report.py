@@ -1,0 +1,70 @@
+"""What `sled analyze` and `sled demo` report about a recorded run."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..model.profile import COAST_THRESHOLD, PHASE_NAMES
+from .linear import lateral_analysis
+from .modal import vertical_modes
+from .summary import summarize, summarize_by_phase
+
+
+def phases_from_accel(accel: np.ndarray) -> np.ndarray:
+    """Phase codes from the recorded dU/dt: accelerate, coast, brake (as for measured profiles)."""
+    return np.where(accel > COAST_THRESHOLD, 0, np.where(accel < -COAST_THRESHOLD, 2, 1))
+
+
+def predicted(cfg: Mapping, speed: float, accel: float) -> dict[str, Any]:
+    thrust = cfg['lateral.mass'] * accel + 0.5 * cfg['aero.rho'] * speed**2 * cfg['aero.drag_area']
+    result = lateral_analysis(cfg, speed, thrust)
+    return {'speed': speed, 'thrust': thrust, 'stable': result.stable, 'reason': result.reason,
+            'modes': [{'frequency_hz': m.frequency_hz, 'damping_per_s': m.damping_per_s} for m in result.modes]}
+
+
+def analyze(run) -> dict[str, Any]:
+    """Per channel the dominant frequency, peak and RMS, overall and per phase, and the
+    linear predictions of the recorded configuration at each phase's mean speed and thrust."""
+    tel, cfg = run.telemetry, run.config
+    accel = tel.get('accel', np.zeros(len(tel['t'])))
+    phase = phases_from_accel(np.nan_to_num(accel))
+    report = {'bag': str(run.path), 'complete': run.complete, 'model': run.model, 'rate_hz': run.rate_hz,
+              'samples': len(tel['t']), 'duration_s': float(tel['t'][-1] - tel['t'][0]) if len(tel['t']) else 0.0,
+              'configurations': len(run.configs), 'channels': summarize(tel, run.rate_hz),
+              'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {}}
+    if 'u' in tel:
+        for code, name in enumerate(PHASE_NAMES[:3]):
+            mask = phase == code
+            if mask.any():
+                report['predicted'][name] = predicted(cfg, float(np.nanmean(tel['u'][mask])),
+                                                      float(np.nanmean(accel[mask])))
+    report['predicted']['vertical_modes_hz'] = [m.frequency_hz for m in vertical_modes(cfg)]
+    return report
+
+
+def format_channels(channels: Mapping[str, Mapping[str, float]]) -> str:
+    """The per-channel table of dominant frequency, peak and RMS."""
+    lines = [f'  {"channel":<15}{"dominant [Hz]":>14}{"peak":>14}{"rms":>14}']
+    for name, stats in channels.items():
+        unit = 'rad' if name in ('yaw', 'pitch') else 'N'
+        lines.append(f'  {name:<15}{stats["dominant_hz"]:>14.3f}{stats["peak"]:>10.4g} {unit:<3}{stats["rms"]:>10.4g} {unit}')
+    return '\n'.join(lines)
+
+
+def format_report(report: Mapping[str, Any]) -> str:
+    lines = [f'{report["bag"]}: {report["samples"]} samples, {report["duration_s"]:.2f} s at {report["rate_hz"]:g} Hz, '
+             f'model {report["model"]}' + ('' if report['complete'] else ' (cut short: read as far as it goes)'),
+             'overall', format_channels(report['channels'])]
+    for phase, channels in report['phases'].items():
+        lines += [f'{phase}: dominant frequency [Hz] per channel',
+                  '  ' + ', '.join(f'{name} {stats["dominant_hz"]:.2f}' for name, stats in channels.items())]
+    for phase, pred in report['predicted'].items():
+        if phase == 'vertical_modes_hz':
+            lines.append('vertical natural frequencies [Hz]: ' + ', '.join(f'{f:.2f}' for f in pred))
+        else:
+            modes = ', '.join(f'{m["frequency_hz"]:.2f} Hz ({m["damping_per_s"]:.3f} 1/s)' for m in pred['modes'])
+            state = 'stable' if pred['stable'] else f'UNSTABLE ({pred["reason"]})'
+            lines.append(f'linear prediction, {phase} (U {pred["speed"]:.1f} m/s, T* {pred["thrust"]:.0f} N): {modes}; {state}')
+    return '\n'.join(lines)

@@ -1,0 +1,82 @@
+"""`sled demo`, the main job: every node in one process, on this machine's loopback, on a
+domain id of its own; the reference run (as fast as it goes, or in real time), recorded to a
+bag, analysed, plotted."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from . import ros_env
+
+
+def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out: bool = False) -> int:
+    ros_env.keep_dds_local()
+    ros_env.use_project_dds_profile()
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from .analysis.plot import plot_run
+    from .analysis.report import analyze, format_report
+    from .bag import read_run
+    from .model.parameters import ConfigError, read_parameter_file
+    from .nodes import ros
+    from .nodes.analyzer import AnalyzerNode
+    from .nodes.params import ParamsNode
+    from .nodes.recorder import RecorderNode
+    from .nodes.simulator import SimulatorNode
+
+    try:
+        simulator = read_parameter_file(config, 'sled_simulator')
+    except ConfigError:
+        simulator = {}
+    simulator.update(time_scale=1.0 if real_time else 0.0, min_subscribers=2, config_wait_s=10.0)
+    with ros_env.DomainLease() as domain:
+        say = (lambda *a, **k: print(*a, **k, file=sys.stderr)) if json_out else print
+        say(f'sled demo: {config}, {"real time" if real_time else "as fast as it goes"}; DDS on loopback, '
+            f'domain {domain}')
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        nodes = []
+        try:
+            def start(cls, **params):
+                node = cls(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+                nodes.append(node)
+                return node
+            start(ParamsNode, config_file=config)
+            recorder = start(RecorderNode, root=root)
+            start(AnalyzerNode)
+            sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
+            spinner = ros.Spinner(context, nodes).start()
+            while context.ok() and not (sim.finished and recorder.closed):
+                if sim._sim is not None:
+                    total = sim._sim.n_samples / sim._sim.rate_hz
+                    print(f'\r  run {sim.position_s:6.2f} / {total:.2f} s simulated', end='', file=sys.stderr, flush=True)
+                time.sleep(0.2)
+            print(file=sys.stderr)
+        finally:
+            for node in reversed(nodes):
+                if hasattr(node, 'close'):
+                    node.close()
+            if 'spinner' in locals():
+                spinner.shutdown()
+            for node in nodes:
+                node.destroy_node()
+            context.try_shutdown()
+    if not recorder.bags:
+        print('error: nothing was recorded', file=sys.stderr)
+        return 1
+    bag = recorder.bags[-1]
+    run = read_run(bag)
+    report = analyze(run)
+    report['plot'] = str(plot_run(run, report, bag.with_suffix('.png')))
+    if json_out:
+        print(json.dumps(report, default=float))
+    else:
+        print(format_report(report))
+        print(f'bag:  {bag}')
+        print(f'plot: {report["plot"]}')
+    return 0 if sim._sim.status == 'finished' else 1

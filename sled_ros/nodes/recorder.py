@@ -1,0 +1,325 @@
+"""sled_recorder: records topics as rosbag2 bags, one bag per run.
+
+Subscribes to its `topics` as serialized messages (nothing is deserialized on the way in) and
+writes them with sled_ros.bag (rosbags; `storage` mcap or sqlite3), each topic with its type
+and the QoS its publishers offer. With `output` empty, each run of the simulator (known by the
+run id on /diagnostics) goes into `<root>/<run id>` (root: bags/); the bag starts with the
+latest /sled/config and keeps every /parameter_events, so it says which configuration
+produced which samples. A bag is closed, with complete metadata, at the end of its run, on
+~/stop, on SIGINT or SIGTERM; it is flushed to disk every 0.5 s, so that after a SIGKILL it
+is readable to within half a second of the kill (`sled bag repair` completes it). An existing
+bag is never overwritten. Optional splitting by duration or size.
+"""
+
+from __future__ import annotations
+
+import collections
+import re
+import struct
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from .. import messages as msgs
+from ..bag import STORAGES, BagError, BagWriter
+from ..qos import TOPIC_QOS, TopicQos
+from . import ros
+
+DEFAULT_TOPICS = [msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS, msgs.CONFIG, msgs.ANALYSIS, msgs.DIAGNOSTICS,
+                  msgs.PARAMETER_EVENTS]
+STAMPED = {msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS}  # a stamp at bytes 4..12: run membership
+MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
+END_GRACE_S = 1.0  # after a run's end, wait this long (and for 0.5 s of quiet) before closing its bag
+SAFE_NAME = re.compile(r'[^A-Za-z0-9._-]')
+
+
+def safe_name(run_id: str) -> str:
+    """A run id as a single, harmless path component."""
+    name = SAFE_NAME.sub('_', run_id).lstrip('.')
+    return name or 'run'
+
+
+def bag_path(root: str | Path, output: str, run_id: str) -> Path:
+    """Where a bag goes: `output` if given (relative paths under root, which they may not
+    leave; absolute paths as given), else root/<run id>; a counter is added while the path
+    exists, for a bag is never overwritten."""
+    root = Path(root)
+    if output:
+        path = Path(output)
+        if not path.is_absolute():
+            path = root / path
+            if not path.resolve().is_relative_to(root.resolve()):
+                raise BagError(f'{output}: a relative output must stay inside {root}/ (give an absolute path to leave it)')
+    else:
+        path = root / safe_name(run_id)
+    candidate, i = path, 1
+    while candidate.exists():
+        candidate, i = path.with_name(f'{path.name}_{i}'), i + 1
+    return candidate
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(ros.RECORDER, **kwargs)
+        d = ros.simple_descriptor
+        self.declare_parameter('output', '', d(str, 'bag folder; empty: <root>/<run id>, one bag per run'))
+        self.declare_parameter('root', 'bags', d(str, 'folder of the default bags (relative to the working directory)'))
+        self.declare_parameter('storage', 'mcap', d(str, 'mcap or sqlite3', choices=tuple(STORAGES)))
+        self.declare_parameter('topics', DEFAULT_TOPICS, d(list, 'topics to record'))
+        self.declare_parameter('split_duration_s', 0.0, d(float, 'start a new file of the bag after this long [s]; 0: never', 0.0, 1e6))
+        self.declare_parameter('split_size_mb', 0.0, d(float, 'start a new file of the bag after this many MB; 0: never', 0.0, 1e6))
+        self.declare_parameter('run_wait_s', 2.0, d(float, 'messages before any run id: name the bag after the '
+                                                     'time if no run id comes within this long [s]', 0.0, 60.0))
+        self.add_on_set_parameters_callback(self._check_own)
+        self._inbox: collections.deque = collections.deque()
+        self._lock = threading.Lock()
+        self._bag: BagWriter | None = None
+        self._run_id: str | None = None  # the run being recorded
+        self._ended_at: float | None = None  # monotonic time its end was announced
+        self._last_stamp: dict[str, int] = {}  # per topic, the newest sample stamp of the run being recorded
+        self._last_message = time.monotonic()
+        self._pending: list[tuple[str, int, bytes]] = []  # messages waiting for a run id
+        self._pending_since: float | None = None
+        self._config: tuple[int, bytes] | None = None  # the latest /sled/config
+        self._done_run: str | None = None  # a run whose bag is closed: its stragglers are dropped
+        self._done_last_stamp: dict[str, int] = {}
+        self._recording = True
+        self._single_bag_done = False
+        self.error = ''
+        self.bags: list[Path] = []  # every bag this node opened
+        self.closed: list[Path] = []  # those closed complete
+        self._sim_time = self.get_parameter('use_sim_time').value
+        self._types: dict[str, tuple[str, TopicQos]] = {}
+        self._subscribed: set[str] = set()
+        self._status = self.create_publisher(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS,
+                                             ros.publisher_qos(msgs.DIAGNOSTICS))
+        self.create_service(Trigger, '~/stop', self._srv_stop)
+        self.create_service(Trigger, '~/start', self._srv_start)
+        self._subscribe_known()
+        self.create_timer(1.0, self._discover)
+        self.create_timer(1.0, self._publish_status)
+        self._closing = threading.Event()
+        self._worker = threading.Thread(target=self._work, name='sled_recorder', daemon=True)
+        self._worker.start()
+
+    def _check_own(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name in ('output', 'root', 'topics', 'storage'):
+                return SetParametersResult(successful=False, reason=f'{p.name} is fixed once the recorder runs')
+            if p.name in ('split_duration_s', 'split_size_mb', 'run_wait_s') and not (p.value == p.value and p.value >= 0):
+                return SetParametersResult(successful=False, reason=f'{p.name} must be a number >= 0')
+        return SetParametersResult(successful=True)
+
+    # ---- subscriptions: serialized messages into the inbox ---------------------------------
+    def _subscribe_known(self) -> None:
+        for topic in self.get_parameter('topics').value:
+            if topic in msgs.TOPIC_TYPES:
+                self._subscribe(topic, msgs.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
+
+    def _discover(self) -> None:
+        """Subscribe to the other requested topics once a publisher shows their type."""
+        wanted = set(self.get_parameter('topics').value) - self._subscribed
+        if not wanted:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in wanted and types:
+                infos = self.get_publishers_info_by_topic(topic)
+                reliable = bool(infos) and all(i.qos_profile.reliability == 1 for i in infos)
+                transient = bool(infos) and all(i.qos_profile.durability == 1 for i in infos)
+                self._subscribe(topic, types[0], TopicQos(reliable, 1000, transient))
+
+    def _subscribe(self, topic: str, msgtype: str, qos: TopicQos) -> None:
+        self._types[topic] = (msgtype, qos)
+        profile = ros.subscriber_qos(topic) if topic in TOPIC_QOS else ros.qos_profile(qos)
+        try:
+            cls = ros.message_type(topic) if topic in msgs.TOPIC_TYPES else ros.message_class(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            self.get_logger().error(f'cannot record {topic}: message type {msgtype} is not installed',
+                                    throttle_duration_sec=60.0)
+            return
+        inbox, clock, sim_clock = self._inbox, time.time_ns, self.get_clock()
+        if self._sim_time:
+            def take(raw, topic=topic):
+                inbox.append((topic, sim_clock.now().nanoseconds, raw))
+        else:
+            def take(raw, topic=topic):  # the hot path: just keep the bytes and the time
+                inbox.append((topic, clock(), raw))
+        self.create_subscription(cls, topic, take, profile, raw=True)
+        self._subscribed.add(topic)
+
+    # ---- the writer, on its own thread ------------------------------------------------------
+    def _work(self) -> None:
+        while True:
+            batch = [self._inbox.popleft() for _ in range(min(len(self._inbox), 2000))]
+            with self._lock:
+                try:
+                    for topic, t, raw in batch:
+                        self._route(topic, t, raw)
+                    self._housekeeping()
+                except BagError as exc:
+                    self._fail(str(exc))
+            if not batch:
+                if self._closing.is_set():
+                    return
+                time.sleep(0.01)
+
+    def _route(self, topic: str, t: int, raw: bytes) -> None:
+        """Into the open bag; else kept until a run id names one (a run's stragglers, after
+        its bag is closed, are dropped: their stamps continue the closed run's)."""
+        self._last_message = time.monotonic()
+        if topic == msgs.CONFIG:
+            self._config = (t, raw)
+        if topic == msgs.DIAGNOSTICS:
+            self._on_status(raw)
+        if not self._recording:
+            return
+        stamp = _stamp(raw) if topic in STAMPED else None
+        if self._bag is not None:
+            if stamp is not None and stamp < self._last_stamp.get(topic, -1):
+                self._close_bag('its stamps went back: another run')  # the new run's first samples
+            else:
+                if stamp is not None:
+                    self._last_stamp[topic] = stamp
+                self._bag.write(topic, t, raw)
+                return
+        if stamp is not None and self._done_run is not None and stamp > self._done_last_stamp.get(topic, -1):
+            return  # a straggler of the run whose bag is closed
+        if len(self._pending) < MAX_PENDING:
+            self._pending_since = self._pending_since or time.monotonic()
+            self._pending.append((topic, t, raw))
+
+    def _on_status(self, raw: bytes) -> None:
+        for status in msgs.deserialize(raw, msgs.DIAGNOSTICS).status:
+            if status.name != ros.SIMULATOR:
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            run_id, state = values.get('run_id'), values.get('state')
+            if not run_id:
+                continue
+            if run_id != self._run_id and run_id != self._done_run and state == 'running':
+                self._open_bag(run_id)
+            elif run_id == self._run_id and state in ('finished', 'diverged') and self._ended_at is None:
+                self._ended_at = time.monotonic()
+
+    def _housekeeping(self) -> None:
+        now = time.monotonic()
+        if self._bag is not None:
+            self._bag.maybe_flush()
+            if self._ended_at is not None and now - self._ended_at > END_GRACE_S and now - self._last_message > 0.5:
+                self._close_bag('the run ended')
+        elif (self._pending and self._recording and self._done_run is None
+              and now - self._pending_since > self.get_parameter('run_wait_s').value):
+            self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}')  # no simulator speaks
+
+    def _open_bag(self, run_id: str) -> None:
+        if self._bag is not None:
+            self._close_bag('a new run began')
+        output = self.get_parameter('output').value
+        if output and self._single_bag_done:
+            self.get_logger().warning(f'{run_id} is not recorded: output is one bag ({output}); '
+                                      'leave output empty for a bag per run', throttle_duration_sec=60.0)
+            self._done_run = run_id
+            return
+        path = bag_path(self.get_parameter('root').value, output, run_id)
+        self._bag = BagWriter(path, storage=self.get_parameter('storage').value,
+                              split_duration_s=self.get_parameter('split_duration_s').value,
+                              split_size_bytes=int(self.get_parameter('split_size_mb').value * 1e6))
+        for topic, (msgtype, qos) in self._types.items():
+            self._bag.add_topic(topic, msgtype, qos)
+        self._run_id, self._ended_at, self._last_stamp, self._done_run = run_id, None, {}, None
+        self._done_last_stamp = {}
+        self.bags.append(path)
+        self.get_logger().info(f'recording {run_id} to {path}')
+        pending, self._pending, self._pending_since = self._pending, [], None
+        if self._config is not None and not any(topic == msgs.CONFIG for topic, _, _ in pending):
+            self._bag.write(msgs.CONFIG, *self._config)
+        for topic, t, raw in pending:
+            self._bag.write(topic, t, raw)
+
+    def _close_bag(self, why: str) -> None:
+        bag = self._bag
+        self._done_run, self._run_id, self._ended_at = self._run_id, None, None
+        self._done_last_stamp, self._last_stamp = self._last_stamp, {}
+        if bag is not None:
+            self._single_bag_done = True
+            bag.close()
+            self._bag = None
+            self.closed.append(bag.path)
+            self.get_logger().info(f'closed {bag.path} ({bag.count} messages, {bag.bytes / 1e6:.1f} MB): {why}')
+
+    def _fail(self, reason: str) -> None:
+        """A write failed (a full disk, say): report it, keep what is on disk, stop recording."""
+        self.error = reason
+        self._recording = False
+        bag, self._bag = self._bag, None
+        self.get_logger().error(f'recording stopped: {reason}')
+        if bag is not None:
+            try:
+                bag.close()
+            except BagError as exc:
+                self.get_logger().error(f'{bag.path}: left as written so far ({exc}); `sled bag repair` completes it')
+        self._publish_status()
+
+    # ---- services and status ------------------------------------------------------------
+    def _srv_stop(self, request, response):
+        with self._lock:
+            self._drain()
+            was = self._bag.path if self._bag else None
+            self._close_bag('stopped')
+            self._recording = False
+        response.success, response.message = True, f'closed {was}' if was else 'stopped (no bag open)'
+        return response
+
+    def _srv_start(self, request, response):
+        with self._lock:
+            self._recording, self._done_run, self.error = True, None, ''
+        response.success, response.message = True, 'recording the next run'
+        return response
+
+    def _drain(self) -> None:
+        """Write what is still in the inbox (the lock is held)."""
+        while self._inbox:
+            self._route(*self._inbox.popleft())
+
+    def _publish_status(self) -> None:
+        bag = self._bag
+        state = 'error' if self.error else ('recording' if bag else 'idle')
+        values = {'state': state, 'bag': str(bag.path) if bag else '', 'messages': bag.count if bag else 0,
+                  'megabytes': round(bag.bytes / 1e6, 3) if bag else 0.0, 'files': bag.files if bag else 0,
+                  'error': self.error}
+        level = msgs.ERROR if self.error else msgs.OK
+        raw = msgs.diagnostic_array(time.time_ns(), [msgs.status(ros.RECORDER, level, self.error or state, values)])
+        try:
+            self._status.publish(raw)
+        except Exception:  # noqa: BLE001 - at shutdown
+            pass
+
+    def close(self) -> None:
+        """Write everything received and close the bag (SIGINT, SIGTERM, node shutdown)."""
+        self._closing.set()
+        self._worker.join(timeout=30.0)
+        with self._lock:
+            try:
+                self._drain()
+                self._close_bag('shutdown')
+            except BagError as exc:
+                self._fail(str(exc))
+
+
+def _stamp(raw: bytes) -> int:
+    """The header stamp (or the clock) of a serialized stamped message [ns]."""
+    sec, nanosec = struct.unpack_from('<iI', raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def main(args=None):
+    return ros.run([RecorderNode], args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

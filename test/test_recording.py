@@ -1,0 +1,279 @@
+"""Runs kept as bags: the recorder, crash safety, other readers, analysis, sweeps, the demo."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from conftest import REPO, write_params
+from sled_ros import messages as msgs
+from sled_ros.bag import Bag, BagError, BagWriter, read_run
+from sled_ros.model import resolve
+from sled_ros.model.parameters import to_parameter_yaml
+from sled_ros.nodes.params import ParamsNode
+from sled_ros.nodes.recorder import RecorderNode, bag_path, safe_name
+from sled_ros.nodes.simulator import SimulatorNode
+
+REFERENCE_BAG = REPO / 'bags' / 'reference'
+REFERENCE_COMMAND = ['run', '--config', str(REPO / 'config/holloman_1961.yaml'), '--model', 'lateral',
+                     '--rate-hz', '200', '--compress']
+SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 2.0, 'wind.force': 1500.0}
+
+
+def sled(*args, cwd=None):
+    return subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def config_file(tmp_path, overrides=SHORT, name='short.yaml'):
+    path = tmp_path / name
+    path.write_text(to_parameter_yaml(resolve(overrides)))
+    return path
+
+
+def record_live(ros, tmp_path, overrides=SHORT, time_scale=0.0, **recorder):
+    config = config_file(tmp_path, overrides)
+    ros.start(ParamsNode, config_file=str(config))
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'), **recorder)
+    sim = ros.start(SimulatorNode, time_scale=time_scale, min_subscribers=1)
+    ros.wait_for(lambda: sim.finished, 60, 'the run')
+    ros.wait_for(lambda: rec.closed, 20, 'the bag to close')
+    return config, rec, sim
+
+
+def test_live_recording_equals_the_offline_run(ros, tmp_path):
+    config, rec, sim = record_live(ros, tmp_path)
+    live = read_run(rec.bags[0])
+    assert live.complete and rec.bags[0].parent == tmp_path / 'bags' and rec.bags[0].name == sim._stream.run_id
+    result = sled('run', '--config', config, '--out', tmp_path / 'offline', '--json')
+    assert result.returncode == 0, result.stderr
+    offline = read_run(tmp_path / 'offline')
+    assert set(live.telemetry) == set(offline.telemetry)
+    for key, value in offline.telemetry.items():  # the same samples, bit for bit
+        assert np.array_equal(live.telemetry[key], value, equal_nan=True), key
+    from sled_ros.analysis.report import analyze
+    printed = json.loads(result.stdout)['channels']
+    for ours, theirs in ((analyze(live)['channels'], analyze(offline)['channels']), (analyze(live)['channels'], printed)):
+        assert set(ours) == set(theirs)
+        for channel in ours:  # the same frequencies (to the FFT's rounding)
+            assert ours[channel] == pytest.approx(theirs[channel], rel=1e-12), channel
+    # the bag says which configuration produced the samples
+    assert live.configs and live.config == resolve(SHORT)
+
+
+def test_bag_metadata_has_types_and_offered_qos_and_an_independent_reader_agrees(ros, tmp_path):
+    _, rec, sim = record_live(ros, tmp_path)
+    n = sim._sim.n_samples
+    with AnyReader([rec.bags[0]]) as reader:
+        connections = {c.topic: c for c in reader.connections}
+        assert connections['/sled/slippers'].msgtype == 'sensor_msgs/msg/JointState'
+        assert connections['/sled/slippers'].msgcount == n
+        slippers_qos = connections['/sled/slippers'].ext.offered_qos_profiles[0]
+        assert slippers_qos.reliability.name == 'RELIABLE' and slippers_qos.depth == 1000
+        assert connections['/clock'].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
+        assert connections['/sled/config'].ext.offered_qos_profiles[0].durability.name == 'TRANSIENT_LOCAL'
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    (mcap_file,) = rec.bags[0].glob('*.mcap')
+    counts, names = {}, None
+    with mcap_file.open('rb') as f:
+        for schema, channel, _, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[(channel.topic, schema.name)] = counts.get((channel.topic, schema.name), 0) + 1
+            if channel.topic == '/sled/slippers':
+                names = list(decoded.name)
+    assert counts[('/sled/slippers', 'sensor_msgs/msg/JointState')] == n
+    assert counts[('/sled/odom', 'nav_msgs/msg/Odometry')] == n
+    assert counts[('/sled/accel', 'geometry_msgs/msg/AccelStamped')] == n
+    assert counts[('/sled/config', 'std_msgs/msg/String')] >= 1
+    assert names[:6] == ['front_left', 'front_right', 'rear_left', 'rear_right', 'front_beam', 'rear_beam']
+
+
+def test_live_parameter_changes_are_recorded(ros, tmp_path):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    config = config_file(tmp_path, dict(SHORT, **{'profile.hold_s': 3.0}))
+    ros.start(ParamsNode, config_file=str(config))
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
+    ros.wait_for(lambda: sim.position_s > 1.0, 10, 'a second')
+    request = SetParameters.Request(parameters=[Parameter('slipper.play_inner', value=1.2e-3).to_parameter_msg()])
+    assert ros.call('/sled_params/set_parameters', SetParameters, request).results[0].successful
+    ros.wait_for(lambda: sim.finished and rec.closed, 20, 'the bag')
+    run = read_run(rec.bags[0])
+    assert [cfg['slipper.play_inner'] for _, cfg in run.configs] == [resolve(SHORT)['slipper.play_inner'], 1.2e-3]
+    events = Bag(rec.bags[0]).deserialized('/parameter_events')
+    changed = [p.name for _, e in events if e.node == '/sled_params' for p in e.changed_parameters]
+    assert 'slipper.play_inner' in changed
+
+
+def _kill_recorder_mid_run(ros, tmp_path, storage):
+    """The recorder in a process of its own, SIGKILLed at 3 s of a 5-s real-time run."""
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(SHORT, **{'profile.hold_s': 5.0}))))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
+    root = tmp_path / 'bags'
+    proc = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.recorder', '--ros-args', '-p', f'root:={root}',
+                             '-p', f'storage:={storage}'], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
+        ros.wait_for(lambda: sim.position_s > 3.0, 30, 'three seconds of the run')
+        proc.send_signal(signal.SIGKILL)
+        killed_at = sim.position_s
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    (path,) = [p for p in root.iterdir() if p.is_dir()]
+    return path, killed_at
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_sigkill_of_the_recorder_loses_at_most_a_second_and_repair_completes_the_bag(ros, tmp_path, storage):
+    path, killed_at = _kill_recorder_mid_run(ros, tmp_path, storage)
+    bag = Bag(path)
+    assert not bag.complete  # no metadata.yaml: the kill gave no chance to write it
+    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [raw for _, _, raw in bag.messages([msgs.SLIPPERS])])['stamp']
+    assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # in order, no gap
+    assert stamps[-1] / 1e9 >= killed_at - 1.0  # readable up to at most 1 s before the kill
+    counts = {name: topic.count for name, topic in bag.topics.items()}
+    result = sled('bag', 'repair', path)
+    assert result.returncode == 0, result.stderr
+    with AnyReader([path]) as reader:  # rosbags opens the repaired bag
+        assert {c.topic: c.msgcount for c in reader.connections if c.msgcount} == {k: v for k, v in counts.items() if v}
+    assert (path.parent / f'{path.name}.orig').is_dir()  # the original is kept
+    assert 'complete already' in sled('bag', 'repair', path).stdout
+
+
+def test_splitting_by_size_gives_one_bag_of_several_files(ros, tmp_path):
+    _, rec, sim = record_live(ros, tmp_path, split_size_mb=0.5)
+    files = sorted(rec.bags[0].glob('*.mcap'))
+    assert len(files) >= 4
+    with AnyReader([rec.bags[0]]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts['/sled/slippers'] == sim._sim.n_samples
+    assert read_run(rec.bags[0]).telemetry['t'][-1] == pytest.approx(2.0)
+
+
+def test_splitting_by_duration_of_the_recording(tmp_path):
+    raw = msgs.string_message('x' * 100)
+    with BagWriter(tmp_path / 'b', split_duration_s=1.0) as bag:
+        for i in range(50):
+            bag.write(msgs.CONFIG, i * 100_000_000, raw)  # 5 s of log time
+    assert len(list((tmp_path / 'b').glob('*.mcap'))) == 5
+    with AnyReader([tmp_path / 'b']) as reader:
+        assert [c.msgcount for c in reader.connections] == [50]
+        assert len(list(reader.messages())) == 50
+
+
+def test_sqlite3_storage(ros, tmp_path):
+    _, rec, sim = record_live(ros, tmp_path, storage='sqlite3')
+    assert list(rec.bags[0].glob('*.db3'))
+    with AnyReader([rec.bags[0]]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections}['/sled/odom'] == sim._sim.n_samples
+
+
+def test_writer_refuses_an_existing_bag(tmp_path):
+    BagWriter(tmp_path / 'b').close()
+    with pytest.raises(BagError, match='never overwritten'):
+        BagWriter(tmp_path / 'b')
+
+
+def test_recorder_paths_stay_inside_bags(tmp_path):
+    root = tmp_path / 'bags'
+    assert '/' not in safe_name('../../etc/passwd') and not safe_name('../../etc/passwd').startswith('.')
+    assert bag_path(root, '', '../../escape').parent == root
+    assert bag_path(root, 'sub/run', 'x') == root / 'sub' / 'run'
+    with pytest.raises(BagError, match='inside'):
+        bag_path(root, '../outside', 'x')
+    assert bag_path(root, str(tmp_path / 'elsewhere'), 'x') == tmp_path / 'elsewhere'  # absolute: on purpose
+    (root / 'run').mkdir(parents=True)
+    assert bag_path(root, '', 'run') == root / 'run_1'  # never overwritten
+
+
+def test_reference_bag_is_small_and_what_its_command_makes(tmp_path):
+    size = sum(f.stat().st_size for f in REFERENCE_BAG.iterdir())
+    assert size <= 2_000_000
+    result = sled(*REFERENCE_COMMAND, '--out', tmp_path / 'again')
+    assert result.returncode == 0, result.stderr
+    ours, again = read_run(REFERENCE_BAG), read_run(tmp_path / 'again')
+    for key, value in ours.telemetry.items():
+        assert np.array_equal(value, again.telemetry[key], equal_nan=True), f'{key}: regenerate bags/reference (README)'
+
+
+def test_analyze_reports_phases_predictions_and_plots(tmp_path):
+    plot = tmp_path / 'run.png'
+    result = sled('analyze', REFERENCE_BAG, '--json', '--plot', plot)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report['samples'] == 5487 and report['model'] == 'lateral' and report['complete']
+    assert set(report['phases']) == {'accelerate', 'coast', 'brake'}
+    assert {'front_beam', 'rear_beam', 'yaw'} <= set(report['phases']['coast'])
+    coast = report['predicted']['coast']
+    assert coast['speed'] == pytest.approx(548.64) and coast['stable'] and len(coast['modes']) == 2
+    assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and plot.stat().st_size > 50_000
+    text = sled('analyze', REFERENCE_BAG)
+    assert text.returncode == 0 and 'linear prediction, coast' in text.stdout
+
+
+def test_analyze_plots_a_vertical_run(tmp_path):
+    out = tmp_path / 'vertical'
+    assert sled('run', '--config', REPO / 'config/monorail_damper.yaml', '--set', 'profile.hold_s=2', '--out', out).returncode == 0
+    result = sled('analyze', out, '--plot', tmp_path / 'v.png')
+    assert result.returncode == 0, result.stderr
+    assert 'front_vertical' in result.stdout and (tmp_path / 'v.png').exists()
+
+
+@pytest.mark.parametrize('args, fragment', [
+    (lambda d: ['analyze', d / 'missing'], 'no such bag'),
+    (lambda d: ['analyze', d], 'not a bag'),
+    (lambda d: ['bag', 'repair', d / 'missing'], 'no such bag'),
+    (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play=0:1:3'], 'unknown parameter'),
+    (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner=0:0.001:0'], 'empty grid'),
+    (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner'], 'expected NAME='),
+    (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner=-1:1:3'], 'out of range'),
+])
+def test_bad_input_to_analyze_sweep_and_bag_gives_one_line_and_status_2(tmp_path, args, fragment):
+    result = sled(*args(tmp_path))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_sweep_writes_a_csv_and_plots(tmp_path):
+    config = write_params(tmp_path / 'short.yaml', '    profile:\n      u0: 300.0\n      u_max: 300.0\n      hold_s: 2.0\n'
+                          '    rail:\n      amplitude: 0.0\n    wind:\n      force: 1500.0\n')
+    out = tmp_path / 'grid.csv'
+    result = sled('sweep', '--config', config, '--model', 'lateral', '--set', 'slipper.play_inner,slipper.play_outer=2e-4:1e-3:3',
+                  '--set', 'slipper.front.stiffness=1e6,2e6', '--out', out, '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    import csv
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 6 and all(r['status'] == 'finished' for r in rows)
+    assert [r['slipper.play_inner'] for r in rows] == [r['slipper.play_outer'] for r in rows]
+    assert float(rows[0]['front_beam.peak']) > 0 and float(rows[0]['front_beam.dominant_hz']) > 0
+    for name in ('slipper.play_inner', 'slipper.front.stiffness'):
+        assert (tmp_path / f'grid_{name}.png').exists()
+    assert '6/6 runs' in result.stderr  # the progress bar
+    assert sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4:2e-4:2', '--out', out).returncode == 2
+
+
+def test_demo_records_analyses_and_plots(tmp_path):
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)  # the demo leases a domain of its own
+    result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', 'demo', '--out-dir', str(tmp_path / 'bags'),
+                             '--config', str(config_file(tmp_path, dict(SHORT, **{'profile.hold_s': 3.0})))],
+                            capture_output=True, text=True, timeout=300, env=env)
+    assert result.returncode == 0, result.stdout + result.stderr
+    bag = Path(next(line.split(maxsplit=1)[1] for line in result.stdout.splitlines() if line.startswith('bag:')))
+    plot = Path(next(line.split(maxsplit=1)[1] for line in result.stdout.splitlines() if line.startswith('plot:')))
+    assert bag.parent == tmp_path / 'bags' and Bag(bag).complete and plot.exists()
+    assert read_run(bag).telemetry['t'][-1] == pytest.approx(3.0)
+    assert 'DDS on loopback' in result.stdout
