@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""Recording throughput: the recorder taking the simulator's stream at time_scale 0.
+
+    .venv/bin/python bench/record.py
+
+The simulator publishes the reference run (27 433 samples, four messages each, plus
+/diagnostics) as fast as the recorder takes it (the simulator waits for every
+acknowledgement, so what is measured is the recorder); the recorder is in the same process,
+then in another one. Prints messages/s and MB/s recorded, and checks that nothing was lost:
+every sample of every reliable topic in the bag, in order. Target: >= 30 000 messages/s,
+ten times the 1 kHz telemetry rate. (For reference, `ros2 bag record` is reported to top
+out around 110 to 120 MB/s on a fast desktop; our messages are small, so messages/s is what
+binds.) DDS stays on loopback, on a leased domain id.
+"""
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SAMPLES = 27433
+RELIABLE = ('/sled/slippers', '/sled/odom', '/sled/accel')
+
+
+def check_bag(path: Path) -> dict:
+    from sled_ros import messages as msgs
+    from sled_ros.bag import Bag
+    bag = Bag(path)
+    times, sizes, stamps = [], 0, {t: [] for t in RELIABLE}
+    decoder = msgs.TelemetryDecoder()
+    raws = {t: [] for t in RELIABLE}
+    for topic, log_time, raw in bag.messages():
+        if topic in msgs.SAMPLE_TOPICS:
+            times.append(log_time)
+            sizes += len(raw)
+        if topic in raws:
+            raws[topic].append(raw)
+    for topic in RELIABLE:
+        stamps[topic] = decoder.decode(topic, raws[topic])['stamp']
+    complete = all(list(s) == [k * 1_000_000 for k in range(SAMPLES)] for s in stamps.values())
+    span = (max(times) - min(times)) / 1e9
+    return {'messages': len(times), 'bytes': sizes, 'span_s': span, 'complete': complete, 'bag_complete': bag.complete}
+
+
+def same_process(root: Path) -> dict:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from sled_ros import ros_env
+    from sled_ros.nodes import ros
+    from sled_ros.nodes.recorder import RecorderNode
+    from sled_ros.nodes.simulator import SimulatorNode
+    with ros_env.DomainLease() as domain:
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        recorder = RecorderNode(context=context, parameter_overrides=[Parameter('root', value=str(root))])
+        sim = SimulatorNode(context=context, parameter_overrides=[
+            Parameter('time_scale', value=0.0), Parameter('min_subscribers', value=1), Parameter('config_wait_s', value=0.0)])
+        spinner = ros.Spinner(context, [recorder, sim]).start()
+        try:
+            while not (sim.finished and recorder.closed):
+                time.sleep(0.05)
+        finally:
+            sim.close()
+            recorder.close()
+            spinner.shutdown()
+            sim.destroy_node()
+            recorder.destroy_node()
+            context.try_shutdown()
+    return check_bag(recorder.closed[-1])
+
+
+def other_process(root: Path) -> dict:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from sled_ros import ros_env
+    from sled_ros.nodes import ros
+    from sled_ros.nodes.recorder import RecorderNode
+    with ros_env.DomainLease() as domain:
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        recorder = RecorderNode(context=context, parameter_overrides=[Parameter('root', value=str(root))])
+        spinner = ros.Spinner(context, [recorder]).start()
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+        sim = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.simulator', '--ros-args', '-p', 'time_scale:=0.0',
+                                '-p', 'min_subscribers:=1', '-p', 'config_wait_s:=0.0'], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 120
+            while not recorder.closed and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            sim.send_signal(2)
+            try:
+                sim.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                sim.kill()
+                sim.wait()
+            recorder.close()
+            spinner.shutdown()
+            recorder.destroy_node()
+            context.try_shutdown()
+    return check_bag(recorder.closed[-1])
+
+
+def main():
+    from sled_ros import ros_env
+    ros_env.keep_dds_local()
+    ros_env.use_project_dds_profile()
+    print('sled_ros recording benchmark (bench/record.py), loopback only')
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, how in (('recorder in the simulator\'s process', same_process),
+                           ('recorder in another process', other_process)):
+            result = how(Path(tmp) / label.split()[-2])
+            rate = result['messages'] / result['span_s']
+            rows.append((label, f'{rate:,.0f} messages/s, {result["bytes"] / result["span_s"] / 1e6:.1f} MB/s '
+                         f'({result["messages"]} messages in {result["span_s"]:.2f} s); '
+                         + ('nothing lost' if result['complete'] else 'SAMPLES LOST'),
+                         '>= 30 000 /s, no loss', rate >= 30000 and result['complete'] and result['bag_complete']))
+    width = max(len(r[0]) for r in rows)
+    print()
+    for name, figure, target, ok in rows:
+        print(f'{name:<{width}}  {figure}  [target {target}]  {"met" if ok else "MISSED"}')
+
+
+if __name__ == '__main__':
+    main()
