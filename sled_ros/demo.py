@@ -17,6 +17,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     ros_env.use_project_dds_profile()
     import rclpy
     from rclpy.context import Context
+    from rclpy.logging import LoggingSeverity
     from rclpy.parameter import Parameter
 
     from .analysis.plot import plot_run
@@ -50,6 +51,8 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             recorder = start(RecorderNode, root=root)
             start(AnalyzerNode)
             sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
+            for node in nodes:  # the summary below says what matters; warnings and errors still show
+                node.get_logger().set_level(LoggingSeverity.WARN)
             spinner = ros.Spinner(context, nodes).start()
             while context.ok() and not (sim.finished and recorder.closed):
                 if sim._sim is not None:

@@ -313,6 +313,11 @@ def _first_exit(g0, m0, g1, m1):
     the edge and moving out) is an exit at 0."""
     if g0 < -EDGE_TOL or (g0 <= EDGE_TOL and m0 <= 0.0):
         return 0.0
+    # quick reject, exact: g = linear + t(1-t)[(1-t)(m0-d) - t(m1-d)], d = g1 - g0, so g
+    # strays from the line between g0 and g1 by at most max(|m0-d|, |m1-d|) / 4
+    d = g1 - g0
+    if min(g0, g1) > 0.25 * max(abs(m0 - d), abs(m1 - d)):
+        return 2.0
     c1 = m0
     c2 = -3.0 * g0 - 2.0 * m0 + 3.0 * g1 - m1
     c3 = 2.0 * g0 + m0 - 2.0 * g1 + m1

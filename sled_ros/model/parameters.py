@@ -179,7 +179,26 @@ def check_consistency(cfg: Mapping[str, Any]) -> list[str]:
     for key in ('initial.y', 'initial.z'):
         if abs(cfg[key]) >= cfg['limits.max_displacement']:
             reasons.append(f'{key} must be inside limits.max_displacement')
+    reasons += _file_problems(cfg)
     return reasons
+
+
+def _file_problems(cfg: Mapping[str, Any]) -> list[str]:
+    """A profile or rail file that is named must exist and read."""
+    from .profile import VelocityProfile, read_csv_columns
+    problems = []
+    for key, columns in (('profile.file', ('t', 'u')), ('rail.file', ('x', 'left', 'right', 'vertical'))):
+        path = cfg.get(key)
+        if not path:
+            continue
+        try:
+            if key == 'profile.file':
+                VelocityProfile.from_csv(path)
+            else:
+                read_csv_columns(path, columns)
+        except ConfigError as exc:
+            problems.append(f'{key}: {exc}')
+    return problems
 
 
 def normalize(name: str, value: Any) -> Any:

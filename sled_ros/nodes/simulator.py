@@ -37,11 +37,30 @@ from ..stream import Chunk, TelemetryStream
 from . import ros
 
 MAX_RATE_HZ = 20000.0
+# Paced runs publish each sample at its time: past this many samples per wall second this
+# machine's simulator no longer keeps up (bench/stream.py: 20 % of a core at 1000 /s), and
+# rather than fall behind it refuses. time_scale 0 has no such limit (flow control).
+MAX_PACED_SAMPLES_PER_S = 4000.0
 LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
 CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
 ACK_WARNING_S = 2.0  # a subscriber that has not acknowledged for this long is reported
 ACK_POLL_S = 0.0005
 NO_WAIT = Duration(nanoseconds=0)
+
+
+def run_settings_problem(settings: dict) -> str | None:
+    """Why rate_hz, time_scale and model cannot run together (None when they can)."""
+    rate, scale, model = settings['rate_hz'], settings['time_scale'], settings['model']
+    if model not in MODELS:
+        return f'model must be one of {", ".join(MODELS)}, not {model!r}'
+    if rate != rate or scale != scale:
+        return 'rate_hz and time_scale must be numbers, not NaN'
+    if not 0 < rate <= MAX_RATE_HZ:
+        return f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz'
+    if scale > 0 and rate * scale > MAX_PACED_SAMPLES_PER_S:
+        return (f'rate_hz x time_scale = {rate * scale:g} samples per wall second is more than this simulator '
+                f'sustains ({MAX_PACED_SAMPLES_PER_S:g}); use time_scale 0 to run as fast as the subscribers take it')
+    return None
 
 
 class Lookahead:
@@ -97,6 +116,9 @@ class SimulatorNode(Node):
         self.declare_parameter('block_samples', 250, d(int, 'samples per acknowledged block at time_scale 0', 1, 1000))
         self.declare_parameter('min_subscribers', 0, d(int, 'autostart waits until /sled/slippers has this many '
                                                         'subscribers (so that they miss nothing)', 0, 100))
+        problem = run_settings_problem({name: self.get_parameter(name).value for name in ('rate_hz', 'time_scale', 'model')})
+        if problem:
+            raise ValueError(f'{ros.SIMULATOR}: {problem}')
         self.add_on_set_parameters_callback(self._check_own)
 
         self._cond = threading.Condition()  # guards everything below that the run loop reads
@@ -133,14 +155,12 @@ class SimulatorNode(Node):
 
     # ---- configuration -----------------------------------------------------------------
     def _check_own(self, parameters) -> SetParametersResult:
-        for p in parameters:
-            if p.name == 'model' and p.value not in MODELS:
-                return SetParametersResult(successful=False, reason=f'model must be one of {", ".join(MODELS)}')
-            if p.name in ('rate_hz', 'time_scale') and p.value != p.value:
-                return SetParametersResult(successful=False, reason=f'{p.name} must be a number, not NaN')
-            if p.name == 'rate_hz' and not 0 < p.value <= MAX_RATE_HZ:
-                return SetParametersResult(successful=False, reason=f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz')
-        if any(p.name == 'time_scale' for p in parameters):
+        new = {p.name: p.value for p in parameters}
+        current = {name: self.get_parameter(name).value for name in ('rate_hz', 'time_scale', 'model')}
+        reason = run_settings_problem({**current, **new})
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        if 'time_scale' in new:
             with self._cond:
                 self._reanchor = True  # pace from the next sample at the new scale
         return SetParametersResult(successful=True)

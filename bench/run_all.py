@@ -1,0 +1,62 @@
+#!/usr/bin/env python3
+"""Every benchmark of bench/, one table of its figures against their targets.
+
+    .venv/bin/python bench/run_all.py [--markdown] [--quick]
+
+Runs each bench/*.py (but this one) in a process of its own, with DDS on loopback, and
+gathers the lines each prints as `figure  measured  [target ...]  met|MISSED`.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+LINE = re.compile(r'^(?P<name>.+?)\s{2,}(?P<figure>.+?)\s+\[target (?P<target>[^\]]*)\](?:\s+(?P<verdict>met|MISSED))?\s*$')
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--markdown', action='store_true', help='print the table as markdown (for the README)')
+    parser.add_argument('--quick', action='store_true', help='pass --quick to the benchmarks that have it')
+    args = parser.parse_args()
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rows, failed = [], []
+    for bench in sorted(p for p in HERE.glob('*.py') if p.name != Path(__file__).name):
+        start = time.monotonic()
+        extra = ['--quick'] if args.quick and '--quick' in bench.read_text() else []
+        print(f'running {bench.name} ...', file=sys.stderr, flush=True)
+        done = subprocess.run([sys.executable, '-P', str(bench), *extra], capture_output=True, text=True, env=env)
+        if done.returncode != 0:
+            failed.append((bench.name, done.stderr.strip().splitlines()[-1:] or ['(no output)']))
+            continue
+        for line in done.stdout.splitlines():
+            match = LINE.match(line)
+            if match:
+                rows.append((bench.stem, match['name'].strip(), match['figure'].strip(), match['target'],
+                             match['verdict'] or ''))
+        print(f'  {bench.name}: {time.monotonic() - start:.0f} s', file=sys.stderr)
+    if args.markdown:
+        print('| benchmark | figure | measured | target | |')
+        print('|---|---|---|---|---|')
+        for bench, name, figure, target, verdict in rows:
+            print(f'| {bench} | {name} | {figure} | {target} | {verdict} |')
+    else:
+        widths = [max(len(r[i]) for r in rows) for i in range(2)] if rows else [0, 0]
+        for bench, name, figure, target, verdict in rows:
+            print(f'{bench:<{widths[0]}}  {name:<{widths[1]}}  {figure}  [target {target}]  {verdict}')
+    for name, tail in failed:
+        print(f'{name}: FAILED: {tail[0]}')
+    missed = sum(r[4] == 'MISSED' for r in rows)
+    print(f'\n{len(rows)} figures, {sum(r[4] == "met" for r in rows)} targets met, {missed} missed'
+          + (f', {len(failed)} benchmarks failed' if failed else ''), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

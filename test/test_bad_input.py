@@ -1,0 +1,211 @@
+"""Bad input, everywhere: every parameter of every node against every kind of bad value while
+a run streams and records (each refused with a reason, nothing changed, no sample lost, the
+bag unharmed), and every kind of bad file given to the commands."""
+
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from sled_ros import messages as msgs
+from sled_ros.bag import Bag
+from sled_ros.model.parameters import SPECS, check_consistency, check_value, defaults, resolve, to_parameter_yaml
+from sled_ros.nodes.analyzer import AnalyzerNode
+from sled_ros.nodes.params import ParamsNode
+from sled_ros.nodes.recorder import RecorderNode
+from sled_ros.nodes.simulator import SimulatorNode
+
+RUN = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 300.0}  # longer than the matrix takes
+
+
+def bad_values(spec):
+    """Values the parameter must refuse: not finite, out of range, of the wrong type."""
+    if spec.kind is float:
+        candidates = [('nan', math.nan), ('+inf', math.inf), ('-inf', -math.inf), ('1e300', 1e300),
+                      ('-1e300', -1e300), ('text', 'soft'), ('bool', True)]
+        if spec.low is not None:
+            candidates += [('negative' if spec.low == 0 else 'below range', spec.low - max(1.0, abs(spec.low)))]
+            if spec.low == 0 and spec.low_open:
+                candidates += [('zero', 0.0)]
+        if spec.high is not None:
+            candidates += [('above range', spec.high * 2 + 1.0)]
+    elif spec.kind is int:
+        candidates = [('float', 1.5), ('text', 'x'), ('negative', -1), ('above range', 2**31), ('1e300', 1e300)]
+    else:
+        candidates = [('number', 12.0), ('missing file', '/nonexistent/sled_ros/file.csv')]
+    return [(label, value) for label, value in candidates
+            if check_value(spec.name, value) or check_consistency({**defaults(), spec.name: value})]
+
+
+MATRIX = [(s.name, label, value) for s in SPECS for label, value in bad_values(s)]
+INCONSISTENT = [
+    {'profile.u_max': 50.0},  # below u0
+    {'vertical.e1': 0.5},  # lever arm L1 <= 0
+    {'rail.wavelength_min': 200.0},  # above wavelength_max
+    {'limits.small_angle': 0.2},  # above max_angle
+    {'initial.y': 0.0499, 'limits.max_displacement': 0.01},
+]
+OTHER_NODES = [
+    ('sled_simulator', 'rate_hz', math.nan), ('sled_simulator', 'rate_hz', -1.0), ('sled_simulator', 'rate_hz', 0.0),
+    ('sled_simulator', 'rate_hz', 1e300), ('sled_simulator', 'rate_hz', 'fast'), ('sled_simulator', 'rate_hz', 5000.0),
+    ('sled_simulator', 'time_scale', math.nan), ('sled_simulator', 'time_scale', math.inf),
+    ('sled_simulator', 'time_scale', -1.0), ('sled_simulator', 'time_scale', 1e300), ('sled_simulator', 'time_scale', 8.0),
+    ('sled_simulator', 'model', 'sideways'), ('sled_simulator', 'model', 1.0), ('sled_simulator', 'autostart', 'yes'),
+    ('sled_simulator', 'config_wait_s', -1.0), ('sled_simulator', 'config_wait_s', math.nan),
+    ('sled_simulator', 'block_samples', 0), ('sled_simulator', 'block_samples', 1.5),
+    ('sled_simulator', 'min_subscribers', -1),
+    ('sled_analyzer', 'window_s', math.nan), ('sled_analyzer', 'window_s', 0.0), ('sled_analyzer', 'window_s', -2.0),
+    ('sled_analyzer', 'window_s', 1e300), ('sled_analyzer', 'hop_s', math.inf), ('sled_analyzer', 'hop_s', 'often'),
+    ('sled_recorder', 'split_duration_s', math.nan), ('sled_recorder', 'split_duration_s', -1.0),
+    ('sled_recorder', 'split_size_mb', math.inf), ('sled_recorder', 'run_wait_s', -1.0),
+    ('sled_recorder', 'storage', 'tape'), ('sled_recorder', 'output', '/elsewhere'), ('sled_recorder', 'topics', ['/x']),
+]
+
+
+@pytest.fixture(scope='module')
+def live(tmp_path_factory):
+    """params, simulator (real time), analyzer and recorder, running through the whole module."""
+    from ros_harness import RosHarness
+    tmp = tmp_path_factory.mktemp('live')
+    harness = RosHarness()
+    try:
+        config = tmp / 'run.yaml'
+        config.write_text(to_parameter_yaml(resolve(RUN)))
+        params = harness.start(ParamsNode, config_file=str(config))
+        recorder = harness.start(RecorderNode, root=str(tmp / 'bags'))
+        harness.start(AnalyzerNode)
+        sim = harness.start(SimulatorNode, time_scale=1.0, min_subscribers=2)
+        harness.wait_for(lambda: recorder._bag is not None and sim.position_s > 0.2, 20, 'the run and its bag')
+        client_node = Node('bad_input_client', context=harness.context)
+        clients = {name: client_node.create_client(SetParameters, f'/{name}/set_parameters')
+                   for name in ('sled_params', 'sled_simulator', 'sled_analyzer', 'sled_recorder')}
+        harness.spinner.add(client_node)
+        harness.nodes.append(client_node)
+        for client in clients.values():
+            assert client.wait_for_service(timeout_sec=10)
+        yield harness, params, sim, recorder, clients
+    finally:
+        harness.close()
+
+
+def set_remote(clients, node, values):
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+    future = clients[node].call_async(request)
+    deadline = time.monotonic() + 10
+    while not future.done():
+        assert time.monotonic() < deadline, 'no answer'
+        time.sleep(0.002)
+    return future.result().results
+
+
+@pytest.mark.parametrize('name, label, value', MATRIX, ids=[f'{n}-{label}' for n, label, _ in MATRIX])
+def test_every_sled_parameter_refuses_every_bad_value(live, name, label, value):
+    _, params, _, _, clients = live
+    before = params.config
+    results = set_remote(clients, 'sled_params', {name: value})
+    assert not results[0].successful and results[0].reason.strip(), results[0]
+    assert params.config == before
+
+
+@pytest.mark.parametrize('values', INCONSISTENT, ids=lambda v: ','.join(v))
+def test_inconsistent_combinations_are_refused_atomically(live, values):
+    _, params, _, _, clients = live
+    before = params.config
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+    # one atomic call: no partial change either
+    from rcl_interfaces.srv import SetParametersAtomically
+    client = params.create_client(SetParametersAtomically, '/sled_params/set_parameters_atomically')
+    assert client.wait_for_service(timeout_sec=5)
+    future = client.call_async(SetParametersAtomically.Request(parameters=request.parameters))
+    deadline = time.monotonic() + 10
+    while not future.done():
+        assert time.monotonic() < deadline
+        time.sleep(0.002)
+    result = future.result().result
+    params.destroy_client(client)
+    assert not result.successful and result.reason
+    assert params.config == before
+
+
+@pytest.mark.parametrize('node, name, value', OTHER_NODES, ids=[f'{n}-{p}-{v!r}' for n, p, v in OTHER_NODES])
+def test_the_other_nodes_refuse_bad_values(live, node, name, value):
+    _, _, sim, _, clients = live
+    before = sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
+    results = set_remote(clients, node, {name: value})
+    assert not results[0].successful and results[0].reason.strip(), results[0]
+    assert (sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value) == before
+
+
+def test_after_all_that_the_run_lost_nothing_and_the_bag_is_unharmed(live):
+    harness, params, sim, recorder, _ = live
+    assert sim._running and sim.dropped == 0
+    position = sim.position_s
+    assert harness.call('/sled_recorder/stop', Trigger).success  # closes the bag, complete
+    bag = recorder.closed[-1]
+    assert Bag(bag).complete
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts['/sled/config'] == 1  # nothing was republished: nothing changed
+    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(bag).messages([msgs.SLIPPERS])])['stamp']
+    assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # from the start, without a gap
+    assert stamps[-1] / 1e9 >= position - 0.5
+
+
+# ---- bad files given to the commands --------------------------------------------------------
+def _file(tmp_path, kind):
+    """A parameter file with one kind of fault; returns (path, what the message must name)."""
+    path = tmp_path / 'bad.yaml'
+    body = {
+        'empty': '',
+        'invalid yaml': 'sled_params: {ros__parameters: [unclosed\n',
+        'unknown name': 'sled_params:\n  ros__parameters:\n    slipper:\n      ply_inner: 0.001\n',
+        'wrong type': 'sled_params:\n  ros__parameters:\n    aero:\n      rho: dense\n',
+        'profile rows missing': 'sled_params:\n  ros__parameters:\n    profile:\n      file: short.csv\n',
+        'profile not monotonic': 'sled_params:\n  ros__parameters:\n    profile:\n      file: back.csv\n',
+    }[kind]
+    path.write_text(body)
+    (tmp_path / 'short.csv').write_text('t,u\n0,100\n1\n2,100\n')
+    (tmp_path / 'back.csv').write_text('t,u\n0,100\n2,100\n1,100\n')
+    key = {'unknown name': 'slipper.ply_inner', 'wrong type': 'aero.rho', 'profile rows missing': 'profile.file',
+           'profile not monotonic': 'profile.file'}.get(kind)
+    return path, key
+
+
+FILE_FAULTS = ['missing', 'empty', 'invalid yaml', 'unknown name', 'wrong type', 'profile rows missing',
+               'profile not monotonic']
+COMMANDS = {'run': ['run', '--config'], 'modes': ['modes', '--config'],
+            'sweep': ['sweep', '--set', 'slipper.play_inner=0:0.001:2', '--config'], 'demo': ['demo', '--config']}
+
+
+@pytest.mark.parametrize('command', sorted(COMMANDS))
+@pytest.mark.parametrize('fault', FILE_FAULTS)
+def test_commands_refuse_bad_files_in_one_line(tmp_path, command, fault):
+    if fault == 'missing':
+        path, key = tmp_path / 'nope.yaml', None
+    else:
+        path, key = _file(tmp_path, fault)
+    result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', *COMMANDS[command], str(path)],
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert result.returncode == 2, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0], result.stderr
+    assert key is None or key in lines[0]
+    assert 'Traceback' not in result.stderr
+
+
+def test_the_params_node_refuses_a_bad_file_at_start(tmp_path):
+    path, _ = _file(tmp_path, 'wrong type')
+    result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.nodes.params', '--ros-args', '-p',
+                             f'config_file:={path}'], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert result.returncode == 2 and 'aero.rho' in result.stdout + result.stderr
+
+
+def test_the_reference_configuration_passes_every_check():
+    assert check_consistency(defaults()) == []

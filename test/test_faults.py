@@ -1,0 +1,148 @@
+"""Faults during a run: nodes killed and restarted, a full disk, the extremes of pace and rate."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sled_ros import messages as msgs
+from sled_ros.bag import Bag
+from sled_ros.model import resolve
+from sled_ros.model.parameters import to_parameter_yaml
+from sled_ros.nodes.params import ParamsNode
+from sled_ros.nodes.recorder import RecorderNode
+from sled_ros.nodes.simulator import SimulatorNode
+
+LONG = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 30.0}
+
+
+def config_file(tmp_path, overrides, name='run.yaml'):
+    path = tmp_path / name
+    path.write_text(to_parameter_yaml(resolve(overrides)))
+    return path
+
+
+class Process:
+    """A node in a process of its own (ended, by its PID, whatever happens)."""
+
+    def __init__(self, ros, module, *ros_args, cwd=None):
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
+        self.proc = subprocess.Popen([sys.executable, '-P', '-m', f'sled_ros.nodes.{module}', '--ros-args', *ros_args],
+                                     env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait(timeout=10)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.kill()
+
+
+def test_params_killed_and_restarted_the_simulator_carries_on_and_resynchronises(ros, tmp_path):
+    sim = ros.start(SimulatorNode, time_scale=1.0, config_wait_s=10.0)
+    with Process(ros, 'params', '-p', f'config_file:={config_file(tmp_path, LONG)}'):
+        ros.wait_for(lambda: sim.position_s > 0.5, 20, 'the run with sled_params')
+        assert sim._config_source == 'sled_params'
+    # sled_params is gone (SIGKILL): the simulator keeps its last values and runs on
+    before = dict(sim._sim.cfg)
+    t = sim.position_s
+    ros.wait_for(lambda: sim.position_s > t + 1.0, 10, 'the run without sled_params')
+    assert sim._sim.cfg == before
+    changed = dict(LONG, **{'slipper.play_inner': 1.1e-3, 'slipper.play_outer': 1.1e-3})
+    with Process(ros, 'params', '-p', f'config_file:={config_file(tmp_path, changed, "changed.yaml")}'):
+        ros.wait_for(lambda: sim._sim.cfg['slipper.play_inner'] == 1.1e-3, 20, 'the new sled_params to be followed')
+        assert sim._running and sim.dropped == 0
+
+
+def test_analyzer_restarted(ros, tmp_path):
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, LONG)))
+    probe = ros.probe(msgs.ANALYSIS, msgs.SLIPPERS)
+    sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
+    with Process(ros, 'analyzer', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25'):
+        ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= 2, 20, 'analyses')
+    count = len(probe.received[msgs.ANALYSIS])
+    with Process(ros, 'analyzer', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25'):
+        ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= count + 2, 20, 'analyses from the new analyzer')
+    assert sim._running
+
+
+def test_recorder_killed_and_restarted_makes_a_new_bag_and_the_old_one_stays_readable(ros, tmp_path):
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, LONG)))
+    sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
+    root = tmp_path / 'bags'
+    with Process(ros, 'recorder', '-p', f'root:={root}'):
+        ros.wait_for(lambda: sim.position_s > 2.0, 20, 'two seconds')
+    with Process(ros, 'recorder', '-p', f'root:={root}'):
+        ros.wait_for(lambda: len(list(root.iterdir())) == 2 and sim.position_s > 4.5, 20, 'a second bag')
+        time.sleep(1.0)
+    first, second = sorted(root.iterdir())
+    assert second.name == first.name + '_1'  # the same run, never overwritten
+    for path in (first, second):
+        bag = Bag(path)
+        assert not bag.complete and bag.topics[msgs.SLIPPERS].count > 500
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MB filesystem of the test's own (tmpfs), unmounted afterwards."""
+    mount = tmp_path / 'disk'
+    mount.mkdir()
+    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=3m', 'tmpfs', str(mount)], capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f'cannot mount a small filesystem here: {done.stderr.strip()}')
+    try:
+        yield mount
+    finally:
+        subprocess.run(['umount', '-l', str(mount)], capture_output=True)
+
+
+def test_a_full_disk_is_reported_and_recording_stops_cleanly(ros, tmp_path, small_disk):
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, LONG)))
+    probe = ros.probe(msgs.DIAGNOSTICS)
+    recorder = ros.start(RecorderNode, root=str(small_disk))
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
+    ros.wait_for(lambda: recorder.error, 60, 'the disk to fill up')
+    assert 'No space left' in recorder.error
+    ros.wait_for(lambda: any(s.name == 'sled_recorder' and s.level == msgs.ERROR
+                             for m in probe.decoded(msgs.DIAGNOSTICS) for s in m.status), 10, 'the error on /diagnostics')
+    ros.wait_for(lambda: sim.finished, 60, 'the run, which goes on')
+    (path,) = [p for p in small_disk.iterdir() if p.is_dir()]
+    bag = Bag(path)  # readable up to where the disk was full
+    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in bag.messages([msgs.SLIPPERS])])['stamp']
+    assert len(stamps) > 1000 and list(stamps) == [k * 1_000_000 for k in range(len(stamps))]
+
+
+@pytest.mark.parametrize('rate_hz, time_scale', [(20000.0, 1.0), (1000.0, 100.0), (5000.0, 1.0)])
+def test_a_pace_the_machine_cannot_keep_is_refused_at_start_with_a_reason(tmp_path, rate_hz, time_scale, ros):
+    result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.nodes.simulator', '--ros-args', '-p',
+                             f'rate_hz:={rate_hz}', '-p', f'time_scale:={time_scale}'],
+                            env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)), capture_output=True, text=True,
+                            timeout=60, cwd=tmp_path)
+    assert result.returncode == 2
+    assert 'samples per wall second' in result.stdout + result.stderr
+
+
+def test_the_extremes_that_can_be_kept_run_without_loss(ros, tmp_path):
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 0.5}))))
+    probe = ros.probe(msgs.SLIPPERS)
+    sim = ros.start(SimulatorNode, time_scale=0.0, rate_hz=20000.0, min_subscribers=1)  # the fastest rate, flow control
+    ros.wait_for(lambda: sim.finished, 60, 'the 20 kHz run')
+    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 10001, 10, 'every sample')
+    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, probe.received[msgs.SLIPPERS])['stamp']
+    assert list(stamps) == [k * 50_000 for k in range(10001)]
+
+
+def test_the_analog_computer_pace(ros, tmp_path):
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 0.25}))))
+    sim = ros.start(SimulatorNode, time_scale=0.125, rate_hz=200.0)
+    ros.wait_for(lambda: sim.position_s > 0, 10, 'the start')
+    start = time.monotonic() - sim.position_s / 0.125
+    ros.wait_for(lambda: sim.finished, 20, 'the run')
+    assert time.monotonic() - start == pytest.approx(2.0, abs=0.15)  # 0.25 s simulated, eight times slower
