@@ -20,7 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 SAMPLES = 27433
 RELIABLE = ('/sled/slippers', '/sled/odom', '/sled/accel')

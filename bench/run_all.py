@@ -19,6 +19,17 @@ HERE = Path(__file__).resolve().parent
 LINE = re.compile(r'^(?P<name>.+?)\s{2,}(?P<figure>.+?)\s+\[target (?P<target>[^\]]*)\](?:\s+(?P<verdict>met|MISSED))?\s*$')
 
 
+def parse(stdout: str) -> list[tuple[str, str, str, str]]:
+    """(name, figure, target, verdict) of each figure line a benchmark printed."""
+    return [(m['name'].strip(), m['figure'].strip(), m['target'], m['verdict'] or '')
+            for m in map(LINE.match, stdout.splitlines()) if m]
+
+
+def markdown(rows) -> str:
+    cells = ['| ' + ' | '.join(cell.replace('|', '\\|') for cell in row) + ' |' for row in rows]
+    return '\n'.join(['| benchmark | figure | measured | target | |', '|---|---|---|---|---|', *cells])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--markdown', action='store_true', help='print the table as markdown (for the README)')
@@ -35,17 +46,10 @@ def main():
         if done.returncode != 0:
             failed.append((bench.name, done.stderr.strip().splitlines()[-1:] or ['(no output)']))
             continue
-        for line in done.stdout.splitlines():
-            match = LINE.match(line)
-            if match:
-                rows.append((bench.stem, match['name'].strip(), match['figure'].strip(), match['target'],
-                             match['verdict'] or ''))
+        rows += [(bench.stem, *figure) for figure in parse(done.stdout)]
         print(f'  {bench.name}: {time.monotonic() - start:.0f} s', file=sys.stderr)
     if args.markdown:
-        print('| benchmark | figure | measured | target | |')
-        print('|---|---|---|---|---|')
-        for bench, name, figure, target, verdict in rows:
-            print(f'| {bench} | {name} | {figure} | {target} | {verdict} |')
+        print(markdown(rows))
     else:
         widths = [max(len(r[i]) for r in rows) for i in range(2)] if rows else [0, 0]
         for bench, name, figure, target, verdict in rows:

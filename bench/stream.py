@@ -153,7 +153,8 @@ def main():
             others = ', '.join(f'{t.split("/")[-1]} {len(result["topics"][t]["stamps"])}' for t in topics[1:])
             rows.append((f'time_scale 0, subscriber takes {label}',
                          f'{rate:,.0f} samples/s, {len(stamps)} of {expected} in {span:.2f} s'
-                         + (f' ({others})' if others else ''), '>= 20 000 /s, no loss',
+                         + (f' ({others}; /clock is best effort)' if others else ''),
+                         '>= 20 000 /s, no loss' if label == '/sled/slippers' else '(info)',
                          complete and rate >= 20000 if label == '/sled/slippers' else None))
     width = max(len(r[0]) for r in rows)
     print()

@@ -49,7 +49,7 @@ def test_params_killed_and_restarted_the_simulator_carries_on_and_resynchronises
     sim = ros.start(SimulatorNode, time_scale=1.0, config_wait_s=10.0)
     with Process(ros, 'params', '-p', f'config_file:={config_file(tmp_path, LONG)}'):
         ros.wait_for(lambda: sim.position_s > 0.5, 20, 'the run with sled_params')
-        assert sim._config_source == 'sled_params'
+        assert sim.config_source == 'sled_params'
     # sled_params is gone (SIGKILL): the simulator keeps its last values and runs on
     before = dict(sim._sim.cfg)
     t = sim.position_s

@@ -32,6 +32,7 @@ def test_twenty_runs_back_to_back_grow_no_memory_threads_or_files(ros, tmp_path)
     recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
     analyzer = ros.start(AnalyzerNode, window_s=0.5, hop_s=0.25)
     sim = ros.start(SimulatorNode, time_scale=0.0, autostart=False, min_subscribers=2)
+    ros.wait_for(lambda: sim.config_source == 'sled_params', 10, 'the simulator to hear sled_params')
     after_first = None
     for run in range(RUNS):
         assert ros.call('/sled_simulator/reset', Trigger).success
@@ -41,7 +42,8 @@ def test_twenty_runs_back_to_back_grow_no_memory_threads_or_files(ros, tmp_path)
             after_first = footprint()
     last = footprint()
     assert len(recorder.closed) == RUNS and len({p.name for p in recorder.closed}) == RUNS  # a bag per run
-    assert all(Bag(p).complete and Bag(p).topics['/sled/slippers'].count == 1001 for p in recorder.closed)
+    kept = {p.name: (Bag(p).complete, Bag(p).topics['/sled/slippers'].count) for p in recorder.closed}
+    assert all(kept_ == (True, 1001) for kept_ in kept.values()), kept  # (complete, samples) of each bag
     assert analyzer.published >= RUNS * 2
     rss0, threads0, files0 = after_first
     rss, threads, files = last

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
@@ -193,7 +192,7 @@ def test_without_sled_params_the_reference_configuration_runs(ros):
     probe = ros.probe(msgs.DIAGNOSTICS)
     sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=0.2)
     ros.wait_for(lambda: sim.position_s > 1.0, 10, 'the run')
-    assert sim._config_source == 'reference'
+    assert sim.config_source == 'reference'
     ros.wait_for(lambda: any(d.get('config_source') == 'reference' for d in diagnostics(probe)), 5, 'diagnostics')
 
 

@@ -206,21 +206,29 @@ def normalize(name: str, value: Any) -> Any:
     return float(value) if SPEC[name].kind is float else value
 
 
-def resolve(overrides: Mapping[str, Any] | None = None, source: str = 'configuration') -> dict[str, Any]:
-    """Defaults updated by `overrides`, every value and the whole checked.
+def updated(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of `base` with `changes`, every value and the whole checked.
 
-    Raises ConfigError naming `source` and the offending key.
+    Raises ConfigError naming the offending key, changing nothing.
     """
-    cfg = defaults()
-    for name, value in (overrides or {}).items():
+    cfg = dict(base)
+    for name, value in changes.items():
         reason = check_value(name, value)
         if reason:
-            raise ConfigError(f'{source}: {name}: {reason}')
+            raise ConfigError(f'{name}: {reason}')
         cfg[name] = normalize(name, value)
     reasons = check_consistency(cfg)
     if reasons:
-        raise ConfigError(f'{source}: {reasons[0]}')
+        raise ConfigError(reasons[0])
     return cfg
+
+
+def resolve(overrides: Mapping[str, Any] | None = None, source: str = 'configuration') -> dict[str, Any]:
+    """Defaults updated by `overrides`; raises ConfigError naming `source` and the offending key."""
+    try:
+        return updated(defaults(), overrides or {})
+    except ConfigError as exc:
+        raise ConfigError(f'{source}: {exc}') from None
 
 
 def _flatten(tree: Mapping, prefix: str = '') -> dict[str, Any]:

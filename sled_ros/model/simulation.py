@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import dynamics as dyn
-from .parameters import SPEC, check_consistency, check_value, normalize, resolve
+from .parameters import SPEC, resolve, updated
 from .profile import PHASE_NAMES, STOPPED, VelocityProfile
 from .rail import RailProfile
 
@@ -164,15 +164,7 @@ class Simulation:
         Returns the names that only take effect at the next run (profile, rail, initial
         state). Raises ValueError, changing nothing, if any value or the result is invalid.
         """
-        candidate = dict(self.cfg)
-        for name, value in changes.items():
-            reason = check_value(name, value)
-            if reason:
-                raise ValueError(f'{name}: {reason}')
-            candidate[name] = normalize(name, value)
-        reasons = check_consistency(candidate)
-        if reasons:
-            raise ValueError(reasons[0])
+        candidate = updated(self.cfg, changes)
         deferred = [name for name in changes if not SPEC[name].live]
         for name in changes:
             if SPEC[name].live:

@@ -123,7 +123,7 @@ class SimulatorNode(Node):
 
         self._cond = threading.Condition()  # guards everything below that the run loop reads
         self._cfg: dict[str, Any] = defaults()
-        self._config_source = 'reference'
+        self.config_source = 'reference'  # or sled_params, once it has been heard
         self._pending: dict[str, Any] = {}  # configuration changes for the next step
         self._running = False
         self._closing = False
@@ -170,7 +170,7 @@ class SimulatorNode(Node):
         with self._cond:
             self._cfg.update(changes)
             self._pending.update(changes)
-            self._config_source = ros.PARAMS
+            self.config_source = ros.PARAMS
             self._cond.notify_all()
 
     def _subscribed(self) -> bool:
@@ -221,7 +221,7 @@ class SimulatorNode(Node):
         self._pending.clear()
         self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
                                f'samples, time_scale {self.get_parameter("time_scale").value:g}, '
-                               f'configuration from {self._config_source}')
+                               f'configuration from {self.config_source}')
 
     @property
     def finished(self) -> bool:
@@ -239,7 +239,7 @@ class SimulatorNode(Node):
             with self._cond:
                 while not self._running and not self._closing:
                     if self._autostart and self._subscribed():
-                        if self._config_source == ros.PARAMS:
+                        if self.config_source == ros.PARAMS:
                             self._autostart = False
                             self._start()
                             break
@@ -318,7 +318,7 @@ class SimulatorNode(Node):
 
     # ---- status --------------------------------------------------------------------------
     def _node_values(self) -> dict:
-        values = {'config_source': self._config_source, 'time_scale': self.get_parameter('time_scale').value,
+        values = {'config_source': self.config_source, 'time_scale': self.get_parameter('time_scale').value,
                   'dropped': self.dropped, 'late_ms': round(self.late_s * 1e3, 3)}
         scale, sim = self.get_parameter('time_scale').value, self._sim
         if scale > 0 and sim is not None:  # wall clock (epoch ns) at which sample 0 was due
@@ -334,7 +334,7 @@ class SimulatorNode(Node):
         with self._cond:
             sim, stream, running = self._sim, self._stream, self._running
         if stream is None:
-            values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self._config_source}
+            values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self.config_source}
             raw = msgs.diagnostic_array(0, [msgs.status(ros.SIMULATOR, msgs.OK, 'idle: no run', values)])
         else:
             state = 'running' if running else ('paused' if not self._ahead.done else sim.status)
