@@ -241,19 +241,20 @@ def cmd_sweep(args) -> int:
         handle = out.open('x', newline='')
     except OSError as exc:
         raise UsageError(f'{out}: cannot create: {exc.strerror or exc}') from None
-    start = time.monotonic()
+    from .progress import Progress
+    start, line = time.monotonic(), Progress()
     rows = []
     with handle:
         writer = None
         for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=args.workers,
-                            progress=_progress_bar(len(cases), start)):
+                            progress=_progress_bar(line, len(cases), start)):
             if writer is None:
                 writer = csv.DictWriter(handle, fieldnames=list(row), extrasaction='ignore')
                 writer.writeheader()
             writer.writerow(row)
             handle.flush()
             rows.append(row)
-    print(file=sys.stderr)
+    line.end()
     from .analysis.plot import plot_sweep
     plots = plot_sweep(rows, [a.name for a in axes], out)
     failed = sum(r['status'] != 'finished' for r in rows)
@@ -265,13 +266,12 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _progress_bar(total: int, start: float):
+def _progress_bar(line, total: int, start: float):
     def show(done: int, _total: int) -> None:
         elapsed = time.monotonic() - start
         left = elapsed / done * (total - done)
         bar = '#' * int(30 * done / total)
-        print(f'\r  [{bar:<30}] {done}/{total} runs, {elapsed:.1f} s, {left:.1f} s left ', end='', file=sys.stderr,
-              flush=True)
+        line.show(f'  [{bar:<30}] {done}/{total} runs, {elapsed:.1f} s, {left:.1f} s left', final=done == total)
     return show
 
 

@@ -9,6 +9,7 @@ import sys
 import time
 
 from . import ros_env
+from .progress import Progress
 
 
 def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out: bool = False) -> int:
@@ -53,12 +54,14 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             for node in nodes:  # the summary below says what matters; warnings and errors still show
                 node.get_logger().set_level(LoggingSeverity.WARN)
             spinner = ros.Spinner(context, nodes).start()
+            line = Progress()
             while context.ok() and not (sim.finished and recorder.closed):
-                if sim._sim is not None:
-                    total = sim._sim.n_samples / sim._sim.rate_hz
-                    print(f'\r  run {sim.position_s:6.2f} / {total:.2f} s simulated', end='', file=sys.stderr, flush=True)
+                if sim.finished:
+                    line.show(f'  run {sim.run_status}; closing the bag', final=True)
+                elif sim.run_duration_s:
+                    line.show(f'  run {sim.position_s:6.2f} / {sim.run_duration_s:.2f} s simulated')
                 time.sleep(0.2)
-            print(file=sys.stderr)
+            line.end()
         finally:
             for node in reversed(nodes):
                 if hasattr(node, 'close'):
@@ -81,4 +84,4 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         print(format_report(report))
         print(f'bag:  {bag}')
         print(f'plot: {report["plot"]}')
-    return 0 if sim._sim.status == 'finished' else 1
+    return 0 if sim.run_status == 'finished' else 1

@@ -229,6 +229,16 @@ class SimulatorNode(Node):
         return self._ahead is not None and self._ahead.done
 
     @property
+    def run_duration_s(self) -> float:
+        """Simulated length of the current run [s] (0 before the first start or after reset)."""
+        return self._sim.n_samples / self._sim.rate_hz if self._sim else 0.0
+
+    @property
+    def run_status(self) -> str:
+        """running, finished or diverged of the current run; idle with none."""
+        return self._sim.status if self._sim else 'idle'
+
+    @property
     def position_s(self) -> float:
         """Simulation time of the next sample to publish [s]."""
         return self._ahead.next_k / self._sim.rate_hz if self._ahead else 0.0
