@@ -135,11 +135,13 @@ def test_inconsistent_combinations_are_refused_atomically(live, values):
 
 @pytest.mark.parametrize('node, name, value', OTHER_NODES, ids=[f'{n}-{p}-{v!r}' for n, p, v in OTHER_NODES])
 def test_the_other_nodes_refuse_bad_values(live, node, name, value):
-    _, _, sim, _, clients = live
-    before = sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
+    harness, _, sim, _, clients = live
+    target = next(n for n in harness.nodes if n.get_name() == node)
+    before = target.get_parameter(name).value, sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
     results = set_remote(clients, node, {name: value})
     assert not results[0].successful and results[0].reason.strip(), results[0]
-    assert (sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value) == before
+    after = target.get_parameter(name).value, sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
+    assert after == before
 
 
 def test_after_all_that_the_run_lost_nothing_and_the_bag_is_unharmed(live):

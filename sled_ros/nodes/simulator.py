@@ -43,6 +43,7 @@ MAX_RATE_HZ = 20000.0
 MAX_PACED_SAMPLES_PER_S = 4000.0
 LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
 CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
+LATE_WARNING_S = 0.1  # a paced sample published this late is reported
 ACK_WARNING_S = 2.0  # a subscriber that has not acknowledged for this long is reported
 ACK_POLL_S = 0.0005
 NO_WAIT = Duration(nanoseconds=0)
@@ -293,6 +294,10 @@ class SimulatorNode(Node):
         if due > 0:
             self._publish(ahead.take(min(due, CATCH_UP)), acknowledged=False)
             self.late_s = time.monotonic() - (wall0 + (ahead.next_k - 1 - k0) * period)  # after its due time
+            if self.late_s > LATE_WARNING_S:
+                self.get_logger().warning(f'{1e3 * self.late_s:.0f} ms behind the pace (a busy machine?); it catches up '
+                                          'when it can; lower time_scale or rate_hz if this persists',
+                                          throttle_duration_sec=5.0)
         wait = wall0 + (ahead.next_k - k0) * period - time.monotonic()
         if wait > 0 and not ahead.done:
             time.sleep(wait)
