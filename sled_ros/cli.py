@@ -228,6 +228,8 @@ def cmd_sweep(args) -> int:
         axes = iter_axes(args.set)
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
+    if args.seeds is not None:
+        axes.append(_seed_axis(cfg, axes, args.seeds))
     from .sweep import grid
     cases = grid(axes)
     settings = _simulator_settings(args.config)
@@ -264,6 +266,23 @@ def cmd_sweep(args) -> int:
     for plot in plots:
         print(f'  plot  {plot}')
     return 0
+
+
+def _seed_axis(cfg, axes, seeds: int):
+    """--seeds N: every case on N rails (rail.seed from the configuration's on), for a single
+    rough-rail run is one sample of a spread (README: the rough-rail run is chaotic)."""
+    from .sweep import Axis
+    if seeds < 1:
+        raise UsageError(f'--seeds {seeds}: must be at least 1')
+    if any('rail.seed' in axis.parameters for axis in axes):
+        raise UsageError('--seeds and --set rail.seed=... both vary the rails: give one of them')
+    first = int(cfg['rail.seed'])
+    if first + seeds - 1 > 2**31 - 1:
+        raise UsageError(f'--seeds {seeds}: rail.seed {first} + {seeds} passes 2147483647')
+    if cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0 or cfg['rail.file']:
+        print('sled sweep: note: the rails do not depend on rail.seed here (straight rails or rail.file); '
+              'every seed repeats the same run', file=sys.stderr)
+    return Axis('rail.seed', tuple(range(first, first + seeds)))
 
 
 def _progress_bar(line, total: int, start: float):
@@ -345,6 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--set', action='append', required=True, metavar='NAME=START:STOP:COUNT',
                        help='a varied parameter (repeatable; NAME=V1,V2,... works too)')
     sweep.add_argument('--fix', action='append', metavar='NAME=VALUE', help='a parameter held at another value')
+    sweep.add_argument('--seeds', type=int, metavar='N',
+                       help='run every case on N rough rails (rail.seed, rail.seed + 1, ...); the plots show '
+                            'the mean and the range')
     sweep.add_argument('--out', metavar='CSV', help='default: sweeps/<config>_<date-time>.csv')
     sweep.add_argument('--model', choices=('lateral', 'vertical', 'both'), help="default: the file's, else lateral")
     sweep.add_argument('--rate-hz', type=float)

@@ -1,6 +1,7 @@
 """Runs kept as bags: the recorder, crash safety, other readers, analysis, sweeps, the demo."""
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -237,6 +238,10 @@ def test_analyze_plots_a_vertical_run(tmp_path):
     (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner=0:0.001:0'], 'empty grid'),
     (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner'], 'expected NAME='),
     (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner=-1:1:3'], 'out of range'),
+    (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'slipper.play_inner=0:1e-3:2',
+                '--seeds', '0'], 'at least 1'),
+    (lambda d: ['sweep', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'rail.seed=1:3:3',
+                '--seeds', '2'], 'give one of them'),
 ])
 def test_bad_input_to_analyze_sweep_and_bag_gives_one_line_and_status_2(tmp_path, args, fragment):
     result = sled(*args(tmp_path))
@@ -262,6 +267,31 @@ def test_sweep_writes_a_csv_and_plots(tmp_path):
         assert (tmp_path / f'grid_{name}.png').exists()
     assert '6/6 runs' in result.stderr  # the progress bar
     assert sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4:2e-4:2', '--out', out).returncode == 2
+
+
+def test_sweep_over_rail_seeds_repeats_every_case_on_other_rails(tmp_path):
+    config = write_params(tmp_path / 'rough.yaml', '    profile:\n      u0: 300.0\n      u_max: 300.0\n      hold_s: 3.0\n')
+    out = tmp_path / 'seeds.csv'
+    result = sled('sweep', '--config', config, '--set', 'slipper.play_inner,slipper.play_outer=2e-4,6e-4',
+                  '--seeds', '3', '--out', out, '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    import csv
+    rows = list(csv.DictReader(out.open()))
+    assert [int(r['rail.seed']) for r in rows] == [1961, 1962, 1963] * 2
+    peaks = [float(r['front_beam.peak']) for r in rows[:3]]
+    assert len(set(peaks)) == 3  # other rails, other runs: the spread the plot shows
+    assert (tmp_path / 'seeds_slipper.play_inner.png').exists()
+    assert not (tmp_path / 'seeds_rail.seed.png').exists()  # the seeds are repetitions, not a design axis
+
+
+def test_sweep_plot_points_are_the_mean_over_the_hidden_axes_and_the_band_their_range():
+    from sled_ros.analysis.plot import _over_rest
+    rows = [{'play': p, 'seed': s, 'peak': 10 * p + s, 'hz': math.nan if s == 2 else 12.0}
+            for p in (2, 1) for s in (0, 1, 2)]
+    x, mean, low, high = _over_rest(rows, 'play')
+    assert list(x) == [1.0, 2.0]
+    assert list(mean['peak']) == [11.0, 21.0] and list(low['peak']) == [10.0, 20.0] and list(high['peak']) == [12.0, 22.0]
+    assert list(mean['hz']) == [12.0, 12.0]  # a run without a frequency does not count
 
 
 def test_demo_records_analyses_and_plots(tmp_path):

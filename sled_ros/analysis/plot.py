@@ -92,32 +92,40 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     return path
 
 
+REPLICATE = 'rail.seed'  # an axis of repetitions (other rails), never a curve of its own
+
+
 def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | Path) -> list[Path]:
     """Peak beam forces and dominant frequency against each varied parameter, one curve per
     value of another varied parameter (the paper's Figs. 15/16 against play, 20/21 against
-    stiffness). One PNG per varied parameter: <path stem>_<parameter>.png."""
+    stiffness). Each point is the mean over the axes not shown (the rail seeds of
+    `sled sweep --seeds`, say), their range a shaded band. One PNG per varied parameter:
+    <path stem>_<parameter>.png."""
     path = Path(path)
     written = []
     ok = [r for r in rows if r.get('status') == 'finished']
-    for name in axes_names:
-        others = [n for n in axes_names if n != name]
+    shown = [n for n in axes_names if n != REPLICATE] or list(axes_names)
+    for name in shown:
+        others = [n for n in shown if n != name]
         group_key = others[0] if others else None
+        hidden = [n for n in axes_names if n not in (name, group_key)]
         groups: dict = {}
         for row in ok:
             groups.setdefault(row[group_key] if group_key else None, []).append(row)
         fig, (ax_force, ax_freq) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
         ordered = sorted(groups.items(), key=lambda kv: (kv[0] is None, kv[0]))
         for colour, (value, members) in zip(plt.cm.viridis(np.linspace(0, 0.9, max(1, len(ordered)))), ordered):
-            members = _average_over_rest(members, name)
-            x = np.array([m[name] for m in members])
+            x, mean, low, high = _over_rest(members, name)
             label = '' if group_key is None else f'{group_key} = {value:.4g}'
-            for channel, style in (('front_beam', '-'), ('rear_beam', '--')):  # the same colour, front solid
-                if f'{channel}.peak' in members[0]:
-                    ax_force.plot(x, [m[f'{channel}.peak'] / 1e3 for m in members], style, marker='o', ms=3,
-                                  color=colour, label=f'{channel.replace("_", " ")} {label}'.strip())
-            key = 'front_beam.dominant_hz' if 'front_beam.dominant_hz' in members[0] else 'front_vertical.dominant_hz'
-            if key in members[0]:
-                ax_freq.plot(x, [m[key] for m in members], marker='o', ms=3, color=colour, label=label or None)
+            curves = [(ax_force, f'{channel}.peak', 1e-3, style, f'{channel.replace("_", " ")} {label}'.strip())
+                      for channel, style in (('front_beam', '-'), ('rear_beam', '--'))]  # one colour, front solid
+            frequency = 'front_beam.dominant_hz' if 'front_beam.dominant_hz' in mean else 'front_vertical.dominant_hz'
+            curves.append((ax_freq, frequency, 1.0, '-', label or None))
+            for ax, key, scale, style, curve_label in curves:
+                if key in mean:
+                    ax.plot(x, mean[key] * scale, style, marker='o', ms=3, color=colour, label=curve_label)
+                    if np.any(high[key] > low[key]):
+                        ax.fill_between(x, low[key] * scale, high[key] * scale, color=colour, alpha=0.15, lw=0)
         ax_force.set_ylabel('peak beam force [kN]')
         ax_freq.set_ylabel('dominant frequency [Hz]\n(front beam, coast phase)')
         ax_freq.set_xlabel(name)
@@ -125,7 +133,10 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
             ax.grid(alpha=0.3)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=7)
-        ax_force.set_title(f'{len(ok)} runs: peak forces and dominant frequency against {name}')
+        title = f'{len(ok)} runs: peak forces and dominant frequency against {name}'
+        if hidden and len(ok) > len({(r[name], r[group_key] if group_key else None) for r in ok}):
+            title += f'\nmean over {", ".join(hidden)}; shaded: their range'
+        ax_force.set_title(title, fontsize=10)
         out = path.with_name(f'{path.stem}_{name}.png')
         fig.tight_layout()
         fig.savefig(out, dpi=110)
@@ -134,14 +145,20 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
     return written
 
 
-def _average_over_rest(members: Sequence[Mapping], name: str) -> list[dict]:
-    """Rows with the same value of `name` averaged (the axes not plotted), sorted by it."""
+def _over_rest(members: Sequence[Mapping], name: str):
+    """The values of `name` (sorted), and per numeric column the mean, minimum and maximum
+    over the rows that share each value, of their finite entries (a run without a coast
+    phase has no frequency)."""
     by_value: dict = {}
     for m in members:
         by_value.setdefault(m[name], []).append(m)
-    out = []
-    for value in sorted(by_value):
-        same = by_value[value]
-        keys = [k for k, v in same[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-        out.append({k: float(np.nanmean([s[k] for s in same])) for k in keys} | {name: value})
-    return out
+    x = sorted(by_value)
+    keys = [k for k, v in members[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    mean, low, high = ({k: np.full(len(x), np.nan) for k in keys} for _ in range(3))
+    for i, value in enumerate(x):
+        for k in keys:
+            column = np.array([float(row[k]) for row in by_value[value]])
+            column = column[np.isfinite(column)]
+            if column.size:
+                mean[k][i], low[k][i], high[k][i] = column.mean(), column.min(), column.max()
+    return np.array(x, dtype=float), mean, low, high
