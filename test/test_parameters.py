@@ -106,3 +106,14 @@ def test_relative_profile_file_is_found_beside_the_parameter_file(tmp_path):
     (tmp_path / 'u.csv').write_text('t,u\n0,100\n1,100\n')
     cfg = load_config(write_params(tmp_path / 'p.yaml', '    profile:\n      file: u.csv\n'))
     assert cfg['profile.file'] == str(tmp_path / 'u.csv')
+
+
+def test_a_named_profile_file_is_checked_again_once_it_changes(tmp_path):
+    profile = tmp_path / 'profile.csv'
+    profile.write_text('t,u\n0,100\n2,100\n1,100\n')  # not monotonic
+    cfg = {**defaults(), 'profile.file': str(profile)}
+    assert any('profile.file' in r for r in check_consistency(cfg))
+    profile.write_text('t,u\n0,100\n1,100\n2,100\n3,100\n')  # mended
+    assert check_consistency(cfg) == []
+    profile.unlink()
+    assert any('profile.file' in r for r in check_consistency(cfg))

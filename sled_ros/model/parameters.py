@@ -9,6 +9,7 @@ damper sled of MODEL.md part B for the vertical model. SI units throughout.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -185,20 +186,34 @@ def check_consistency(cfg: Mapping[str, Any]) -> list[str]:
 
 def _file_problems(cfg: Mapping[str, Any]) -> list[str]:
     """A profile or rail file that is named must exist and read."""
-    from .profile import VelocityProfile, read_csv_columns
     problems = []
-    for key, columns in (('profile.file', ('t', 'u')), ('rail.file', ('x', 'left', 'right', 'vertical'))):
+    for key in ('profile.file', 'rail.file'):
         path = cfg.get(key)
-        if not path:
-            continue
-        try:
-            if key == 'profile.file':
-                VelocityProfile.from_csv(path)
-            else:
-                read_csv_columns(path, columns)
-        except ConfigError as exc:
-            problems.append(f'{key}: {exc}')
+        if path:
+            try:
+                stat = Path(path).stat()
+                version = (stat.st_mtime_ns, stat.st_size)
+            except OSError:
+                version = None  # missing: the reader says so
+            problem = _file_problem(key, str(path), version)
+            if problem:
+                problems.append(problem)
     return problems
+
+
+@functools.lru_cache(maxsize=64)
+def _file_problem(key: str, path: str, version: tuple | None) -> str | None:
+    """Read once per version of the file: every live change of any parameter checks the
+    whole configuration, and a long rail file takes a while to read."""
+    from .profile import VelocityProfile, read_csv_columns
+    try:
+        if key == 'profile.file':
+            VelocityProfile.from_csv(path)
+        else:
+            read_csv_columns(path, ('x', 'left', 'right', 'vertical'))
+    except ConfigError as exc:
+        return f'{key}: {exc}'
+    return None
 
 
 def normalize(name: str, value: Any) -> Any:
@@ -206,8 +221,8 @@ def normalize(name: str, value: Any) -> Any:
     return float(value) if SPEC[name].kind is float else value
 
 
-def updated(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy of `base` with `changes`, every value and the whole checked.
+def updated(base: Mapping[str, Any], changes: Mapping[str, Any], whole: bool = True) -> dict[str, Any]:
+    """A copy of `base` with `changes`, every value checked, and (`whole`) their consistency.
 
     Raises ConfigError naming the offending key, changing nothing.
     """
@@ -217,7 +232,7 @@ def updated(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, An
         if reason:
             raise ConfigError(f'{name}: {reason}')
         cfg[name] = normalize(name, value)
-    reasons = check_consistency(cfg)
+    reasons = check_consistency(cfg) if whole else []
     if reasons:
         raise ConfigError(reasons[0])
     return cfg

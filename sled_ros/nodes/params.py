@@ -15,7 +15,7 @@ from std_msgs.msg import String
 
 from .. import ros_env
 from ..messages import CONFIG
-from ..model.parameters import SPECS, ConfigError, check_consistency, check_value, load_config, normalize, to_parameter_yaml
+from ..model.parameters import SPECS, ConfigError, check_consistency, load_config, normalize, to_parameter_yaml, updated
 from . import ros
 
 
@@ -56,18 +56,12 @@ class ParamsNode(Node):
     def _check(self, parameters) -> SetParametersResult:
         """Refuse, with a reason and changing nothing, any value that is invalid on its own
         or makes the configuration inconsistent."""
-        candidate = dict(self._cfg)
-        for param in parameters:
-            if param.name not in candidate:
-                continue  # config_file, use_sim_time, ...
-            reason = check_value(param.name, param.value)
-            if reason:
-                return SetParametersResult(successful=False, reason=f'{param.name}: {reason}')
-            candidate[param.name] = normalize(param.name, param.value)
-        if not self._declaring:  # while declaring, the others still have their old values
-            reasons = check_consistency(candidate)
-            if reasons:
-                return SetParametersResult(successful=False, reason=reasons[0])
+        changes = {p.name: p.value for p in parameters if p.name in self._cfg}  # not config_file, use_sim_time
+        try:
+            # while declaring, the others still have their old values: the whole is checked after
+            updated(self._cfg, changes, whole=not self._declaring)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _applied(self, parameters) -> None:
