@@ -42,6 +42,9 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         nodes = []
+        for name in (ros.PARAMS, ros.RECORDER, ros.ANALYZER, ros.SIMULATOR):
+            # the summary below says what matters; warnings and errors still show
+            rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
         try:
             def start(cls, **params):
                 node = cls(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
@@ -51,8 +54,6 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             recorder = start(RecorderNode, root=root)
             start(AnalyzerNode)
             sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
-            for node in nodes:  # the summary below says what matters; warnings and errors still show
-                node.get_logger().set_level(LoggingSeverity.WARN)
             spinner = ros.Spinner(context, nodes).start()
             line = Progress()
             while context.ok() and not (sim.finished and recorder.closed):
