@@ -23,8 +23,8 @@ ros_env.use_project_dds_profile()
 class Probe(Node):
     """Collects every message of some topics (serialized, as they arrived)."""
 
-    def __init__(self, topics, context, name='probe'):
-        super().__init__(name, context=context)
+    def __init__(self, topics, context, name='probe', cli_args=None):
+        super().__init__(name, context=context, cli_args=cli_args)
         self.received: dict[str, list[bytes]] = {topic: [] for topic in topics}
         for topic in topics:
             self.create_subscription(ros.message_type(topic), topic, self.received[topic].append,
@@ -43,16 +43,16 @@ class RosHarness:
         self.spinner = ros.Spinner(self.context).start()
         self.nodes: list[Node] = []
 
-    def start(self, node_class, **parameters):
-        """A node of the project with parameter overrides, spinning."""
+    def start(self, node_class, cli_args=None, **parameters):
+        """A node of the project with parameter overrides (and `--ros-args` in cli_args), spinning."""
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        node = node_class(context=self.context, parameter_overrides=overrides)
+        node = node_class(context=self.context, parameter_overrides=overrides, cli_args=cli_args)
         self.nodes.append(node)
         self.spinner.add(node)
         return node
 
-    def probe(self, *topics, name='probe') -> Probe:
-        node = Probe(topics, self.context, name)
+    def probe(self, *topics, name='probe', cli_args=None) -> Probe:
+        node = Probe(topics, self.context, name, cli_args)
         self.nodes.append(node)
         self.spinner.add(node)
         return node

@@ -14,6 +14,7 @@ from sled_ros.model import resolve
 from sled_ros.model.parameters import LB_PER_FT, parse_parameters
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes.params import ParamsNode
+from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.nodes.simulator import SimulatorNode
 
 SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 1.0}  # 1001 samples at 1 kHz
@@ -60,6 +61,24 @@ def test_real_time_samples_arrive_at_the_rate_with_contiguous_stamps_and_clock(r
     assert len(clock) > 500 and set(clock) <= set(range(0, 1_001_000_000, 1_000_000))
     assert np.all(np.diff(clock) > 0) and clock[-1] == 1_000_000_000
     assert sim.dropped == 0
+
+
+def test_ros_args_remap_topics_and_set_a_namespace(ros, tmp_path):
+    remap = ['--ros-args', '-r', '/sled/slippers:=/track2/slippers']
+    probe = ros.probe(msgs.SLIPPERS, cli_args=remap)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
+    recorder = ros.start(RecorderNode, cli_args=remap, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, cli_args=[*remap, '-r', '__ns:=/track2'], autostart=False, time_scale=0.0,
+                    min_subscribers=2)
+    assert sim.get_namespace() == '/track2'
+    ros.wait_for(lambda: sim.config_source == 'sled_params', 10, 'sled_params (outside the namespace) to be heard')
+    assert ros.call('/track2/sled_simulator/start', Trigger).success  # ~/start inside the namespace
+    ros.wait_for(lambda: sim.finished and len(probe.received[msgs.SLIPPERS]) == 1001, 20, 'the run on the new name')
+    assert list(stamps(probe)) == [k * 1_000_000 for k in range(1001)]
+    assert sim.count_publishers('/track2/slippers') == 1 and sim.count_publishers('/sled/slippers') == 0
+    ros.wait_for(lambda: recorder.closed, 10, 'the bag')
+    from sled_ros.bag import Bag
+    assert Bag(recorder.closed[0]).topics[msgs.SLIPPERS].count == 1001  # kept under the interface's name
 
 
 def test_real_time_pacing_has_no_drift(ros, tmp_path):
