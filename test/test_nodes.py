@@ -81,6 +81,20 @@ def test_ros_args_remap_topics_and_set_a_namespace(ros, tmp_path):
     assert Bag(recorder.closed[0]).topics[msgs.SLIPPERS].count == 1001  # kept under the interface's name
 
 
+def test_float_parameters_take_integers_at_start_up_but_live_types_stay_strict(ros, tmp_path):
+    overrides = tmp_path / 'overrides.yaml'
+    overrides.write_text('sled_params:\n  ros__parameters:\n    slipper:\n      play_inner: 0\n')
+    params = ros.start(ParamsNode, cli_args=['--ros-args', '--params-file', str(overrides)],
+                       config_file=params_file(tmp_path, SHORT))
+    sim = ros.start(SimulatorNode, cli_args=['--ros-args', '-p', 'time_scale:=0', '-p', 'rate_hz:=500'],
+                    autostart=False)
+    assert params.get_parameter('slipper.play_inner').value == 0.0 and params.config['slipper.play_inner'] == 0.0
+    assert (sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value) == (0.0, 500.0)
+    assert isinstance(sim.get_parameter('time_scale').value, float)
+    (result,) = set_parameters(ros, 'sled_params', **{'slipper.play_inner': 1})  # live: an integer is refused
+    assert not result.successful and 'type' in result.reason.lower()
+
+
 def test_real_time_pacing_has_no_drift(ros, tmp_path):
     ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 3.0})))
     sim = ros.start(SimulatorNode, time_scale=1.0)

@@ -15,7 +15,6 @@ import threading
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 
 from .. import messages as msgs
 from ..analysis.linear import lateral_analysis
@@ -27,7 +26,7 @@ from . import ros
 STREAMS = (msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL)
 
 
-class AnalyzerNode(Node):
+class AnalyzerNode(ros.SledNode):
     def __init__(self, **kwargs):
         super().__init__(ros.ANALYZER, **kwargs)
         d = ros.simple_descriptor

@@ -10,7 +10,6 @@ on /sled/config (latched) at start and after every change.
 from __future__ import annotations
 
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from .. import ros_env
@@ -19,7 +18,7 @@ from ..model.parameters import SPECS, ConfigError, check_consistency, load_confi
 from . import ros
 
 
-class ParamsNode(Node):
+class ParamsNode(ros.SledNode):
     def __init__(self, **kwargs):
         super().__init__(ros.PARAMS, **kwargs)
         default_file = ros_env.config_file()

@@ -22,7 +22,6 @@ from datetime import datetime
 from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from .. import messages as msgs
@@ -63,7 +62,7 @@ def bag_path(root: str | Path, output: str, run_id: str) -> Path:
     return candidate
 
 
-class RecorderNode(Node):
+class RecorderNode(ros.SledNode):
     def __init__(self, **kwargs):
         super().__init__(ros.RECORDER, **kwargs)
         d = ros.simple_descriptor

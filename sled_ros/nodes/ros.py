@@ -14,7 +14,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
-from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .. import messages as msgs
@@ -23,6 +23,18 @@ from ..model.parameters import ParamSpec
 from ..qos import TOPIC_QOS, TopicQos
 
 SIMULATOR, PARAMS, ANALYZER, RECORDER = 'sled_simulator', 'sled_params', 'sled_analyzer', 'sled_recorder'
+
+
+class SledNode(Node):
+    """A Node whose float parameters also take an integer at start-up (`-p time_scale:=0`, or
+    `play_inner: 0` in a --params-file), as a user would expect, instead of refusing to start.
+    Live changes keep ROS's strict types (`ros2 param set ... 0` is refused with a reason)."""
+
+    def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
+        override = self._parameter_overrides.get(name)  # rclpy keeps the --ros-args overrides here
+        if isinstance(value, float) and override is not None and override.type_ == Parameter.Type.INTEGER:
+            self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
+        return super().declare_parameter(name, value, descriptor, ignore_override)
 
 
 def message_type(topic: str):

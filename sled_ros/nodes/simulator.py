@@ -25,7 +25,6 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
-from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from .. import messages as msgs
@@ -102,7 +101,7 @@ class Lookahead:
         self._chunk = None
 
 
-class SimulatorNode(Node):
+class SimulatorNode(ros.SledNode):
     def __init__(self, **kwargs):
         super().__init__(ros.SIMULATOR, **kwargs)
         d = ros.simple_descriptor
