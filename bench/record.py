@@ -124,10 +124,8 @@ def main():
                          f'({result["messages"]} messages in {result["span_s"]:.2f} s); '
                          + ('nothing lost' if result['complete'] else 'SAMPLES LOST'),
                          '>= 30 000 /s, no loss', rate >= 30000 and result['complete'] and result['bag_complete']))
-    width = max(len(r[0]) for r in rows)
-    print()
-    for name, figure, target, ok in rows:
-        print(f'{name:<{width}}  {figure}  [target {target}]  {"met" if ok else "MISSED"}')
+    from sled_ros.figures import print_figures
+    print_figures(rows)
 
 
 if __name__ == '__main__':

@@ -4,33 +4,21 @@
     .venv/bin/python bench/run_all.py [--markdown] [--quick]
 
 Runs each bench/*.py (but this one) in a process of its own, with DDS on loopback, and
-gathers the lines each prints as `figure  measured  [target ...]  met|MISSED`.
+gathers the figure lines each prints (the format of sled_ros.figures).
 """
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-LINE = re.compile(r'^(?P<name>.+?)\s{2,}(?P<figure>.+?)\s+\[target (?P<target>[^\]]*)\](?:\s+(?P<verdict>met|MISSED))?\s*$')
-
-
-def parse(stdout: str) -> list[tuple[str, str, str, str]]:
-    """(name, figure, target, verdict) of each figure line a benchmark printed."""
-    return [(m['name'].strip(), m['figure'].strip(), m['target'], m['verdict'] or '')
-            for m in map(LINE.match, stdout.splitlines()) if m]
-
-
-def markdown(rows) -> str:
-    cells = ['| ' + ' | '.join(cell.replace('|', '\\|') for cell in row) + ' |' for row in rows]
-    return '\n'.join(['| benchmark | figure | measured | target | |', '|---|---|---|---|---|', *cells])
 
 
 def main():
+    from sled_ros.figures import markdown, parse_figures
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--markdown', action='store_true', help='print the table as markdown (for the README)')
     parser.add_argument('--quick', action='store_true', help='pass --quick to the benchmarks that have it')
@@ -46,7 +34,7 @@ def main():
         if done.returncode != 0:
             failed.append((bench.name, done.stderr.strip().splitlines()[-1:] or ['(no output)']))
             continue
-        rows += [(bench.stem, *figure) for figure in parse(done.stdout)]
+        rows += [(bench.stem, *figure) for figure in parse_figures(done.stdout)]
         print(f'  {bench.name}: {time.monotonic() - start:.0f} s', file=sys.stderr)
     if args.markdown:
         print(markdown(rows))

@@ -123,11 +123,8 @@ def main():
                  f'{wall:.1f} s ({wall / len(cases) * 1e3:.1f} ms a case; {diverged} diverged)',
                  f'<= {target:.0f} s', wall <= target))
 
-    width = max(len(r[0]) for r in rows)
-    print()
-    for name, figure, target, ok in rows:
-        verdict = '' if ok is None else ('  met' if ok else '  MISSED')
-        print(f'{name:<{width}}  {figure}  [target {target}]{verdict}')
+    from sled_ros.figures import print_figures
+    print_figures(rows)
 
 
 if __name__ == '__main__':

@@ -156,11 +156,8 @@ def main():
                          + (f' ({others}; /clock is best effort)' if others else ''),
                          '>= 20 000 /s, no loss' if label == '/sled/slippers' else '(info)',
                          complete and rate >= 20000 if label == '/sled/slippers' else None))
-    width = max(len(r[0]) for r in rows)
-    print()
-    for name, figure, target, ok in rows:
-        verdict = '' if ok is None else ('  met' if ok else '  MISSED')
-        print(f'{name:<{width}}  {figure}  [target {target}]{verdict}')
+    from sled_ros.figures import print_figures
+    print_figures(rows)
 
 
 if __name__ == '__main__':

@@ -134,6 +134,31 @@ def _kill_recorder_mid_run(ros, tmp_path, storage):
     return path, killed_at
 
 
+def test_a_run_is_one_bag_even_when_the_simulator_is_slow_to_start_and_its_status_comes_late(ros, tmp_path):
+    """What a loaded machine does: the simulator speaks (idle statuses) for longer than
+    run_wait_s before its run, and the run's first samples reach the recorder before the
+    status that names the run. Fed straight into the recorder's inbox, in that order."""
+    import time
+    from sled_ros.model.simulation import Simulation
+    from sled_ros.stream import TelemetryStream
+    recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'), run_wait_s=0.3)
+    idle = msgs.diagnostic_array(0, [msgs.status('sled_simulator', msgs.OK, 'idle: no run', {'run_id': '', 'state': 'idle'})])
+    for _ in range(6):  # 1.2 s of a simulator that is not running yet
+        recorder._inbox.append((msgs.DIAGNOSTICS, time.time_ns(), idle))
+        time.sleep(0.2)
+    assert recorder.bags == []  # no bag for statuses alone
+    chunk = TelemetryStream(Simulation(resolve(SHORT), model='lateral'), 'run_late').next()
+    for i in range(len(chunk)):
+        for topic, rows in chunk.messages.items():
+            recorder._inbox.append((topic, time.time_ns(), rows[i].tobytes()))
+    for topic, _, raw in chunk.events:  # 'running' (and the end) only after every sample
+        recorder._inbox.append((topic, time.time_ns(), raw))
+    ros.wait_for(lambda: recorder.closed, 10, 'the bag')
+    assert [p.name for p in recorder.bags] == ['run_late']
+    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(recorder.closed[0]).messages([msgs.SLIPPERS])])['stamp']
+    assert list(stamps) == [k * 1_000_000 for k in range(len(chunk))]
+
+
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_sigkill_of_the_recorder_loses_at_most_a_second_and_repair_completes_the_bag(ros, tmp_path, storage):
     path, killed_at = _kill_recorder_mid_run(ros, tmp_path, storage)

@@ -33,6 +33,7 @@ DEFAULT_TOPICS = [msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS, msgs.CONFIG,
                   msgs.PARAMETER_EVENTS]
 STAMPED = {msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS}  # a stamp at bytes 4..12: run membership
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
+PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
 END_GRACE_S = 1.0  # after a run's end, wait this long (and for 0.5 s of quiet) before closing its bag
 SAFE_NAME = re.compile(r'[^A-Za-z0-9._-]')
 
@@ -72,7 +73,7 @@ class RecorderNode(ros.SledNode):
         self.declare_parameter('topics', DEFAULT_TOPICS, d(list, 'topics to record'))
         self.declare_parameter('split_duration_s', 0.0, d(float, 'start a new file of the bag after this long [s]; 0: never', 0.0, 1e6))
         self.declare_parameter('split_size_mb', 0.0, d(float, 'start a new file of the bag after this many MB; 0: never', 0.0, 1e6))
-        self.declare_parameter('run_wait_s', 2.0, d(float, 'messages before any run id: name the bag after the '
+        self.declare_parameter('run_wait_s', 2.0, d(float, 'samples before any run id: name the bag after the '
                                                      'time if no run id comes within this long [s]', 0.0, 60.0))
         self.add_on_set_parameters_callback(self._check_own)
         self._inbox: collections.deque = collections.deque()
@@ -82,8 +83,8 @@ class RecorderNode(ros.SledNode):
         self._ended_at: float | None = None  # monotonic time its end was announced
         self._last_stamp: dict[str, int] = {}  # per topic, the newest sample stamp of the run being recorded
         self._last_message = time.monotonic()
-        self._pending: list[tuple[str, int, bytes]] = []  # messages waiting for a run id
-        self._pending_since: float | None = None
+        self._pending: list[tuple[str, int, bytes, float]] = []  # waiting for a run id (with their arrival)
+        self._pending_since: float | None = None  # arrival of the first sample waiting for a run id
         self._config: tuple[int, bytes] | None = None  # the latest /sled/config
         self._done_run: str | None = None  # a run whose bag is closed: its stragglers are dropped
         self._done_last_stamp: dict[str, int] = {}
@@ -189,8 +190,10 @@ class RecorderNode(ros.SledNode):
         if stamp is not None and self._done_run is not None and stamp > self._done_last_stamp.get(topic, -1):
             return  # a straggler of the run whose bag is closed
         if len(self._pending) < MAX_PENDING:
-            self._pending_since = self._pending_since or time.monotonic()
-            self._pending.append((topic, t, raw))
+            now = time.monotonic()
+            if stamp is not None and self._pending_since is None:
+                self._pending_since = now  # run_wait_s counts from here, not from an idle status
+            self._pending.append((topic, t, raw, now))
 
     def _on_status(self, raw: bytes) -> None:
         for status in msgs.deserialize(raw, msgs.DIAGNOSTICS).status:
@@ -211,9 +214,16 @@ class RecorderNode(ros.SledNode):
             self._bag.maybe_flush()
             if self._ended_at is not None and now - self._ended_at > END_GRACE_S and now - self._last_message > 0.5:
                 self._close_bag('the run ended')
-        elif (self._pending and self._recording and self._done_run is None
+        elif self._pending_since is None:
+            # no samples yet: statuses and parameter events from before a run are not kept for
+            # long (the bag starts with the latest /sled/config, which sums them up)
+            if self._pending and now - self._pending[0][3] > PENDING_KEEP_S:
+                self._pending = [m for m in self._pending if now - m[3] <= PENDING_KEEP_S]
+        elif (self._recording and self._done_run is None
               and now - self._pending_since > self.get_parameter('run_wait_s').value):
-            self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}')  # no simulator speaks
+            # samples, but no simulator names their run (the first status may have been missed:
+            # its next one comes within a simulated second)
+            self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}')
 
     def _open_bag(self, run_id: str) -> None:
         if self._bag is not None:
@@ -235,9 +245,9 @@ class RecorderNode(ros.SledNode):
         self.bags.append(path)
         self.get_logger().info(f'recording {run_id} to {path}')
         pending, self._pending, self._pending_since = self._pending, [], None
-        if self._config is not None and not any(topic == msgs.CONFIG for topic, _, _ in pending):
+        if self._config is not None and not any(m[0] == msgs.CONFIG for m in pending):
             self._bag.write(msgs.CONFIG, *self._config)
-        for topic, t, raw in pending:
+        for topic, t, raw, _ in pending:
             self._bag.write(topic, t, raw)
 
     def _close_bag(self, why: str) -> None:
