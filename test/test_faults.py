@@ -146,3 +146,20 @@ def test_the_analog_computer_pace(ros, tmp_path):
     start = time.monotonic() - sim.position_s / 0.125
     ros.wait_for(lambda: sim.finished, 20, 'the run')
     assert time.monotonic() - start == pytest.approx(2.0, abs=0.15)  # 0.25 s simulated, eight times slower
+
+
+def test_at_the_analog_pace_a_recorder_that_joins_late_still_learns_the_run_id(ros, tmp_path):
+    """The run's own statuses come once a simulated second, 8 s apart at this pace; the
+    simulator speaks at least once a wall second, so a late recorder names its bag after
+    the run instead of falling back after run_wait_s."""
+    probe = ros.probe(msgs.DIAGNOSTICS)
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 0.5}))))
+    sim = ros.start(SimulatorNode, time_scale=0.125, rate_hz=200.0, min_subscribers=0)
+    ros.wait_for(lambda: sim.position_s > 0.06, 10, 'half a wall second of the run')
+    recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'), run_wait_s=2.0)
+    ros.wait_for(lambda: sim.finished and recorder.closed, 20, 'the run and its bag')
+    assert [p.name for p in recorder.bags] == [sim._stream.run_id]
+    statuses = [msg.status[0] for msg in probe.decoded(msgs.DIAGNOSTICS) if msg.status[0].name == 'sled_simulator']
+    running = [float({kv.key: kv.value for kv in s.values}['t_s']) for s in statuses
+               if {kv.key: kv.value for kv in s.values}.get('state') == 'running']
+    assert len(running) >= 4 and max(b - a for a, b in zip(running, running[1:])) <= 0.15  # 1.2 s of wall time

@@ -43,6 +43,7 @@ MAX_PACED_SAMPLES_PER_S = 4000.0
 LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
 CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
 LATE_WARNING_S = 0.1  # a paced sample published this late is reported
+STATUS_PERIOD_S = 1.0  # /diagnostics at least this often during a run [s of wall time]
 ACK_WARNING_S = 2.0  # a subscriber that has not acknowledged for this long is reported
 ACK_POLL_S = 0.0005
 NO_WAIT = Duration(nanoseconds=0)
@@ -137,6 +138,7 @@ class SimulatorNode(ros.SledNode):
         self._wait_until = time.monotonic() + self.get_parameter('config_wait_s').value
         self.dropped = 0  # samples a publisher could not take (a stalled subscriber in real time)
         self.late_s = 0.0  # how long after its due time the last paced sample was published
+        self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
         self._pubs = {t: self.create_publisher(ros.message_type(t), t, ros.publisher_qos(t)) for t in msgs.SAMPLE_TOPICS}
         # flow control at time_scale 0 waits on these (a best-effort writer is never acknowledged)
@@ -278,7 +280,7 @@ class SimulatorNode(ros.SledNode):
             if scale > 0:
                 self._paced_step(ahead, scale)
             else:
-                self._publish(stream.next(self.get_parameter('block_samples').value), acknowledged=True)
+                self._publish(stream, stream.next(self.get_parameter('block_samples').value), acknowledged=True)
             if ahead.done:
                 with self._cond:
                     if sim is self._sim:
@@ -291,7 +293,7 @@ class SimulatorNode(ros.SledNode):
         period = 1.0 / (ahead.stream.sim.rate_hz * scale)
         due = int((time.monotonic() - wall0) / period) + k0 + 1 - ahead.next_k
         if due > 0:
-            self._publish(ahead.take(min(due, CATCH_UP)), acknowledged=False)
+            self._publish(ahead.stream, ahead.take(min(due, CATCH_UP)), acknowledged=False)
             self.late_s = time.monotonic() - (wall0 + (ahead.next_k - 1 - k0) * period)  # after its due time
             if self.late_s > LATE_WARNING_S:
                 self.get_logger().warning(f'{1e3 * self.late_s:.0f} ms behind the pace (a busy machine?); it catches up '
@@ -301,9 +303,12 @@ class SimulatorNode(ros.SledNode):
         if wait > 0 and not ahead.done:
             time.sleep(wait)
 
-    def _publish(self, chunk: Chunk, acknowledged: bool) -> None:
+    def _publish(self, stream: TelemetryStream, chunk: Chunk, acknowledged: bool) -> None:
         """Every message of the chunk, sample by sample; `acknowledged`: then wait until every
-        reliable subscriber has acknowledged them all (the flow control of time_scale 0)."""
+        reliable subscriber has acknowledged them all (the flow control of time_scale 0).
+        /diagnostics comes at least once a wall second (a run's own statuses come once a
+        simulated second, 8 s apart at the analog pace), so that a recorder that missed the
+        first status, or started late, soon learns the run id."""
         pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items()]
         try:
             for i in range(len(chunk.samples)):
@@ -311,6 +316,14 @@ class SimulatorNode(ros.SledNode):
                     pub.publish(rows[i].tobytes())
             for _, _, raw in chunk.events:
                 self._diag.publish(raw)
+            now = time.monotonic()
+            if chunk.events:
+                self._status_wall = now
+            elif len(chunk) and now - self._status_wall >= STATUS_PERIOD_S:
+                i, data = len(chunk) - 1, chunk.samples
+                self._diag.publish(stream.status(int(chunk.stamps[i]), data.k0 + i, int(data['phase'][i]),
+                                                 bool(data['small_angle'][i] > 0)))
+                self._status_wall = now
         except Exception as exc:  # noqa: BLE001 - rclpy's RCLError; anything at shutdown
             if self.context.ok():
                 self.dropped += 1
