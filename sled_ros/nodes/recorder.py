@@ -221,8 +221,8 @@ class RecorderNode(ros.SledNode):
                 self._pending = [m for m in self._pending if now - m[3] <= PENDING_KEEP_S]
         elif (self._recording and self._done_run is None
               and now - self._pending_since > self.get_parameter('run_wait_s').value):
-            # samples, but no simulator names their run (the first status may have been missed:
-            # its next one comes within a simulated second)
+            # samples, but no simulator names their run (sled_simulator speaks at least once a
+            # wall second during a run, so a missed first status does not bring us here)
             self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}')
 
     def _open_bag(self, run_id: str) -> None:
