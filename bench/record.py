@@ -96,12 +96,7 @@ def other_process(root: Path) -> dict:
             while not recorder.closed and time.monotonic() < deadline:
                 time.sleep(0.05)
         finally:
-            sim.send_signal(2)
-            try:
-                sim.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                sim.kill()
-                sim.wait()
+            ros_env.end_processes(sim)
             recorder.close()
             spinner.shutdown()
             recorder.destroy_node()

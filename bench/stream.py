@@ -86,6 +86,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def run_case(time_scale: float, topics: list[str], domain: int, config: str | None, timeout: float):
+    from sled_ros import ros_env
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, 'result.json')
@@ -100,14 +101,7 @@ def run_case(time_scale: float, topics: list[str], domain: int, config: str | No
             sub.wait(timeout=timeout + 30)
             cpu, wall = cpu_seconds(sim.pid) - cpu0, time.monotonic() - wall0
         finally:
-            for proc in (sim, sub):
-                if proc.poll() is None:
-                    proc.send_signal(2)
-                    try:
-                        proc.wait(timeout=10)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
-                        proc.wait()
+            ros_env.end_processes(sim, sub)
         result = json.loads(Path(out).read_text())
     return result, cpu, wall
 

@@ -279,7 +279,7 @@ def _seed_axis(cfg, axes, seeds: int):
     first = int(cfg['rail.seed'])
     if first + seeds - 1 > 2**31 - 1:
         raise UsageError(f'--seeds {seeds}: rail.seed {first} + {seeds} passes 2147483647')
-    if cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0 or cfg['rail.file']:
+    if (cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0) or cfg['rail.file']:
         print('sled sweep: note: the rails do not depend on rail.seed here (straight rails or rail.file); '
               'every seed repeats the same run', file=sys.stderr)
     return Axis('rail.seed', tuple(range(first, first + seeds)))

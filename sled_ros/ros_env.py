@@ -10,6 +10,8 @@ from __future__ import annotations
 import fcntl
 import os
 import random
+import signal
+import subprocess
 from pathlib import Path
 
 FASTDDS_PROFILE = Path(__file__).with_name('dds') / 'fastdds.xml'
@@ -21,6 +23,20 @@ def use_project_dds_profile(environ=os.environ) -> None:
     """Fast DDS writer defaults of the project (a short heartbeat), unless the user has a file.
     Must run before the first rclpy.init of the process."""
     environ.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(FASTDDS_PROFILE))
+
+
+def end_processes(*procs: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """End processes this one started, by their PIDs: SIGINT (the nodes close cleanly, a
+    recorder its bag), then SIGKILL for any that has not ended within timeout_s."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc in procs:
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def keep_dds_local(environ=os.environ) -> None:

@@ -96,15 +96,7 @@ def test_simulator_on_one_host_recorder_and_analyzer_on_another(two_hosts, tmp_p
             assert all(p.poll() is None for p in procs), 'a node ended early'
             time.sleep(0.2)
     finally:
-        for proc in procs:  # ip netns exec execs the node: these are the nodes' PIDs
-            if proc.poll() is None:
-                proc.send_signal(2)
-        for proc in procs:
-            try:
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        ros_env.end_processes(*procs, timeout_s=15.0)  # ip netns exec execs the node: these are the nodes' PIDs
     sent = int(sh('ip', 'netns', 'exec', host_a, 'cat', f'/sys/class/net/{veth_a}/statistics/tx_bytes').stdout)
     (bag_dir,) = [p for p in root.iterdir() if p.is_dir()]
     bag = Bag(bag_dir)

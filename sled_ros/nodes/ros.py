@@ -173,16 +173,16 @@ class Spinner:
             self._thread = None
 
     def add(self, node: Node) -> None:
-        resume = self._thread is not None
-        self.pause()
-        self.executor.add_node(node)
-        if resume:
-            self.start()
+        self._while_paused(self.executor.add_node, node)
 
     def remove(self, node: Node) -> None:
+        self._while_paused(self.executor.remove_node, node)
+
+    def _while_paused(self, change: Callable[[Node], object], node: Node) -> None:
+        """Change the executor's nodes while it is not spinning, then spin on if it was."""
         resume = self._thread is not None
         self.pause()
-        self.executor.remove_node(node)
+        change(node)
         if resume:
             self.start()
 
