@@ -12,6 +12,41 @@ from . import ros_env
 from .progress import Progress
 
 
+START_GRACE_S = 20.0  # beyond config_wait_s, for the nodes to find each other and start [s]
+CLOSE_WAIT_S = 30.0  # after the run, for the recorder to close its bag [s]
+
+
+def watch(sim, recorder, start_wait_s: float) -> str:
+    """Show the run's progress until its bag is closed; '' then, else why it cannot go on
+    (a stall the simulator reports, a run that never starts, a bag that is never closed, a
+    recorder that stopped on an error), so that the demo never waits forever."""
+    line = Progress()
+    began = time.monotonic()
+    ended: float | None = None
+    try:
+        while not (sim.finished and recorder.closed):
+            now = time.monotonic()
+            if not sim.context.ok():
+                return 'interrupted'
+            if sim.stall:
+                return sim.stall
+            if recorder.error:
+                return f'recording stopped: {recorder.error}'
+            if sim.finished:
+                ended = ended or now
+                if now - ended > CLOSE_WAIT_S:
+                    return f'the run ended but the recorder did not close its bag within {CLOSE_WAIT_S:g} s'
+                line.show(f'  run {sim.run_status}; closing the bag', final=True)
+            elif sim.run_duration_s:
+                line.show(f'  run {sim.position_s:6.2f} / {sim.run_duration_s:.2f} s simulated')
+            elif now - began > start_wait_s:
+                return f'the run did not start within {start_wait_s:g} s (the nodes did not find each other)'
+            time.sleep(0.2)
+        return ''
+    finally:
+        line.end()
+
+
 def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out: bool = False) -> int:
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
@@ -55,14 +90,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             start(AnalyzerNode)
             sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
             spinner = ros.Spinner(context, nodes).start()
-            line = Progress()
-            while context.ok() and not (sim.finished and recorder.closed):
-                if sim.finished:
-                    line.show(f'  run {sim.run_status}; closing the bag', final=True)
-                elif sim.run_duration_s:
-                    line.show(f'  run {sim.position_s:6.2f} / {sim.run_duration_s:.2f} s simulated')
-                time.sleep(0.2)
-            line.end()
+            failure = watch(sim, recorder, start_wait_s=simulator['config_wait_s'] + START_GRACE_S)
         finally:
             for node in reversed(nodes):
                 if hasattr(node, 'close'):
@@ -72,6 +100,9 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             for node in nodes:
                 node.destroy_node()
             context.try_shutdown()
+    if failure:
+        print(f'error: {failure}', file=sys.stderr)
+        return 1
     if not recorder.bags:
         print('error: nothing was recorded', file=sys.stderr)
         return 1

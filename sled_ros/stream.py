@@ -84,13 +84,17 @@ class TelemetryStream:
         sim_state, (self._phase, self._small, self._final_sent) = snapshot
         self.sim.restore(sim_state)
 
-    def status(self, stamp: int, sample: int, phase: int, small_angle: bool, state: str | None = None) -> bytes:
+    def status(self, stamp: int, sample: int, phase: int, small_angle: bool, state: str | None = None,
+               problem: str = '') -> bytes:
         """/diagnostics: one DiagnosticStatus for the simulator. state: running, paused,
-        finished, diverged (default: running, or how the run ended once it has)."""
+        finished, diverged (default: running, or how the run ended once it has); `problem`
+        (a stall, say) makes it an ERROR with that text."""
         sim = self.sim
         if state is None:
             state = sim.status if phase == STOPPED else Status.RUNNING
-        if state == Status.DIVERGED:
+        if problem:
+            level, text = msgs.ERROR, problem
+        elif state == Status.DIVERGED:
             level, text = msgs.ERROR, f'run stopped: {sim.reason}'
         elif small_angle:
             level, text = msgs.WARN, f'outside the small-angle regime (> {sim.cfg["limits.small_angle"]} rad)'

@@ -119,6 +119,24 @@ def test_a_full_disk_is_reported_and_recording_stops_cleanly(ros, tmp_path, smal
     assert len(stamps) > 1000 and list(stamps) == [k * 1_000_000 for k in range(len(stamps))]
 
 
+def test_a_subscriber_killed_during_a_fast_run_holds_it_only_until_dds_drops_it(ros, tmp_path):
+    """At time_scale 0 the run waits for every reliable subscriber; one that is SIGKILLed
+    says nothing, and DDS drops it when its participant's lease (5 s, the project's DDS
+    profile) runs out. The run then goes on, and no stall is reported (stall_s is 10 s)."""
+    probe = ros.probe(msgs.DIAGNOSTICS)
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 10.0}))))
+    with Process(ros, 'analyzer') as analyzer:
+        sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)  # the analyzer
+        ros.wait_for(lambda: sim.position_s > 2.0, 30, 'two seconds of the run')
+        analyzer.kill()
+        killed_at, wall = sim.position_s, time.monotonic()
+    ros.wait_for(lambda: sim.finished, 30, 'the rest of the run')
+    assert sim.position_s > killed_at and time.monotonic() - wall < 15
+    errors = [s.message for m in probe.decoded(msgs.DIAGNOSTICS) for s in m.status
+              if s.name == 'sled_simulator' and s.level == msgs.ERROR]
+    assert errors == []
+
+
 @pytest.mark.parametrize('rate_hz, time_scale', [(20000.0, 1.0), (1000.0, 100.0), (5000.0, 1.0)])
 def test_a_pace_the_machine_cannot_keep_is_refused_at_start_with_a_reason(tmp_path, rate_hz, time_scale, ros):
     result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.nodes.simulator', '--ros-args', '-p',

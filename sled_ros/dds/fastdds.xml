@@ -1,10 +1,33 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS defaults for sled_ros (used unless FASTDDS_DEFAULT_PROFILES_FILE is set).
-     A reliable writer repairs lost samples when the reader answers its heartbeat; with the
-     default 3-s heartbeat period a burst at time_scale 0 stalls for seconds. 5 ms keeps
-     repair and acknowledgement (wait_for_all_acked) prompt. ROS QoS settings still apply. -->
+<!-- Fast DDS settings for sled_ros (used unless FASTDDS_DEFAULT_PROFILES_FILE is set).
+     README, "Flow control at time_scale 0", says why each one is here. -->
 <dds xmlns="http://www.eprosima.com">
+  <!-- No intraprocess delivery: readers in the writer's process take the transport path too.
+       On the intraprocess path a sample that a full KEEP_ALL reader refuses is never offered
+       again, so the writer waits for its acknowledgement forever (the time_scale-0 stall of
+       issue 9). On the transport path the refused sample is repaired, as DDS reliability
+       promises, once the reader has room: a slow reader slows the writer down, nothing more. -->
+  <library_settings>
+    <intraprocess_delivery>OFF</intraprocess_delivery>
+  </library_settings>
   <profiles>
+    <!-- A participant that is gone without saying so (a SIGKILLed subscriber) is dropped when
+         its lease runs out, and only then is its reader no longer waited for: 5 s instead of
+         the default 20 s, announced every second, so that a killed subscriber holds a
+         time_scale-0 run for at most about 5 s, less than the simulator's stall_s (10 s). -->
+    <participant profile_name="sled_ros_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <leaseDuration><sec>5</sec><nanosec>0</nanosec></leaseDuration>
+            <leaseAnnouncement><sec>1</sec><nanosec>0</nanosec></leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
+    <!-- A reliable writer repairs lost or refused samples when the reader answers its
+         heartbeat; with the default 3-s period a refused sample waits seconds. 5 ms keeps
+         repair and acknowledgement (wait_for_all_acked) prompt. ROS QoS settings still apply. -->
     <data_writer profile_name="sled_ros_writer" is_default_profile="true">
       <times>
         <heartbeat_period><sec>0</sec><nanosec>5000000</nanosec></heartbeat_period>

@@ -155,8 +155,8 @@ class RecorderNode(ros.SledNode):
     # ---- the writer, on its own thread ------------------------------------------------------
     def _work(self) -> None:
         while True:
-            batch = [self._inbox.popleft() for _ in range(min(len(self._inbox), 2000))]
-            with self._lock:
+            with self._lock:  # popped under the lock too: ~/stop sees each message queued or written
+                batch = [self._inbox.popleft() for _ in range(min(len(self._inbox), 2000))]
                 try:
                     for topic, t, raw in batch:
                         self._route(topic, t, raw)

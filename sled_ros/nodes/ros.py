@@ -1,4 +1,52 @@
-"""What the nodes share: QoS profiles, parameter descriptors and values, spinning, start-up."""
+"""What the nodes share: QoS profiles, parameter descriptors and values, spinning, start-up.
+
+The concurrency model of the node layer (every node follows it)
+--------------------------------------------------------------
+Threads.
+- The executor thread (`Spinner`) runs every ROS callback of every node in the process, one at
+  a time: subscriptions, services, timers, parameter callbacks. Callbacks are short: a
+  subscription only hands the message's bytes to its node.
+- A node with long work has one worker thread of its own: the simulator's run loop
+  (integrates and publishes), the recorder's writer (writes bags), the analyzer's worker
+  (analyses windows). Only the worker touches its work state.
+- The caller's thread (main, a test, `sled demo`) creates the nodes, starts and stops the
+  Spinner and reads the nodes' progress.
+
+Handing work over.
+- Executor to worker: a `collections.deque` per node; the executor thread appends, the
+  worker pops, under the node's lock, so that a service (on the executor thread) that takes
+  the same lock sees every message either still queued or already handled, never in between.
+- Worker to ROS: `publish()` from the worker (rclpy publishers are thread-safe). A worker
+  never calls into the executor and never waits for it, except the simulator's flow control,
+  which polls (below).
+- Worker to callers: plain attributes holding immutable values (`SimulatorNode.progress`, a
+  tuple replaced whole), so a reader on another thread never sees half an update.
+
+Locks. `SimulatorNode._cond` guards run control (running, closing, pending configuration,
+which run is current); `RecorderNode._lock` the bag and the routing state; `AnalyzerNode._lock`
+the analysis state; `Spinner._lock` the executor thread's start and stop. No lock is held
+while waiting for anything but its own Condition, and no code takes two of them.
+
+Shutdown order. `close()` of every node, newest first (its worker finishes: the recorder
+writes what it holds and closes its bag), then `Spinner.shutdown()` (the executor thread
+ends), then `destroy_node()`, then the context.
+
+Lost wake-ups. rclpy's EventsExecutor wakes a subscription once for each message the
+middleware counted and takes exactly that many; a wake-up can be lost (a callback that raises
+forfeits the rest of its batch, and a message arriving while the subscription is being
+registered is not counted), and the messages behind it would wait for the next one. So the
+Spinner drains: each time the executor has been idle for DRAIN_PERIOD_S it takes, on its own
+thread, whatever every subscription still holds.
+
+Flow control at time_scale 0 is DDS reliability itself: the simulator publishes a block and
+waits until every reliable reader has acknowledged it. A reader acknowledges a sample when it
+enters the reader's history, not when the executor takes it, so the history of a slow
+subscriber fills to its resource limit and then refuses samples; DDS repairs refused samples
+once there is room, but only on the transport path, never on Fast DDS's intraprocess path,
+which the project's profile therefore turns off (sled_ros/dds/fastdds.xml; README). Should a
+run still make no progress, the simulator's stall detector says which topic and which
+subscriptions it waits for.
+"""
 
 from __future__ import annotations
 
@@ -124,12 +172,18 @@ def qualified(name: str, namespace: str = '/') -> str:
     return name if name.startswith('/') else (namespace.rstrip('/') + '/' + name)
 
 
-class Spinner:
-    """An executor spinning nodes on a thread of its own.
+DRAIN_PERIOD_S = 0.1  # the executor idle this long: take what every subscription still holds
+JOIN_TIMEOUT_S = 10.0  # a callback that blocks the executor thread longer than this is reported
 
-    rclpy's EventsExecutor takes a fast stream whole (README); its spin() does not return
-    on shutdown here, so it is driven by spin_until_future_complete with a timeout. Nodes
-    are added and removed while the thread is paused.
+
+class Spinner:
+    """An executor spinning nodes on a thread of its own (or on the caller's, with spin()).
+
+    rclpy's EventsExecutor takes a fast stream whole (README); its spin() does not return on
+    shutdown here, so it is driven by spin_until_future_complete with a timeout, and between
+    two calls every subscription is drained (the module's "Lost wake-ups"). Each spin has a
+    stop Future of its own, made by start() before the thread exists, so a pause() right after
+    a start() always reaches it. Nodes are added and removed while the thread is paused.
     """
 
     def __init__(self, context, nodes: Sequence[Node] = ()):
@@ -137,39 +191,76 @@ class Spinner:
         self.executor = EventsExecutor(context=context)
         for node in nodes:
             self.executor.add_node(node)
-        self._running = threading.Event()
+        self._lock = threading.RLock()  # start, pause, add and remove, from any thread
         self._thread: threading.Thread | None = None
+        self._stop: Future | None = None
+        self.drained = 0  # messages the drain took (each one a wake-up the executor lost)
 
     def spin(self) -> None:
-        """Spin in this thread until pause(), shutdown() or the context's shutdown."""
-        self._running.set()
-        self._stop = Future()
-        while self._running.is_set() and self.context.ok():
+        """Spin in this thread until shutdown() or the context's shutdown."""
+        with self._lock:
+            self._stop = stop = Future()
+        self._spin(stop)
+
+    def _spin(self, stop: Future) -> None:
+        while not stop.done() and self.context.ok():
             try:
                 # spin_once takes one message per wake-up and leaves the rest of a burst
-                # queued (measured: ~100 messages/s); this drains the queue as it fills
-                self.executor.spin_until_future_complete(self._stop, timeout_sec=0.5)
+                # queued (measured: ~100 messages/s); this takes the queue as it fills
+                self.executor.spin_until_future_complete(stop, timeout_sec=DRAIN_PERIOD_S)
+                self.drain()
             except ExternalShutdownException:
                 return
             except Exception:  # noqa: BLE001 - a failing callback must not stop every node
                 if self.context.ok():
                     traceback.print_exc()
 
+    def drain(self) -> int:
+        """Take and hand to its callback every message still held by a subscription of the
+        executor's nodes; on the executor's thread, between two spins. Returns the count."""
+        taken = 0
+        for node in self.executor.get_nodes():
+            for sub in list(node.subscriptions):
+                while True:
+                    try:
+                        with sub.handle:
+                            msg_info = sub.handle.take_message(sub.msg_type, sub.raw)
+                    except Exception:  # noqa: BLE001 - a subscription destroyed meanwhile
+                        break
+                    if msg_info is None:
+                        break
+                    taken += 1
+                    try:
+                        if sub._callback_type is sub.CallbackType.MessageOnly:
+                            sub.callback(msg_info[0])
+                        else:
+                            sub.callback(*msg_info)
+                    except Exception:  # noqa: BLE001 - as in the executor: report, go on
+                        traceback.print_exc()
+        self.drained += taken
+        return taken
+
     def start(self) -> 'Spinner':
-        if self._thread is None:
-            self._thread = threading.Thread(target=self.spin, name='sled_ros-executor', daemon=True)
-            self._thread.start()
+        with self._lock:
+            if self._thread is None:
+                self._stop = stop = Future()
+                self._thread = threading.Thread(target=self._spin, args=(stop,), name='sled_ros-executor', daemon=True)
+                self._thread.start()
         return self
 
     def pause(self) -> None:
-        self._running.clear()
-        if self._thread is not None:
-            self._stop.set_result(True)
-            try:
-                self.executor.wake()
-            except Exception:  # noqa: BLE001 - a context already shut down
-                pass
-            self._thread.join(timeout=5.0)
+        """Stop the thread and wait for it: after this, no callback runs until start()."""
+        with self._lock:
+            if self._stop is not None and not self._stop.done():
+                self._stop.set_result(True)  # its done-callback stops the executor's queue
+            if self._thread is None:
+                return
+            if self._thread is threading.current_thread():
+                raise RuntimeError('a callback cannot pause the executor that runs it')
+            self._thread.join(timeout=JOIN_TIMEOUT_S)
+            if self._thread.is_alive():  # kept: start() must not add a second thread
+                raise RuntimeError(f'the executor thread did not stop within {JOIN_TIMEOUT_S:g} s: '
+                                   'a callback is blocked')
             self._thread = None
 
     def add(self, node: Node) -> None:
@@ -180,11 +271,12 @@ class Spinner:
 
     def _while_paused(self, change: Callable[[Node], object], node: Node) -> None:
         """Change the executor's nodes while it is not spinning, then spin on if it was."""
-        resume = self._thread is not None
-        self.pause()
-        change(node)
-        if resume:
-            self.start()
+        with self._lock:
+            resume = self._thread is not None
+            self.pause()
+            change(node)
+            if resume:
+                self.start()
 
     def shutdown(self) -> None:
         self.pause()

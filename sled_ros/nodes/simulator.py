@@ -21,10 +21,11 @@ from __future__ import annotations
 import threading
 import time
 from datetime import datetime
-from typing import Any
+from typing import Any, NamedTuple
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
+from rclpy.qos import ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from .. import messages as msgs
@@ -34,6 +35,7 @@ from ..model.simulation import MODELS, Simulation
 from ..qos import TOPIC_QOS
 from ..stream import Chunk, TelemetryStream
 from . import ros
+from .ros import qualified
 
 MAX_RATE_HZ = 20000.0
 # Paced runs publish each sample at its time: past this many samples per wall second this
@@ -44,9 +46,21 @@ LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
 CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
 LATE_WARNING_S = 0.1  # a paced sample published this late is reported
 STATUS_PERIOD_S = 1.0  # /diagnostics at least this often during a run [s of wall time]
-ACK_WARNING_S = 2.0  # a subscriber that has not acknowledged for this long is reported
 ACK_POLL_S = 0.0005
 NO_WAIT = Duration(nanoseconds=0)
+
+
+class RunProgress(NamedTuple):
+    """Where the current run stands, for other threads: replaced whole, never changed."""
+    run_id: str = ''
+    next_k: int = 0  # the next sample to publish
+    n_samples: int = 0
+    rate_hz: float = 1.0
+    status: str = 'idle'  # running, finished or diverged; idle with no run
+    done: bool = False  # the last sample is published
+
+
+IDLE = RunProgress()
 
 
 def run_settings_problem(settings: dict) -> str | None:
@@ -117,6 +131,8 @@ class SimulatorNode(ros.SledNode):
         self.declare_parameter('block_samples', 250, d(int, 'samples per acknowledged block at time_scale 0', 1, 1000))
         self.declare_parameter('min_subscribers', 0, d(int, 'autostart waits until /sled/slippers has this many '
                                                         'subscribers (so that they miss nothing)', 0, 100))
+        self.declare_parameter('stall_s', 10.0, d(float, 'at time_scale 0, a run that waits this long for an '
+                                                  'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
         problem = run_settings_problem({name: self.get_parameter(name).value for name in ('rate_hz', 'time_scale', 'model')})
         if problem:
             raise ValueError(f'{ros.SIMULATOR}: {problem}')
@@ -128,9 +144,12 @@ class SimulatorNode(ros.SledNode):
         self._pending: dict[str, Any] = {}  # configuration changes for the next step
         self._running = False
         self._closing = False
+        # the current run: replaced under the lock, used by the run loop alone while it runs
         self._sim: Simulation | None = None
         self._stream: TelemetryStream | None = None
         self._ahead: Lookahead | None = None
+        self.progress = IDLE  # for every other thread (the module ros's concurrency model)
+        self.stall = ''  # why the run makes no progress (empty while it does)
         self._runs = 0
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
@@ -189,6 +208,7 @@ class SimulatorNode(ros.SledNode):
             response.success = self._running
             response.message = f'{self._stream.run_id} stopped at t = {self.position_s:.3f} s' if self._running else 'not running'
             self._running = False
+            self._cond.notify_all()
         self._publish_status()
         return response
 
@@ -196,6 +216,8 @@ class SimulatorNode(ros.SledNode):
         with self._cond:
             self._running = False
             self._sim = self._stream = self._ahead = None
+            self.progress = IDLE
+            self._cond.notify_all()
         response.success, response.message = True, 'reset: the next start begins a new run at t = 0'
         self._publish_status()
         return response
@@ -204,7 +226,7 @@ class SimulatorNode(ros.SledNode):
         """Begin or resume a run (the lock is held)."""
         if self._running:
             return False, f'{self._stream.run_id} is already running'
-        if self._sim is None or self._ahead.done:
+        if self._sim is None or self.progress.done:
             try:
                 self._new_run()
             except (ConfigError, ValueError) as exc:
@@ -220,30 +242,34 @@ class SimulatorNode(ros.SledNode):
                                rate_hz=self.get_parameter('rate_hz').value)
         self._stream = TelemetryStream(self._sim, run_id, extra_values=self._node_values)
         self._ahead = Lookahead(self._stream)
+        self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
         self._pending.clear()
         self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
                                f'samples, time_scale {self.get_parameter("time_scale").value:g}, '
                                f'configuration from {self.config_source}')
 
+    # what other threads read: one snapshot each, so a reset in between cannot tear them
     @property
     def finished(self) -> bool:
         """The current run has published its last sample (finished or diverged)."""
-        return self._ahead is not None and self._ahead.done
+        return self.progress.done
 
     @property
     def run_duration_s(self) -> float:
         """Simulated length of the current run [s] (0 before the first start or after reset)."""
-        return self._sim.n_samples / self._sim.rate_hz if self._sim else 0.0
+        progress = self.progress
+        return progress.n_samples / progress.rate_hz
 
     @property
     def run_status(self) -> str:
         """running, finished or diverged of the current run; idle with none."""
-        return self._sim.status if self._sim else 'idle'
+        return self.progress.status
 
     @property
     def position_s(self) -> float:
         """Simulation time of the next sample to publish [s]."""
-        return self._ahead.next_k / self._sim.rate_hz if self._ahead else 0.0
+        progress = self.progress
+        return progress.next_k / progress.rate_hz
 
     # ---- the run loop, on its own thread --------------------------------------------------
     def _loop(self) -> None:
@@ -281,10 +307,14 @@ class SimulatorNode(ros.SledNode):
                 self._paced_step(ahead, scale)
             else:
                 self._publish(stream, stream.next(self.get_parameter('block_samples').value), acknowledged=True)
+            with self._cond:
+                if sim is not self._sim:
+                    continue  # reset meanwhile: that run is gone
+                self.progress = RunProgress(stream.run_id, ahead.next_k, sim.n_samples, sim.rate_hz, sim.status,
+                                            ahead.done)
+                if ahead.done:
+                    self._running = False
             if ahead.done:
-                with self._cond:
-                    if sim is self._sim:
-                        self._running = False
                 self.get_logger().info(f'{stream.run_id}: {sim.status}' + (f': {sim.reason}' if sim.reason else ''))
 
     def _paced_step(self, ahead: Lookahead, scale: float) -> None:
@@ -320,9 +350,7 @@ class SimulatorNode(ros.SledNode):
             if chunk.events:
                 self._status_wall = now
             elif len(chunk) and now - self._status_wall >= STATUS_PERIOD_S:
-                i, data = len(chunk) - 1, chunk.samples
-                self._diag.publish(stream.status(int(chunk.stamps[i]), data.k0 + i, int(data['phase'][i]),
-                                                 bool(data['small_angle'][i] > 0)))
+                self._diag.publish(self._chunk_status(stream, chunk))
                 self._status_wall = now
         except Exception as exc:  # noqa: BLE001 - rclpy's RCLError; anything at shutdown
             if self.context.ok():
@@ -331,19 +359,50 @@ class SimulatorNode(ros.SledNode):
                                           throttle_duration_sec=1.0)
             return
         if acknowledged:
-            for pub in self._reliable:
-                start = time.monotonic()
-                # poll: rclpy holds the GIL while it waits, which would starve the executor
-                # (and with it an in-process subscriber that has to take the data)
-                while not pub.wait_for_all_acked(NO_WAIT):
-                    if self._closing or not self._running or not self.context.ok():
-                        return
-                    if time.monotonic() - start > ACK_WARNING_S:
-                        self.get_logger().warning(f'waiting for a subscriber of {pub.topic_name} to take the data',
-                                                  throttle_duration_sec=5.0)
-                    time.sleep(ACK_POLL_S)
+            self._wait_for_acknowledgements(stream, chunk)
+
+    def _wait_for_acknowledgements(self, stream: TelemetryStream, chunk: Chunk) -> None:
+        """Until every reliable subscriber has acknowledged the chunk, or the run is stopped.
+        A subscriber that goes away is no longer waited for (DDS unmatches it). Waiting
+        longer than stall_s is a stall: reported once in the log and, at least once a wall
+        second, as an ERROR on /diagnostics naming the topic and its subscriptions, until
+        the run moves again."""
+        start = time.monotonic()
+        for pub in self._reliable:
+            # poll: rclpy holds the GIL while it waits, which would starve the executor
+            # (and with it an in-process subscriber that has to take the data)
+            while not pub.wait_for_all_acked(NO_WAIT):
+                if self._closing or not self._running or not self.context.ok():
+                    return
+                now = time.monotonic()
+                if now - start > self.get_parameter('stall_s').value:
+                    if not self.stall:
+                        self.stall = self._stall_reason(pub.topic_name, now - start)
+                        self.get_logger().error(f'{stream.run_id}: {self.stall}')
+                    if now - self._status_wall >= STATUS_PERIOD_S:
+                        self._diag.publish(self._chunk_status(stream, chunk, problem=self.stall))
+                        self._status_wall = now
+                time.sleep(ACK_POLL_S)
+        if self.stall:
+            self.get_logger().info(f'{stream.run_id}: moving again after {time.monotonic() - start:.1f} s')
+            self.stall = ''
+
+    def _stall_reason(self, topic: str, waited_s: float) -> str:
+        """The ERROR text of a stall: the topic and the reliable subscriptions it waits for
+        (DDS tells only that not all have acknowledged, not which one has not)."""
+        names = sorted({qualified(i.node_name, i.node_namespace) for i in self.get_subscriptions_info_by_topic(topic)
+                        if i.qos_profile.reliability == ReliabilityPolicy.RELIABLE})
+        return (f'stalled: no progress for {waited_s:.1f} s; {topic} waits for an acknowledgement from its reliable '
+                f'subscriptions ({", ".join(names) or "none listed"}): one of them does not take the data')
 
     # ---- status --------------------------------------------------------------------------
+    @staticmethod
+    def _chunk_status(stream: TelemetryStream, chunk: Chunk, problem: str = '') -> bytes:
+        """/diagnostics at the chunk's last sample."""
+        i, data = len(chunk) - 1, chunk.samples
+        return stream.status(int(chunk.stamps[i]), data.k0 + i, int(data['phase'][i]),
+                             bool(data['small_angle'][i] > 0), problem=problem)
+
     def _node_values(self) -> dict:
         values = {'config_source': self.config_source, 'time_scale': self.get_parameter('time_scale').value,
                   'dropped': self.dropped, 'late_ms': round(self.late_s * 1e3, 3)}
@@ -359,13 +418,13 @@ class SimulatorNode(ros.SledNode):
 
     def _publish_status(self) -> None:
         with self._cond:
-            sim, stream, running = self._sim, self._stream, self._running
+            sim, stream, running, progress = self._sim, self._stream, self._running, self.progress
         if stream is None:
             values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self.config_source}
             raw = msgs.diagnostic_array(0, [msgs.status(ros.SIMULATOR, msgs.OK, 'idle: no run', values)])
         else:
-            state = 'running' if running else ('paused' if not self._ahead.done else sim.status)
-            k = self._ahead.next_k
+            state = 'running' if running else ('paused' if not progress.done else progress.status)
+            k = progress.next_k
             phase = STOPPED if not running else int(sim.profile.phase(k / sim.rate_hz))
             raw = stream.status(int(sim.stamp_ns(k)), k, phase, False, state)
         self._diag.publish(raw)

@@ -1,0 +1,193 @@
+"""The concurrency model of the node layer (sled_ros/nodes/ros.py): no message that has
+arrived is left untaken, no thread is forgotten, no service sees half of a worker's step,
+and a run that cannot go on says why. Each race is forced with events, not sleeps."""
+
+import threading
+import types
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from sled_ros import messages as msgs
+from sled_ros.bag import Bag
+from sled_ros.model.simulation import Simulation
+from sled_ros.nodes import ros as ros_nodes
+from sled_ros.nodes.recorder import RecorderNode
+from sled_ros.nodes.simulator import SimulatorNode
+from sled_ros.stream import TelemetryStream
+
+LONG = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 60.0}
+
+
+def plain_node(ros, name):
+    node = Node(name, context=ros.context)
+    ros.nodes.append(node)  # ended by the harness, whatever happens
+    return node
+
+
+def test_messages_behind_a_lost_wake_up_are_still_taken(ros):
+    """The EventsExecutor takes as many messages as one wake-up counted; a callback that
+    raises forfeits the rest of them. The Spinner's drain takes them all the same."""
+    publisher, subscriber = plain_node(ros, 'talker'), plain_node(ros, 'listener')
+    received = []
+
+    def take(msg):
+        received.append(msg.data)
+        if msg.data == '0':
+            raise RuntimeError('the first message fails (as intended by the test)')
+
+    subscriber.create_subscription(String, '/chatter', take, ros_nodes.subscriber_qos(msgs.ODOM))
+    pub = publisher.create_publisher(String, '/chatter', ros_nodes.publisher_qos(msgs.ODOM))
+    ros.wait_for(lambda: pub.get_subscription_count() == 1, 10, 'the subscription')
+    for i in range(10):
+        pub.publish(String(data=str(i)))
+    assert pub.wait_for_all_acked(Duration(seconds=10))  # all ten wait in the reader's history
+    ros.spinner.add(subscriber)  # the executor learns of the ten in one wake-up
+    ros.wait_for(lambda: len(received) == 10, 5, 'all ten messages')
+    assert received == [str(i) for i in range(10)]
+    assert ros.spinner.drained == 9
+
+
+class GatedThread(threading.Thread):
+    """A thread that runs nothing of its target until someone joins it."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.gate = threading.Event()
+
+    def run(self):
+        self.gate.wait()
+        super().run()
+
+    def join(self, timeout=None):
+        self.gate.set()
+        super().join(timeout)
+
+
+def test_a_pause_right_after_start_stops_the_executor_thread(ros, monkeypatch):
+    """pause() comes before the new thread has run a single line: the thread still stops,
+    and a later start() spins the executor on one thread, not two."""
+    spinner = ros_nodes.Spinner(ros.context)
+    try:
+        spinner.start()
+        spinner.pause()  # one ordinary cycle first
+        monkeypatch.setattr(ros_nodes, 'threading', types.SimpleNamespace(
+            Thread=GatedThread, RLock=threading.RLock, current_thread=threading.current_thread))
+        spinner.start()
+        thread = spinner._thread
+        spinner.pause()
+        assert not thread.is_alive()
+        monkeypatch.undo()
+        spinner.start()
+        spinners = [t for t in threading.enumerate() if t.name == 'sled_ros-executor' and t is not ros.spinner._thread]
+        assert spinners == [spinner._thread]
+    finally:
+        spinner.shutdown()
+
+
+class WriterGate:
+    """The recorder's lock, holding its writer thread at its next acquire until released."""
+
+    def __init__(self, lock):
+        self.lock = lock
+        self.armed = False
+        self.writer_waiting = threading.Event()
+        self.release = threading.Event()
+
+    def __enter__(self):
+        if self.armed and threading.current_thread().name == 'sled_recorder':
+            self.armed = False
+            self.writer_waiting.set()
+            self.release.wait(10)
+        self.lock.acquire()
+        return self
+
+    def __exit__(self, *exc):
+        self.lock.release()
+
+
+def test_a_stop_between_two_batches_of_the_writer_loses_nothing(ros, tmp_path):
+    """~/stop comes while the writer is between taking messages from its inbox and writing
+    them: every message received before the stop is in the bag, in order."""
+    recorder = ros.start(RecorderNode, root=str(tmp_path))
+    chunk = TelemetryStream(Simulation({'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 3.0},
+                                       model='lateral'), 'run_gated').next(3000)
+    samples = [bytes(row.tobytes()) for row in chunk.messages[msgs.SLIPPERS]]
+    stamps = [int(s) for s in chunk.stamps]
+    running = next(raw for _, _, raw in chunk.events)  # the run's first status names it
+    recorder._inbox.append((msgs.DIAGNOSTICS, stamps[0], running))
+    recorder._inbox.extend((msgs.SLIPPERS, t, raw) for t, raw in zip(stamps[:100], samples[:100]))
+    ros.wait_for(lambda: recorder._bag is not None, 10, 'the bag of the run')
+
+    gate = WriterGate(recorder._lock)
+    recorder._lock, gate.armed = gate, True
+    recorder._inbox.extend((msgs.SLIPPERS, t, raw) for t, raw in zip(stamps[100:], samples[100:]))
+    assert gate.writer_waiting.wait(10)
+    try:
+        response = recorder._srv_stop(Trigger.Request(), Trigger.Response())
+    finally:
+        gate.release.set()
+    assert response.success
+    assert [t for _, t, _ in Bag(recorder.closed[-1]).messages([msgs.SLIPPERS])] == stamps
+
+
+class ResettingLookahead:
+    """The run's Lookahead, which resets the run the moment the test's thread reads it:
+    the worst moment for a reader of the run's progress."""
+
+    def __init__(self, sim, real, reader):
+        self._sim, self._real, self._reader, self.fired = sim, real, reader, False
+
+    def __getattr__(self, name):
+        if threading.current_thread() is self._reader and not self.fired:
+            self.fired = True
+            self._sim._srv_reset(Trigger.Request(), Trigger.Response())
+        return getattr(self._real, name)
+
+
+def test_the_progress_read_during_a_reset_is_whole(ros):
+    sim = ros.start(SimulatorNode, time_scale=1.0, config_wait_s=0.0)
+    ros.wait_for(lambda: sim.position_s > 0.05, 10, 'the run')
+    with sim._cond:
+        sim._ahead = ResettingLookahead(sim, sim._ahead, threading.current_thread())
+    position, duration, status = sim.position_s, sim.run_duration_s, sim.run_status
+    assert position >= 0.0 and duration >= 0.0 and status in ('running', 'idle')
+
+
+def test_a_subscriber_that_never_takes_is_reported_as_a_stall_and_its_departure_ends_it(ros):
+    """A reliable subscriber whose node nobody spins (as a process stopped in a debugger):
+    its history fills and it acknowledges nothing more. After stall_s the simulator says so,
+    once in the log and as an ERROR on /diagnostics that names the topic and the
+    subscriptions; when that subscriber goes away the run moves on."""
+    stuck = plain_node(ros, 'stuck_listener')  # never added to an executor
+    stuck.create_subscription(ros_nodes.message_type(msgs.ODOM), msgs.ODOM, lambda raw: None,
+                              ros_nodes.subscriber_qos(msgs.ODOM), raw=True)
+    probe = ros.probe(msgs.DIAGNOSTICS)
+    sim = ros.start(SimulatorNode, time_scale=0.0, stall_s=1.0, min_subscribers=0, config_wait_s=0.0)
+    ros.wait_for(lambda: sim.stall, 30, 'the stall to be reported')
+    assert msgs.ODOM in sim.stall and '/stuck_listener' in sim.stall
+    ros.wait_for(lambda: any(s.level == msgs.ERROR and s.message == sim.stall
+                             for a in probe.decoded(msgs.DIAGNOSTICS) for s in a.status), 5, 'the ERROR status')
+    stalled_at = sim.position_s
+    ros.nodes.remove(stuck)
+    stuck.destroy_node()
+    ros.wait_for(lambda: sim.position_s > stalled_at + 1.0, 20, 'the run to move again')
+    assert sim.stall == ''
+
+
+def fake_sim(**state):
+    values = dict(context=types.SimpleNamespace(ok=lambda: True), stall='', finished=False, run_duration_s=27.4,
+                  position_s=7.0, run_status='running')
+    return types.SimpleNamespace(**{**values, **state})
+
+
+def test_the_demo_stops_with_the_reason_when_the_run_cannot_go_on():
+    from sled_ros.demo import watch
+    recording = types.SimpleNamespace(closed=[], error='')
+    stall = 'stalled: no progress for 10.0 s; /sled/odom waits for an acknowledgement ...'
+    assert watch(fake_sim(stall=stall), recording, start_wait_s=30.0) == stall
+    assert 'did not start' in watch(fake_sim(run_duration_s=0.0), recording, start_wait_s=0.0)
+    full_disk = types.SimpleNamespace(closed=[], error='No space left on device')
+    assert watch(fake_sim(), full_disk, 30.0) == 'recording stopped: No space left on device'
