@@ -30,12 +30,41 @@ import zstandard
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
 from .messages import TOPIC_TYPES, TYPESTORE
 from .qos import TOPIC_QOS, TopicQos
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 FLUSH_INTERVAL_S = 0.5  # at most this much is lost when the writer is killed
+ROS_DISTRO = 'kilted'  # what the bag says it was recorded with (rosbags writes its own name)
+
+
+def _as_kilted(metadata: str) -> str:
+    return metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
+
+
+class _McapStorage(McapWriter):
+    def close(self, version: int, metadata: str) -> None:
+        super().close(version, _as_kilted(metadata))  # the metadata record inside the file
+
+
+class _Sqlite3Storage(Sqlite3Writer):
+    def close(self, version: int, metadata: str) -> None:
+        self.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+        super().close(version, _as_kilted(metadata))
+
+
+class _Writer(Writer):
+    """rosbags' Writer, with ros_distro `kilted` in metadata.yaml and in the storage file,
+    where rosbag2's own tools (`ros2 bag info`) read it."""
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage,
+                       StoragePlugin.SQLITE3: _Sqlite3Storage}
+
+    def close(self) -> None:
+        super().close()
+        self.metapath.write_text(_as_kilted(self.metapath.read_text()))
 _INFINITE = QosTime(2147483647, 4294967295)
 
 
@@ -98,7 +127,7 @@ class BagWriter:
 
     def _open_part(self) -> None:
         index = len(self._parts)
-        self._writer = Writer(self._part_dir(index), version=9, storage_plugin=STORAGES[self.storage])
+        self._writer = _Writer(self._part_dir(index), version=9, storage_plugin=STORAGES[self.storage])
         if self.compress:
             self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from datetime import datetime
@@ -28,15 +29,17 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parse_set(items: Sequence[str]) -> dict[str, Any]:
-    """NAME=VALUE pairs; VALUE is read as YAML (numbers, booleans, strings)."""
+    """NAME=VALUE pairs; VALUE is read as YAML (numbers as ROS reads them, booleans, strings)."""
     import yaml
+
+    from .model.parameters import load_yaml
     out = {}
     for item in items or ():
         name, sep, value = item.partition('=')
         if not sep or not name:
             raise UsageError(f'--set {item!r}: expected NAME=VALUE')
         try:
-            out[name.strip()] = yaml.safe_load(value)
+            out[name.strip()] = load_yaml(value)
         except yaml.YAMLError:
             raise UsageError(f'--set {item!r}: cannot read the value') from None
     return out
@@ -391,13 +394,20 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a reader that has gone shows here, inside the handlers below
+        return status
     except UsageError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of the output has gone (`sled bag info BAG | head -1`): stop quietly, as
+        # Unix tools do; what is still buffered goes nowhere instead of raising at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell reports a tool ended by the pipe
 
 
 if __name__ == '__main__':

@@ -20,6 +20,15 @@ def reference_cfg():
     return load_config(REFERENCE)
 
 
+def config_file(tmp_path: Path, overrides: dict, name: str = 'run.yaml') -> Path:
+    """A sled_params file of the reference configuration with `overrides`."""
+    from sled_ros.model import resolve
+    from sled_ros.model.parameters import to_parameter_yaml
+    path = tmp_path / name
+    path.write_text(to_parameter_yaml(resolve(overrides)))
+    return path
+
+
 def write_params(path: Path, body: str, node: str = 'sled_params') -> Path:
     """A ROS parameter file whose ros__parameters are `body` (YAML, indented by the caller)."""
     path.write_text(f'{node}:\n  ros__parameters:\n{body}')

@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -15,7 +16,7 @@ from std_srvs.srv import Trigger
 
 from sled_ros import messages as msgs
 from sled_ros.bag import Bag
-from sled_ros.model.parameters import SPECS, check_consistency, check_value, defaults, resolve, to_parameter_yaml
+from sled_ros.model.parameters import SPECS, check_consistency, defaults, resolve, to_parameter_yaml
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
@@ -39,8 +40,7 @@ def bad_values(spec):
         candidates = [('float', 1.5), ('text', 'x'), ('negative', -1), ('above range', 2**31), ('1e300', 1e300)]
     else:
         candidates = [('number', 12.0), ('missing file', '/nonexistent/sled_ros/file.csv')]
-    return [(label, value) for label, value in candidates
-            if check_value(spec.name, value) or check_consistency({**defaults(), spec.name: value})]
+    return candidates
 
 
 MATRIX = [(s.name, label, value) for s in SPECS for label, value in bad_values(s)]
@@ -51,21 +51,40 @@ INCONSISTENT = [
     {'limits.small_angle': 0.2},  # above max_angle
     {'initial.y': 0.0499, 'limits.max_displacement': 0.01},
 ]
-OTHER_NODES = [
-    ('sled_simulator', 'rate_hz', math.nan), ('sled_simulator', 'rate_hz', -1.0), ('sled_simulator', 'rate_hz', 0.0),
-    ('sled_simulator', 'rate_hz', 1e300), ('sled_simulator', 'rate_hz', 'fast'), ('sled_simulator', 'rate_hz', 5000.0),
-    ('sled_simulator', 'time_scale', math.nan), ('sled_simulator', 'time_scale', math.inf),
-    ('sled_simulator', 'time_scale', -1.0), ('sled_simulator', 'time_scale', 1e300), ('sled_simulator', 'time_scale', 8.0),
-    ('sled_simulator', 'model', 'sideways'), ('sled_simulator', 'model', 1.0), ('sled_simulator', 'autostart', 'yes'),
-    ('sled_simulator', 'config_wait_s', -1.0), ('sled_simulator', 'config_wait_s', math.nan),
-    ('sled_simulator', 'block_samples', 0), ('sled_simulator', 'block_samples', 1.5),
-    ('sled_simulator', 'min_subscribers', -1),
-    ('sled_analyzer', 'window_s', math.nan), ('sled_analyzer', 'window_s', 0.0), ('sled_analyzer', 'window_s', -2.0),
-    ('sled_analyzer', 'window_s', 1e300), ('sled_analyzer', 'hop_s', math.inf), ('sled_analyzer', 'hop_s', 'often'),
-    ('sled_recorder', 'split_duration_s', math.nan), ('sled_recorder', 'split_duration_s', -1.0),
-    ('sled_recorder', 'split_size_mb', math.inf), ('sled_recorder', 'run_wait_s', -1.0),
-    ('sled_recorder', 'storage', 'tape'), ('sled_recorder', 'output', '/elsewhere'), ('sled_recorder', 'topics', ['/x']),
-]
+# Bad values that depend on another parameter (the pace rate_hz x time_scale, at time_scale 1)
+# or on what the node accepts beyond its declared range; the rest come from the declarations.
+CROSS_PARAMETER = [('sled_simulator', 'rate_hz', 5000.0), ('sled_simulator', 'rate_hz', 0.0),
+                   ('sled_simulator', 'time_scale', 8.0), ('sled_simulator', 'time_scale', 1e300),
+                   ('sled_analyzer', 'window_s', 1e300)]
+
+
+def declared_bad_values(descriptor, value):
+    """Values a parameter must refuse, from what its node declares (the descriptor that
+    `ros2 param describe` shows): the wrong type, not finite, outside the declared range,
+    not one of the declared choices, and any change at all of a read-only one."""
+    kind = descriptor.type
+    if kind == ParameterType.PARAMETER_DOUBLE:
+        bad = [math.nan, math.inf, -math.inf, 'text', True]
+        for r in descriptor.floating_point_range:
+            bad += [r.from_value - max(1.0, abs(r.from_value)), r.to_value * 2 + 1.0]
+    elif kind == ParameterType.PARAMETER_INTEGER:
+        bad = [1.5, 'x', True]
+        for r in descriptor.integer_range:
+            bad += [r.from_value - 1, r.to_value + 1]
+    elif kind == ParameterType.PARAMETER_BOOL:
+        bad = ['yes', 1.0]
+    elif kind == ParameterType.PARAMETER_STRING:
+        bad = [12.0, ['a']]
+        if descriptor.additional_constraints.startswith('one of:'):
+            bad += ['none of these']
+    elif kind == ParameterType.PARAMETER_STRING_ARRAY:
+        bad = [12.0, 'not a list']
+    else:
+        raise AssertionError(f'{descriptor.name}: a parameter type the test does not know ({kind})')
+    if descriptor.read_only:
+        bad += [value + ['/other'] if isinstance(value, list) else f'{value}_other' if isinstance(value, str)
+                else not value if isinstance(value, bool) else value + 1]
+    return bad
 
 
 @pytest.fixture(scope='module')
@@ -133,15 +152,37 @@ def test_inconsistent_combinations_are_refused_atomically(live, values):
     assert params.config == before
 
 
-@pytest.mark.parametrize('node, name, value', OTHER_NODES, ids=[f'{n}-{p}-{v!r}' for n, p, v in OTHER_NODES])
-def test_the_other_nodes_refuse_bad_values(live, node, name, value):
+def the_other_nodes_cases(harness):
+    """(node, parameter, bad value) for every parameter every node but sled_params declares."""
+    cases = list(CROSS_PARAMETER)
+    for node in harness.nodes:
+        if node.get_name() in ('sled_simulator', 'sled_analyzer', 'sled_recorder'):
+            names = sorted(node._parameters)
+            for name, descriptor in zip(names, node.describe_parameters(names)):
+                cases += [(node.get_name(), name, bad)
+                          for bad in declared_bad_values(descriptor, node.get_parameter(name).value)]
+    return cases
+
+
+def test_the_other_nodes_refuse_every_bad_value_of_every_parameter_they_declare(live):
     harness, _, sim, _, clients = live
-    target = next(n for n in harness.nodes if n.get_name() == node)
-    before = target.get_parameter(name).value, sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
-    results = set_remote(clients, node, {name: value})
-    assert not results[0].successful and results[0].reason.strip(), results[0]
-    after = target.get_parameter(name).value, sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
-    assert after == before
+    cases = the_other_nodes_cases(harness)
+    covered = {(node, name) for node, name, _ in cases}
+    assert {('sled_simulator', 'params_node'), ('sled_analyzer', 'params_node'), ('sled_recorder', 'root'),
+            ('sled_simulator', 'use_sim_time'), ('sled_recorder', 'use_sim_time'), ('sled_simulator', 'stall_s')} <= covered
+    accepted = []
+    for node, name, value in cases:
+        target = next(n for n in harness.nodes if n.get_name() == node)
+        pace = sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value
+        before = target.get_parameter(name).value
+        result = set_remote(clients, node, {name: value})[0]
+        if result.successful or not result.reason.strip():
+            accepted.append((node, name, value, result.reason))
+        if (target.get_parameter(name).value, sim.get_parameter('time_scale').value,
+                sim.get_parameter('rate_hz').value) != (before, *pace):
+            accepted.append((node, name, value, 'changed'))
+    assert accepted == [], accepted
+    assert len(cases) > 100
 
 
 def test_after_all_that_the_run_lost_nothing_and_the_bag_is_unharmed(live):

@@ -90,3 +90,16 @@ def test_bad_input_gives_one_line_and_exit_status_2(tmp_path, make_args, fragmen
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], result.stderr
     assert 'Traceback' not in result.stderr and result.stdout == ''
+
+
+@pytest.mark.parametrize('args', [('bag', 'info', 'REF'), ('analyze', 'REF'), ('modes', '--config', str(REFERENCE))])
+def test_a_reader_that_stops_early_ends_the_command_quietly(args):
+    """`sled bag info BAG | head -1`: the command ends without a traceback when its reader goes."""
+    from conftest import REPO
+    argv = [str(REPO / 'bags' / 'reference') if a == 'REF' else a for a in args]
+    proc = subprocess.Popen([sys.executable, '-m', 'sled_ros.cli', *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line, as `head -0` would be
+    _, err = proc.communicate(timeout=120)
+    assert err == b'', err.decode()
+    assert proc.returncode == 141  # 128 + SIGPIPE, as a shell reports a tool ended by the pipe

@@ -3,6 +3,7 @@ arrived is left untaken, no thread is forgotten, no service sees half of a worke
 and a run that cannot go on says why. Each race is forced with events, not sleeps."""
 
 import threading
+import time
 import types
 
 from rclpy.duration import Duration
@@ -10,10 +11,12 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from conftest import config_file
 from sled_ros import messages as msgs
 from sled_ros.bag import Bag
 from sled_ros.model.simulation import Simulation
 from sled_ros.nodes import ros as ros_nodes
+from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.nodes.simulator import SimulatorNode
 from sled_ros.stream import TelemetryStream
@@ -48,6 +51,30 @@ def test_messages_behind_a_lost_wake_up_are_still_taken(ros):
     ros.wait_for(lambda: len(received) == 10, 5, 'all ten messages')
     assert received == [str(i) for i in range(10)]
     assert ros.spinner.drained == 9
+
+
+def test_a_subscriber_slower_than_the_simulator_slows_it_down_and_loses_nothing(ros, tmp_path):
+    """The time_scale-0 stall of issue 9: a reliable KEEP_ALL subscriber in the simulator's
+    process that takes 3000 samples/s while the simulator offers several times that. Its
+    history fills to the DDS limit and refuses samples; those must be repaired, not lost
+    (with Fast DDS's intraprocess delivery they never were, and the run stopped for good)."""
+    listener = plain_node(ros, 'slow_listener')
+    stamps = []
+
+    def take(raw):
+        stamps.append(raw)
+        time.sleep(0.0003)  # a slow consumer: the point of the test, not a wait for anything
+
+    listener.create_subscription(ros_nodes.message_type(msgs.SLIPPERS), msgs.SLIPPERS, take,
+                                 ros_nodes.subscriber_qos(msgs.SLIPPERS), raw=True)
+    ros.spinner.add(listener)
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 10.0}))))
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1, stall_s=5.0)
+    ros.wait_for(lambda: sim.finished, 90, 'the run')
+    ros.wait_for(lambda: len(stamps) == 10001, 10, 'every sample')
+    decoded = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, stamps)['stamp']
+    assert list(decoded) == [k * 1_000_000 for k in range(10001)]
+    assert sim.stall == ''
 
 
 class GatedThread(threading.Thread):

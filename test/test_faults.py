@@ -8,21 +8,14 @@ import time
 
 import pytest
 
+from conftest import config_file
 from sled_ros import messages as msgs
 from sled_ros.bag import Bag
-from sled_ros.model import resolve
-from sled_ros.model.parameters import to_parameter_yaml
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.nodes.simulator import SimulatorNode
 
 LONG = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 30.0}
-
-
-def config_file(tmp_path, overrides, name='run.yaml'):
-    path = tmp_path / name
-    path.write_text(to_parameter_yaml(resolve(overrides)))
-    return path
 
 
 class Process:

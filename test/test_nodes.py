@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
@@ -266,3 +267,40 @@ def test_bringup_runs_the_nodes_in_one_process_and_passes_ros_args(ros, tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_sigint_closes_the_bag_while_the_nodes_can_still_log_to_rosout(ros, tmp_path):
+    """SIGINT to a recorder mid-run: it closes its bag complete and says so, on /rosout too (the
+    executable closes its nodes before it ends the context), without any error, and exits 0."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    from rcl_interfaces.msg import Log
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sled_ros.bag import Bag
+    logs = []
+    listener = Node('rosout_listener', context=ros.context)
+    ros.nodes.append(listener)
+    listener.create_subscription(Log, '/rosout', logs.append, QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    ros.spinner.add(listener)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 30.0})))
+    sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
+    proc = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.recorder', '--ros-args', '-p',
+                             f'root:={tmp_path / "bags"}'], env=dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id)),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    try:
+        ros.wait_for(lambda: sim.position_s > 1.0 and list((tmp_path / 'bags').glob('run_*')), 30, 'the recording')
+        proc.send_signal(signal.SIGINT)
+        output, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, output
+    assert 'closed' in output and 'Failed' not in output and 'Traceback' not in output, output
+    (bag,) = (tmp_path / 'bags').glob('run_*')
+    assert Bag(bag).complete
+    ros.wait_for(lambda: any(m.name == 'sled_recorder' and m.msg.startswith('closed') for m in logs), 5,
+                 'the last log line on /rosout')

@@ -1,6 +1,8 @@
 """The configuration: parameter files, defaults, validation with reasons."""
 
 import math
+import subprocess
+import sys
 
 import pytest
 import yaml
@@ -117,3 +119,19 @@ def test_a_named_profile_file_is_checked_again_once_it_changes(tmp_path):
     assert check_consistency(cfg) == []
     profile.unlink()
     assert any('profile.file' in r for r in check_consistency(cfg))
+
+
+@pytest.mark.parametrize('written, value', [('5e-05', 5e-05), ('4E-4', 4e-4), ('1.2e-3', 1.2e-3), ('.0008', 8e-4),
+                                            ('+6e-4', 6e-4)])
+def test_numbers_are_numbers_however_they_are_written(tmp_path, written, value):
+    """As ROS's own parameter parser reads them; PyYAML's YAML 1.1 would keep 5e-05 a string."""
+    path = write_params(tmp_path / 'p.yaml', f'    slipper:\n      play_inner: {written}\n      play_outer: {written}\n')
+    assert load_config(path)['slipper.play_inner'] == value
+    result = subprocess.run([sys.executable, '-m', 'sled_ros.cli', 'modes', '--config', str(REFERENCE), '--json',
+                             '--set', f'slipper.play_inner={written}'], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+
+
+def test_strings_stay_strings():
+    from sled_ros.model.parameters import load_yaml
+    assert load_yaml('{a: 5e-05x, b: e5, c: "5e-05", d: 1e}') == {'a': '5e-05x', 'b': 'e5', 'c': '5e-05', 'd': '1e'}

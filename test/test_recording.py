@@ -3,9 +3,11 @@
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,7 @@ from sled_ros.model.parameters import to_parameter_yaml
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode, bag_path, safe_name
 from sled_ros.nodes.simulator import SimulatorNode
+from std_srvs.srv import Trigger
 
 REFERENCE_BAG = REPO / 'bags' / 'reference'
 REFERENCE_COMMAND = ['run', '--config', str(REPO / 'config/holloman_1961.yaml'), '--model', 'lateral',
@@ -331,3 +334,48 @@ def test_demo_records_analyses_and_plots(tmp_path):
     assert bag.parent == tmp_path / 'bags' and Bag(bag).complete and plot.exists()
     assert read_run(bag).telemetry['t'][-1] == pytest.approx(3.0)
     assert 'DDS on loopback' in result.stdout
+
+
+def metadata(bag_dir: Path) -> dict:
+    import yaml
+    return yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+
+
+def test_a_bag_starts_when_its_run_does_and_says_kilted(ros, tmp_path):
+    """rosbag2's tools take a bag's start and length from metadata.yaml: the latched
+    /sled/config that reached a separately started recorder long before the run is logged
+    when the run begins, so the bag has no silent lead-in."""
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path)))
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    ros.wait_for(lambda: rec._config is not None, 10, 'the latched configuration')
+    time.sleep(3.0)  # the configuration is 3 s old when the run begins: the lead-in to avoid
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
+    ros.wait_for(lambda: sim.finished and rec.closed, 60, 'the run and its bag')
+    info = metadata(rec.closed[0])
+    assert info['ros_distro'] == 'kilted'
+    logged = [(topic, t) for topic, t, _ in Bag(rec.closed[0]).messages()]
+    first_sample = min(t for topic, t in logged if topic == msgs.SLIPPERS)
+    start = info['starting_time']['nanoseconds_since_epoch']
+    assert start == min(t for _, t in logged)
+    assert 0 <= first_sample - start < 0.5e9
+    assert info['duration']['nanoseconds'] == max(t for _, t in logged) - start
+    assert msgs.CONFIG in {topic for topic, _ in logged}
+
+
+def test_reset_with_autostart_begins_a_new_run_and_the_old_bag_closes_at_once(ros, tmp_path):
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(SHORT, **{'profile.hold_s': 30.0}))))
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
+    ros.wait_for(lambda: sim.position_s > 0.5, 10, 'the first run')
+    first = sim.progress.run_id
+    answer = ros.call('/sled_simulator/reset', Trigger)
+    second = sim.progress.run_id
+    assert answer.success and f'{second} started at t = 0.000 s' in answer.message
+    assert second != first and sim.position_s < 0.5
+    assert re.fullmatch(r'run_\d{8}-\d{6}_[0-9a-f]{12}', second)  # random: unique across processes and hosts
+    ros.wait_for(lambda: len(rec.closed) == 1, 2, 'the old bag to close')  # not at the end of the next run
+    assert rec.closed[0].name == first
+    ros.wait_for(lambda: rec._run_id == second, 5, "the new run's bag")
+    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(rec.closed[0]).messages(
+        [msgs.SLIPPERS])])['stamp']
+    assert len(stamps) > 400 and list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # the old run alone

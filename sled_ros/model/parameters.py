@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -273,10 +274,27 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     return parse_parameters(text, node, str(path))
 
 
+class NumberLoader(yaml.SafeLoader):
+    """YAML that reads numbers as ROS's parameter parser does: 5e-05, 1E3 and 1.5e3 are
+    floats (YAML 1.1, PyYAML's default, keeps an exponent without a dot or without a sign
+    as a string); strings stay strings."""
+
+
+NumberLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
+def load_yaml(text: str):
+    """A YAML document, its numbers read as ROS reads them (NumberLoader)."""
+    return yaml.load(text, Loader=NumberLoader)
+
+
 def parse_parameters(text: str, node: str, source: str = 'configuration') -> dict[str, Any]:
     """read_parameter_file on text (a parameter file's content, or a /sled/config message)."""
     try:
-        doc = yaml.safe_load(text)
+        doc = load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark else ''

@@ -32,7 +32,8 @@ class AnalyzerNode(ros.SledNode):
         d = ros.simple_descriptor
         self.declare_parameter('window_s', 2.0, d(float, 'length of the analysed window [s of simulation time]', 0.05, 60.0))
         self.declare_parameter('hop_s', 0.5, d(float, 'interval between analyses [s of simulation time]', 0.01, 60.0))
-        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled'))
+        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled '
+                                                            '(at start-up)', read_only=True))
         self.add_on_set_parameters_callback(self._check_own)
         self._lock = threading.Lock()  # the analysis state, between the worker and the config callbacks
         self._inbox = {topic: collections.deque() for topic in STREAMS}  # appended by the executor

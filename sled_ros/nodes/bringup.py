@@ -1,6 +1,6 @@
-"""bringup: sled_params, sled_simulator, sled_analyzer (and sled_recorder once present) in one
-process, for users without `ros2 launch`. `--ros-args` apply to every node, as in any
-multi-node process (`-p name:=value` sets that parameter on each node that has it)."""
+"""bringup: sled_params, sled_simulator, sled_analyzer and sled_recorder in one process, for
+users without `ros2 launch`. `--ros-args` apply to every node, as in any multi-node process
+(`-p name:=value` sets that parameter on each node that has it)."""
 
 from __future__ import annotations
 
@@ -10,15 +10,9 @@ from . import ros
 def node_factories():
     from .analyzer import AnalyzerNode
     from .params import ParamsNode
+    from .recorder import RecorderNode
     from .simulator import SimulatorNode
-    factories = [ParamsNode, SimulatorNode, AnalyzerNode]
-    try:
-        from .recorder import RecorderNode
-    except ImportError:
-        pass
-    else:
-        factories.append(RecorderNode)
-    return factories
+    return [ParamsNode, SimulatorNode, AnalyzerNode, RecorderNode]
 
 
 def main(args=None):

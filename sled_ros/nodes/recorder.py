@@ -67,14 +67,19 @@ class RecorderNode(ros.SledNode):
     def __init__(self, **kwargs):
         super().__init__(ros.RECORDER, **kwargs)
         d = ros.simple_descriptor
-        self.declare_parameter('output', '', d(str, 'bag folder; empty: <root>/<run id>, one bag per run'))
-        self.declare_parameter('root', 'bags', d(str, 'folder of the default bags (relative to the working directory)'))
-        self.declare_parameter('storage', 'mcap', d(str, 'mcap or sqlite3', choices=tuple(STORAGES)))
-        self.declare_parameter('topics', DEFAULT_TOPICS, d(list, 'topics to record'))
+        fixed = {'read_only': True}  # set at start-up; the bags in the making depend on them
+        self.declare_parameter('output', '', d(str, 'bag folder; empty: <root>/<run id>, one bag per run', **fixed))
+        self.declare_parameter('root', 'bags', d(str, 'folder of the default bags (relative to the working '
+                                                 'directory)', **fixed))
+        self.declare_parameter('storage', 'mcap', d(str, 'mcap or sqlite3', choices=tuple(STORAGES), **fixed))
+        self.declare_parameter('topics', DEFAULT_TOPICS, d(list, 'topics to record', **fixed))
         self.declare_parameter('split_duration_s', 0.0, d(float, 'start a new file of the bag after this long [s]; 0: never', 0.0, 1e6))
         self.declare_parameter('split_size_mb', 0.0, d(float, 'start a new file of the bag after this many MB; 0: never', 0.0, 1e6))
         self.declare_parameter('run_wait_s', 2.0, d(float, 'samples before any run id: name the bag after the '
                                                      'time if no run id comes within this long [s]', 0.0, 60.0))
+        if self.get_parameter('storage').value not in STORAGES:
+            raise ValueError(f'{ros.RECORDER}: storage must be one of {", ".join(STORAGES)}, '
+                             f'not {self.get_parameter("storage").value!r}')
         self.add_on_set_parameters_callback(self._check_own)
         self._inbox: collections.deque = collections.deque()
         self._lock = threading.Lock()
@@ -94,6 +99,7 @@ class RecorderNode(ros.SledNode):
         self.bags: list[Path] = []  # every bag this node opened
         self.closed: list[Path] = []  # those closed complete
         self._sim_time = self.get_parameter('use_sim_time').value
+        self._now = (lambda: self.get_clock().now().nanoseconds) if self._sim_time else time.time_ns  # log times
         self._types: dict[str, tuple[str, TopicQos]] = {}
         self._subscribed: set[str] = set()
         self._status = self.create_publisher(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS,
@@ -109,8 +115,6 @@ class RecorderNode(ros.SledNode):
 
     def _check_own(self, parameters) -> SetParametersResult:
         for p in parameters:
-            if p.name in ('output', 'root', 'topics', 'storage'):
-                return SetParametersResult(successful=False, reason=f'{p.name} is fixed once the recorder runs')
             if p.name in ('split_duration_s', 'split_size_mb', 'run_wait_s') and not (p.value == p.value and p.value >= 0):
                 return SetParametersResult(successful=False, reason=f'{p.name} must be a number >= 0')
         return SetParametersResult(successful=True)
@@ -175,7 +179,7 @@ class RecorderNode(ros.SledNode):
         if topic == msgs.CONFIG:
             self._config = (t, raw)
         if topic == msgs.DIAGNOSTICS:
-            self._on_status(raw)
+            self._on_status(raw, t)
         if not self._recording:
             return
         stamp = _stamp(raw) if topic in STAMPED else None
@@ -195,7 +199,7 @@ class RecorderNode(ros.SledNode):
                 self._pending_since = now  # run_wait_s counts from here, not from an idle status
             self._pending.append((topic, t, raw, now))
 
-    def _on_status(self, raw: bytes) -> None:
+    def _on_status(self, raw: bytes, t: int) -> None:
         for status in msgs.deserialize(raw, msgs.DIAGNOSTICS).status:
             if status.name != ros.SIMULATOR:
                 continue
@@ -204,7 +208,9 @@ class RecorderNode(ros.SledNode):
             if not run_id:
                 continue
             if run_id != self._run_id and run_id != self._done_run and state == 'running':
-                self._open_bag(run_id)
+                self._open_bag(run_id, t)
+            elif run_id == self._run_id and state == 'reset':
+                self._close_bag('the run was reset')  # nothing more of it will come
             elif run_id == self._run_id and state in ('finished', 'diverged') and self._ended_at is None:
                 self._ended_at = time.monotonic()
 
@@ -223,9 +229,13 @@ class RecorderNode(ros.SledNode):
               and now - self._pending_since > self.get_parameter('run_wait_s').value):
             # samples, but no simulator names their run (sled_simulator speaks at least once a
             # wall second during a run, so a missed first status does not bring us here)
-            self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}')
+            self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}', None)
 
-    def _open_bag(self, run_id: str) -> None:
+    def _open_bag(self, run_id: str, opened_t: int | None) -> None:
+        """A bag for the run, starting with what was held for it. Its time starts when the
+        run does (the first of its samples, or the status that opened it, `opened_t`):
+        the latched /sled/config and whatever was held from before are logged then, not when
+        they came, so that the bag's start and duration are the run's."""
         if self._bag is not None:
             self._close_bag('a new run began')
         output = self.get_parameter('output').value
@@ -245,10 +255,12 @@ class RecorderNode(ros.SledNode):
         self.bags.append(path)
         self.get_logger().info(f'recording {run_id} to {path}')
         pending, self._pending, self._pending_since = self._pending, [], None
+        starts = [t for topic, t, _, _ in pending if topic in STAMPED] + ([opened_t] if opened_t is not None else [])
+        start = min(starts) if starts else (pending[-1][1] if pending else self._now())
         if self._config is not None and not any(m[0] == msgs.CONFIG for m in pending):
-            self._bag.write(msgs.CONFIG, *self._config)
+            self._bag.write(msgs.CONFIG, max(self._config[0], start), self._config[1])
         for topic, t, raw, _ in pending:
-            self._bag.write(topic, t, raw)
+            self._bag.write(topic, max(t, start), raw)
 
     def _close_bag(self, why: str) -> None:
         bag = self._bag

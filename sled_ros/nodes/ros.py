@@ -51,6 +51,8 @@ subscriptions it waits for.
 from __future__ import annotations
 
 import gc
+import os
+import signal
 import threading
 import traceback
 from typing import Callable, Sequence
@@ -64,6 +66,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from .. import messages as msgs
 from .. import ros_env
@@ -151,12 +154,15 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
-def simple_descriptor(kind: type, description: str, low=None, high=None, choices: Sequence[str] = ()) -> ParameterDescriptor:
-    """A descriptor for a node's own parameters (not the sled configuration)."""
+def simple_descriptor(kind: type, description: str, low=None, high=None, choices: Sequence[str] = (),
+                      read_only: bool = False) -> ParameterDescriptor:
+    """A descriptor for a node's own parameters (not the sled configuration). `read_only`:
+    set at start-up only (rclpy refuses a live change with a reason)."""
     spec = ParamSpec('', kind(), '', description, low, high)
     d = descriptor(spec)
     if choices:
         d.additional_constraints = f'one of: {", ".join(choices)}'
+    d.read_only = read_only
     return d
 
 
@@ -177,7 +183,7 @@ JOIN_TIMEOUT_S = 10.0  # a callback that blocks the executor thread longer than 
 
 
 class Spinner:
-    """An executor spinning nodes on a thread of its own (or on the caller's, with spin()).
+    """An executor spinning nodes on a thread of its own.
 
     rclpy's EventsExecutor takes a fast stream whole (README); its spin() does not return on
     shutdown here, so it is driven by spin_until_future_complete with a timeout, and between
@@ -195,12 +201,6 @@ class Spinner:
         self._thread: threading.Thread | None = None
         self._stop: Future | None = None
         self.drained = 0  # messages the drain took (each one a wake-up the executor lost)
-
-    def spin(self) -> None:
-        """Spin in this thread until shutdown() or the context's shutdown."""
-        with self._lock:
-            self._stop = stop = Future()
-        self._spin(stop)
 
     def _spin(self, stop: Future) -> None:
         while not stop.done() and self.context.ok():
@@ -284,20 +284,32 @@ class Spinner:
 
 
 def run(node_factories: Sequence[Callable[[], Node]], args=None) -> int:
-    """The body of every executable: init (SIGINT and SIGTERM shut down cleanly), create the
-    nodes, spin until shutdown, then close every node (a recorder closes its bag)."""
+    """The body of every executable: create the nodes and spin until SIGINT or SIGTERM, then
+    shut down in the order of the module's model while the context is still valid (so that
+    the nodes' last log lines still reach /rosout): close every node (a recorder closes its
+    bag), stop the executor, destroy the nodes, end the context. A second signal while that
+    runs ends the process at once."""
     ros_env.use_project_dds_profile()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     context = rclpy.get_default_context()
+    quit_ = threading.Event()
+
+    def on_signal(signum, frame):
+        if quit_.is_set():  # the second one: no more waiting
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+        quit_.set()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
     nodes: list[Node] = []
     spinner = None
     try:
         nodes = [factory() for factory in node_factories]
         gc.freeze()  # the start-up's objects are never collected: fewer, shorter pauses while streaming
-        spinner = Spinner(context, nodes)
-        spinner.spin()
-    except KeyboardInterrupt:
-        pass
+        spinner = Spinner(context, nodes).start()
+        while context.ok() and not quit_.wait(0.1):
+            pass
     except (ValueError, RuntimeError, ParameterException) as exc:  # refused start-up parameters
         print(f'error: {exc}', flush=True)
         return 2

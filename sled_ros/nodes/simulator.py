@@ -12,12 +12,17 @@ so it arrives at start and again after sled_params restarts) and each change fro
 on (profile, rail and initial state apply at the next run). Without sled_params the
 reference configuration is used, and the log says so.
 
-Services: ~/start (begin, or resume after a stop), ~/stop (pause), ~/reset (back to t = 0:
-the next start begins a new run with a new run id).
+Services: ~/start (begin, or resume after a stop), ~/stop (pause), ~/reset (end the run;
+with autostart a new one begins at t = 0 with a new run id, else at the next ~/start).
+
+At time_scale 0 a run that waits `stall_s` for an acknowledgement is reported as stalled
+(the log, and ERROR on /diagnostics naming the topic and its subscriptions) until it moves.
+Threads and locks follow the model at the top of sled_ros/nodes/ros.py.
 """
 
 from __future__ import annotations
 
+import secrets
 import threading
 import time
 from datetime import datetime
@@ -125,7 +130,8 @@ class SimulatorNode(ros.SledNode):
                                                      'the analog computer, 0 as fast as subscribers take it', 0.0, 1000.0))
         self.declare_parameter('model', 'both', d(str, 'lateral, vertical or both (next run)', choices=tuple(MODELS)))
         self.declare_parameter('autostart', True, d(bool, 'start a run once the configuration is known'))
-        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled'))
+        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled '
+                                                            '(at start-up)', read_only=True))
         self.declare_parameter('config_wait_s', 2.0, d(float, 'wait for sled_params this long before '
                                                         'using the reference configuration [s]', 0.0, 60.0))
         self.declare_parameter('block_samples', 250, d(int, 'samples per acknowledged block at time_scale 0', 1, 1000))
@@ -150,12 +156,11 @@ class SimulatorNode(ros.SledNode):
         self._ahead: Lookahead | None = None
         self.progress = IDLE  # for every other thread (the module ros's concurrency model)
         self.stall = ''  # why the run makes no progress (empty while it does)
-        self._runs = 0
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
         self._autostart = bool(self.get_parameter('autostart').value)
         self._wait_until = time.monotonic() + self.get_parameter('config_wait_s').value
-        self.dropped = 0  # samples a publisher could not take (a stalled subscriber in real time)
+        self.dropped = 0  # samples not published whole because publish() failed
         self.late_s = 0.0  # how long after its due time the last paced sample was published
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
@@ -213,13 +218,24 @@ class SimulatorNode(ros.SledNode):
         return response
 
     def _srv_reset(self, request, response):
+        """End the current run (its last status says `reset`, so a recorder closes its bag at
+        once) and, with autostart, begin a new one at t = 0 (else at the next ~/start)."""
         with self._cond:
+            sim, stream, progress = self._sim, self._stream, self.progress
             self._running = False
             self._sim = self._stream = self._ahead = None
             self.progress = IDLE
+            if stream is not None:
+                k = progress.next_k
+                self._diag.publish(stream.status(int(sim.stamp_ns(k)), k, STOPPED, False, 'reset'))
+            if self.get_parameter('autostart').value:
+                response.success, started = self._start()
+                response.message = f'reset: {started}'
+            else:
+                response.success, response.message = True, 'reset: ~/start begins a new run at t = 0'
             self._cond.notify_all()
-        response.success, response.message = True, 'reset: the next start begins a new run at t = 0'
-        self._publish_status()
+        if not self._running:
+            self._publish_status()
         return response
 
     def _start(self) -> tuple[bool, str]:
@@ -236,8 +252,8 @@ class SimulatorNode(ros.SledNode):
         return True, f'{self._stream.run_id} started at t = {self.position_s:.3f} s'
 
     def _new_run(self) -> None:
-        self._runs += 1
-        run_id = f'run_{datetime.now().strftime("%Y%m%d-%H%M%S")}_{self._runs}'
+        # unique across processes and hosts: the time, and 48 random bits
+        run_id = f'run_{datetime.now().strftime("%Y%m%d-%H%M%S")}_{secrets.token_hex(6)}'
         self._sim = Simulation(self._cfg, model=self.get_parameter('model').value,
                                rate_hz=self.get_parameter('rate_hz').value)
         self._stream = TelemetryStream(self._sim, run_id, extra_values=self._node_values)
@@ -340,6 +356,7 @@ class SimulatorNode(ros.SledNode):
         simulated second, 8 s apart at the analog pace), so that a recorder that missed the
         first status, or started late, soon learns the run id."""
         pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items()]
+        i = 0
         try:
             for i in range(len(chunk.samples)):
                 for pub, rows in pubs:
@@ -354,8 +371,8 @@ class SimulatorNode(ros.SledNode):
                 self._status_wall = now
         except Exception as exc:  # noqa: BLE001 - rclpy's RCLError; anything at shutdown
             if self.context.ok():
-                self.dropped += 1
-                self.get_logger().warning(f'a subscriber does not keep up, a message was lost: {exc}',
+                self.dropped += len(chunk) - i  # this sample and the rest of the chunk are not (all) out
+                self.get_logger().warning(f'publishing failed, {len(chunk) - i} samples lost: {exc}',
                                           throttle_duration_sec=1.0)
             return
         if acknowledged:
