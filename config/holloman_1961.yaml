@@ -51,6 +51,7 @@ sled_params:
       theta: 0.0
     wind:
       force: 0.0
+      x_cp: 0.0
       gust:
         amplitude: 0.0
         start: 0.0

@@ -18,7 +18,8 @@ from scipy.integrate import solve_ivp
 from sled_ros.analysis.linear import lateral_analysis
 from sled_ros.analysis.spectrum import dominant_frequency
 from sled_ros.model import Simulation
-from sled_ros.model.dynamics import P_VL1, P_VL2, reference_lateral_rhs, vertical_state_space
+from sled_ros.model.dynamics import (P_VL1, P_VL2, reference_lateral_rhs, vertical_matrices,
+                                     vertical_state_space)
 from sled_ros.model.parameters import FT, LB_PER_FT, defaults
 
 STRAIGHT = {'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}
@@ -173,16 +174,54 @@ def _rail_files(tmp_path):
 def test_mirror_image_run_mirrors_every_channel(tmp_path):
     rail, mirror = _rail_files(tmp_path)
     _, a = run({'rail.file': str(rail), 'slipper.play_inner': 6e-4, 'slipper.play_outer': 9e-4,
-                'initial.y': 1e-4, 'initial.psi': -2e-4, 'wind.force': 3000.0})
-    # mirrored: y -> -y, left and right rails swapped and negated, inner and outer play swapped
-    _, b = run({'rail.file': str(mirror), 'slipper.play_inner': 9e-4, 'slipper.play_outer': 6e-4,
-                'initial.y': -1e-4, 'initial.psi': 2e-4, 'wind.force': -3000.0})
-    window = a['t'] <= 2.0  # rough rails: chaotic later, see the module docstring
+                'initial.y': 1e-4, 'initial.psi': -2e-4, 'wind.force': 3000.0, 'wind.x_cp': 0.4})
+    # mirrored: y -> -y, left and right rails swapped and negated; the plays stay as they are
+    # (inner is toward the track centre on both rails: MODEL.md A)
+    _, b = run({'rail.file': str(mirror), 'slipper.play_inner': 6e-4, 'slipper.play_outer': 9e-4,
+                'initial.y': -1e-4, 'initial.psi': 2e-4, 'wind.force': -3000.0, 'wind.x_cp': 0.4})
+    # rough rails: chaotic later (the module docstring). The mirrored run sums the slippers' moments
+    # in another order: rounding-level apart (3e-12 of the peak at 1.5 s) until a grazing contact
+    # near 1.6 s goes the other way in one step
+    window = a['t'] <= 1.5
     assert np.abs(a['s_front'][window]).max() > 1000
     for ours, theirs in [('y', 'y'), ('psi', 'psi'), ('s1', 's2'), ('s2', 's1'), ('s3', 's4'), ('s4', 's3'),
                          ('e1', 'e2'), ('s_front', 's_front'), ('s_rear', 's_rear')]:
         scale = np.abs(a[ours][window]).max()
         assert np.abs(b[theirs][window] + a[ours][window]).max() < 1e-9 * scale, ours
+
+
+def test_the_inner_play_closes_first_when_the_wind_pushes_toward_it():
+    """Inner play 0.4 mm, outer 1.2 mm, a wind to the left (+y): the right slippers move
+    toward the track centre, so they touch first, when the c.g. is 0.4 mm left of the middle."""
+    sim, b = run(dict(STRAIGHT, **{'slipper.play_inner': 4e-4, 'slipper.play_outer': 1.2e-3, 'wind.force': 2000.0,
+                                   'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 2.0}))
+    touching = np.nonzero((b['s1'] != 0) | (b['s2'] != 0) | (b['s3'] != 0) | (b['s4'] != 0))[0]
+    first = touching[0]
+    assert b['s1'][first] == 0 and b['s3'][first] == 0  # not the left ones
+    assert b['s2'][first] < 0 or b['s4'][first] < 0  # a right one, pushed back to the right
+    assert b['y'][first - 1] < 4e-4 < b['y'][first]  # the sample before the touch, and the one after it
+
+
+def test_a_steady_wind_at_its_centre_of_pressure_gives_the_static_equilibrium():
+    """Zero play, straight rails, constant speed: the run settles where the linear model's
+    static equations put it, 2K y + (2L - Yb U^2) psi = W and
+    2L y + (2M - T* l3 - Nb U^2) psi = W x_cp (MODEL.md A, the linearized system)."""
+    u, wind, x_cp = 400.0, 3000.0, 0.8
+    cfg = dict(STRAIGHT, **{'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'wind.force': wind,
+                            'wind.x_cp': x_cp, 'profile.u0': u, 'profile.u_max': u, 'profile.hold_s': 90.0})
+    # 90 s: the slower mode decays at 0.24 /s at this speed
+    sim, b = run(cfg)
+    c = sim.cfg
+    k_f, k_r, l1, l2, l3, d = (c['slipper.front.stiffness'], c['slipper.rear.stiffness'], c['lateral.l_front'],
+                               c['lateral.l_rear'], c['lateral.l_coupling'], c['lateral.gauge'])
+    yb, nb = c['aero.rho'] / 2 * d**2 * c['aero.c_y_beta'], c['aero.rho'] / 2 * d**3 * c['aero.c_n_beta']
+    thrust = c['aero.rho'] / 2 * u**2 * c['aero.drag_area']  # at constant speed, the drag
+    big_k, big_l, big_m = k_f + k_r, k_f * l1 - k_r * l2, k_f * l1**2 + k_r * l2**2
+    y, psi = np.linalg.solve([[2 * big_k, 2 * big_l - yb * u**2], [2 * big_l, 2 * big_m - thrust * l3 - nb * u**2]],
+                             [wind, wind * x_cp])
+    assert abs(psi) > 1e-6  # the moment W x_cp turns the sled
+    assert b['y'][-1] == pytest.approx(y, rel=1e-6)
+    assert b['psi'][-1] == pytest.approx(psi, rel=1e-6)
 
 
 def test_rough_rails_make_the_motion_chaotic():
@@ -221,13 +260,21 @@ def test_vertical_model_agrees_with_an_independent_integrator():
     a, b = vertical_state_space(sim.cfg)
     l1, l2 = sim.p[P_VL1], sim.p[P_VL2]  # lever arms
 
-    def rhs(t, x):
+    def rhs_rail(t):
         pos = float(sim.profile.at(t)[0])
-        z = [sim.rail.sample('vertical', pos + l1), sim.rail.sample('vertical', pos - l2)]
-        return a @ x + b @ z
+        return [sim.rail.sample('vertical', pos + l1), sim.rail.sample('vertical', pos - l2)]
 
+    def rhs(t, x):
+        return a @ x + b @ rhs_rail(t)
+
+    # at rest at the static equilibrium on the rail under the slippers, plus initial.z, .theta
+    _, _, stiffness = vertical_matrices(sim.cfg)
+    kt = sim.cfg['vertical.contact.stiffness']
+    rail0 = rhs_rail(0.0)
     x0 = np.zeros(8)
-    x0[0], x0[1] = 1e-3, 2e-3
+    x0[:4] = np.linalg.solve(stiffness, [0, 0, kt * rail0[0], kt * rail0[1]])
+    x0[0] += 1e-3
+    x0[1] += 2e-3
     ref = solve_ivp(rhs, (0, block['t'][-1]), x0, method='DOP853', rtol=1e-10, atol=1e-14,
                     t_eval=block['t'], max_step=2e-4)
     for i, channel in ((0, 'z'), (1, 'theta'), (4, 'z_rate'), (5, 'theta_rate')):

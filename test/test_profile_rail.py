@@ -7,6 +7,7 @@ from conftest import write_params
 from sled_ros.model import Simulation, load_config
 from sled_ros.model.parameters import ConfigError, FT, G, defaults, resolve
 from sled_ros.model.profile import ACCELERATE, BRAKE, COAST, STOPPED, VelocityProfile
+from sled_ros.model.dynamics import vertical_matrices, vertical_state_space
 from sled_ros.model.rail import RailProfile, fra_psd
 
 
@@ -86,15 +87,71 @@ def test_generated_rails_follow_the_fra_spectrum_in_band():
     assert spectrum[outside].max() < 1e-20 * spectrum[band].max()
 
 
-def test_rail_file_is_resampled_and_must_cover_the_run(tmp_path):
-    path = tmp_path / 'rail.csv'
+def rail_file(path, x, left, right, vertical):
+    np.savetxt(path, np.c_[x, left, right, vertical], delimiter=',', header='x,left,right,vertical', comments='')
+    return path
+
+
+def test_rail_file_passes_through_its_points_and_must_cover_the_run(tmp_path):
     x = np.arange(-20.0, 200.0, 0.5)
-    np.savetxt(path, np.c_[x, 1e-4 * np.sin(x), -1e-4 * np.sin(x), np.zeros_like(x)], delimiter=',',
-               header='x,left,right,vertical', comments='')
-    rail = RailProfile.from_csv(path, -10.0, 100.0, 0.25)
-    assert rail.sample('left', 3.0) == pytest.approx(1e-4 * np.sin(3.0), rel=0.02)
+    path = rail_file(tmp_path / 'rail.csv', x, 1e-4 * np.sin(x), -1e-4 * np.sin(x), np.zeros_like(x))
+    rail = RailProfile.from_csv(path, -10.0, 100.0)
+    assert rail.sample('left', x[40:60]) == pytest.approx(1e-4 * np.sin(x[40:60]), abs=1e-15)
+    assert rail.sample('left', 3.1) == pytest.approx(1e-4 * np.sin(3.1), rel=1e-3)
     with pytest.raises(ConfigError, match='covers'):
-        RailProfile.from_csv(path, -10.0, 1000.0, 0.25)
+        RailProfile.from_csv(path, -10.0, 1000.0)
+
+
+@pytest.mark.parametrize('points_per_wavelength', [6, 8, 12, 30])
+def test_a_single_sine_rail_file_drives_the_vertical_model_as_its_frequency_response_says(tmp_path,
+                                                                                         points_per_wavelength):
+    """The steady vertical response to a rail file that is one sine of wavelength lam, sampled
+    points_per_wavelength times, against the exact frequency response of M, C, K at U / lam:
+    within 0.5 % (before, the file was resampled onto the 0.25-m generator grid and
+    interpolated again, losing sinc^2(spacing / lam): 8.8 % at 1.5 m)."""
+    u, lam, amplitude = 45.0, 1.5, 1e-4  # 30 Hz: between the body modes and the slipper modes
+    spacing = lam / points_per_wavelength
+    x = np.arange(-20.0, 300.0, spacing)
+    path = rail_file(tmp_path / 'sine.csv', x, 0 * x, 0 * x, amplitude * np.sin(2 * np.pi * x / lam))
+    sim = Simulation({'rail.file': str(path), 'profile.u0': u, 'profile.u_max': u, 'profile.hold_s': 5.0},
+                     model='vertical', rate_hz=2000.0)
+    block = sim.run()
+    mass, damping, stiffness = vertical_matrices(sim.cfg)
+    c = sim.cfg
+    omega = 2 * np.pi * u / lam
+    l1, l2, kt = c['vertical.a1'] - c['vertical.e1'], c['vertical.a2'] - c['vertical.e2'], c['vertical.contact.stiffness']
+    # the rail under the front slipper leads the c.g. by l1, the rear one lags by l2
+    force = kt * amplitude * np.array([0, 0, np.exp(1j * omega * l1 / u), np.exp(-1j * omega * l2 / u)])
+    response = np.linalg.solve(stiffness - omega**2 * mass + 1j * omega * damping, force)
+    # the motion is the forced response plus the model's own damped modes (0.1 % damped for
+    # the body: they ring for the whole run); a least-squares fit of both separates them
+    t = block['t']
+    modes = [lam_ for lam_ in np.linalg.eigvals(vertical_state_space(sim.cfg)[0]) if lam_.imag > 0]
+    basis = [np.cos(omega * t), np.sin(omega * t)]
+    for lam_ in modes:
+        basis += [np.exp(lam_.real * t) * np.cos(lam_.imag * t), np.exp(lam_.real * t) * np.sin(lam_.imag * t)]
+    for channel, exact in (('z', abs(response[0])), ('theta', abs(response[1]))):
+        coef, *_ = np.linalg.lstsq(np.array(basis).T, block[channel], rcond=None)
+        assert np.hypot(coef[0], coef[1]) == pytest.approx(exact, rel=0.005), channel
+
+
+def test_a_rail_that_is_only_offset_sets_nothing_moving(tmp_path):
+    """The vertical model starts at its equilibrium on the rail as it lies under the slippers."""
+    x = np.arange(-20.0, 200.0, 0.25)
+    path = rail_file(tmp_path / 'offset.csv', x, 0 * x, 0 * x, np.full_like(x, 1e-3))
+    block = Simulation({'rail.file': str(path), 'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 1.0},
+                       model='vertical').run()
+    assert np.abs(block['z'] - 1e-3).max() < 1e-15
+    for channel in ('theta', 'z_rate', 'theta_rate', 'gap1', 'gap2', 'contact1', 'contact2'):
+        assert np.abs(block[channel]).max() < 1e-12, channel
+
+
+def test_initial_z_and_theta_add_to_the_equilibrium_on_the_rail(tmp_path):
+    x = np.arange(-20.0, 200.0, 0.25)
+    path = rail_file(tmp_path / 'offset.csv', x, 0 * x, 0 * x, np.full_like(x, 1e-3))
+    sim = Simulation({'rail.file': str(path), 'initial.z': 2e-4, 'initial.theta': 1e-3, 'profile.u0': 100.0,
+                      'profile.u_max': 100.0, 'profile.hold_s': 1.0}, model='vertical')
+    assert sim.vertical_state[:4] == pytest.approx([1.2e-3, 1e-3, 1e-3, 1e-3], abs=1e-15)
 
 
 def test_straight_rails_leave_a_centred_sled_at_rest():

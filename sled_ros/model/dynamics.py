@@ -6,12 +6,15 @@ A. Lateral/yaw (Brauns & Melkus 1961, MODEL.md part A), state (y, psi, ydot, psi
     e2 = y + l1 sin psi + (D/2)(1 - cos psi) - r2(x + l1)      right front
     e3 = y - l2 sin psi - (D/2)(1 - cos psi) - r1(x - l2)      left rear
     e4 = y - l2 sin psi + (D/2)(1 - cos psi) - r2(x - l2)      right rear
-    S_i = -k_i dz(e_i),  dz = dead zone: e - p_out above p_out, e + p_in below -p_in, else 0
+    S_i = -k_i dz(e_i),  dz = dead zone: e - upper above upper, e + lower below -lower, else 0
+          the gaps mirrored left to right: left slippers (1, 3) lower = p_in, upper = p_out,
+          right slippers (2, 4) lower = p_out, upper = p_in (inner play toward the track centre)
     Y = q D^2 c_y_beta beta,  N = q D^3 (c_n_beta beta + c_n_r psidot D / U),  beta = psi - ydot / U
     T* = m dU/dt + q A_drag                                     thrust surplus at the coupling
     m ydd    = Y + S1 + S2 + S3 + S4 + W(t)
     Iz psidd = N + S1 (l1 cos psi - D/2 sin psi) + S2 (l1 cos psi + D/2 sin psi)
                  - S3 (l2 cos psi + D/2 sin psi) - S4 (l2 cos psi - D/2 sin psi) + T* l3 sin psi
+                 + W(t) x_cp                                    the wind's centre of pressure
 
   (implemented in `_lateral`; the aerodynamic terms are written with q beta =
   (rho/2)(U^2 psi - U ydot) so that nothing divides by U.)
@@ -48,8 +51,8 @@ from numba import njit
 # ---- packed parameter vector (built by pack_parameters) -------------------------------
 (P_INV_M, P_INV_IZ, P_M, P_L1, P_L2, P_L3, P_HALF_D, P_YB, P_NB, P_NR, P_DRAG, P_KF, P_KR,
  P_PIN, P_POUT, P_WIND, P_GUST_A, P_GUST_T0, P_GUST_T, P_SMALL, P_MAX_ANGLE, P_MAX_DISP,
- P_VL1, P_VL2, P_KT, P_RAIL_X0, P_RAIL_INV_DX, P_RAIL_N, P_N_BREAKS, P_MODEL) = range(30)
-N_PARAMS = 30
+ P_VL1, P_VL2, P_KT, P_RAIL_X0, P_RAIL_INV_DX, P_RAIL_N, P_N_BREAKS, P_MODEL, P_WIND_X) = range(31)
+N_PARAMS = 31
 # Sizes of the rail and profile arrays live in p: a compiled helper that reads an array
 # argument's shape costs ~40 ns per call (numba reference counting), too much in the loop.
 LATERAL, VERTICAL = 1, 2  # bits of P_MODEL
@@ -147,6 +150,7 @@ def pack_parameters(cfg: Mapping, model_bits: int, rails: np.ndarray, rail_x0: f
     p[P_PIN], p[P_POUT] = cfg['slipper.play_inner'], cfg['slipper.play_outer']
     p[P_WIND], p[P_GUST_A] = cfg['wind.force'], cfg['wind.gust.amplitude']
     p[P_GUST_T0], p[P_GUST_T] = cfg['wind.gust.start'], cfg['wind.gust.duration']
+    p[P_WIND_X] = cfg['wind.x_cp']
     p[P_SMALL], p[P_MAX_ANGLE] = cfg['limits.small_angle'], cfg['limits.max_angle']
     p[P_MAX_DISP] = cfg['limits.max_displacement']
     p[P_VL1] = cfg['vertical.a1'] - cfg['vertical.e1']
@@ -158,10 +162,18 @@ def pack_parameters(cfg: Mapping, model_bits: int, rails: np.ndarray, rail_x0: f
     return p
 
 
-def initial_state(cfg: Mapping) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(cfg: Mapping, rail_front: float = 0.0, rail_rear: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(lateral, vertical) state at t = 0. The vertical model starts at rest at its static
+    equilibrium on the rail as it lies under the slippers (rail heights rail_front,
+    rail_rear [m]: K q = (0, 0, kt z1, kt z2)), plus initial.z and initial.theta (MODEL.md
+    B), so that a rail that is merely offset or tilted sets nothing ringing."""
     lateral = np.array([cfg['initial.y'], cfg['initial.psi'], 0.0, 0.0])
+    _, _, stiffness = vertical_matrices(cfg)
+    kt = cfg['vertical.contact.stiffness']
     vertical = np.zeros(N_VERTICAL)
-    vertical[0], vertical[1] = cfg['initial.z'], cfg['initial.theta']
+    vertical[:4] = np.linalg.solve(stiffness, [0.0, 0.0, kt * rail_front, kt * rail_rear])
+    vertical[0] += cfg['initial.z']
+    vertical[1] += cfg['initial.theta']
     return lateral, vertical
 
 
@@ -209,24 +221,34 @@ def _profile(t, p, segs):
     return segs[1, i] + segs[2, i] * tau + 0.5 * a * tau * tau, segs[2, i] + a * tau, a
 
 
+@njit(**HELPER, inline='always')
+def _gaps(i, p):
+    """(lower, upper): slipper i's play below and above e = 0. The inner play closes toward
+    the track centre, so it is below on the left rail (slippers 0, 2: y is positive to the
+    left) and above on the right (1, 3): left and right mirrored (MODEL.md A)."""
+    if i % 2 == 0:
+        return p[P_PIN], p[P_POUT]
+    return p[P_POUT], p[P_PIN]
+
+
 @njit(**HELPER)
-def _contact(e, p_in, p_out):
-    """Contact mode of a slipper at displacement e: +1 beyond p_out, -1 beyond -p_in, else 0."""
-    if e > p_out:
+def _contact(e, lower, upper):
+    """Contact mode of a slipper at displacement e: +1 beyond upper, -1 beyond -lower, else 0."""
+    if e > upper:
         return 1
-    if e < -p_in:
+    if e < -lower:
         return -1
     return 0
 
 
 @njit(**HELPER)
-def _spring(e, mode, p_in, p_out):
+def _spring(e, mode, lower, upper):
     """Deflection of the slipper beam in contact mode `mode`: the dead zone dz(e) of MODEL.md,
     continued smoothly past the edge while a step is integrated in one mode."""
     if mode == 1:
-        return e - p_out
+        return e - upper
     if mode == -1:
-        return e + p_in
+        return e + lower
     return 0.0
 
 
@@ -251,11 +273,11 @@ def _lateral(t, y, psi, yd, psid, modes, p, segs, rails):
     front_rate, rear_rate = yd + l1 * cp * psid, yd - l2 * cp * psid
     e1, e2 = front - bow - r1f, front + bow - r2f
     e3, e4 = rear - bow - r1r, rear + bow - r2r
-    p_in, p_out = p[P_PIN], p[P_POUT]
+    p_in, p_out = p[P_PIN], p[P_POUT]  # left slippers (lower, upper) = (p_in, p_out); right mirrored
     s1 = -p[P_KF] * _spring(e1, modes[0], p_in, p_out)
-    s2 = -p[P_KF] * _spring(e2, modes[1], p_in, p_out)
+    s2 = -p[P_KF] * _spring(e2, modes[1], p_out, p_in)
     s3 = -p[P_KR] * _spring(e3, modes[2], p_in, p_out)
-    s4 = -p[P_KR] * _spring(e4, modes[3], p_in, p_out)
+    s4 = -p[P_KR] * _spring(e4, modes[3], p_out, p_in)
     u2beta = u * u * psi - u * yd  # U^2 beta
     thrust = p[P_M] * a + p[P_DRAG] * u * u
     wind = p[P_WIND]
@@ -267,7 +289,7 @@ def _lateral(t, y, psi, yd, psid, modes, p, segs, rails):
     psidd = (p[P_NB] * u2beta + p[P_NR] * u * psid
              + s1 * (l1 * cp - hd * sp) + s2 * (l1 * cp + hd * sp)
              - s3 * (l2 * cp + hd * sp) - s4 * (l2 * cp - hd * sp)
-             + thrust * p[P_L3] * sp) * p[P_INV_IZ]
+             + thrust * p[P_L3] * sp + wind * p[P_WIND_X]) * p[P_INV_IZ]
     return (ydd, psidd, e1, e2, e3, e4,
             front_rate - bow_rate - g1f * u, front_rate + bow_rate - g2f * u,
             rear_rate - bow_rate - g1r * u, rear_rate + bow_rate - g2r * u,
@@ -278,8 +300,8 @@ def _lateral(t, y, psi, yd, psid, modes, p, segs, rails):
 def _modes_of(d, p):
     """Contact modes of the four slippers from their displacements in d."""
     p_in, p_out = p[P_PIN], p[P_POUT]
-    return (_contact(d[2], p_in, p_out), _contact(d[3], p_in, p_out),
-            _contact(d[4], p_in, p_out), _contact(d[5], p_in, p_out))
+    return (_contact(d[2], p_in, p_out), _contact(d[3], p_out, p_in),
+            _contact(d[4], p_in, p_out), _contact(d[5], p_out, p_in))
 
 
 @njit(**HELPER)
@@ -351,25 +373,26 @@ def _first_exit(g0, m0, g1, m1):
 
 
 @njit(**HELPER)
-def _first_contact_change(h, d0, d1, modes, p_in, p_out, on_edge, on_side):
+def _first_contact_change(h, d0, d1, modes, p, on_edge, on_side):
     """(fraction of the step, slipper, new mode, edge) of the first contact change in a
     step integrated in fixed `modes`; fraction 2.0 if none. d0, d1: _lateral at the ends.
-    Slipper `on_edge` starts on edge `on_side` (+1 outer, -1 inner): it has just crossed it,
+    Slipper `on_edge` starts on edge `on_side` (+1 upper, -1 lower): it has just crossed it,
     whatever the interpolation error of the crossing left in its displacement."""
     first, which, new_mode, side = 2.0, -1, 0, 0
     for i in range(4):
         e0, e1, r0, r1 = d0[2 + i], d1[2 + i], d0[6 + i] * h, d1[6 + i] * h
+        lower, upper = _gaps(i, p)
         mode = modes[i]
-        if mode >= 0:  # the outer edge: below it in mode 0, above it in mode 1
+        if mode >= 0:  # the upper edge: below it in mode 0, above it in mode 1
             sign = -1.0 if mode == 0 else 1.0
-            g0 = 0.0 if (i == on_edge and on_side == 1) else sign * (e0 - p_out)
-            theta = _first_exit(g0, sign * r0, sign * (e1 - p_out), sign * r1)
+            g0 = 0.0 if (i == on_edge and on_side == 1) else sign * (e0 - upper)
+            theta = _first_exit(g0, sign * r0, sign * (e1 - upper), sign * r1)
             if theta < first:
                 first, which, new_mode, side = theta, i, 1 - mode, 1
-        if mode <= 0:  # the inner edge: above it in mode 0, below it in mode -1
+        if mode <= 0:  # the lower edge: above it in mode 0, below it in mode -1
             sign = 1.0 if mode == 0 else -1.0
-            g0 = 0.0 if (i == on_edge and on_side == -1) else sign * (e0 + p_in)
-            theta = _first_exit(g0, sign * r0, sign * (e1 + p_in), sign * r1)
+            g0 = 0.0 if (i == on_edge and on_side == -1) else sign * (e0 + lower)
+            theta = _first_exit(g0, sign * r0, sign * (e1 + lower), sign * r1)
             if theta < first:
                 first, which, new_mode, side = theta, i, -1 - mode, -1
     return first, which, new_mode, side
@@ -400,7 +423,7 @@ def _lateral_interval(t, t_end, lat, d, modes, p, segs, rails, counts):
         d_end = _lateral(t_end, y1, psi1, yd1, psid1, modes, p, segs, rails)
         if not locate or split == MAX_EVENT_SPLITS:
             break
-        theta, which, new_mode, on_side = _first_contact_change(h, d, d_end, modes, p_in, p_out, on_edge, on_side)
+        theta, which, new_mode, on_side = _first_contact_change(h, d, d_end, modes, p, on_edge, on_side)
         if theta > 1.0:
             break
         # step exactly to the contact change, switch that slipper's mode, go on from there
@@ -564,6 +587,8 @@ def reference_lateral_rhs(sim) -> 'callable':
     p_in, p_out = cfg['slipper.play_inner'], cfg['slipper.play_outer']
     along = np.array([l1, l1, -l2, -l2])  # slipper positions along the sled
     side = np.array([-1.0, 1.0, -1.0, 1.0])  # left slippers: -(D/2)(1 - cos psi)
+    lower = np.where(side < 0, p_in, p_out)  # the inner play closes toward the track centre
+    upper = np.where(side < 0, p_out, p_in)
     grid = rail.x
     gust = cfg['wind.gust.amplitude'], cfg['wind.gust.start'], cfg['wind.gust.duration']
 
@@ -572,7 +597,7 @@ def reference_lateral_rhs(sim) -> 'callable':
         x, u, a = (float(v) for v in profile.at(t))
         r = np.array([np.interp(x + along[i], grid, rail.left if side[i] < 0 else rail.right) for i in range(4)])
         e = y + along * np.sin(psi) + side * d / 2 * (1 - np.cos(psi)) - r
-        s = -k * np.where(e > p_out, e - p_out, np.where(e < -p_in, e + p_in, 0.0))
+        s = -k * np.where(e > upper, e - upper, np.where(e < -lower, e + lower, 0.0))
         q_beta = rho / 2 * (u * u * psi - u * yd)
         side_force = q_beta * d**2 * c_y
         yaw_moment = q_beta * d**3 * c_nb + rho / 2 * d**4 * c_nr * u * psid
@@ -583,7 +608,7 @@ def reference_lateral_rhs(sim) -> 'callable':
         arms = np.array([l1 * np.cos(psi) - d / 2 * np.sin(psi), l1 * np.cos(psi) + d / 2 * np.sin(psi),
                          -(l2 * np.cos(psi) + d / 2 * np.sin(psi)), -(l2 * np.cos(psi) - d / 2 * np.sin(psi))])
         ydd = (side_force + s.sum() + wind) / m
-        psidd = (yaw_moment + arms @ s + thrust * l3 * np.sin(psi)) / iz
+        psidd = (yaw_moment + arms @ s + thrust * l3 * np.sin(psi) + wind * cfg['wind.x_cp']) / iz
         return [yd, psid, ydd, psidd]
 
     return rhs

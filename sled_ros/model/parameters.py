@@ -63,8 +63,8 @@ def _p(name, default, unit, description, low=None, high=None, low_open=False, li
 PLAY_FIG11 = 0.0026 * FT  # 0.792 mm
 SPECS: tuple[ParamSpec, ...] = (
     # slippers (paper: inner and outer play, beam stiffness per slipper)
-    _p('slipper.play_inner', PLAY_FIG11, 'm', 'play of each slipper on the -e side (dead zone)', 0.0, 0.05),
-    _p('slipper.play_outer', PLAY_FIG11, 'm', 'play of each slipper on the +e side (dead zone)', 0.0, 0.05),
+    _p('slipper.play_inner', PLAY_FIG11, 'm', 'play of each slipper toward the track centre (dead zone)', 0.0, 0.05),
+    _p('slipper.play_outer', PLAY_FIG11, 'm', 'play of each slipper away from the track centre (dead zone)', 0.0, 0.05),
     _p('slipper.front.stiffness', 1e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each front slipper beam', 0.0, 1e10, True),
     _p('slipper.rear.stiffness', 2e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each rear slipper beam', 0.0, 1e10, True),
     # lateral/yaw rigid body (MODEL.md part A)
@@ -103,11 +103,13 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('initial.psi', 0.0, 'rad', 'initial yaw angle', -0.0174, 0.0174, live=False),
     _p('initial.z', 0.0, 'm', 'initial vertical body offset', -0.05, 0.05, live=False),
     _p('initial.theta', 0.0, 'rad', 'initial pitch angle', -0.0174, 0.0174, live=False),
-    # side wind at the c.g.: constant plus an optional 1-cosine gust
+    # side wind: constant plus an optional 1-cosine gust, at a centre of pressure
     _p('wind.force', 0.0, 'N', 'constant side-wind force (+y)', -1e6, 1e6),
     _p('wind.gust.amplitude', 0.0, 'N', 'peak of a 1-cosine gust added to wind.force', -1e6, 1e6),
     _p('wind.gust.start', 0.0, 's', 'time the gust begins', 0.0, 1e5),
     _p('wind.gust.duration', 0.0, 's', 'gust length (0: no gust)', 0.0, 1e4),
+    _p('wind.x_cp', 0.0, 'm', "the wind's centre of pressure ahead of the c.g. (adds the yaw moment W x_cp)",
+       -50.0, 50.0),
     # rail irregularity: random profiles from the FRA spatial PSD, band-limited, scaled to an RMS
     _p('rail.amplitude', 0.005 * 0.0254, 'm', 'RMS lateral irregularity of the left (master) rail; 0 = straight rails', 0.0, 0.01, live=False),
     _p('rail.right_ratio', 2.0, '', 'RMS of the right rail relative to the left', 0.0, 100.0, live=False),

@@ -60,8 +60,14 @@ class RailProfile:
                    _synthesize(*args, vertical_amplitude, vertical_rng))
 
     @classmethod
-    def from_csv(cls, path: str | Path, x_min: float, x_max: float, spacing: float) -> 'RailProfile':
-        """Read columns x, left, right, vertical [m]; resampled to `spacing`; must cover [x_min, x_max]."""
+    def from_csv(cls, path: str | Path, x_min: float, x_max: float) -> 'RailProfile':
+        """Read columns x, left, right, vertical [m]; must cover [x_min, x_max].
+
+        Sampled at the file's own resolution (MODEL.md B): a cubic spline through the file's
+        points, on a uniform grid FILE_REFINE times finer than its closest points (the
+        kernels interpolate linearly on a uniform grid, fast). A wavelength of six file
+        spacings keeps 99.7 % of its amplitude; linear interpolation of the file's points
+        would keep sinc^2(spacing / wavelength), 91 % there and 81 % at four spacings."""
         cols = read_csv_columns(path, ('x', 'left', 'right', 'vertical'))
         x = cols['x']
         bad = np.nonzero(np.diff(x) <= 0)[0]
@@ -70,18 +76,29 @@ class RailProfile:
         if len(x) < 2 or x[0] > x_min or x[-1] < x_max:
             have = f'[{x[0]:.1f}, {x[-1]:.1f}] m' if len(x) else 'nothing'
             raise ConfigError(f'{path}: rail.file: covers {have}, the run needs [{x_min:.1f}, {x_max:.1f}] m')
-        n = int(np.ceil((x_max - x_min) / spacing)) + 1
-        grid = x_min + spacing * np.arange(n)
-        return cls(x_min, spacing, *(np.interp(grid, x, cols[c]) for c in ('left', 'right', 'vertical')))
+        lo, hi = max(np.searchsorted(x, x_min, 'right') - 1, 0), min(np.searchsorted(x, x_max), len(x) - 1)
+        step = np.diff(x[lo:hi + 1]).min() / FILE_REFINE  # the file's points within the run, and one beyond
+        n = int(np.ceil((x[hi] - x[lo]) / step)) + 1
+        if n > MAX_RAIL_POINTS:
+            raise ConfigError(f'{path}: rail.file: points {step * FILE_REFINE:.2g} m apart over '
+                              f'{x[hi] - x[lo]:.0f} m are more than {MAX_RAIL_POINTS:.0e} grid points')
+        grid = x[lo] + (x[hi] - x[lo]) * np.arange(n) / (n - 1)
+        from scipy.interpolate import CubicSpline
+        kept = slice(max(lo - 2, 0), hi + 3)  # a few points beyond, so the spline's ends do not matter
+        return cls(x[lo], (x[hi] - x[lo]) / (n - 1),
+                   *(CubicSpline(x[kept], cols[c][kept], bc_type='natural')(grid) for c in ('left', 'right', 'vertical')))
 
     @classmethod
     def from_config(cls, cfg: Mapping, x_min: float, x_max: float) -> 'RailProfile':
         if cfg['rail.file']:
-            return cls.from_csv(cfg['rail.file'], x_min, x_max, cfg['rail.spacing'])
+            return cls.from_csv(cfg['rail.file'], x_min, x_max)
         if cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0:
             return cls.straight(x_min, x_max)
         return _generated(x_min, x_max, *(cfg[f'rail.{key}'] for key in GENERATOR_KEYS))
 
+
+FILE_REFINE = 8  # grid points per interval between a rail file's closest points
+MAX_RAIL_POINTS = 20_000_000  # about 480 MB for the three profiles
 
 GENERATOR_KEYS = ('spacing', 'amplitude', 'right_ratio', 'vertical_amplitude', 'seed', 'psd_cutoff',
                   'wavelength_min', 'wavelength_max')

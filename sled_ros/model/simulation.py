@@ -63,7 +63,10 @@ class Simulation:
                                np.append(self.profile.phases, STOPPED).astype(float)])
         self.rails = np.ascontiguousarray(np.vstack([self.rail.left, self.rail.right, self.rail.vertical]))
         self._pack()
-        self.lateral_state, self.vertical_state = dyn.initial_state(self.cfg)
+        x0 = float(self.profile.at(0.0)[0])
+        self.lateral_state, self.vertical_state = dyn.initial_state(
+            self.cfg, float(self.rail.sample('vertical', x0 + self.p[dyn.P_VL1])),
+            float(self.rail.sample('vertical', x0 - self.p[dyn.P_VL2])))
         self.k = 0  # index of the next sample
         self.counts = np.zeros(2, dtype=np.int64)  # located contact changes, lateral steps
         self.n_samples = int(math.floor(self.profile.duration * self.rate_hz + 1e-9)) + 1
