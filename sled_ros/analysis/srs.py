@@ -1,0 +1,75 @@
+"""Shock response spectrum (SRS) of an acceleration record, as test engineers read it
+(MIL-STD-810 Method 516, ISO 18431-4): the peak absolute acceleration of a bank of
+single-degree-of-freedom oscillators (natural frequency fn, quality factor Q, damping
+zeta = 1 / (2 Q)) whose base moves with the record.
+
+Each oscillator is the ramp-invariant digital filter of Smallwood (1981): exact for an input
+that is linear between samples, with, for the sample interval h, w = 2 pi fn,
+wd = w sqrt(1 - zeta^2), E = exp(-zeta w h), K = wd h, C = E cos K, S = E sin K, S' = S / K:
+
+    y[n] = (1 - S') x[n] + 2 (S' - C) x[n-1] + (E^2 - S') x[n-2] + 2 C y[n-1] - E^2 y[n-2]
+
+(x the base acceleration, y the oscillator's absolute acceleration). `positive` is the
+largest y, `negative` the largest -y, `maximax` the larger of the two, each over the record
+(pad it with zeros to include the residual response after a short pulse).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    frequencies_hz: np.ndarray
+    positive: np.ndarray  # [units of the record], the largest response of each oscillator
+    negative: np.ndarray  # the largest negative response, as a positive number
+    q: float
+
+    @property
+    def maximax(self) -> np.ndarray:
+        return np.maximum(self.positive, self.negative)
+
+
+def octave_frequencies(fmin: float, fmax: float, per_octave: int = 12) -> np.ndarray:
+    """fmin, fmin 2^(1/N), fmin 2^(2/N), ... up to fmax (N = per_octave) [Hz]."""
+    if not (0 < fmin <= fmax) or per_octave < 1:
+        raise ValueError(f'need 0 < fmin <= fmax and per_octave >= 1 (got {fmin}, {fmax}, {per_octave})')
+    n = int(np.floor(per_octave * np.log2(fmax / fmin) + 1e-9))
+    return fmin * 2.0 ** (np.arange(n + 1) / per_octave)
+
+
+def smallwood_coefficients(fn: float, fs: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of the ramp-invariant absolute-acceleration filter of an oscillator at fn [Hz],
+    sampled at fs [Hz], for lfilter."""
+    zeta = 1.0 / (2.0 * q)
+    w = 2.0 * np.pi * fn
+    h = 1.0 / fs
+    e = np.exp(-zeta * w * h)
+    k = w * np.sqrt(1.0 - zeta**2) * h
+    c, s = e * np.cos(k), e * np.sin(k)
+    sp = s / k
+    return np.array([1.0 - sp, 2.0 * (sp - c), e**2 - sp]), np.array([1.0, -2.0 * c, e**2])
+
+
+def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0) -> Spectrum:
+    """The SRS of `accel` (sampled at fs [Hz]) at each natural frequency. Oscillators above
+    fs / 2 cannot be represented; a fifth of fs is the usual upper end (ten samples a cycle
+    keep the filter within a fraction of a percent)."""
+    x = np.asarray(accel, dtype=float)
+    f = np.asarray(frequencies_hz, dtype=float)
+    if x.ndim != 1 or len(x) < 2:
+        raise ValueError('the record must be one signal of at least two samples')
+    if q <= 0.5:
+        raise ValueError(f'Q must be more than 0.5 (an underdamped oscillator), not {q}')
+    if f.size == 0 or f.min() <= 0 or f.max() >= fs / 2:
+        raise ValueError(f'frequencies must lie in (0, fs/2) = (0, {fs / 2:g}) Hz')
+    positive, negative = np.empty(len(f)), np.empty(len(f))
+    for i, fn in enumerate(f):  # each oscillator is one C-speed pass over the record
+        b, a = smallwood_coefficients(fn, fs, q)
+        y = lfilter(b, a, x)
+        positive[i], negative[i] = max(y.max(), 0.0), max(-y.min(), 0.0)
+    return Spectrum(f, positive, negative, float(q))

@@ -1,0 +1,125 @@
+"""Virtual accelerometers at payload stations: rigid-body kinematics of the simulated motion
+and a sensor model (issue 11; the ROS topics come later). No ROS.
+
+Kinematics. A station sits at r = (x, y, z) in body axes (x forward of the c.g., y left, z up,
+REP-103). The body's orientation is yaw psi about z, then pitch theta about y, as on
+/sled/odom: R = Rz(psi) Ry(theta) (positive theta puts the nose down, as z_b - L1 theta in the
+vertical model). The c.g. accelerates by (dU/dt, ydd, zdd) in the track frame, so the station
+accelerates by a_cg + Rdd r there, and its accelerometer's axes read
+
+    a_body = R^T (a_cg + Rdd r),   Rdd = d^2 R / dt^2 from psi, theta and their rates
+
+(exact rigid-body kinematics, no small-angle step: it holds the angular acceleration and the
+centripetal terms, (psidd x - psid^2 y) on the lateral axis for instance). This is the
+kinematic acceleration, without gravity: both models move about their static equilibrium. A
+real accelerometer reads specific force, the kinematic acceleration minus gravity: this plus
+R^T (0, 0, g), i.e. g cos theta on the vertical axis and -g sin theta on the along axis
+(g = 9.80665 m/s^2); add it where a test article's calibration wants the 1-g offset.
+
+Sensor model, the same for every station and axis, applied in this order:
+1. anti-alias low-pass at `bandwidth_hz`: a 4-pole Butterworth filter (scipy.signal.butter:
+   digital, by the bilinear transform with the corner prewarped, so -3 dB at bandwidth_hz and
+   |H(f)| = 1 / sqrt(1 + (tan(pi f / fs) / tan(pi bandwidth_hz / fs))^8)), applied causally,
+   as the analog filter in front of an ADC is, from rest; 0: none;
+2. white noise of one-sided density `noise_density` [m/s^2/sqrt(Hz)]: at the sample rate fs
+   its standard deviation is noise_density sqrt(fs / 2) (the density over the band 0 to fs/2);
+   drawn from `seed` and the station's index, so runs repeat; 0: none;
+3. clipping at +-`range` [m/s^2]; 0: none.
+With all three 0 the output is the kinematic acceleration exactly. The model keeps its
+filter and noise state, so that a run streamed in chunks reads as the same run in one piece.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FILTER_ORDER = 4
+
+
+@dataclass(frozen=True)
+class Station:
+    name: str
+    x: float  # [m] forward of the c.g.
+    y: float  # [m] left of it
+    z: float  # [m] above it
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z])
+
+
+def _rotations(angle: np.ndarray, axis: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R, dR/dangle, d2R/dangle2 of rotations about z or y, one 3 x 3 per angle."""
+    c, s, o, i = np.cos(angle), np.sin(angle), np.zeros_like(angle), np.ones_like(angle)
+    if axis == 'z':
+        rows = ((c, -s, o), (s, c, o), (o, o, i)), ((-s, -c, o), (c, -s, o), (o, o, o)), ((-c, s, o), (-s, -c, o), (o, o, o))
+    else:
+        rows = ((c, o, s), (o, i, o), (-s, o, c)), ((-s, o, c), (o, o, o), (-c, o, -s)), ((-c, o, -s), (o, o, o), (s, o, -c))
+    return tuple(np.moveaxis(np.array(m, dtype=float), (0, 1), (-2, -1)) for m in rows)
+
+
+def station_acceleration(channels, station: Station) -> np.ndarray:
+    """(n, 3) kinematic acceleration of the station in body axes (along, lateral, vertical)
+    [m/s^2], from a run's channels (accel, y_accel, z_accel, psi, theta with their rates and
+    accelerations)."""
+    psi, dpsi, ddpsi = (np.asarray(channels[k], dtype=float) for k in ('psi', 'psi_rate', 'psi_accel'))
+    th, dth, ddth = (np.asarray(channels[k], dtype=float) for k in ('theta', 'theta_rate', 'theta_accel'))
+    rz, rz1, rz2 = _rotations(psi, 'z')
+    ry, ry1, ry2 = _rotations(th, 'y')
+    drz, ddrz = rz1 * dpsi[:, None, None], rz1 * ddpsi[:, None, None] + rz2 * (dpsi**2)[:, None, None]
+    dry, ddry = ry1 * dth[:, None, None], ry1 * ddth[:, None, None] + ry2 * (dth**2)[:, None, None]
+    rotation = rz @ ry
+    rdd = ddrz @ ry + 2.0 * drz @ dry + rz @ ddry
+    cg = np.stack([np.asarray(channels[k], dtype=float) for k in ('accel', 'y_accel', 'z_accel')], axis=1)
+    track = cg + rdd @ station.position
+    return np.einsum('nji,nj->ni', rotation, track)  # R^T a
+
+
+class SensorModel:
+    """One station's accelerometer (three axes): filter, noise, clipping, with state."""
+
+    def __init__(self, rate_hz: float, noise_density: float = 0.0, bandwidth_hz: float = 0.0,
+                 range_: float = 0.0, seed: int = 0, index: int = 0):
+        if not rate_hz > 0:
+            raise ValueError(f'rate_hz must be positive, not {rate_hz}')
+        if noise_density < 0 or bandwidth_hz < 0 or range_ < 0:
+            raise ValueError('noise_density, bandwidth_hz and range must be >= 0')
+        if bandwidth_hz >= rate_hz / 2:
+            raise ValueError(f'instruments.bandwidth_hz ({bandwidth_hz:g} Hz) must be below half the sample rate '
+                             f'({rate_hz / 2:g} Hz)')
+        self.rate_hz = float(rate_hz)
+        self.sigma = noise_density * np.sqrt(rate_hz / 2.0)  # the one-sided density over 0 .. fs/2
+        self.range = range_
+        self._rng = np.random.default_rng([seed, index])
+        self._sos = self._zi = None
+        if bandwidth_hz > 0:
+            from scipy.signal import butter
+            self._sos = butter(FILTER_ORDER, bandwidth_hz, fs=rate_hz, output='sos')
+            self._zi = np.zeros((self._sos.shape[0], 2, 3))  # at rest, as the sled is at the start
+
+    @property
+    def covariance(self) -> float:
+        """Variance of each axis' noise [(m/s^2)^2] (the diagonal of the Imu covariance)."""
+        return self.sigma**2
+
+    def __call__(self, accel: np.ndarray) -> np.ndarray:
+        """The sensor's output for the next samples of (n, 3) kinematic acceleration."""
+        out = np.array(accel, dtype=float, copy=True)
+        if self._sos is not None and len(out):
+            from scipy.signal import sosfilt
+            out, self._zi = sosfilt(self._sos, out, axis=0, zi=self._zi)
+        if self.sigma > 0:
+            out += self._rng.normal(0.0, self.sigma, out.shape)
+        if self.range > 0:
+            np.clip(out, -self.range, self.range, out=out)
+        return out
+
+    def snapshot(self):
+        return (None if self._zi is None else self._zi.copy()), self._rng.bit_generator.state
+
+    def restore(self, snapshot) -> None:
+        zi, state = snapshot
+        self._zi = None if zi is None else zi.copy()
+        self._rng.bit_generator.state = state

@@ -1,0 +1,95 @@
+"""Virtual accelerometers: station kinematics against finite differences of the recorded
+motion, and the sensor model's conventions (noise density, filter, clipping, state)."""
+
+import numpy as np
+import pytest
+from scipy.signal import welch
+
+from sled_ros.model import Simulation
+from sled_ros.model.instruments import SensorModel, Station, station_acceleration
+
+NOSE = Station('nose', 2.4, 0.3, 0.5)
+
+
+def rotation(psi, theta):
+    """Rz(psi) Ry(theta), written out independently of the module."""
+    cz, sz, cy, sy = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
+    return np.array([[cz * cy, -sz, cz * sy], [sz * cy, cz, sz * sy], [-sy, 0.0, cy]])
+
+
+def test_station_kinematics_are_the_second_derivative_of_the_station_s_recorded_position():
+    rate = 20000.0  # finite differences err by (w h)^2 / 12: 1.6e-4 for the 138-Hz slipper modes
+    sim = Simulation({'initial.psi': 0.004, 'initial.theta': 0.004, 'initial.y': 3e-4,
+                      'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 0.5}, model='both', rate_hz=rate)
+    b = sim.run()
+    position = np.array([np.array([x, y, z]) + rotation(psi, th) @ NOSE.position
+                         for x, y, z, psi, th in zip(b['x'], b['y'], b['z'], b['psi'], b['theta'])])
+    second = (position[2:] - 2 * position[1:-1] + position[:-2]) * rate**2  # at the middle samples
+    fd_body = np.array([rotation(psi, th).T @ a for a, psi, th in zip(second, b['psi'][1:-1], b['theta'][1:-1])])
+    ours = station_acceleration(b, NOSE)[1:-1]
+    for axis in range(3):
+        scale = np.abs(fd_body[:, axis]).max()
+        assert scale > 1.0  # it moves: the check is not of zeros
+        assert np.abs(ours[:, axis] - fd_body[:, axis]).max() < 1e-3 * scale, axis
+
+
+def test_with_every_sensor_term_zero_the_output_is_the_kinematic_acceleration():
+    accel = np.random.default_rng(1).normal(size=(1000, 3))
+    assert np.array_equal(SensorModel(1000.0)(accel), accel)
+
+
+def test_the_noise_density_is_one_sided_on_a_motionless_run():
+    """noise_density 0.02 m/s^2/sqrt(Hz) at 1 kHz: a standard deviation of 0.02 sqrt(500), and
+    a one-sided spectral density of 0.02^2 from 0 to 500 Hz."""
+    sim = Simulation({'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}, model='both')
+    b = sim.run()
+    kinematic = station_acceleration(b, NOSE)
+    assert np.abs(kinematic[:, 1:]).max() == 0.0 and np.abs(kinematic[:, 0]).max() > 0  # only dU/dt
+    sensor = SensorModel(1000.0, noise_density=0.02, seed=7)
+    noise = sensor(kinematic) - kinematic
+    assert noise.std(axis=0) == pytest.approx(np.full(3, 0.02 * np.sqrt(500.0)), rel=0.02)
+    assert sensor.covariance == pytest.approx((0.02 * np.sqrt(500.0)) ** 2)
+    f, psd = welch(noise[:, 1], fs=1000.0, nperseg=1024)  # one-sided, as the density
+    assert psd[1:-1].mean() == pytest.approx(0.02**2, rel=0.05)
+    again = SensorModel(1000.0, noise_density=0.02, seed=7)(kinematic) - kinematic
+    assert np.array_equal(noise, again)  # seeded: a run repeats
+
+
+@pytest.mark.parametrize('frequency', [20.0, 100.0, 400.0, 1000.0])
+def test_the_anti_alias_filter_is_a_4_pole_butterworth_at_bandwidth_hz(frequency):
+    """Digital, by the bilinear transform with the corner prewarped: |H| = 1 / sqrt(1 +
+    (tan(pi f / fs) / tan(pi fc / fs))^8); -3 dB at the corner."""
+    fs, bandwidth = 5000.0, 100.0
+    gain = 1 / np.sqrt(1 + (np.tan(np.pi * frequency / fs) / np.tan(np.pi * bandwidth / fs)) ** 8)
+    t = np.arange(int(2 * fs)) / fs
+    sine = np.sin(2 * np.pi * frequency * t)
+    out = SensorModel(fs, bandwidth_hz=bandwidth)(np.c_[sine, sine, sine])
+    steady = t > 1.0
+    assert np.abs(out[steady, 1]).max() == pytest.approx(gain, rel=0.03)
+
+
+def test_a_run_in_chunks_reads_as_the_run_in_one_piece():
+    accel = np.random.default_rng(2).normal(size=(3000, 3))
+    whole = SensorModel(1000.0, noise_density=0.01, bandwidth_hz=200.0, seed=3)(accel)
+    sensor = SensorModel(1000.0, noise_density=0.01, bandwidth_hz=200.0, seed=3)
+    parts = [sensor(accel[i:i + 250]) for i in range(0, 3000, 250)]
+    assert np.allclose(np.vstack(parts), whole, rtol=0, atol=1e-12)
+    sensor = SensorModel(1000.0, noise_density=0.01, bandwidth_hz=200.0, seed=3)
+    first = sensor(accel[:1000])
+    saved = sensor.snapshot()
+    sensor(accel[1000:1500])  # computed ahead, then rolled back (as the simulator's lookahead does)
+    sensor.restore(saved)
+    assert np.allclose(np.vstack([first, sensor(accel[1000:])]), whole, rtol=0, atol=1e-12)
+
+
+def test_the_range_clips():
+    accel = np.linspace(-300.0, 300.0, 601)[:, None] * np.ones(3)
+    out = SensorModel(1000.0, range_=200.0)(accel)
+    assert out.max() == 200.0 and out.min() == -200.0 and np.array_equal(out[100:501], accel[100:501])
+
+
+@pytest.mark.parametrize('bad', [dict(noise_density=-1.0), dict(bandwidth_hz=-5.0), dict(range_=-1.0),
+                                 dict(bandwidth_hz=500.0), dict(bandwidth_hz=800.0)])
+def test_bad_sensor_values_are_refused_with_a_reason(bad):
+    with pytest.raises(ValueError, match='.'):
+        SensorModel(1000.0, **bad)
