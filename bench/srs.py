@@ -27,8 +27,9 @@ def main():
         times.append(time.perf_counter() - start)
     best, median = min(times), statistics.median(times)
     print(f'sled_ros SRS benchmark: {len(accel)} samples, {len(frequencies)} oscillators')
-    print_figures([(f'SRS of {len(accel)} samples, {len(frequencies)} frequencies (1/12 octave)',
-                    f'{best * 1e3:.1f} ms min, {median * 1e3:.1f} ms median', '<= 0.5 s', median <= 0.5)])
+    rows = [(f'SRS of {len(accel)} samples, {len(frequencies)} frequencies (1/12 octave)',
+             f'{best * 1e3:.1f} ms min, {median * 1e3:.1f} ms median', '<= 0.5 s', median <= 0.5)]
+    print_figures(rows)
 
 
 if __name__ == '__main__':
