@@ -256,7 +256,7 @@ class RecorderNode(ros.SledNode):
         self.get_logger().info(f'recording {run_id} to {path}')
         pending, self._pending, self._pending_since = self._pending, [], None
         starts = [t for topic, t, _, _ in pending if topic in STAMPED] + ([opened_t] if opened_t is not None else [])
-        start = min(starts) if starts else (pending[-1][1] if pending else self._now())
+        start = min(starts) if starts else self._now()
         if self._config is not None and not any(m[0] == msgs.CONFIG for m in pending):
             self._bag.write(msgs.CONFIG, max(self._config[0], start), self._config[1])
         for topic, t, raw, _ in pending:
