@@ -73,6 +73,14 @@ sled_params:
       small_angle: 0.0174
       max_angle: 0.1
       max_displacement: 0.1
+    instruments:                    # virtual accelerometers: /sled/imu/<station>
+      stations: [nose, payload]
+      nose: {x: 2.6, y: 0.0, z: 0.3}        # ahead of the front slipper beam [m, body axes]
+      payload: {x: 0.4, y: 0.0, z: 0.25}    # the guidance package under test, near the c.g.
+      noise_density: 0.0            # m/s^2/sqrt(Hz), one-sided
+      bandwidth_hz: 0.0             # anti-alias corner; 0: none
+      range: 0.0                    # full scale [m/s^2]; 0: no clipping
+      seed: 0
 
 sled_simulator:
   ros__parameters:

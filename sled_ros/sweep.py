@@ -20,7 +20,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .model.parameters import SPEC, ConfigError, check_value, resolve
+from .model.parameters import ConfigError, check_value, resolve, spec_of
 
 
 @dataclass(frozen=True)
@@ -42,10 +42,10 @@ def parse_axis(text: str) -> Axis:
     if not sep or not names or not spec:
         raise ConfigError(f'--set {text!r}: expected NAME=START:STOP:COUNT or NAME=V1,V2,...')
     for n in names:
-        if n not in SPEC:
+        if spec_of(n) is None:
             raise ConfigError(f'--set {text!r}: unknown parameter {n!r}')
     name = names[0]
-    kind = SPEC[name].kind
+    kind = spec_of(name).kind
     try:
         if ':' in spec:
             start, stop, count = spec.split(':')

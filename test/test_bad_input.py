@@ -38,12 +38,19 @@ def bad_values(spec):
             candidates += [('above range', spec.high * 2 + 1.0)]
     elif spec.kind is int:
         candidates = [('float', 1.5), ('text', 'x'), ('negative', -1), ('above range', 2**31), ('1e300', 1e300)]
+    elif spec.kind is list:  # station names: each names a topic
+        candidates = [('not a list', 'nose'), ('capital', ['Nose']), ('slash', ['a/b']), ('twice', ['a', 'a']),
+                      ('empty name', ['']), ('seventeen', [f's{i}' for i in range(17)]), ('number', 12.0)]
     else:
         candidates = [('number', 12.0), ('missing file', '/nonexistent/sled_ros/file.csv')]
     return candidates
 
 
 MATRIX = [(s.name, label, value) for s in SPECS for label, value in bad_values(s)]
+# a station's coordinates, as the reference configuration's stations have them
+MATRIX += [(name, label, value) for name in ('instruments.nose.x', 'instruments.payload.z')
+           for label, value in [('nan', math.nan), ('+inf', math.inf), ('text', 'far'), ('above range', 51.0),
+                                ('below range', -51.0), ('bool', True)]]
 INCONSISTENT = [
     {'profile.u_max': 50.0},  # below u0
     {'vertical.e1': 0.5},  # lever arm L1 <= 0

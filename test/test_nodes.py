@@ -304,3 +304,20 @@ def test_sigint_closes_the_bag_while_the_nodes_can_still_log_to_rosout(ros, tmp_
     assert Bag(bag).complete
     ros.wait_for(lambda: any(m.name == 'sled_recorder' and m.msg.startswith('closed') for m in logs), 5,
                  'the last log line on /rosout')
+
+
+def test_a_new_station_gets_parameters_of_its_own_live(ros, tmp_path):
+    params = ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
+    probe = ros.probe(msgs.CONFIG)
+    assert params.get_parameter('instruments.nose.x').value == 2.6
+    result = params.set_parameters([Parameter('instruments.stations', Parameter.Type.STRING_ARRAY, ['nose', 'tail'])])
+    assert result[0].successful, result[0].reason
+    assert params.get_parameter('instruments.tail.x').value == 0.0  # declared, at the c.g. until placed
+    assert params.set_parameters([Parameter('instruments.tail.x', value=-3.5)])[0].successful
+    refused = params.set_parameters([Parameter('instruments.tail.x', value=math.nan)])[0]
+    assert not refused.successful and refused.reason
+    assert not params.set_parameters([Parameter('instruments.stations', Parameter.Type.STRING_ARRAY,
+                                                ['nose', 'Bad/name'])])[0].successful
+    ros.wait_for(lambda: probe.received[msgs.CONFIG] and
+                 parse_parameters(msgs.deserialize(probe.received[msgs.CONFIG][-1], msgs.CONFIG).data,
+                                  'sled_params').get('instruments.tail.x') == -3.5, 10, 'the new place on /sled/config')

@@ -8,16 +8,16 @@ import pytest
 import yaml
 
 from conftest import MONORAIL, REFERENCE, write_params
-from sled_ros.model.parameters import (SPECS, ConfigError, check_consistency, check_value, defaults,
+from sled_ros.model.parameters import (ConfigError, names, check_consistency, check_value, defaults,
                                        load_config, read_parameter_file, resolve, to_parameter_yaml)
 
 
 def test_reference_file_lists_every_parameter_at_its_default():
     listed = read_parameter_file(REFERENCE, 'sled_params')
-    assert set(listed) == {s.name for s in SPECS}
+    assert set(listed) == set(names(defaults()))
     cfg = load_config(REFERENCE)
     for name, value in defaults().items():
-        if isinstance(value, str):
+        if isinstance(value, (str, list)):
             assert cfg[name] == value, name
         else:
             assert cfg[name] == pytest.approx(value, rel=1e-6, abs=1e-12), name
@@ -135,3 +135,15 @@ def test_numbers_are_numbers_however_they_are_written(tmp_path, written, value):
 def test_strings_stay_strings():
     from sled_ros.model.parameters import load_yaml
     assert load_yaml('{a: 5e-05x, b: e5, c: "5e-05", d: 1e}') == {'a': '5e-05x', 'b': 'e5', 'c': '5e-05', 'd': '1e'}
+
+
+def test_stations_are_listed_by_name_and_placed_by_their_own_parameters():
+    cfg = resolve({'instruments.stations': ['nose', 'tail'], 'instruments.tail.x': -3.0})
+    assert cfg['instruments.tail.x'] == -3.0 and cfg['instruments.tail.y'] == 0.0  # a coordinate not given: 0
+    assert cfg['instruments.nose.x'] == 2.6  # the reference place of a known station
+    with pytest.raises(ConfigError, match='instruments.tail.z'):
+        resolve({'instruments.stations': ['tail'], 'instruments.tail.z': 80.0})
+    with pytest.raises(ConfigError, match='unknown parameter'):
+        resolve({'instruments.Tail.x': 1.0})
+    assert 'tail:' in to_parameter_yaml(cfg)
+    assert resolve({'instruments.stations': []})['instruments.stations'] == []

@@ -126,22 +126,78 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('limits.small_angle', 0.0174, 'rad', 'yaw/pitch beyond which the small-angle regime of the paper is left (flagged)', 0.0, 1.0, True),
     _p('limits.max_angle', 0.1, 'rad', 'yaw/pitch beyond which the run is declared diverged and stops', 0.0, 1.5, True),
     _p('limits.max_displacement', 0.1, 'm', 'lateral/vertical offset beyond which the run is declared diverged and stops', 0.0, 10.0, True),
+    # virtual accelerometers (sled_ros.model.instruments): stations, and one sensor model for all
+    _p('instruments.stations', ['nose', 'payload'], '', 'accelerometer stations, one /sled/imu/<name> each, placed by '
+       'instruments.<name>.x, .y, .z', live=False),
+    _p('instruments.noise_density', 0.0, 'm/s^2/sqrt(Hz)', 'white noise of each axis, one-sided density (0: none)',
+       0.0, 100.0, live=False),
+    _p('instruments.bandwidth_hz', 0.0, 'Hz', 'anti-alias low-pass corner, 4-pole Butterworth, below rate_hz / 2 '
+       '(0: none)', 0.0, 1e5, live=False),
+    _p('instruments.range', 0.0, 'm/s^2', 'full scale: the output is clipped at +-range (0: none)', 0.0, 1e7, live=False),
+    _p('instruments.seed', 0, '', 'random seed of the accelerometer noise', 0, 2**31 - 1, live=False),
 )
+# Where the default stations sit (x forward of the c.g., y left, z up [m]): at the nose, ahead
+# of the front slipper beam (l_front 1.33 m), and the payload under test just ahead of the c.g.
+DEFAULT_STATIONS = {'nose': (2.6, 0.0, 0.3), 'payload': (0.4, 0.0, 0.25)}
+STATION_AXES = {'x': 'forward of the c.g.', 'y': 'left of the c.g.', 'z': 'above the c.g.'}
+STATION_NAME = re.compile(r'[a-z][a-z0-9_]{0,31}')  # part of a topic name: /sled/imu/<name>
+MAX_STATIONS = 16
 
 SPEC: dict[str, ParamSpec] = {s.name: s for s in SPECS}
 NODE_NAME = 'sled_params'
 
 
+def station_spec(name: str) -> ParamSpec | None:
+    """The spec of a station coordinate `instruments.<station>.<x|y|z>` (None if `name` is not one)."""
+    parts = name.split('.')
+    if len(parts) != 3 or parts[0] != 'instruments' or parts[2] not in STATION_AXES or not STATION_NAME.fullmatch(parts[1]):
+        return None
+    default = DEFAULT_STATIONS.get(parts[1], (0.0, 0.0, 0.0))['xyz'.index(parts[2])]
+    return ParamSpec(name, default, 'm', f'station {parts[1]}: {STATION_AXES[parts[2]]}', -50.0, 50.0, live=False)
+
+
+def spec_of(name: str) -> ParamSpec | None:
+    """The spec of any sled parameter: the fixed ones and each station's coordinates."""
+    return SPEC.get(name) or station_spec(name)
+
+
+def station_parameters(stations) -> list[str]:
+    """The coordinate parameters of these stations, in order."""
+    return [f'instruments.{station}.{axis}' for station in stations for axis in STATION_AXES]
+
+
+def names(cfg: Mapping[str, Any]) -> list[str]:
+    """Every parameter of a configuration: the fixed ones, then its stations' coordinates."""
+    return [s.name for s in SPECS] + station_parameters(cfg['instruments.stations'])
+
+
 def defaults() -> dict[str, Any]:
-    return {s.name: s.default for s in SPECS}
+    cfg = {s.name: list(s.default) if isinstance(s.default, list) else s.default for s in SPECS}
+    cfg.update({name: station_spec(name).default for name in station_parameters(cfg['instruments.stations'])})
+    return cfg
+
+
+def _station_list_problem(value: Any) -> str | None:
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        return f'expected a list of station names, got {type(value).__name__} {value!r}'
+    bad = [v for v in value if not STATION_NAME.fullmatch(v)]
+    if bad:
+        return f'{bad[0]!r}: a station name is lowercase letters, digits and _, starting with a letter (it names a topic)'
+    if len(set(value)) != len(value):
+        return 'a station is listed twice'
+    if len(value) > MAX_STATIONS:
+        return f'at most {MAX_STATIONS} stations'
+    return None
 
 
 def check_value(name: str, value: Any) -> str | None:
     """Return why `value` cannot be the value of parameter `name`, or None if it can."""
-    spec = SPEC.get(name)
+    spec = spec_of(name)
     if spec is None:
         return f'unknown parameter {name!r}'
     kind = spec.kind
+    if kind is list:
+        return _station_list_problem(value)
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f'expected a number, got {type(value).__name__} {value!r}'
@@ -221,7 +277,8 @@ def _file_problem(key: str, path: str, version: tuple | None) -> str | None:
 
 def normalize(name: str, value: Any) -> Any:
     """The stored form of a valid value (integers given for float parameters become floats)."""
-    return float(value) if SPEC[name].kind is float else value
+    kind = spec_of(name).kind
+    return float(value) if kind is float else list(value) if kind is list else value
 
 
 def updated(base: Mapping[str, Any], changes: Mapping[str, Any], whole: bool = True) -> dict[str, Any]:
@@ -235,6 +292,8 @@ def updated(base: Mapping[str, Any], changes: Mapping[str, Any], whole: bool = T
         if reason:
             raise ConfigError(f'{name}: {reason}')
         cfg[name] = normalize(name, value)
+    for name in station_parameters(cfg['instruments.stations']):  # a station listed without a place
+        cfg.setdefault(name, station_spec(name).default)
     reasons = check_consistency(cfg) if whole else []
     if reasons:
         raise ConfigError(reasons[0])
@@ -339,7 +398,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
 def to_parameter_yaml(cfg: Mapping[str, Any], node: str = NODE_NAME) -> str:
     """A complete configuration as a ROS parameter file (nested keys)."""
     tree: dict[str, Any] = {}
-    for name in SPEC:
+    for name in names(cfg):
         node_dict = tree
         *parents, leaf = name.split('.')
         for part in parents:
@@ -352,7 +411,10 @@ def markdown_table() -> str:
     """The parameters of sled_params as the README's table (a test keeps the two equal)."""
     lines = ['| parameter | default | unit | range | meaning |', '|---|---|---|---|---|']
     for s in SPECS:
-        default = f'`{s.default!r}`' if isinstance(s.default, str) else f'{s.default:.6g}'
+        default = (f'`{s.default!r}`' if isinstance(s.default, (str, list)) else f'{s.default:.6g}')
         live = '' if s.live else ' (next run)'
         lines.append(f'| `{s.name}` | {default} | {s.unit} | {s.range_text()} | {s.description}{live} |')
+    for axis, where in STATION_AXES.items():
+        placed = ', '.join(f'{name} {place["xyz".index(axis)]:g}' for name, place in DEFAULT_STATIONS.items())
+        lines.append(f'| `instruments.<station>.{axis}` | {placed}; else 0 | m | [-50, 50] | the station {where} (next run) |')
     return '\n'.join(lines)

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import dynamics as dyn
-from .parameters import SPEC, resolve, updated
+from .parameters import resolve, spec_of, updated
 from .profile import PHASE_NAMES, STOPPED, VelocityProfile
 from .rail import RailProfile
 
@@ -168,9 +168,9 @@ class Simulation:
         state). Raises ValueError, changing nothing, if any value or the result is invalid.
         """
         candidate = updated(self.cfg, changes)
-        deferred = [name for name in changes if not SPEC[name].live]
+        deferred = [name for name in changes if not spec_of(name).live]
         for name in changes:
-            if SPEC[name].live:
+            if spec_of(name).live:
                 self.cfg[name] = candidate[name]
         self._pack()
         return deferred

@@ -14,7 +14,8 @@ from std_msgs.msg import String
 
 from .. import ros_env
 from ..messages import CONFIG
-from ..model.parameters import SPECS, ConfigError, check_consistency, load_config, normalize, to_parameter_yaml, updated
+from ..model.parameters import (SPECS, ConfigError, check_consistency, load_config, names, normalize, spec_of,
+                                to_parameter_yaml, updated)
 from . import ros
 
 
@@ -41,12 +42,21 @@ class ParamsNode(ros.SledNode):
         self._pub = self.create_publisher(String, CONFIG, ros.publisher_qos(CONFIG))
         for spec in SPECS:
             self.declare_parameter(spec.name, base[spec.name], ros.descriptor(spec))
+        self._declare_stations(base)  # the stations as given, by the file or an override
         self._declaring = False
         reasons = check_consistency(self._cfg)
         if reasons:
             raise ValueError(f'sled_params: inconsistent start-up parameters: {reasons[0]}')
-        self.get_logger().info(f'configuration from {path or "built-in defaults"}; {len(SPECS)} parameters')
+        self.get_logger().info(f'configuration from {path or "built-in defaults"}; {len(names(self._cfg))} parameters')
         self._publish()
+
+    def _declare_stations(self, values) -> None:
+        """Declare the coordinates of every listed station that has none yet (at start-up,
+        and when instruments.stations names a new one), at `values`' place or the default."""
+        for name in names(self._cfg)[len(SPECS):]:
+            if not self.has_parameter(name):
+                spec = spec_of(name)
+                self.declare_parameter(name, values.get(name, spec.default), ros.descriptor(spec))
 
     @property
     def config(self) -> dict:
@@ -55,7 +65,7 @@ class ParamsNode(ros.SledNode):
     def _check(self, parameters) -> SetParametersResult:
         """Refuse, with a reason and changing nothing, any value that is invalid on its own
         or makes the configuration inconsistent."""
-        changes = {p.name: p.value for p in parameters if p.name in self._cfg}  # not config_file, use_sim_time
+        changes = {p.name: p.value for p in parameters if spec_of(p.name)}  # not config_file, use_sim_time
         try:
             # while declaring, the others still have their old values: the whole is checked after
             updated(self._cfg, changes, whole=not self._declaring)
@@ -66,10 +76,16 @@ class ParamsNode(ros.SledNode):
     def _applied(self, parameters) -> None:
         changed = False
         for param in parameters:
-            if param.name in self._cfg:
+            if spec_of(param.name):
                 self._cfg[param.name] = normalize(param.name, param.value)
                 changed = True
         if changed and not self._declaring:
+            if any(p.name == 'instruments.stations' for p in parameters):
+                self._declaring = True  # one /sled/config for the whole change
+                try:
+                    self._declare_stations(self._cfg)
+                finally:
+                    self._declaring = False
             self._publish()
 
     def _publish(self) -> None:

@@ -335,8 +335,8 @@ class ConfigFollower:
     """
 
     def __init__(self, node: Node, on_change: Callable[[dict], None], params_node: str = PARAMS):
-        from ..model.parameters import SPEC, ConfigError, defaults, parse_parameters, resolve
-        self._spec, self._parse, self._resolve, self._error = SPEC, parse_parameters, resolve, ConfigError
+        from ..model.parameters import ConfigError, defaults, parse_parameters, resolve, spec_of
+        self._spec_of, self._parse, self._resolve, self._error = spec_of, parse_parameters, resolve, ConfigError
         self.node = node
         self.config = defaults()
         self.heard = False  # True once sled_params has been heard from
@@ -359,7 +359,7 @@ class ConfigFollower:
         self._apply({k: v for k, v in cfg.items() if self.config.get(k) != v}, always=first)
 
     def _on_event(self, event) -> None:
-        changes = {k: v for k, v in parameter_changes(event, self._names).items() if k in self._spec}
+        changes = {k: v for k, v in parameter_changes(event, self._names).items() if self._spec_of(k) is not None}
         if changes:
             self.heard = True
             self._apply({k: v for k, v in changes.items() if self.config.get(k) != v})
