@@ -476,6 +476,20 @@ class RecordedRun:
         return self.configs[0][1] if self.configs else defaults()
 
 
+def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t [s], acceleration (n, 3) [m/s^2] in body axes: along, lateral, vertical) of a
+    station's /sled/imu/<station> in a bag; BagError naming the stations it has if not there."""
+    from .messages import decode_imu, imu_topic, is_imu_topic
+    bag = Bag(path)
+    topic = imu_topic(station)
+    if topic not in bag.topics:
+        have = sorted(t.rsplit('/', 1)[1] for t in bag.topics if is_imu_topic(t))
+        raise BagError(f'{path}: no station {station!r} (/sled/imu/{station}); it has '
+                       f'{", ".join(have) if have else "no stations"}')
+    f = decode_imu([raw for _, _, raw in bag.messages([topic])], station)
+    return f['stamp'] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])
+
+
 def read_run(path: str | Path) -> RecordedRun:
     """The telemetry of a bag made by `sled run` or by the recorder, samples aligned by stamp."""
     from .analysis.summary import sample_rate

@@ -220,6 +220,53 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+# ---- sled srs --------------------------------------------------------------------------
+AXES = ('along', 'lateral', 'vertical')
+
+
+def cmd_srs(args) -> int:
+    import numpy as np
+
+    from .analysis.srs import octave_frequencies, shock_response_spectrum
+    from .bag import BagError, read_station
+    try:
+        t, accel = read_station(args.bag, args.station)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    if len(t) < 3:
+        raise UsageError(f'{args.bag}: /sled/imu/{args.station} has {len(t)} samples; an SRS needs more')
+    fs = 1.0 / float(np.median(np.diff(t)))
+    fmax = args.fmax if args.fmax is not None else fs / 5
+    if not (0 < args.fmin <= fmax < fs / 2):
+        raise UsageError(f'need 0 < --fmin ({args.fmin:g}) <= --fmax ({fmax:g}) < half the sample rate ({fs / 2:g} Hz)')
+    if not args.q > 0.5:
+        raise UsageError(f'--q must be more than 0.5, not {args.q:g}')
+    if args.per_octave < 1:
+        raise UsageError('--per-octave must be at least 1')
+    spectrum = shock_response_spectrum(accel[:, AXES.index(args.axis)], fs,
+                                       octave_frequencies(args.fmin, fmax, args.per_octave), args.q)
+    result = {'station': args.station, 'axis': args.axis, 'q': args.q, 'frequencies_hz': spectrum.frequencies_hz.tolist(),
+              'maximax': spectrum.maximax.tolist(), 'positive': spectrum.positive.tolist(),
+              'negative': spectrum.negative.tolist()}
+    if args.plot:
+        from .analysis.plot import plot_srs
+        result['plot'] = str(plot_srs({f'{args.station}, {args.axis}': spectrum}, args.plot,
+                                      f'{args.bag}: shock response spectrum, Q {args.q:g}, '
+                                      f'1/{args.per_octave} octave'))
+    if args.json:
+        _emit_json(result)
+        return 0
+    top = int(np.argmax(spectrum.maximax))
+    print(f'{args.bag}: station {args.station}, {args.axis} axis, Q {args.q:g}, {len(t)} samples at {fs:g} Hz')
+    print(f'maximax peak {spectrum.maximax[top]:.4g} m/s^2 at {spectrum.frequencies_hz[top]:.4g} Hz')
+    print('  f [Hz]    maximax   positive   negative  [m/s^2]')
+    for row in zip(spectrum.frequencies_hz, spectrum.maximax, spectrum.positive, spectrum.negative):
+        print(f'{row[0]:8.2f} {row[1]:10.4g} {row[2]:10.4g} {row[3]:10.4g}')
+    if args.plot:
+        print(f'plot: {result["plot"]}')
+    return 0
+
+
 # ---- sled sweep ------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
     import csv
@@ -375,6 +422,18 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--rate-hz', type=float)
     sweep.add_argument('--workers', type=int, help='processes (default: every core)')
     sweep.set_defaults(func=cmd_sweep)
+
+    srs = sub.add_parser('srs', help="a station's shock response spectrum from a bag (maximax, positive, negative)")
+    srs.add_argument('bag')
+    srs.add_argument('--station', required=True, help='an accelerometer station (/sled/imu/<station> in the bag)')
+    srs.add_argument('--axis', choices=AXES, default='lateral')
+    srs.add_argument('--q', type=float, default=10.0, help='quality factor of the oscillators (default 10)')
+    srs.add_argument('--fmin', type=float, default=5.0, help='lowest natural frequency [Hz] (default 5)')
+    srs.add_argument('--fmax', type=float, help='highest [Hz] (default: a fifth of the sample rate)')
+    srs.add_argument('--per-octave', type=int, default=12, help='frequencies per octave (default 12)')
+    srs.add_argument('--json', action='store_true')
+    srs.add_argument('--plot', metavar='PNG', help='the spectrum, log-log')
+    srs.set_defaults(func=cmd_srs)
 
     bag = sub.add_parser('bag', help='inspect a bag, or complete one cut short by a crash')
     bag.add_argument('action', choices=('info', 'repair'))

@@ -69,7 +69,9 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         simulator = read_parameter_file(config, 'sled_simulator')
     except ConfigError:
         simulator = {}
-    simulator.update(time_scale=1.0 if real_time else 0.0, min_subscribers=2, config_wait_s=10.0)
+    # the recorder and the analyzer take /sled/slippers and every station's /sled/imu topic
+    simulator.update(time_scale=1.0 if real_time else 0.0, min_subscribers=2, min_station_subscribers=2,
+                     config_wait_s=10.0)
     with ros_env.DomainLease() as domain:
         say = (lambda *a, **k: print(*a, **k, file=sys.stderr)) if json_out else print
         say(f'sled demo: {config}, {"real time" if real_time else "as fast as it goes"}; DDS on loopback, '

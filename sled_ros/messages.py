@@ -23,7 +23,39 @@ T = TYPESTORE.types
 
 CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
 CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
-TOPIC_TYPES = {
+IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
+
+
+def imu_topic(station: str) -> str:
+    return IMU_PREFIX + station
+
+
+def is_imu_topic(topic: str) -> bool:
+    """/sled/imu/<station> for a valid station name."""
+    from .model.parameters import STATION_NAME
+    return topic.startswith(IMU_PREFIX) and STATION_NAME.fullmatch(topic[len(IMU_PREFIX):]) is not None
+
+
+class TopicTable(dict):
+    """The project's fixed topics, and every station's /sled/imu/<station> (given `imu`)."""
+
+    def __init__(self, fixed, imu):
+        super().__init__(fixed)
+        self.imu = imu
+
+    def __missing__(self, topic):
+        if is_imu_topic(topic):
+            return self.imu
+        raise KeyError(topic)
+
+    def __contains__(self, topic) -> bool:
+        return super().__contains__(topic) or is_imu_topic(topic)
+
+    def get(self, topic, default=None):
+        return self[topic] if topic in self else default
+
+
+TOPIC_TYPES = TopicTable({
     CLOCK: 'rosgraph_msgs/msg/Clock',
     ODOM: 'nav_msgs/msg/Odometry',
     ACCEL: 'geometry_msgs/msg/AccelStamped',
@@ -32,7 +64,7 @@ TOPIC_TYPES = {
     ANALYSIS: 'diagnostic_msgs/msg/DiagnosticArray',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
-}
+}, IMU_TYPE)
 SAMPLE_TOPICS = (ODOM, ACCEL, SLIPPERS, CLOCK)  # one message each per sample
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
 
@@ -193,6 +225,57 @@ def _joint_state(names: Sequence[str]):
 
 def _clock(v: _Slots):
     return T['rosgraph_msgs/msg/Clock'](clock=_stamp(v))
+
+
+def _imu(frame: str, variance: float):
+    """sensor_msgs/Imu of a station (REP-145): the orientation as on /sled/odom, but not an
+    estimate of the sensor's (covariance[0] = -1); the body rates, exact (no gyro model:
+    covariance 0); the acceleration with the sensor model's noise variance on the diagonal."""
+    def build(v: _Slots):
+        quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
+        not_estimated = np.zeros(9)
+        not_estimated[0] = -1.0
+        return T[IMU_TYPE](header=_header(v, frame), orientation=quat, orientation_covariance=not_estimated,
+                           angular_velocity=_vector('geometry_msgs/msg/Vector3', v, ('roll_rate', 'theta_rate', 'psi_rate')),
+                           angular_velocity_covariance=np.zeros(9),
+                           linear_acceleration=_vector('geometry_msgs/msg/Vector3', v, ('ax', 'ay', 'az')),
+                           linear_acceleration_covariance=np.diag([variance] * 3).ravel())
+    return build
+
+
+def decode_imu(raws: Sequence[bytes], station: str) -> dict[str, np.ndarray]:
+    """stamp [ns] and ax, ay, az [m/s^2] (body axes) of a station's sensor_msgs/Imu messages:
+    by the layout ImuEncoder writes when they have it, else one by one."""
+    template = _imu_layouts.get(station) or _imu_layouts.setdefault(station, Template(IMU_TYPE, _imu(station, 0.0)))
+    if raws and all(len(r) == template.size for r in raws):
+        f = template.decode(raws)  # the covariance may differ: only the layout matters here
+        return {'stamp': f['sec'].astype(np.int64) * 1_000_000_000 + f['nanosec'], 'ax': f['ax'], 'ay': f['ay'],
+                'az': f['az']}
+    decoded = [deserialize(r, IMU_TYPE) for r in raws]
+    return {'stamp': np.array([d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec for d in decoded],
+                              dtype=np.int64),
+            **{key: np.array([getattr(d.linear_acceleration, key[1]) for d in decoded], dtype=float)
+               for key in ('ax', 'ay', 'az')}}
+
+
+_imu_layouts: dict[str, Template] = {}
+
+
+class ImuEncoder:
+    """Serializes a station's accelerometer output, sample by sample, as sensor_msgs/Imu."""
+
+    def __init__(self, station: str, variance: float):
+        self.topic = imu_topic(station)
+        self.template = Template(IMU_TYPE, _imu(station, variance))
+
+    def encode(self, accel: np.ndarray, data: np.ndarray, stamps_ns: np.ndarray) -> np.ndarray:
+        """(n, size) messages: accel (n, 3) in body axes; data: the samples' CHANNELS."""
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        qx, qy, qz, qw = orientation(data[:, CH['psi']], data[:, CH['theta']])
+        values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=qx, qy=qy, qz=qz, qw=qw,
+                      theta_rate=data[:, CH['theta_rate']], psi_rate=data[:, CH['psi_rate']],
+                      ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2])
+        return self.template.encode(values, len(data))
 
 
 def orientation(psi: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:

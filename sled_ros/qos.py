@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .messages import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, PARAMETER_EVENTS, SAMPLE_TOPICS
+from .messages import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, PARAMETER_EVENTS, SAMPLE_TOPICS, TopicTable
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,6 @@ STATUS = TopicQos(reliable=True, depth=100)
 # rclpy's qos_profile_parameter_events
 PARAMETER_EVENTS_QOS = TopicQos(reliable=True, depth=1000)
 
-TOPIC_QOS = {topic: TELEMETRY for topic in SAMPLE_TOPICS}
+TOPIC_QOS = TopicTable({topic: TELEMETRY for topic in SAMPLE_TOPICS}, imu=TELEMETRY)  # /sled/imu/* too
 TOPIC_QOS.update({CLOCK: CLOCK_QOS, CONFIG: CONFIG_QOS, DIAGNOSTICS: STATUS, ANALYSIS: STATUS,
                   PARAMETER_EVENTS: PARAMETER_EVENTS_QOS})

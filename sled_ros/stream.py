@@ -1,7 +1,8 @@
 """A run as a stream of serialized messages: what the simulator node publishes and what
 `sled run` writes to a bag, produced by one piece of code so that both are identical.
 
-Per sample: /sled/odom, /sled/accel, /sled/slippers and /clock, stamped t0 + k / rate_hz.
+Per sample: /sled/odom, /sled/accel, /sled/slippers and /clock, stamped t0 + k / rate_hz, and
+/sled/imu/<station> for each of instruments.stations (sled_ros.model.instruments).
 Besides: /diagnostics (node health) at the start, at every phase change, when the sled
 leaves or re-enters the small-angle regime, once per simulated second, and at the end
 (OK when finished, ERROR with the reason when the run diverged).
@@ -15,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from . import messages as msgs
+from .model.instruments import SensorModel, Station, station_acceleration
 from .model.profile import PHASE_NAMES, STOPPED
 from .model.simulation import Block, Simulation, Status
 
@@ -49,6 +51,13 @@ class TelemetryStream:
         self.run_id = run_id
         self.extra_values = extra_values  # more values for /diagnostics (the node's own)
         self.encoder = msgs.TelemetryEncoder(sim.model)
+        cfg = sim.cfg
+        self.stations = [Station(name, *(cfg[f'instruments.{name}.{axis}'] for axis in 'xyz'))
+                         for name in cfg['instruments.stations']]
+        self.sensors = [SensorModel(sim.rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz'],
+                                    cfg['instruments.range'], cfg['instruments.seed'], index)
+                        for index in range(len(self.stations))]
+        self.imu = [msgs.ImuEncoder(station.name, sensor.covariance) for station, sensor in zip(self.stations, self.sensors)]
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
         self._phase = None
         self._small = False
@@ -60,6 +69,9 @@ class TelemetryStream:
         block = sim.advance(n)
         stamps = sim.stamp_ns(np.arange(block.k0, block.k0 + len(block)))
         chunk = Chunk(block, stamps, self.encoder.encode(block.data, stamps) if len(block) else {})
+        if len(block):
+            for station, sensor, imu in zip(self.stations, self.sensors, self.imu):
+                chunk.messages[imu.topic] = imu.encode(sensor(station_acceleration(block, station)), block.data, stamps)
         if len(block):
             phase = block['phase'].astype(int)
             small = block['small_angle'] > 0
@@ -78,11 +90,14 @@ class TelemetryStream:
         return chunk
 
     def snapshot(self) -> tuple:
-        return self.sim.snapshot(), (self._phase, self._small, self._final_sent)
+        return (self.sim.snapshot(), (self._phase, self._small, self._final_sent),
+                [sensor.snapshot() for sensor in self.sensors])
 
     def restore(self, snapshot: tuple) -> None:
-        sim_state, (self._phase, self._small, self._final_sent) = snapshot
+        sim_state, (self._phase, self._small, self._final_sent), sensors = snapshot
         self.sim.restore(sim_state)
+        for sensor, state in zip(self.sensors, sensors):
+            sensor.restore(state)
 
     def status(self, stamp: int, sample: int, phase: int, small_angle: bool, state: str | None = None,
                problem: str = '') -> bytes:

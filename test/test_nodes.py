@@ -321,3 +321,19 @@ def test_a_new_station_gets_parameters_of_its_own_live(ros, tmp_path):
     ros.wait_for(lambda: probe.received[msgs.CONFIG] and
                  parse_parameters(msgs.deserialize(probe.received[msgs.CONFIG][-1], msgs.CONFIG).data,
                                   'sled_params').get('instruments.tail.x') == -3.5, 10, 'the new place on /sled/config')
+
+
+def test_the_analyzer_reports_each_station(ros, tmp_path):
+    ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'wind.force': 3000.0})))  # it touches
+    probe = ros.probe(msgs.ANALYSIS)
+    ros.start(AnalyzerNode, window_s=0.5, hop_s=0.25)
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1, min_station_subscribers=1)
+    ros.wait_for(lambda: sim.finished, 30, 'the run')
+    ros.wait_for(lambda: any(s.name == 'imu_payload' for m in probe.decoded(msgs.ANALYSIS) for s in m.status), 10,
+                 'a station status')
+    statuses = [s for m in probe.decoded(msgs.ANALYSIS) for s in m.status if s.name.startswith('imu_')]
+    assert {s.name for s in statuses} == {'imu_nose', 'imu_payload'}
+    values = {kv.key: float(kv.value) for kv in statuses[-1].values}
+    for key in ('peak_lateral', 'peak_vertical', 'rms_lateral', 'rms_vertical', 'peak_along', 'rms_along'):
+        assert math.isfinite(values[key]) and values[key] >= 0, key
+    assert values['peak_lateral'] >= values['rms_lateral'] > 0 and values['peak_vertical'] > 0

@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 
 from conftest import REPO, write_params
 from sled_ros import messages as msgs
-from sled_ros.bag import Bag, BagError, BagWriter, read_run
+from sled_ros.bag import Bag, BagError, BagWriter, read_run, read_station
 from sled_ros.model import resolve
 from sled_ros.model.parameters import to_parameter_yaml
 from sled_ros.nodes.params import ParamsNode
@@ -45,7 +45,7 @@ def record_live(ros, tmp_path, overrides=SHORT, time_scale=0.0, **recorder):
     config = config_file(tmp_path, overrides)
     ros.start(ParamsNode, config_file=str(config))
     rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'), **recorder)
-    sim = ros.start(SimulatorNode, time_scale=time_scale, min_subscribers=1)
+    sim = ros.start(SimulatorNode, time_scale=time_scale, min_subscribers=1, min_station_subscribers=1)
     ros.wait_for(lambda: sim.finished, 60, 'the run')
     ros.wait_for(lambda: rec.closed, 20, 'the bag to close')
     return config, rec, sim
@@ -61,6 +61,10 @@ def test_live_recording_equals_the_offline_run(ros, tmp_path):
     assert set(live.telemetry) == set(offline.telemetry)
     for key, value in offline.telemetry.items():  # the same samples, bit for bit
         assert np.array_equal(live.telemetry[key], value, equal_nan=True), key
+    for station in ('nose', 'payload'):  # and every accelerometer sample, from the first
+        (t_live, a_live), (t_off, a_off) = read_station(rec.bags[0], station), read_station(tmp_path / 'offline', station)
+        assert len(t_live) == len(live.telemetry['t']) and np.array_equal(t_live, t_off)
+        assert np.array_equal(a_live, a_off) and np.abs(a_live[:, 1]).max() > 1.0
     from sled_ros.analysis.report import analyze
     printed = json.loads(result.stdout)['channels']
     for ours, theirs in ((analyze(live)['channels'], analyze(offline)['channels']), (analyze(live)['channels'], printed)):
@@ -379,3 +383,19 @@ def test_reset_with_autostart_begins_a_new_run_and_the_old_bag_closes_at_once(ro
     stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(rec.closed[0]).messages(
         [msgs.SLIPPERS])])['stamp']
     assert len(stamps) > 400 and list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # the old run alone
+
+
+def test_sled_srs_of_a_recorded_station(tmp_path):
+    config = config_file(tmp_path)
+    assert sled('run', '--config', config, '--out', tmp_path / 'run').returncode == 0
+    result = sled('srs', tmp_path / 'run', '--station', 'nose', '--axis', 'lateral', '--json', '--plot', tmp_path / 's.png')
+    assert result.returncode == 0, result.stderr
+    srs = json.loads(result.stdout)
+    assert {'station', 'axis', 'q', 'frequencies_hz', 'maximax', 'positive', 'negative'} <= set(srs)
+    assert srs['frequencies_hz'][0] == 5.0 and srs['frequencies_hz'][-1] <= 200.0  # 5 Hz to fs / 5
+    assert np.allclose(srs['maximax'], np.maximum(srs['positive'], srs['negative']))
+    assert max(srs['maximax']) > 10.0 and (tmp_path / 's.png').stat().st_size > 10_000
+    missing = sled('srs', tmp_path / 'run', '--station', 'tail')
+    assert missing.returncode == 2 and 'nose, payload' in missing.stderr and 'Traceback' not in missing.stderr
+    bad = sled('srs', tmp_path / 'run', '--station', 'nose', '--fmax', '900')
+    assert bad.returncode == 2 and 'half the sample rate' in bad.stderr

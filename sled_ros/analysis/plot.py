@@ -162,3 +162,24 @@ def _over_rest(members: Sequence[Mapping], name: str):
             if column.size:
                 mean[k][i], low[k][i], high[k][i] = column.mean(), column.min(), column.max()
     return np.array(x, dtype=float), mean, low, high
+
+
+def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
+    """Shock response spectra, log-log as test engineers read them: for each label its
+    maximax (solid) and, dotted, its positive and negative sides. spectra: label -> Spectrum."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for i, (label, spectrum) in enumerate(spectra.items()):
+        color = f'C{i}'
+        ax.loglog(spectrum.frequencies_hz, spectrum.maximax, color=color, lw=1.8, label=f'{label}: maximax')
+        ax.loglog(spectrum.frequencies_hz, spectrum.positive, ':', color=color, lw=1.0, label=f'{label}: positive')
+        ax.loglog(spectrum.frequencies_hz, spectrum.negative, '--', color=color, lw=0.8, label=f'{label}: negative')
+    ax.set_xlabel('natural frequency [Hz]')
+    ax.set_ylabel('peak absolute acceleration [m/s^2]')
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+

@@ -5,7 +5,8 @@ stamps) it publishes on /sled/analysis one DiagnosticStatus per channel (front_b
 rear_beam, front_left, ..., yaw, pitch, front_vertical, rear_vertical) with dominant_hz,
 rms, peak, window_s and stamp; one named lateral_linear with n1_hz, n2_hz, nu1_per_s,
 nu2_per_s and stable at the current speed and thrust surplus; one named vertical_modes with
-f1_hz .. f4_hz. It follows sled_params like the simulator does.
+f1_hz .. f4_hz; one per accelerometer station, imu_<station>, with peak_ and rms_ along,
+lateral and vertical [m/s^2]. It follows sled_params like the simulator does.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class AnalyzerNode(ros.SledNode):
                                                             '(at start-up)', read_only=True))
         self.add_on_set_parameters_callback(self._check_own)
         self._lock = threading.Lock()  # the analysis state, between the worker and the config callbacks
-        self._inbox = {topic: collections.deque() for topic in STREAMS}  # appended by the executor
+        self._inbox: dict[str, collections.deque] = {}  # topic -> serialized messages, appended by the executor
         self._data: dict[str, dict[str, np.ndarray]] = {}  # topic -> recent samples
         self._decoder = msgs.TelemetryDecoder()
         self._next_hop: int | None = None  # stamp [ns] of the next analysis
@@ -46,14 +47,29 @@ class AnalyzerNode(ros.SledNode):
         self._follower = ros.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self._modes_msg = self._vertical_status()
         for topic in STREAMS:
-            self.create_subscription(ros.message_type(topic), topic, lambda raw, q=self._inbox[topic]: q.append(raw),
-                                     ros.subscriber_qos(topic), raw=True)
+            self._take(topic)
+        self._stations: dict[str, str] = {}  # /sled/imu topic -> station name
+        self._follow_stations()
         # The analysis runs on a thread of its own: the executor only keeps the bytes, so
         # the stream is taken at full speed while windows are analysed (in one process with
         # the simulator at time_scale 0, a slow callback would throttle the whole run).
         self._closing = threading.Event()
         self._worker = threading.Thread(target=self._work, name='sled_analyzer', daemon=True)
         self._worker.start()
+
+    def _take(self, topic: str) -> None:
+        """Subscribe to a telemetry topic: its serialized messages go to the inbox."""
+        self._inbox[topic] = inbox = collections.deque()
+        self.create_subscription(ros.message_type(topic), topic, lambda raw: inbox.append(raw),  # rclpy reads its signature
+                                 ros.subscriber_qos(topic), raw=True)
+
+    def _follow_stations(self) -> None:
+        """Subscribe to each configured station's /sled/imu topic (on the executor thread)."""
+        for name in self.config['instruments.stations']:
+            topic = msgs.imu_topic(name)
+            if topic not in self._inbox:
+                self._stations[topic] = name
+                self._take(topic)
 
     def _check_own(self, parameters) -> SetParametersResult:
         for p in parameters:
@@ -75,6 +91,7 @@ class AnalyzerNode(ros.SledNode):
     def _on_config_change(self, changes: dict) -> None:
         with self._lock:
             self._modes_msg = self._vertical_status()
+        self._follow_stations()
 
     @property
     def config(self) -> dict:
@@ -83,11 +100,11 @@ class AnalyzerNode(ros.SledNode):
     def _process(self) -> None:
         """Decode what arrived and publish an analysis for every hop it completes."""
         with self._lock:
-            for topic in STREAMS:
-                inbox = self._inbox[topic]
+            for topic, inbox in list(self._inbox.items()):
                 raws = [inbox.popleft() for _ in range(len(inbox))]
                 if raws:
-                    self._append(topic, self._decoder.decode(topic, raws))
+                    self._append(topic, msgs.decode_imu(raws, self._stations[topic]) if topic in self._stations
+                                 else self._decoder.decode(topic, raws))
             window = int(self.get_parameter('window_s').value * 1e9)
             hop = int(self.get_parameter('hop_s').value * 1e9)
             slippers = self._data.get(msgs.SLIPPERS)
@@ -140,10 +157,24 @@ class AnalyzerNode(ros.SledNode):
             statuses.append(msgs.status(channel, msgs.OK, f'{window / 1e9:g} s window', {
                 'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
                 'window_s': window / 1e9, 'stamp': end / 1e9}))
+        for topic in self._stations:
+            part = self._window(topic, end, window)
+            if part is not None:
+                statuses.append(self._station_status(topic, part, end, window))
         statuses.append(self._lateral_status(sources, end))
         statuses.append(self._modes_msg)
         self._pub.publish(msgs.diagnostic_array(end, statuses))
         self.published += 1
+
+    @staticmethod
+    def _station_status(topic: str, part: dict, end: int, window: int):
+        values = {'window_s': window / 1e9, 'stamp': end / 1e9}
+        for axis, key in (('along', 'ax'), ('lateral', 'ay'), ('vertical', 'az')):
+            signal = part[key]
+            values[f'peak_{axis}'] = float(np.abs(signal).max())
+            values[f'rms_{axis}'] = float(np.sqrt(np.mean(signal**2)))
+        name = topic[len(msgs.IMU_PREFIX):]
+        return msgs.status(f'imu_{name}', msgs.OK, f'station {name}, {window / 1e9:g} s window', values)
 
     def _lateral_status(self, sources: dict, end: int):
         cfg = self.config

@@ -29,9 +29,13 @@ from ..bag import STORAGES, BagError, BagWriter
 from ..qos import TOPIC_QOS, TopicQos
 from . import ros
 
-DEFAULT_TOPICS = [msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS, msgs.CONFIG, msgs.ANALYSIS, msgs.DIAGNOSTICS,
-                  msgs.PARAMETER_EVENTS]
-STAMPED = {msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS}  # a stamp at bytes 4..12: run membership
+DEFAULT_TOPICS = [msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS, msgs.IMU_PREFIX + '*', msgs.CONFIG, msgs.ANALYSIS,
+                  msgs.DIAGNOSTICS, msgs.PARAMETER_EVENTS]  # a trailing * stands for every topic below
+
+
+def stamped(topic: str) -> bool:
+    """A sample topic: a stamp at bytes 4..12 says which run a message belongs to."""
+    return topic in msgs.SAMPLE_TOPICS or msgs.is_imu_topic(topic)
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
 PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
 END_GRACE_S = 1.0  # after a run's end, wait this long (and for 0.5 s of quiet) before closing its bag
@@ -107,6 +111,9 @@ class RecorderNode(ros.SledNode):
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/start', self._srv_start)
         self._subscribe_known()
+        # each station's /sled/imu topic as soon as the configuration names it (the simulator's
+        # min_station_subscribers can then wait for it, so that no first sample is missed)
+        self._follower = ros.ConfigFollower(self, self._follow_stations)
         self.create_timer(1.0, self._discover)
         self.create_timer(1.0, self._publish_status)
         self._closing = threading.Event()
@@ -125,13 +132,22 @@ class RecorderNode(ros.SledNode):
             if topic in msgs.TOPIC_TYPES:
                 self._subscribe(topic, msgs.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
 
+    def _follow_stations(self, changes: dict) -> None:
+        prefixes = tuple(t[:-1] for t in self.get_parameter('topics').value if t.endswith('*'))
+        for name in self._follower.config['instruments.stations']:
+            topic = msgs.imu_topic(name)
+            if prefixes and topic.startswith(prefixes) and topic not in self._subscribed:
+                self._subscribe(topic, msgs.IMU_TYPE, TOPIC_QOS[topic])
+
     def _discover(self) -> None:
         """Subscribe to the other requested topics once a publisher shows their type."""
-        wanted = set(self.get_parameter('topics').value) - self._subscribed
+        listed = self.get_parameter('topics').value
+        wanted = set(listed) - self._subscribed
+        prefixes = tuple(t[:-1] for t in listed if t.endswith('*'))
         if not wanted:
             return
         for topic, types in self.get_topic_names_and_types():
-            if topic in wanted and types:
+            if (topic in wanted or (topic.startswith(prefixes) and topic not in self._subscribed)) and types:
                 infos = self.get_publishers_info_by_topic(topic)
                 reliable = bool(infos) and all(i.qos_profile.reliability == 1 for i in infos)
                 transient = bool(infos) and all(i.qos_profile.durability == 1 for i in infos)
@@ -182,7 +198,7 @@ class RecorderNode(ros.SledNode):
             self._on_status(raw, t)
         if not self._recording:
             return
-        stamp = _stamp(raw) if topic in STAMPED else None
+        stamp = _stamp(raw) if stamped(topic) else None
         if self._bag is not None:
             if stamp is not None and stamp < self._last_stamp.get(topic, -1):
                 self._close_bag('its stamps went back: another run')  # the new run's first samples
@@ -248,14 +264,14 @@ class RecorderNode(ros.SledNode):
         self._bag = BagWriter(path, storage=self.get_parameter('storage').value,
                               split_duration_s=self.get_parameter('split_duration_s').value,
                               split_size_bytes=int(self.get_parameter('split_size_mb').value * 1e6))
-        for topic, (msgtype, qos) in self._types.items():
+        for topic, (msgtype, qos) in list(self._types.items()):  # a copy: the executor thread adds to it
             self._bag.add_topic(topic, msgtype, qos)
         self._run_id, self._ended_at, self._last_stamp, self._done_run = run_id, None, {}, None
         self._done_last_stamp = {}
         self.bags.append(path)
         self.get_logger().info(f'recording {run_id} to {path}')
         pending, self._pending, self._pending_since = self._pending, [], None
-        starts = [t for topic, t, _, _ in pending if topic in STAMPED] + ([opened_t] if opened_t is not None else [])
+        starts = [t for topic, t, _, _ in pending if stamped(topic)] + ([opened_t] if opened_t is not None else [])
         start = min(starts) if starts else self._now()
         if self._config is not None and not any(m[0] == msgs.CONFIG for m in pending):
             self._bag.write(msgs.CONFIG, max(self._config[0], start), self._config[1])

@@ -97,6 +97,9 @@ def message_type(topic: str):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
+    if msgs.is_imu_topic(topic):
+        from sensor_msgs.msg import Imu
+        return Imu
     return {msgs.ODOM: Odometry, msgs.ACCEL: AccelStamped, msgs.SLIPPERS: JointState, msgs.CLOCK: Clock,
             msgs.DIAGNOSTICS: DiagnosticArray, msgs.ANALYSIS: DiagnosticArray, msgs.CONFIG: String,
             msgs.PARAMETER_EVENTS: ParameterEvent}[topic]

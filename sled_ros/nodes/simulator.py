@@ -137,6 +137,8 @@ class SimulatorNode(ros.SledNode):
         self.declare_parameter('block_samples', 250, d(int, 'samples per acknowledged block at time_scale 0', 1, 1000))
         self.declare_parameter('min_subscribers', 0, d(int, 'autostart waits until /sled/slippers has this many '
                                                         'subscribers (so that they miss nothing)', 0, 100))
+        self.declare_parameter('min_station_subscribers', 0, d(int, 'autostart waits until every station\'s '
+                                                                '/sled/imu topic has this many subscribers', 0, 100))
         self.declare_parameter('stall_s', 10.0, d(float, 'at time_scale 0, a run that waits this long for an '
                                                   'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
         problem = run_settings_problem({name: self.get_parameter(name).value for name in ('rate_hz', 'time_scale', 'model')})
@@ -165,6 +167,7 @@ class SimulatorNode(ros.SledNode):
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
         self._pubs = {t: self.create_publisher(ros.message_type(t), t, ros.publisher_qos(t)) for t in msgs.SAMPLE_TOPICS}
+        self._station_publishers(self._cfg)
         # flow control at time_scale 0 waits on these (a best-effort writer is never acknowledged)
         self._reliable = [self._pubs[t] for t in msgs.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
         self._diag = self.create_publisher(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS,
@@ -196,11 +199,26 @@ class SimulatorNode(ros.SledNode):
         with self._cond:
             self._cfg.update(changes)
             self._pending.update(changes)
+            self._station_publishers(self._cfg)
             self.config_source = ros.PARAMS
             self._cond.notify_all()
 
+    def _station_publishers(self, cfg) -> list[str]:
+        """The /sled/imu topics of the configured stations, each with its publisher, made as
+        soon as the configuration names it, so that subscribers can be there from the start
+        (publishers of stations dropped later are kept: they cost nothing while silent)."""
+        topics = [msgs.imu_topic(name) for name in cfg['instruments.stations']]
+        for topic in topics:
+            if topic not in self._pubs:
+                self._pubs[topic] = self.create_publisher(ros.message_type(topic), topic, ros.publisher_qos(topic))
+        return topics
+
     def _subscribed(self) -> bool:
-        return self._pubs[msgs.SLIPPERS].get_subscription_count() >= self.get_parameter('min_subscribers').value
+        """min_subscribers on /sled/slippers, min_station_subscribers on every station's topic."""
+        stations = self.get_parameter('min_station_subscribers').value
+        return (self._pubs[msgs.SLIPPERS].get_subscription_count() >= self.get_parameter('min_subscribers').value
+                and all(self._pubs[msgs.imu_topic(name)].get_subscription_count() >= stations
+                        for name in self._cfg['instruments.stations']))
 
     # ---- services ----------------------------------------------------------------------
     def _srv_start(self, request, response):
@@ -258,6 +276,8 @@ class SimulatorNode(ros.SledNode):
                                rate_hz=self.get_parameter('rate_hz').value)
         self._stream = TelemetryStream(self._sim, run_id, extra_values=self._node_values)
         self._ahead = Lookahead(self._stream)
+        topics = (*msgs.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
+        self._reliable = [self._pubs[t] for t in topics if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
         self._pending.clear()
         self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
