@@ -138,26 +138,28 @@ class Template:
         """n serialized messages as an (n, size) uint8 array; values: field -> array of n
         (fields not given keep the template's zeros)."""
         out = np.tile(self.data, (n, 1))
-        for names, dtype, positions in self._groups(tuple(name for name in self.fields if name in values)):
+        for names, dtype, start, stop in self._runs(tuple(name for name in self.fields if name in values)):
             columns = np.empty((n, len(names)), dtype=dtype)
             for i, name in enumerate(names):
                 columns[:, i] = values[name]
-            out[:, positions] = columns.view(np.uint8)
+            out[:, start:stop] = columns.view(np.uint8)
         return out
 
-    def _groups(self, names: tuple[str, ...]):
-        """Per dtype: (the names, their bytes' positions in a message), so that a block is
-        written with one scatter per dtype (cached for each set of names)."""
-        cache = self.__dict__.setdefault('_group_cache', {})
+    def _runs(self, names: tuple[str, ...]):
+        """The fields as runs of neighbours of one dtype: (names, dtype, first byte, end), so
+        that a block is written with one slice a run, not a scatter a byte (cached for each
+        set of names)."""
+        cache = self.__dict__.setdefault('_run_cache', {})
         if names not in cache:
-            groups = []
-            for dtype in ('<f8', '<i4', '<u4'):
-                chosen = [n for n in names if self.fields[n][1] == dtype]
-                if chosen:
-                    width = np.dtype(dtype).itemsize
-                    positions = np.concatenate([np.arange(self.fields[n][0], self.fields[n][0] + width) for n in chosen])
-                    groups.append((chosen, dtype, positions))
-            cache[names] = groups
+            runs: list[tuple[list, str, int, int]] = []
+            for name in sorted(names, key=lambda n: self.fields[n][0]):
+                offset, dtype = self.fields[name]
+                if runs and runs[-1][1] == dtype and runs[-1][3] == offset:
+                    runs[-1][0].append(name)
+                    runs[-1] = (runs[-1][0], dtype, runs[-1][2], offset + np.dtype(dtype).itemsize)
+                else:
+                    runs.append(([name], dtype, offset, offset + np.dtype(dtype).itemsize))
+            cache[names] = runs
         return cache[names]
 
     def matches(self, raw: bytes | memoryview) -> bool:

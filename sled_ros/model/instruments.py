@@ -7,7 +7,7 @@ REP-103). The body's orientation is yaw psi about z, then pitch theta about y, a
 vertical model). The c.g. accelerates by (dU/dt, ydd, zdd) in the track frame, so the station
 accelerates by a_cg + Rdd r there, and its accelerometer's axes read
 
-    a_body = R^T (a_cg + Rdd r),   Rdd = d^2 R / dt^2 from psi, theta and their rates
+    a_body = R^T (a_cg + Rdd r) = R^T a_cg + alpha x r + omega x (omega x r)
 
 (exact rigid-body kinematics, no small-angle step: it holds the angular acceleration and the
 centripetal terms, (psidd x - psid^2 y) on the lateral axis for instance). This is the
@@ -50,31 +50,27 @@ class Station:
         return np.array([self.x, self.y, self.z])
 
 
-def _rotations(angle: np.ndarray, axis: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """R, dR/dangle, d2R/dangle2 of rotations about z or y, one 3 x 3 per angle."""
-    c, s, o, i = np.cos(angle), np.sin(angle), np.zeros_like(angle), np.ones_like(angle)
-    if axis == 'z':
-        rows = ((c, -s, o), (s, c, o), (o, o, i)), ((-s, -c, o), (c, -s, o), (o, o, o)), ((-c, s, o), (-s, -c, o), (o, o, o))
-    else:
-        rows = ((c, o, s), (o, i, o), (-s, o, c)), ((-s, o, c), (o, o, o), (-c, o, -s)), ((-c, o, -s), (o, o, o), (s, o, -c))
-    return tuple(np.moveaxis(np.array(m, dtype=float), (0, 1), (-2, -1)) for m in rows)
-
-
 def station_acceleration(channels, station: Station) -> np.ndarray:
     """(n, 3) kinematic acceleration of the station in body axes (along, lateral, vertical)
     [m/s^2], from a run's channels (accel, y_accel, z_accel, psi, theta with their rates and
-    accelerations)."""
-    psi, dpsi, ddpsi = (np.asarray(channels[k], dtype=float) for k in ('psi', 'psi_rate', 'psi_accel'))
-    th, dth, ddth = (np.asarray(channels[k], dtype=float) for k in ('theta', 'theta_rate', 'theta_accel'))
-    rz, rz1, rz2 = _rotations(psi, 'z')
-    ry, ry1, ry2 = _rotations(th, 'y')
-    drz, ddrz = rz1 * dpsi[:, None, None], rz1 * ddpsi[:, None, None] + rz2 * (dpsi**2)[:, None, None]
-    dry, ddry = ry1 * dth[:, None, None], ry1 * ddth[:, None, None] + ry2 * (dth**2)[:, None, None]
-    rotation = rz @ ry
-    rdd = ddrz @ ry + 2.0 * drz @ dry + rz @ ddry
-    cg = np.stack([np.asarray(channels[k], dtype=float) for k in ('accel', 'y_accel', 'z_accel')], axis=1)
-    track = cg + rdd @ station.position
-    return np.einsum('nji,nj->ni', rotation, track)  # R^T a
+    accelerations): a_body = R^T a_cg + alpha x r + omega x (omega x r), with the body's
+    angular velocity omega = (-psid sin theta, thetad, psid cos theta) for R = Rz(psi) Ry(theta)
+    and alpha its derivative, all elementwise (the same as R^T (a_cg + Rdd r))."""
+    get = lambda key: np.asarray(channels[key], dtype=float)  # noqa: E731
+    psi, dpsi, ddpsi, th, dth, ddth = map(get, ('psi', 'psi_rate', 'psi_accel', 'theta', 'theta_rate', 'theta_accel'))
+    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(th), np.sin(th)
+    ax, ay, az = get('accel'), get('y_accel'), get('z_accel')
+    bx, by = cp * ax + sp * ay, -sp * ax + cp * ay  # Rz^T a, then Ry^T
+    out = np.empty((len(psi), 3))
+    out[:, 0], out[:, 1], out[:, 2] = ct * bx - st * az, by, st * bx + ct * az
+    w = (-dpsi * st, dth, dpsi * ct)
+    alpha = (-ddpsi * st - dpsi * dth * ct, ddth, ddpsi * ct - dpsi * dth * st)
+    r = station.position
+    wr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])  # omega x r
+    out[:, 0] += alpha[1] * r[2] - alpha[2] * r[1] + w[1] * wr[2] - w[2] * wr[1]
+    out[:, 1] += alpha[2] * r[0] - alpha[0] * r[2] + w[2] * wr[0] - w[0] * wr[2]
+    out[:, 2] += alpha[0] * r[1] - alpha[1] * r[0] + w[0] * wr[1] - w[1] * wr[0]
+    return out
 
 
 class SensorModel:
