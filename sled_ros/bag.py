@@ -19,7 +19,7 @@ import shutil
 import sqlite3
 import struct
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
 
@@ -468,6 +468,7 @@ class RecordedRun:
     model: str  # lateral, vertical or both, from the recorded joints
     rate_hz: float
     complete: bool  # the bag was closed cleanly (else: cut short, read as far as it goes)
+    stations: dict = field(default_factory=dict)  # station -> (t [s], acceleration (n, 3) in body axes)
 
     @property
     def config(self) -> dict:
@@ -493,13 +494,14 @@ def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray
 def read_run(path: str | Path) -> RecordedRun:
     """The telemetry of a bag made by `sled run` or by the recorder, samples aligned by stamp."""
     from .analysis.summary import sample_rate
-    from .messages import ACCEL, CONFIG, ODOM, SLIPPERS, TelemetryDecoder, deserialize
+    from .messages import ACCEL, CONFIG, IMU_PREFIX, ODOM, SLIPPERS, TelemetryDecoder, decode_imu, deserialize, is_imu_topic
     from .model.parameters import ConfigError, parse_parameters, resolve
 
     bag = Bag(path)
-    raws: dict[str, list[bytes]] = {SLIPPERS: [], ODOM: [], ACCEL: []}
+    imu = [t for t in bag.topics if is_imu_topic(t)]
+    raws: dict[str, list[bytes]] = {SLIPPERS: [], ODOM: [], ACCEL: [], **{t: [] for t in imu}}
     configs = []
-    for topic, stamp, raw in bag.messages([SLIPPERS, ODOM, ACCEL, CONFIG]):
+    for topic, stamp, raw in bag.messages([SLIPPERS, ODOM, ACCEL, CONFIG, *imu]):
         if topic == CONFIG:
             try:
                 configs.append((stamp, resolve(parse_parameters(deserialize(raw, CONFIG).data, 'sled_params'))))
@@ -531,4 +533,10 @@ def read_run(path: str | Path) -> RecordedRun:
         tel.pop(key, None)
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
-    return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete)
+    stations = {}
+    for topic in imu:
+        name = topic[len(IMU_PREFIX):]
+        f = decode_imu(raws[topic], name)
+        order = np.argsort(f['stamp'], kind='stable')
+        stations[name] = (f['stamp'][order] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])[order])
+    return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete, stations)

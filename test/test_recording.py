@@ -395,6 +395,11 @@ def test_sled_srs_of_a_recorded_station(tmp_path):
     assert srs['frequencies_hz'][0] == 5.0 and srs['frequencies_hz'][-1] <= 200.0  # 5 Hz to fs / 5
     assert np.allclose(srs['maximax'], np.maximum(srs['positive'], srs['negative']))
     assert max(srs['maximax']) > 10.0 and (tmp_path / 's.png').stat().st_size > 10_000
+    analysis = sled('analyze', tmp_path / 'run', '--json')
+    assert analysis.returncode == 0, analysis.stderr
+    stations = json.loads(analysis.stdout)['stations']
+    assert set(stations) == {'nose', 'payload'}
+    assert stations['nose']['lateral']['maximax'] == pytest.approx(srs['maximax'])  # the same spectrum
     missing = sled('srs', tmp_path / 'run', '--station', 'tail')
     assert missing.returncode == 2 and 'nose, payload' in missing.stderr and 'Traceback' not in missing.stderr
     bad = sled('srs', tmp_path / 'run', '--station', 'nose', '--fmax', '900')

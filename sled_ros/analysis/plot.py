@@ -59,8 +59,17 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     traces = [tr for tr in traces if tr[0] in tel]
     t = tel['t']
     phase = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(t)))))
-    fig, axes = plt.subplots(len(traces) + 1, 1, figsize=(11, 1.35 * len(traces) + 3.2), sharex=True,
-                             gridspec_kw={'height_ratios': [1] * len(traces) + [2.2]})
+    stations = report.get('stations') or {}
+    rows = len(traces) + 1 + bool(stations)  # the SRS of the stations last, on axes of their own
+    fig, axes = plt.subplots(rows, 1, figsize=(11, 1.35 * len(traces) + 3.2 + 3.4 * bool(stations)),
+                             gridspec_kw={'height_ratios': [1] * len(traces) + [2.2] + [3.0] * bool(stations)})
+    if stations:
+        _plot_station_spectra(axes[-1], stations)
+        axes = axes[:-1]
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
     for ax, (key, label, unit, scale) in zip(axes, traces):
         ax.plot(t, tel[key] * scale, lw=0.5, color='k')
         ax.set_ylabel(f'{label}\n[{unit}]', fontsize=8, rotation=0, ha='right', va='center')
@@ -84,12 +93,25 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     fig.suptitle(f'{Path(str(run.path)).name}: model {run.model}, {run.rate_hz:g} Hz'
                  + (f'; front dominant {front["dominant_hz"]:.2f} Hz, peak {front["peak"] / 1e3:.2f} kN' if front else ''),
                  fontsize=11)
-    fig.subplots_adjust(left=0.2, right=0.9, top=0.94, bottom=0.05, hspace=0.12)
+    fig.subplots_adjust(left=0.2, right=0.9, top=0.94, bottom=0.05, hspace=0.3 if stations else 0.12)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _plot_station_spectra(ax, stations: Mapping[str, Mapping]) -> None:
+    """Each station's maximax SRS, lateral (solid) and vertical (dashed), log-log."""
+    for i, (name, srs) in enumerate(stations.items()):
+        for axis, style in (('lateral', '-'), ('vertical', '--')):
+            ax.loglog(srs[axis]['frequencies_hz'], srs[axis]['maximax'], style, color=f'C{i}', lw=1.2,
+                      label=f'{name}, {axis}')
+    ax.set_xlabel('natural frequency [Hz]')
+    ax.set_ylabel(f'maximax SRS, Q {next(iter(stations.values()))["q"]:g}\n[m/s$^2$]', fontsize=8, rotation=0,
+                  ha='right', va='center')
+    ax.grid(True, which='both', alpha=0.3, lw=0.5)
+    ax.legend(fontsize=7, ncol=2)
 
 
 REPLICATE = 'rail.seed'  # an axis of repetitions (other rails), never a curve of its own

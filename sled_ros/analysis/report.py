@@ -9,7 +9,10 @@ import numpy as np
 from ..model.profile import COAST_THRESHOLD, PHASE_NAMES
 from .linear import lateral_analysis
 from .modal import vertical_modes
+from .srs import octave_frequencies, shock_response_spectrum
 from .summary import summarize, summarize_by_phase
+
+SRS_FMIN_HZ = 5.0
 
 
 def phases_from_accel(accel: np.ndarray) -> np.ndarray:
@@ -41,7 +44,22 @@ def analyze(run) -> dict[str, Any]:
                 report['predicted'][name] = predicted(cfg, float(np.nanmean(tel['u'][mask])),
                                                       float(np.nanmean(accel[mask])))
     report['predicted']['vertical_modes_hz'] = [m.frequency_hz for m in vertical_modes(cfg)]
+    report['stations'] = {name: station_spectra(t, accel) for name, (t, accel) in run.stations.items() if len(t) > 2}
     return report
+
+
+def station_spectra(t: np.ndarray, accel: np.ndarray, q: float = 10.0, per_octave: int = 12) -> dict[str, Any]:
+    """A station's maximax SRS on its lateral and vertical axes (Q 10, 1/12 octave, 5 Hz to a
+    fifth of the sample rate), each with its peak and where it is."""
+    fs = 1.0 / float(np.median(np.diff(t)))
+    frequencies = octave_frequencies(SRS_FMIN_HZ, fs / 5, per_octave)
+    out: dict[str, Any] = {'q': q}
+    for axis, column in (('lateral', 1), ('vertical', 2)):
+        maximax = shock_response_spectrum(accel[:, column], fs, frequencies, q).maximax
+        top = int(np.argmax(maximax))
+        out[axis] = {'frequencies_hz': frequencies.tolist(), 'maximax': maximax.tolist(),
+                     'peak': float(maximax[top]), 'peak_hz': float(frequencies[top])}
+    return out
 
 
 def format_channels(channels: Mapping[str, Mapping[str, float]]) -> str:
@@ -67,4 +85,8 @@ def format_report(report: Mapping[str, Any]) -> str:
             modes = ', '.join(f'{m["frequency_hz"]:.2f} Hz ({m["damping_per_s"]:.3f} 1/s)' for m in pred['modes'])
             state = 'stable' if pred['stable'] else f'UNSTABLE ({pred["reason"]})'
             lines.append(f'linear prediction, {phase} (U {pred["speed"]:.1f} m/s, T* {pred["thrust"]:.0f} N): {modes}; {state}')
+    for name, srs in report.get('stations', {}).items():
+        lines.append(f'station {name}: maximax SRS (Q {srs["q"]:g}) peaks, lateral {srs["lateral"]["peak"]:.4g} m/s^2 '
+                     f'at {srs["lateral"]["peak_hz"]:.3g} Hz, vertical {srs["vertical"]["peak"]:.4g} m/s^2 at '
+                     f'{srs["vertical"]["peak_hz"]:.3g} Hz')
     return '\n'.join(lines)
