@@ -157,7 +157,7 @@ class AnalyzerNode(ros.SledNode):
             statuses.append(msgs.status(channel, msgs.OK, f'{window / 1e9:g} s window', {
                 'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
                 'window_s': window / 1e9, 'stamp': end / 1e9}))
-        for topic in self._stations:
+        for topic in list(self._stations):  # a copy: the executor thread adds stations
             part = self._window(topic, end, window)
             if part is not None:
                 statuses.append(self._station_status(topic, part, end, window))
