@@ -337,3 +337,26 @@ def test_the_analyzer_reports_each_station(ros, tmp_path):
     for key in ('peak_lateral', 'peak_vertical', 'rms_lateral', 'rms_vertical', 'peak_along', 'rms_along'):
         assert math.isfinite(values[key]) and values[key] >= 0, key
     assert values['peak_lateral'] >= values['rms_lateral'] > 0 and values['peak_vertical'] > 0
+
+
+def test_dropped_counts_the_samples_that_were_not_published(ros):
+    """A publish() that fails at the tenth sample of a 50-sample chunk loses that sample and
+    the forty after it: /diagnostics' `dropped` says 41, not 1."""
+    sim = ros.start(SimulatorNode, autostart=False)
+
+    class Failing:
+        def __init__(self, real):
+            self.real, self.calls = real, 0
+
+        def publish(self, raw):
+            self.calls += 1
+            if self.calls == 10:
+                raise RuntimeError('a publisher that fails (as intended by the test)')
+            self.real.publish(raw)
+
+    from sled_ros.model.simulation import Simulation
+    from sled_ros.stream import TelemetryStream
+    stream = TelemetryStream(Simulation(dict(SHORT)), 'run_dropped')
+    sim._pubs[msgs.SLIPPERS] = Failing(sim._pubs[msgs.SLIPPERS])
+    sim._publish(stream, stream.next(50), acknowledged=False)
+    assert sim.dropped == 41
