@@ -480,21 +480,28 @@ class RecordedRun:
 def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray]:
     """(t [s], acceleration (n, 3) [m/s^2] in body axes: along, lateral, vertical) of a
     station's /sled/imu/<station> in a bag; BagError naming the stations it has if not there."""
-    from .messages import decode_imu, imu_topic, is_imu_topic
+    from .messages import imu_topic, is_imu_topic
     bag = Bag(path)
     topic = imu_topic(station)
     if topic not in bag.topics:
         have = sorted(t.rsplit('/', 1)[1] for t in bag.topics if is_imu_topic(t))
         raise BagError(f'{path}: no station {station!r} (/sled/imu/{station}); it has '
                        f'{", ".join(have) if have else "no stations"}')
-    f = decode_imu([raw for _, _, raw in bag.messages([topic])], station)
-    return f['stamp'] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])
+    return _station_series([raw for _, _, raw in bag.messages([topic])], station)
+
+
+def _station_series(raws, station: str) -> tuple[np.ndarray, np.ndarray]:
+    """(t [s], acceleration (n, 3)) of a station's messages, in stamp order."""
+    from .messages import decode_imu
+    f = decode_imu(raws, station)
+    order = np.argsort(f['stamp'], kind='stable')
+    return f['stamp'][order] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])[order]
 
 
 def read_run(path: str | Path) -> RecordedRun:
     """The telemetry of a bag made by `sled run` or by the recorder, samples aligned by stamp."""
     from .analysis.summary import sample_rate
-    from .messages import ACCEL, CONFIG, IMU_PREFIX, ODOM, SLIPPERS, TelemetryDecoder, decode_imu, deserialize, is_imu_topic
+    from .messages import ACCEL, CONFIG, IMU_PREFIX, ODOM, SLIPPERS, TelemetryDecoder, deserialize, is_imu_topic
     from .model.parameters import ConfigError, parse_parameters, resolve
 
     bag = Bag(path)
@@ -533,10 +540,5 @@ def read_run(path: str | Path) -> RecordedRun:
         tel.pop(key, None)
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
-    stations = {}
-    for topic in imu:
-        name = topic[len(IMU_PREFIX):]
-        f = decode_imu(raws[topic], name)
-        order = np.argsort(f['stamp'], kind='stable')
-        stations[name] = (f['stamp'][order] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])[order])
+    stations = {topic[len(IMU_PREFIX):]: _station_series(raws[topic], topic[len(IMU_PREFIX):]) for topic in imu}
     return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete, stations)

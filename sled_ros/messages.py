@@ -248,7 +248,9 @@ def _imu(frame: str, variance: float):
 def decode_imu(raws: Sequence[bytes], station: str) -> dict[str, np.ndarray]:
     """stamp [ns] and ax, ay, az [m/s^2] (body axes) of a station's sensor_msgs/Imu messages:
     by the layout ImuEncoder writes when they have it, else one by one."""
-    template = _imu_layouts.get(station) or _imu_layouts.setdefault(station, Template(IMU_TYPE, _imu(station, 0.0)))
+    if station not in _imu_layouts:
+        _imu_layouts[station] = ImuEncoder(station, 0.0).template
+    template = _imu_layouts[station]
     if raws and all(len(r) == template.size for r in raws):
         f = template.decode(raws)  # the covariance may differ: only the layout matters here
         return {'stamp': f['sec'].astype(np.int64) * 1_000_000_000 + f['nanosec'], 'ax': f['ax'], 'ay': f['ay'],

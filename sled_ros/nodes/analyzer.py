@@ -157,23 +157,22 @@ class AnalyzerNode(ros.SledNode):
             statuses.append(msgs.status(channel, msgs.OK, f'{window / 1e9:g} s window', {
                 'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
                 'window_s': window / 1e9, 'stamp': end / 1e9}))
-        for topic in list(self._stations):  # a copy: the executor thread adds stations
+        for topic, name in list(self._stations.items()):  # a copy: the executor thread adds stations
             part = self._window(topic, end, window)
             if part is not None:
-                statuses.append(self._station_status(topic, part, end, window))
+                statuses.append(self._station_status(name, part, end, window))
         statuses.append(self._lateral_status(sources, end))
         statuses.append(self._modes_msg)
         self._pub.publish(msgs.diagnostic_array(end, statuses))
         self.published += 1
 
     @staticmethod
-    def _station_status(topic: str, part: dict, end: int, window: int):
+    def _station_status(name: str, part: dict, end: int, window: int):
         values = {'window_s': window / 1e9, 'stamp': end / 1e9}
         for axis, key in (('along', 'ax'), ('lateral', 'ay'), ('vertical', 'az')):
             signal = part[key]
             values[f'peak_{axis}'] = float(np.abs(signal).max())
             values[f'rms_{axis}'] = float(np.sqrt(np.mean(signal**2)))
-        name = topic[len(msgs.IMU_PREFIX):]
         return msgs.status(f'imu_{name}', msgs.OK, f'station {name}, {window / 1e9:g} s window', values)
 
     def _lateral_status(self, sources: dict, end: int):

@@ -110,6 +110,8 @@ class RecorderNode(ros.SledNode):
                                              ros.publisher_qos(msgs.DIAGNOSTICS))
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/start', self._srv_start)
+        # the listed topics ending in * stand for every topic below them (topics is read-only)
+        self._prefixes = tuple(t[:-1] for t in self.get_parameter('topics').value if t.endswith('*'))
         self._subscribe_known()
         # each station's /sled/imu topic as soon as the configuration names it (the simulator's
         # min_station_subscribers can then wait for it, so that no first sample is missed)
@@ -133,21 +135,18 @@ class RecorderNode(ros.SledNode):
                 self._subscribe(topic, msgs.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
 
     def _follow_stations(self, changes: dict) -> None:
-        prefixes = tuple(t[:-1] for t in self.get_parameter('topics').value if t.endswith('*'))
         for name in self._follower.config['instruments.stations']:
             topic = msgs.imu_topic(name)
-            if prefixes and topic.startswith(prefixes) and topic not in self._subscribed:
+            if self._prefixes and topic.startswith(self._prefixes) and topic not in self._subscribed:
                 self._subscribe(topic, msgs.IMU_TYPE, TOPIC_QOS[topic])
 
     def _discover(self) -> None:
         """Subscribe to the other requested topics once a publisher shows their type."""
-        listed = self.get_parameter('topics').value
-        wanted = set(listed) - self._subscribed
-        prefixes = tuple(t[:-1] for t in listed if t.endswith('*'))
+        wanted = set(self.get_parameter('topics').value) - self._subscribed
         if not wanted:
             return
         for topic, types in self.get_topic_names_and_types():
-            if (topic in wanted or (topic.startswith(prefixes) and topic not in self._subscribed)) and types:
+            if (topic in wanted or (topic.startswith(self._prefixes) and topic not in self._subscribed)) and types:
                 infos = self.get_publishers_info_by_topic(topic)
                 reliable = bool(infos) and all(i.qos_profile.reliability == 1 for i in infos)
                 transient = bool(infos) and all(i.qos_profile.durability == 1 for i in infos)
