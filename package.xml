@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>sled_ros</name>
-  <version>0.1.0</version>
+  <version>0.3.0</version>
   <description>Emulated telemetry of a rocket sled on a test track: lateral/yaw dynamics with slipper play (Brauns and Melkus 1961) and vertical/pitch dynamics of a monorail sled with elastomer dampers, streamed as ROS 2 topics, recorded as rosbag2 bags and analysed.</description>
   <maintainer email="sled-ros@example.com">sled_ros developers</maintainer>
   <license>Apache-2.0</license>

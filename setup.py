@@ -15,7 +15,7 @@ NODES = ['simulator', 'params', 'analyzer', 'recorder', 'bringup']
 
 setup(
     name=PACKAGE,
-    version='0.1.0',
+    version='0.3.0',
     description='Rocket-sled telemetry emulation for ROS 2',
     license='Apache-2.0',
     packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']),

@@ -6,9 +6,10 @@
 A run is `sled run` of the reference configuration (27 433 samples, both models: integration,
 every message serialized and written to an mcap bag), with instruments.stations [] and with
 the reference's two stations, their sensor model all on (noise, 4-pole anti-alias filter,
-clipping); wall_s as the command reports it, the minimum of 3. Target: two stations cost at
-most 25 % more wall time than none. For information, the same without the bag: the run
-streamed through TelemetryStream (minimum of 7). No ROS.
+clipping); wall_s as the command reports it (about 0.2 s of it loading the compiled
+integrator and making the rails, as every run does), the minimum of 5 of each, interleaved.
+Target: two stations cost at most 25 % more wall time than none. For information, the same
+without the bag: the run streamed through TelemetryStream (minimum of 7). No ROS.
 """
 
 import json
@@ -35,23 +36,25 @@ def stream_time(cfg, repeats=7):
     return best
 
 
-def run_time(*settings, repeats=3):
-    """The least wall_s of `sled run` of the reference configuration with these --set."""
+def run_times(settings_a, settings_b, repeats=5):
+    """The least wall_s of `sled run` of the reference configuration with each of two --set
+    lists, the runs interleaved, so that a slow period of the machine weighs on both."""
     from sled_ros.ros_env import config_file
-    best = float('inf')
+    best = [float('inf'), float('inf')]
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(repeats):
-            done = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', 'run', '--config', str(config_file()),
-                                   '--json', '--out', str(Path(tmp) / f'bag{i}'), *settings],
-                                  capture_output=True, text=True, check=True)
-            best = min(best, json.loads(done.stdout)['wall_s'])
+            for k, settings in enumerate((settings_a, settings_b)):
+                done = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', 'run', '--config', str(config_file()),
+                                       '--json', '--out', str(Path(tmp) / f'bag{k}_{i}'), *settings],
+                                      capture_output=True, text=True, check=True)
+                best[k] = min(best[k], json.loads(done.stdout)['wall_s'])
     return best
 
 
 def main():
     from sled_ros.figures import print_figures
     from sled_ros.model.parameters import defaults
-    none, two = run_time('--set', 'instruments.stations=[]'), run_time(*SENSORS)
+    none, two = run_times(['--set', 'instruments.stations=[]'], SENSORS)
     stream_time(defaults(), repeats=1)  # warm: the compiled kernel loaded, the rails generated
     stream_none = stream_time(dict(defaults(), **{'instruments.stations': []}))
     stream_two = stream_time(dict(defaults(), **{'instruments.noise_density': 0.01, 'instruments.bandwidth_hz': 200.0,

@@ -19,6 +19,7 @@ import shutil
 import sqlite3
 import struct
 import time
+from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
@@ -28,9 +29,10 @@ import numpy as np
 import yaml
 import zstandard
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import (McapWriter, PendingChunk, write_record, write_string, write_uint16,
+                                          write_uint32, write_uint64)
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
 from .messages import TOPIC_TYPES, TYPESTORE
@@ -45,12 +47,97 @@ def _as_kilted(metadata: str) -> str:
     return metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
 
 
+MCAP_CHUNK_BYTES = 2**20  # rosbags closes a chunk once it holds more than this
+
+
+def _mcap_message_records(size: int) -> np.dtype:
+    """An MCAP Message record (opcode 0x05) with `size` bytes of data, as one packed row."""
+    return np.dtype([('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'), ('sequence', '<u4'),
+                     ('log_time', '<u8'), ('publish_time', '<u8'), ('data', 'u1', (size,))])
+
+
 class _McapStorage(McapWriter):
+    """rosbags' mcap storage, with `write_block`: a block of equal-sized messages of one topic
+    written as numpy rows, byte for byte what `write` would write message by message, at a
+    tenth of the cost (a reference run's 165 000 messages took most of `sled run`'s time)."""
+
+    def write_block(self, connection, stamps: np.ndarray, messages: np.ndarray) -> None:
+        n, size = messages.shape
+        records = np.zeros(n, _mcap_message_records(size))
+        records['opcode'] = 0x05
+        records['length'] = records.itemsize - 9  # everything after opcode and length
+        records['channel'] = connection.id
+        records['log_time'] = records['publish_time'] = stamps
+        records['data'] = messages
+        self.message_start_time = min(int(stamps[0]), self.message_start_time)
+        self.message_end_time = max(int(stamps[-1]), self.message_end_time)
+        self.channel_stats[connection.id] += n
+        start = 0
+        while start < n:
+            chunk = self.chunk
+            # as many as fill the chunk past its size, as message-by-message writing would
+            room = max(MCAP_CHUNK_BYTES - chunk.bio.tell(), 0) // records.itemsize + 1
+            part = records[start:start + room]
+            offsets = chunk.bio.tell() + records.itemsize * np.arange(len(part), dtype=np.uint64)
+            chunk.msgs[connection.id].append(np.column_stack((part['log_time'], offsets)))
+            chunk.message_start_time = min(int(part['log_time'][0]), chunk.message_start_time)
+            chunk.message_end_time = max(int(part['log_time'][-1]), chunk.message_end_time)
+            chunk.bio.write(part.tobytes())
+            start += len(part)
+            if chunk.bio.tell() > MCAP_CHUNK_BYTES:
+                self.close_chunk()
+
+    def close_chunk(self) -> None:
+        """rosbags' close_chunk, with each channel's message index written as one array: the
+        chunk record, a message index record per channel, the chunk's index entry kept for the
+        summary (MCAP specification, "Chunk", "Message Index", "Chunk Index")."""
+        chunk = self.chunk
+        rec = io.BytesIO()
+        for value in (chunk.message_start_time, chunk.message_end_time, chunk.bio.tell()):
+            write_uint64(rec, value)
+        write_uint32(rec, 0)  # no CRC
+        compressed = self.compressor(chunk.bio.getvalue())
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        rec.write(compressed)
+        chunk_start = self.bio.tell()
+        write_record(self.bio, 0x06, rec)
+        chunk_end = self.bio.tell()
+
+        offsets = []
+        for cid, entries in chunk.msgs.items():
+            # write() appends (log_time, offset) tuples, write_block (k, 2) arrays
+            index = np.concatenate([np.asarray(entry, dtype='<u8').reshape(-1, 2) for entry in entries])
+            offsets.append((cid, self.bio.tell()))
+            rec = io.BytesIO()
+            write_uint16(rec, cid)
+            write_uint32(rec, index.nbytes)
+            rec.write(index.tobytes())
+            write_record(self.bio, 0x07, rec)
+
+        rec = io.BytesIO()
+        for value in (chunk.message_start_time, chunk.message_end_time, chunk_start, chunk_end - chunk_start):
+            write_uint64(rec, value)
+        write_uint32(rec, len(offsets) * 10)
+        for cid, offset in offsets:
+            write_uint16(rec, cid)
+            write_uint64(rec, offset)
+        write_uint64(rec, self.bio.tell() - chunk_end)
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        write_uint64(rec, chunk.bio.tell())
+        self.chunks.append(rec)
+        self.chunk = PendingChunk(2**63 - 1, 0, io.BytesIO(), defaultdict(list))
+
     def close(self, version: int, metadata: str) -> None:
         super().close(version, _as_kilted(metadata))  # the metadata record inside the file
 
 
 class _Sqlite3Storage(Sqlite3Writer):
+    def write_block(self, connection, stamps: np.ndarray, messages: np.ndarray) -> None:
+        self.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                                zip([connection.id] * len(stamps), stamps.tolist(), map(np.ndarray.tobytes, messages)))
+
     def close(self, version: int, metadata: str) -> None:
         self.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
         super().close(version, _as_kilted(metadata))
@@ -61,6 +148,15 @@ class _Writer(Writer):
     where rosbag2's own tools (`ros2 bag info`) read it."""
     STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapStorage,
                        StoragePlugin.SQLITE3: _Sqlite3Storage}
+
+    def write_block(self, connection, stamps: np.ndarray, messages: np.ndarray) -> None:
+        """Equal-sized messages of one topic, oldest first, as rows of a uint8 array."""
+        if connection not in self.connections:
+            raise WriterError(f'Tried to write to unknown connection {connection!r}.')
+        self.storage.write_block(connection, stamps, messages)
+        self.counts[connection.id] += len(stamps)
+        self.min_timestamp = min(int(stamps[0]), self.min_timestamp)
+        self.max_timestamp = max(int(stamps[-1]), self.max_timestamp)
 
     def close(self) -> None:
         super().close()
@@ -170,9 +266,24 @@ class BagWriter:
             self.flush()
 
     def write_many(self, topic: str, timestamps_ns: Sequence[int], messages: np.ndarray) -> None:
-        """Messages as rows of a uint8 array (TelemetryEncoder output)."""
-        for stamp, row in zip(np.asarray(timestamps_ns).tolist(), messages):
-            self.write(topic, stamp, row.tobytes())
+        """Messages as rows of a uint8 array (TelemetryEncoder output), oldest first."""
+        stamps = np.asarray(timestamps_ns, dtype=np.int64)
+        if self.splitting:  # a split may fall inside the block: message by message
+            for stamp, row in zip(stamps.tolist(), messages):
+                self.write(topic, stamp, row.tobytes())
+            return
+        if not len(stamps):
+            return
+        connection = self._connections.get(topic) or self.add_topic(topic)
+        try:
+            self._writer.write_block(connection, stamps, messages)
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
+        self.count += len(stamps)
+        self.bytes += messages.size
+        self._part_bytes += messages.size
+        if time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
 
     def _maybe_split(self, timestamp_ns: int) -> None:
         if self._part_start is None:

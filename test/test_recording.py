@@ -13,8 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2.storage_mcap import McapWriter
 
 from conftest import REPO, write_params
+from sled_ros import bag as bag_module
 from sled_ros import messages as msgs
 from sled_ros.bag import Bag, BagError, BagWriter, read_run, read_station
 from sled_ros.model import resolve
@@ -202,6 +204,38 @@ def test_splitting_by_duration_of_the_recording(tmp_path):
     with AnyReader([tmp_path / 'b']) as reader:
         assert [c.msgcount for c in reader.connections] == [50]
         assert len(list(reader.messages())) == 50
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_path, monkeypatch, storage):
+    """write_many writes numpy rows, not message by message: the file must not differ by a
+    byte from rosbags' own writing (its close_chunk for the reference), across chunk limits."""
+    rng = np.random.default_rng(3)
+    blocks = [(msgs.ODOM, np.arange(9000) * 1_000_000, rng.integers(0, 256, (9000, 300), dtype=np.uint8)),
+              (msgs.SLIPPERS, np.arange(3000) * 1_000_000 + 5, rng.integers(0, 256, (3000, 90), dtype=np.uint8)),
+              (msgs.ODOM, 9_000_000_000 + np.arange(5000) * 1_000_000, rng.integers(0, 256, (5000, 300), dtype=np.uint8))]
+    files = {}
+    for name in ('one', 'all'):  # equal lengths: the bag's name is inside its file
+        if name == 'one':
+            monkeypatch.setattr(bag_module._McapStorage, 'close_chunk', McapWriter.close_chunk)
+        with BagWriter(tmp_path / name, storage=storage) as bag:
+            bag.write(msgs.CONFIG, 0, msgs.string_message('cfg'))
+            for topic, stamps, rows in blocks:
+                if name == 'one':
+                    for stamp, row in zip(stamps.tolist(), rows):
+                        bag.write(topic, stamp, row.tobytes())
+                else:
+                    bag.write_many(topic, stamps, rows)
+        monkeypatch.undo()
+        files[name] = {f.name.replace(name, '*'): f.read_bytes().replace(name.encode(), b'*')
+                       for f in (tmp_path / name).iterdir()}
+    assert files['one'] == files['all']
+    if storage == 'mcap':
+        assert len(files['all']['*.mcap']) > 4 * 2**20  # several chunks
+    with AnyReader([tmp_path / 'all']) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == {msgs.CONFIG: 1, msgs.ODOM: 14000, msgs.SLIPPERS: 3000}
+        got = [(t, raw) for c, t, raw in reader.messages() if c.topic == msgs.SLIPPERS]
+    assert [t for t, _ in got] == blocks[1][1].tolist() and got[17] == (blocks[1][1][17], blocks[1][2][17].tobytes())
 
 
 def test_sqlite3_storage(ros, tmp_path):
