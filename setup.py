@@ -11,11 +11,11 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = 'sled_ros'
-NODES = ['simulator', 'params', 'analyzer', 'recorder', 'bringup']
+NODES = ['simulator', 'params', 'analyzer', 'recorder', 'foxglove', 'bringup']
 
 setup(
     name=PACKAGE,
-    version='0.3.0',
+    version='0.4.0',
     description='Rocket-sled telemetry emulation for ROS 2',
     license='Apache-2.0',
     packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']),
@@ -23,7 +23,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml')) + ['config/foxglove_layout.json']),
         (f'share/{PACKAGE}/launch', sorted(glob('launch/*.py'))),
         (f'lib/{PACKAGE}', [f'scripts/nodes/{name}' for name in NODES]),
     ],

@@ -7,6 +7,8 @@ on stderr and exits with status 2; nothing prints a traceback for it.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import csv
 import json
 import math
 import os
@@ -15,6 +17,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Sequence
+
+from . import __version__
 
 EXIT_BAD_INPUT = 2
 
@@ -269,10 +273,8 @@ def cmd_srs(args) -> int:
 
 # ---- sled sweep ------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
-    import csv
-
     from .model.parameters import ConfigError
-    from .sweep import iter_axes, run_grid
+    from .sweep import SweepError, grid, iter_axes, run_grid
     cfg = _config(args.config, _parse_set(args.fix))
     try:
         axes = iter_axes(args.set)
@@ -280,42 +282,130 @@ def cmd_sweep(args) -> int:
         raise UsageError(str(exc)) from None
     if args.seeds is not None:
         axes.append(_seed_axis(cfg, axes, args.seeds))
-    from .sweep import grid
     cases = grid(axes)
     settings = _simulator_settings(args.config)
     model = args.model or settings.get('model', 'lateral')
     rate_hz = args.rate_hz or float(settings.get('rate_hz', 1000.0))
+    if args.resume and not args.out:
+        raise UsageError('--resume needs --out: the CSV of the interrupted sweep')
     out = Path(args.out) if args.out else Path('sweeps') / f'{Path(args.config).stem}_{datetime.now().strftime("%Y%m%d-%H%M%S")}.csv'
-    if out.exists():
-        raise UsageError(f'{out}: exists already; a sweep is never overwritten')
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        handle = out.open('x', newline='')
-    except OSError as exc:
-        raise UsageError(f'{out}: cannot create: {exc.strerror or exc}') from None
+    sweep = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
+                            'axes': [[list(a.parameters), list(a.values)] for a in axes], 'cases': len(cases),
+                            'configuration': dict(sorted(cfg.items()))},
+                      list(cases[0]), model)
+    first = sweep.resume(cases) if args.resume else sweep.create()
     from .progress import Progress
     start, line = time.monotonic(), Progress()
-    rows = []
-    with handle:
-        writer = None
-        for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=args.workers,
-                            progress=_progress_bar(line, len(cases), start)):
-            if writer is None:
-                writer = csv.DictWriter(handle, fieldnames=list(row), extrasaction='ignore')
-                writer.writeheader()
-            writer.writerow(row)
-            handle.flush()
-            rows.append(row)
+    where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
+    if first:
+        print(f'sled sweep: {first} of {len(cases)} cases already in {out}; running the other {len(cases) - first} {where}')
+    else:
+        print(f'sled sweep: {len(cases)} cases {where}')
+    written = first
+    try:
+        with sweep.appending() as append:
+            for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=args.workers,
+                                scheduler=args.scheduler, first=first,
+                                progress=_progress_bar(line, len(cases), start, first)):
+                append(row)
+                written += 1
+    except (KeyboardInterrupt, SweepError) as exc:
+        line.end()
+        why = 'interrupted' if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
+        print(f'sled sweep: {why}; {written} of {len(cases)} cases are in {out}: the same command with '
+              f'--out {out} --resume runs the rest', file=sys.stderr)
+        return 130 if isinstance(exc, KeyboardInterrupt) else 1
     line.end()
+    rows = sweep.read_rows()
     from .analysis.plot import plot_sweep
     plots = plot_sweep(rows, [a.name for a in axes], out)
     failed = sum(r['status'] != 'finished' for r in rows)
-    print(f'sled sweep: {len(rows)} runs in {time.monotonic() - start:.1f} s'
+    print(f'sled sweep: {len(cases) - first} runs in {time.monotonic() - start:.1f} s, {len(rows)} in the CSV'
           + (f' ({failed} did not finish: see the status column)' if failed else ''))
     print(f'  csv   {out}')
     for plot in plots:
         print(f'  plot  {plot}')
     return 0
+
+
+class SweepFile:
+    """A sweep's CSV, written a row at a time in case order, and beside it <name>.sweep.json,
+    what the sweep is (configuration, axes, model), so that --resume continues only the same
+    sweep. Rows are one line each (a reason's line breaks become spaces), so the rows done are
+    the complete lines; an interrupted last line is cut off when the sweep resumes."""
+
+    PLOTTED = ('status', 'front_beam.peak', 'rear_beam.peak', 'front_beam.dominant_hz', 'front_vertical.dominant_hz')
+
+    def __init__(self, path: Path, spec: dict, case_names: list[str], model: str):
+        from .sweep import columns
+        self.path, self.spec, self.case_names = path, json.loads(json.dumps(spec)), case_names
+        self.spec_path = path.with_name(path.name + '.sweep.json') if path.suffix != '.csv' else path.with_suffix('.sweep.json')
+        self.columns = columns(case_names, model)
+
+    def create(self) -> int:
+        if self.path.exists():
+            raise UsageError(f'{self.path}: exists already; a sweep is never overwritten (--resume continues it)')
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with self.path.open('x', newline='') as handle:
+                csv.writer(handle).writerow(self.columns)
+            self.spec_path.write_text(json.dumps(self.spec, indent=1) + '\n')
+        except OSError as exc:
+            raise UsageError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+        return 0
+
+    def resume(self, cases) -> int:
+        """The number of cases already in the CSV (after checking that it is this sweep's)."""
+        try:
+            data = self.path.read_bytes()
+            spec = json.loads(self.spec_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise UsageError(f'--resume {self.path}: cannot read it and {self.spec_path.name} '
+                             f'({getattr(exc, "strerror", None) or exc})') from None
+        for key in self.spec:
+            if spec.get(key) != self.spec[key]:
+                detail = ''
+                if key == 'configuration':
+                    names = sorted(k for k in set(spec.get(key, {})) | set(self.spec[key])
+                                   if spec.get(key, {}).get(k) != self.spec[key].get(k))
+                    detail = f' ({", ".join(names[:5])})'
+                raise UsageError(f'--resume {self.path}: another sweep: its {key} differs{detail}')
+        complete = data[:data.rfind(b'\n') + 1]  # an interrupted last line is dropped
+        lines = complete.decode(errors='replace').splitlines()
+        if not lines or next(csv.reader(lines[:1])) != self.columns:
+            raise UsageError(f'--resume {self.path}: not this sweep\'s CSV (its header differs)')
+        rows = list(csv.DictReader(lines))
+        for i, row in enumerate(rows):
+            if i >= len(cases) or any(row[name] != str(cases[i][name]) for name in self.case_names):
+                raise UsageError(f'--resume {self.path}: row {i + 1} is not case {i + 1} of this sweep')
+        if len(complete) != len(data):
+            with self.path.open('r+b') as handle:
+                handle.truncate(len(complete))
+        return len(rows)
+
+    @contextlib.contextmanager
+    def appending(self):
+        with self.path.open('a', newline='') as handle:
+            writer = csv.DictWriter(handle, fieldnames=self.columns, extrasaction='ignore')
+
+            def append(row):
+                if isinstance(row.get('reason'), str):
+                    row = dict(row, reason=' '.join(row['reason'].split()))
+                writer.writerow(row)
+                handle.flush()  # as cases finish: an interruption loses no finished case
+            yield append
+
+    def read_rows(self) -> list[dict]:
+        """The rows, with what the plots use (numbers as floats)."""
+        def number(text):
+            try:
+                return float(text)
+            except ValueError:
+                return text
+        with self.path.open(newline='') as handle:
+            return [{k: (number(v) if k != 'status' else v) for k, v in row.items()
+                     if k in self.case_names or k in self.PLOTTED}
+                    for row in csv.DictReader(handle)]
 
 
 def _seed_axis(cfg, axes, seeds: int):
@@ -335,10 +425,10 @@ def _seed_axis(cfg, axes, seeds: int):
     return Axis('rail.seed', tuple(range(first, first + seeds)))
 
 
-def _progress_bar(line, total: int, start: float):
+def _progress_bar(line, total: int, start: float, first: int = 0):
     def show(done: int, _total: int) -> None:
         elapsed = time.monotonic() - start
-        left = elapsed / done * (total - done)
+        left = elapsed / max(done - first, 1) * (total - done)
         bar = '#' * int(30 * done / total)
         line.show(f'  [{bar:<30}] {done}/{total} runs, {elapsed:.1f} s, {left:.1f} s left', final=done == total)
     return show
@@ -375,7 +465,12 @@ def cmd_demo(args) -> int:
     if config is None:
         raise UsageError('sled demo: config/holloman_1961.yaml not found; give --config FILE')
     _config(str(config))  # refuse a bad file before starting any node
-    return run_demo(str(config), real_time=args.real_time, root=args.out_dir, json_out=args.json)
+    if args.port is not None and not args.foxglove:
+        raise UsageError('sled demo: --port is the Foxglove server\'s: give --foxglove too')
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise UsageError(f'sled demo: --port {args.port}: must be 0 to 65535 (0: a free port)')
+    port = (8765 if args.port is None else args.port) if args.foxglove else None
+    return run_demo(str(config), real_time=args.real_time, root=args.out_dir, json_out=args.json, foxglove_port=port)
 
 
 # ---- entry point -----------------------------------------------------------------------
@@ -421,6 +516,10 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--model', choices=('lateral', 'vertical', 'both'), help="default: the file's, else lateral")
     sweep.add_argument('--rate-hz', type=float)
     sweep.add_argument('--workers', type=int, help='processes (default: every core)')
+    sweep.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                       help='run the cases on this Dask cluster (dask scheduler / dask worker) instead')
+    sweep.add_argument('--resume', action='store_true',
+                       help='continue the interrupted sweep in --out CSV: its finished cases are not run again')
     sweep.set_defaults(func=cmd_sweep)
 
     srs = sub.add_parser('srs', help="a station's shock response spectrum from a bag (maximax, positive, negative)")
@@ -446,6 +545,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--real-time', action='store_true', help='pace the run by the wall clock (27.43 s) to watch it')
     demo.add_argument('--out-dir', default='bags', help='where the bag and the plot go (default: bags/)')
     demo.add_argument('--json', action='store_true', help='print the analysis as one JSON object')
+    demo.add_argument('--foxglove', action='store_true',
+                      help='watch it in the Foxglove app: a Foxglove WebSocket server on 127.0.0.1; the run '
+                           'in real time, from when a client subscribes')
+    demo.add_argument('--port', type=int, help='the Foxglove server\'s port (default 8765; 0: a free one)')
     demo.set_defaults(func=cmd_demo)
     return parser
 

@@ -14,6 +14,7 @@ from .progress import Progress
 
 START_GRACE_S = 20.0  # beyond config_wait_s, for the nodes to find each other and start [s]
 CLOSE_WAIT_S = 30.0  # after the run, for the recorder to close its bag [s]
+FOXGLOVE_WAIT_S = 30.0  # with --foxglove, for a client to connect before the run starts [s]
 
 
 def watch(sim, recorder, start_wait_s: float) -> str:
@@ -47,7 +48,10 @@ def watch(sim, recorder, start_wait_s: float) -> str:
         line.end()
 
 
-def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out: bool = False) -> int:
+def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out: bool = False,
+             foxglove_port: int | None = None) -> int:
+    """foxglove_port: also serve the run to the Foxglove app (0: a free port); the run then goes
+    in real time, and starts once a client subscribes (or after FOXGLOVE_WAIT_S)."""
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
     import rclpy
@@ -61,6 +65,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     from .model.parameters import ConfigError, read_parameter_file
     from .nodes import ros
     from .nodes.analyzer import AnalyzerNode
+    from .nodes.foxglove import FOXGLOVE, FoxgloveNode
     from .nodes.params import ParamsNode
     from .nodes.recorder import RecorderNode
     from .nodes.simulator import SimulatorNode
@@ -70,6 +75,10 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     except ConfigError:
         simulator = {}
     # the recorder and the analyzer take /sled/slippers and every station's /sled/imu topic
+    viewer_wanted = foxglove_port is not None
+    real_time = real_time or viewer_wanted  # at time_scale 0 the 27-s run is over in 2 s: nothing to watch
+    # the run waits for the recorder and the analyzer, not for a viewer (which takes only the
+    # topics its client watches, once it subscribes: before the simulator starts, below)
     simulator.update(time_scale=1.0 if real_time else 0.0, min_subscribers=2, min_station_subscribers=2,
                      config_wait_s=10.0)
     with ros_env.DomainLease() as domain:
@@ -79,7 +88,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         nodes = []
-        for name in (ros.PARAMS, ros.RECORDER, ros.ANALYZER, ros.SIMULATOR):
+        for name in (ros.PARAMS, ros.RECORDER, ros.ANALYZER, ros.SIMULATOR, FOXGLOVE):
             # the summary below says what matters; warnings and errors still show
             rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
         try:
@@ -90,8 +99,18 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             start(ParamsNode, config_file=config)
             recorder = start(RecorderNode, root=root)
             start(AnalyzerNode)
-            sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
             spinner = ros.Spinner(context, nodes).start()
+            if viewer_wanted:
+                viewer = start(FoxgloveNode, port=foxglove_port)
+                spinner.add(viewer)
+                say(f'  Foxglove: {viewer.url} (in the Foxglove app: Open connection, Foxglove WebSocket; layout '
+                    f"{ros_env.config_file('foxglove_layout.json')}); the run starts when a client "
+                    f'subscribes, or in {FOXGLOVE_WAIT_S:g} s', flush=True)
+                deadline = time.monotonic() + FOXGLOVE_WAIT_S
+                while not viewer.client_subscriptions and time.monotonic() < deadline and context.ok():
+                    time.sleep(0.1)
+            sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
+            spinner.add(sim)
             failure = watch(sim, recorder, start_wait_s=simulator['config_wait_s'] + START_GRACE_S)
         finally:
             for node in reversed(nodes):

@@ -14,8 +14,11 @@ import itertools
 import math
 import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -115,34 +118,232 @@ def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, 
     return row
 
 
-def _run_packed(args):
-    return run_case(*args)
+def run_batch(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str,
+              rate_hz: float) -> list[dict[str, Any]]:
+    """run_case for each of a batch of cases: one task of a pool or of a Dask cluster."""
+    _keep_freed_memory()
+    return [run_case(base, case, model, rate_hz) for case in cases]
+
+
+_allocator_tuned = False
+
+
+def _keep_freed_memory() -> None:
+    """In a worker process: let glibc keep freed memory for the next case. A case allocates
+    and frees arrays of a few hundred kB thousands of times; above the mmap threshold each goes
+    back to the kernel and is faulted in again. Dask's workers make it worse: their
+    MALLOC_TRIM_THRESHOLD_=65536 also freezes that threshold at 128 kB (measured: 0.8 of the
+    local pool's cases per second; with this, as fast). The worker keeps at most ~128 MB."""
+    global _allocator_tuned
+    if _allocator_tuned:
+        return
+    _allocator_tuned = True
+    try:
+        import ctypes
+        libc = ctypes.CDLL('libc.so.6')
+    except OSError:  # not glibc: nothing to tune
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3  # malloc.h
+    libc.mallopt(m_mmap_threshold, 64 << 20)
+    libc.mallopt(m_trim_threshold, 128 << 20)
+
+
+def columns(case_names: Sequence[str], model: str) -> list[str]:
+    """The CSV's columns, the same for every row whatever its status (an invalid case leaves
+    the results empty): the varied parameters, the run's status, per channel its results."""
+    out = [*case_names, 'status', 'reason', 'samples', 'contact_changes']
+    for part in (('lateral', 'vertical') if model == 'both' else (model,)):
+        for channel in SUMMARY_CHANNELS[part]:
+            out += [f'{channel}.peak', f'{channel}.rms'] + ([f'{channel}.dominant_hz'] if channel in DOMINANT else [])
+    return out
+
+
+class SweepError(RuntimeError):
+    """The sweep cannot go on (no Dask worker, a worker without sled_ros, ...): says why."""
+
+
+BATCH_MAX = 64  # cases a task at most: about 0.75 s of a lateral run each, so a task's overhead is small
+TASKS_A_SLOT = 8  # split the grid into at least this many tasks for each worker slot (balance at the end)
+IN_FLIGHT_A_SLOT = 4  # tasks submitted and not yet written, per slot: memory stays bounded
+NO_WORKER_S = 60.0  # a cluster without any worker for this long ends the sweep with SweepError
+
+
+def batch_size(cases: int, slots: int) -> int:
+    return max(1, min(BATCH_MAX, math.ceil(cases / (max(slots, 1) * TASKS_A_SLOT))))
+
+
+class _LocalPool:
+    """This machine's cores: a process pool (spawned: workers must not inherit threads, a DDS
+    participant of the caller, say)."""
+
+    def __init__(self, workers: int | None):
+        self.slots = workers or os.cpu_count() or 1
+        self._pool = ProcessPoolExecutor(max_workers=self.slots, mp_context=multiprocessing.get_context('spawn'))
+
+    def submit(self, *args):
+        return self._pool.submit(run_batch, *args)
+
+    def wait(self, futures) -> set:
+        return wait(futures, timeout=1.0, return_when=FIRST_COMPLETED).done
+
+    @staticmethod
+    def result(future):
+        try:
+            return future.result()
+        except BrokenProcessPool as exc:  # a worker process was killed (out of memory, say)
+            raise SweepError(f'a worker process of the pool died: {exc}') from None
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskCluster:
+    """An existing Dask cluster (`dask scheduler` and `dask worker`s). Dask reruns the task of
+    a worker lost mid-sweep on another worker, so a lost worker costs no case."""
+
+    def __init__(self, address: str, base: Mapping[str, Any], connect_timeout_s: float = 10.0):
+        try:
+            from distributed import Client
+        except ImportError:  # pragma: no cover - pinned in requirements.txt
+            raise SweepError('--scheduler needs the distributed package (requirements.txt)') from None
+        try:
+            self.client = Client(address, timeout=f'{connect_timeout_s}s', set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f'--scheduler {address}: cannot connect: {exc}') from None
+        try:
+            self._check_workers(address, base)
+        except BaseException:
+            self.client.close()
+            raise
+        self._no_worker_since: float | None = None
+        self._slots, self._slots_at = 1, -1e9
+
+    def _check_workers(self, address: str, base: Mapping[str, Any]) -> None:
+        try:
+            self.client.wait_for_workers(1, timeout=NO_WORKER_S)
+        except TimeoutError:
+            raise SweepError(f'--scheduler {address}: no worker joined in {NO_WORKER_S:.0f} s '
+                             f'(start some: dask worker {address})') from None
+        paths = {key: base[key] for key in ('profile.file', 'rail.file') if base.get(key)}
+        here = {key: _file_digest(path) for key, path in paths.items()}
+        try:
+            seen = self.client.run(_worker_check, paths)
+        except Exception as exc:  # the worker could not even unpickle the check: no sled_ros
+            raise SweepError(f'--scheduler {address}: a worker cannot run sled_ros ({type(exc).__name__}: {exc}); '
+                             f'install the same sled_ros on every worker') from None
+        from . import __version__
+        for worker, (version, digests) in seen.items():
+            if version != __version__:
+                raise SweepError(f'--scheduler {address}: worker {worker} has sled_ros {version}, this is '
+                                 f'{__version__}: the rows would not be the same')
+            for key, digest in digests.items():
+                if digest != here[key]:
+                    raise SweepError(f'--scheduler {address}: worker {worker} does not have {key} {paths[key]} as here '
+                                     f'({"missing" if not digest else "other content"}): give every worker the same '
+                                     f'file at the same path')
+
+    @property
+    def slots(self) -> int:
+        """Worker threads of the cluster (asked at most once a second: workers come and go)."""
+        now = time.monotonic()
+        if now - self._slots_at > 1.0:
+            self._slots, self._slots_at = max(1, sum(self.client.nthreads().values())), now
+        return self._slots
+
+    def submit(self, *args):
+        return self.client.submit(run_batch, *args, pure=False)
+
+    def wait(self, futures) -> set:
+        from distributed import wait as dask_wait
+        try:
+            with self.client.as_current():  # not made the process' default client: a caller's stays
+                done = dask_wait(futures, timeout=1.0, return_when='FIRST_COMPLETED').done
+        except TimeoutError:
+            done = set()
+        if done or self.client.nthreads():
+            self._no_worker_since = None
+        elif self._no_worker_since is None:
+            self._no_worker_since = time.monotonic()
+        elif time.monotonic() - self._no_worker_since > NO_WORKER_S:
+            raise SweepError(f'no Dask worker for {NO_WORKER_S:.0f} s: the sweep cannot go on (--resume continues it)')
+        return set(done)
+
+    @staticmethod
+    def result(future):
+        try:
+            return future.result()
+        except Exception as exc:  # KilledWorker (its workers died again and again), a lost scheduler, ...
+            raise SweepError(f'a batch of cases failed on the cluster: {type(exc).__name__}: {exc}') from None
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def _file_digest(path: str) -> str:
+    import hashlib
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return ''
+
+
+def _worker_check(paths: Mapping[str, str]) -> tuple[str, dict[str, str]]:
+    """On a worker: its sled_ros version and the digests of the configuration's files."""
+    from . import __version__
+    return __version__, {key: _file_digest(path) for key, path in paths.items()}
 
 
 def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str = 'lateral',
-             rate_hz: float = 1000.0, workers: int | None = None,
-             progress: Callable[[int, int], None] | None = None) -> Iterator[dict[str, Any]]:
-    """Rows of run_case for every case, in order, computed on `workers` processes (default:
-    every core). `progress(done, total)` is called as rows arrive."""
+             rate_hz: float = 1000.0, workers: int | None = None, scheduler: str | None = None,
+             first: int = 0, progress: Callable[[int, int], None] | None = None) -> Iterator[dict[str, Any]]:
+    """Rows of run_case for cases[first:], in case order, as they finish: on this machine's
+    cores (`workers` processes, default every core) or, with `scheduler` (tcp://HOST:PORT), on
+    that Dask cluster. Cases go out in batches, a bounded number of them at a time, so a grid
+    of 10^5 cases holds a few hundred rows in memory. `progress(done, total)` follows the
+    finished cases (counting the `first` already done)."""
     base = resolve(base)
-    workers = workers or os.cpu_count() or 1
     total = len(cases)
-    jobs = [(base, case, model, rate_hz) for case in cases]
-    if workers == 1 or total == 1:
-        for i, job in enumerate(jobs, 1):
-            row = _run_packed(job)
+    if first >= total:
+        return
+    if scheduler is None and ((workers or os.cpu_count() or 1) == 1 or total - first == 1):
+        for i in range(first, total):
+            row = run_case(base, cases[i], model, rate_hz)
             if progress:
-                progress(i, total)
+                progress(i + 1, total)
             yield row
         return
-    # spawn: workers must not inherit threads (a DDS participant in the caller, say)
-    context = multiprocessing.get_context('spawn')
-    chunk = max(1, min(16, math.ceil(total / (workers * 8))))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        for i, row in enumerate(pool.map(_run_packed, jobs, chunksize=chunk), 1):
+    engine = _DaskCluster(scheduler, base) if scheduler else _LocalPool(workers)
+    try:
+        yield from _ordered(engine, base, cases, first, model, rate_hz, progress)
+    finally:
+        engine.close()
+
+
+def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[dict[str, Any]]:
+    total = len(cases)
+    size = batch_size(total - first, engine.slots)
+    starts = iter(range(first, total, size))
+    running: dict = {}  # future -> its first case
+    finished: dict[int, list] = {}  # first case -> rows, waiting for the batches before it
+    done, next_row = first, first
+    while True:
+        while len(running) + len(finished) < IN_FLIGHT_A_SLOT * engine.slots:  # bounded, waiting rows too
+            start = next(starts, None)
+            if start is None:
+                break
+            running[engine.submit(base, list(cases[start:start + size]), model, rate_hz)] = start
+        if not running and not finished:
+            return
+        for future in engine.wait(list(running)):
+            rows = engine.result(future)  # a case's own failure is a row; this raises only for the engine
+            finished[running.pop(future)] = rows
+            done += len(rows)
             if progress:
-                progress(i, total)
-            yield row
+                progress(done, total)
+        while next_row in finished:
+            rows = finished.pop(next_row)
+            next_row += len(rows)
+            yield from rows
 
 
 def iter_axes(texts: Iterable[str]) -> list[Axis]:

@@ -62,7 +62,7 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
 
 
 NODES = {'simulator': 'sled_simulator', 'params': 'sled_params', 'analyzer': 'sled_analyzer', 'recorder': 'sled_recorder',
-         'bringup': 'sled_simulator'}
+         'foxglove': 'sled_foxglove', 'bringup': 'sled_simulator'}
 
 
 def ros2_run_path(package: str, executable: str) -> Path:
@@ -83,7 +83,7 @@ def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch
     path = ros2_run_path('sled_ros', executable)
     assert os.access(path, os.X_OK), path
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    args = [str(path), '--ros-args', '-p', 'time_scale:=0.0', '-p', 'config_wait_s:=0.5']
+    args = [str(path), '--ros-args', '-p', 'time_scale:=0.0', '-p', 'config_wait_s:=0.5', '-p', 'port:=0']
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     try:
         node = NODES[executable]

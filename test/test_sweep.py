@@ -1,0 +1,178 @@
+"""sled sweep beyond one process: on a Dask cluster of processes, and resumed after an
+interruption. The CSV must be the same, byte for byte, whichever way it was made."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import write_params
+from sled_ros.ros_env import end_processes
+from sled_ros.sweep import batch_size
+
+BIN = Path(sys.executable).parent
+# a short run (4 s of track), about 10 ms a case
+SHORT = '    profile:\n      u0: 300.0\n      u_max: 300.0\n      hold_s: 2.0\n    wind:\n      force: 1500.0\n'
+GRID = ['--set', 'slipper.play_inner,slipper.play_outer=1e-4:1.2e-3:12', '--set', 'slipper.front.stiffness=1e6:4e6:10']
+
+
+def sled(*args, **kwargs):
+    return subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', *map(str, args)], capture_output=True,
+                          text=True, timeout=300, **kwargs)
+
+
+def start_sled(*args):
+    return subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.cli', *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def rows_in(path: Path) -> int:
+    try:
+        return max(path.read_text().count('\n') - 1, 0)
+    except FileNotFoundError:
+        return 0
+
+
+def wait_for(predicate, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, f'timed out waiting for {what}'
+        time.sleep(0.02)
+
+
+@pytest.fixture
+def config(tmp_path):
+    return write_params(tmp_path / 'short.yaml', SHORT)
+
+
+@pytest.fixture
+def local_csv(tmp_path, config):
+    out = tmp_path / 'local.csv'
+    result = sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    assert rows_in(out) == 120
+    return out
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """`dask scheduler` and `dask worker` (two worker processes of one thread), as a user starts
+    them; yields (address, the worker nanny process)."""
+    info = tmp_path / 'scheduler.json'
+    scheduler = subprocess.Popen([BIN / 'dask', 'scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
+                                  '--scheduler-file', info], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers = None
+    try:
+        wait_for(lambda: info.exists() and info.stat().st_size > 0, 60, 'the scheduler file')
+        address = json.loads(info.read_text())['address']
+        workers = subprocess.Popen([BIN / 'dask', 'worker', address, '--nworkers', '2', '--nthreads', '1',
+                                    '--no-dashboard'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        yield address, workers
+    finally:
+        end_processes(*[p for p in (workers, scheduler) if p])
+
+
+def worker_pids(address: str) -> list[int]:
+    from distributed import Client
+    with Client(address, timeout='20s', set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=60)
+        return sorted(client.run(os.getpid).values())
+
+
+def test_a_dask_cluster_writes_the_same_csv_row_for_row_and_a_lost_worker_costs_no_case(tmp_path, config,
+                                                                                        local_csv, cluster):
+    address, nanny = cluster
+    first, second = worker_pids(address)
+    out = tmp_path / 'dask.csv'
+    sweep = start_sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--scheduler', address)
+    try:
+        # a worker killed while cases are running: its batch must run again elsewhere
+        wait_for(lambda: rows_in(out) >= 5 or sweep.poll() is not None, 120, 'the first rows')
+        assert sweep.poll() is None, 'the sweep ended before a worker could be lost'
+        os.kill(first, signal.SIGKILL)  # a worker process of the cluster this test started
+        stdout, stderr = sweep.communicate(timeout=240)
+    finally:
+        end_processes(sweep)
+    assert sweep.returncode == 0, stderr
+    assert out.read_bytes() == local_csv.read_bytes()
+    assert f'on the Dask cluster at {address}' in stdout and '120/120 runs' in stderr
+    assert nanny.poll() is None
+
+
+def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason(tmp_path, config, cluster):
+    address, _ = cluster
+    worker_pids(address)
+    fake = tmp_path / 'elsewhere' / 'sled_ros'
+    fake.mkdir(parents=True)
+    (fake / '__init__.py').write_text('')  # a worker that imports some other sled_ros, without .sweep
+    stranger = subprocess.Popen([BIN / 'dask', 'worker', address, '--nthreads', '1', '--no-dashboard'],
+                                env=dict(os.environ, PYTHONPATH=str(fake.parent)),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from distributed import Client
+        with Client(address, timeout='20s', set_as_default=False) as client:
+            client.wait_for_workers(3, timeout=60)
+        refused = sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4,2e-4', '--out', tmp_path / 'a.csv',
+                       '--scheduler', address)
+    finally:
+        end_processes(stranger)
+    assert refused.returncode == 1 and 'cannot run sled_ros' in refused.stderr, refused.stderr
+    assert rows_in(tmp_path / 'a.csv') == 0
+    nowhere = sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4,2e-4', '--out', tmp_path / 'b.csv',
+                   '--scheduler', 'tcp://127.0.0.1:9')
+    assert nowhere.returncode == 1 and 'cannot connect' in nowhere.stderr, nowhere.stderr
+
+
+def test_an_interrupted_sweep_resumes_where_it_stopped_and_gives_the_uninterrupted_csv(tmp_path, config, local_csv):
+    out = tmp_path / 'resumed.csv'
+    sweep = start_sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--workers', '2')
+    try:
+        wait_for(lambda: rows_in(out) >= 10 or sweep.poll() is not None, 120, 'the first rows')
+        sweep.send_signal(signal.SIGINT)  # Ctrl-C
+        _, stderr = sweep.communicate(timeout=60)
+    finally:
+        end_processes(sweep)
+    done = rows_in(out)
+    assert sweep.returncode == 130 and 'interrupted' in stderr and '--resume' in stderr, stderr
+    assert 10 <= done < 120
+    with out.open('a') as handle:
+        handle.write('0.0001,1000000.0,finis')  # a row cut off mid-line, as by a kill
+    again = sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--resume')
+    assert again.returncode == 0, again.stderr
+    assert f'{done} of 120 cases already in' in again.stdout
+    assert out.read_bytes() == local_csv.read_bytes()
+    assert sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--resume').returncode == 0
+
+
+@pytest.mark.parametrize('change, fragment', [
+    (['--set', 'slipper.play_inner,slipper.play_outer=1e-4:1.2e-3:11', '--set', 'slipper.front.stiffness=1e6:4e6:10'],
+     'axes differs'),
+    ([*GRID, '--fix', 'wind.force=1000'], 'configuration differs (wind.force)'),
+    ([*GRID, '--model', 'both'], 'model differs'),
+])
+def test_resume_refuses_another_sweep(tmp_path, config, local_csv, change, fragment):
+    args = ['--model', 'lateral', *change] if '--model' not in change else change
+    result = sled('sweep', '--config', config, *args, '--out', local_csv, '--resume')
+    assert result.returncode == 2 and fragment in result.stderr, result.stderr
+
+
+def test_resume_refuses_a_csv_whose_rows_are_not_the_sweeps_cases(tmp_path, config, local_csv):
+    rows = list(csv.reader(local_csv.open()))
+    rows[1], rows[2] = rows[2], rows[1]
+    with local_csv.open('w', newline='') as handle:
+        csv.writer(handle).writerows(rows)
+    result = sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', local_csv, '--resume')
+    assert result.returncode == 2 and 'row 1 is not case 1' in result.stderr
+    assert sled('sweep', '--config', config, *GRID, '--resume').returncode == 2  # --resume needs --out
+
+
+def test_batches_keep_every_slot_busy_and_tasks_large():
+    assert batch_size(10_000, 2) == 64  # 157 tasks of about 0.75 s
+    assert batch_size(120, 2) == 8
+    assert batch_size(3, 16) == 1
