@@ -7,8 +7,6 @@ on stderr and exits with status 2; nothing prints a traceback for it.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import csv
 import json
 import math
 import os
@@ -274,7 +272,7 @@ def cmd_srs(args) -> int:
 # ---- sled sweep ------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
     from .model.parameters import ConfigError
-    from .sweep import SweepError, grid, iter_axes, run_grid
+    from .sweep import SweepError, SweepFile, grid, iter_axes, run_grid
     cfg = _config(args.config, _parse_set(args.fix))
     try:
         axes = iter_axes(args.set)
@@ -288,12 +286,20 @@ def cmd_sweep(args) -> int:
     rate_hz = args.rate_hz or float(settings.get('rate_hz', 1000.0))
     if args.resume and not args.out:
         raise UsageError('--resume needs --out: the CSV of the interrupted sweep')
+    if args.workers is not None and (args.workers < 1 or args.scheduler):
+        raise UsageError(f'--workers {args.workers}: ' + ('the cluster has its own workers (--scheduler)' if args.scheduler
+                                                          else 'must be at least 1'))
+    if args.scheduler is not None and '://' not in args.scheduler:
+        raise UsageError(f'--scheduler {args.scheduler!r}: expected an address such as tcp://HOST:8786')
     out = Path(args.out) if args.out else Path('sweeps') / f'{Path(args.config).stem}_{datetime.now().strftime("%Y%m%d-%H%M%S")}.csv'
     sweep = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
                             'axes': [[list(a.parameters), list(a.values)] for a in axes], 'cases': len(cases),
                             'configuration': dict(sorted(cfg.items()))},
                       list(cases[0]), model)
-    first = sweep.resume(cases) if args.resume else sweep.create()
+    try:
+        first = sweep.resume(cases) if args.resume else sweep.create()
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
     from .progress import Progress
     start, line = time.monotonic(), Progress()
     where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
@@ -326,86 +332,6 @@ def cmd_sweep(args) -> int:
     for plot in plots:
         print(f'  plot  {plot}')
     return 0
-
-
-class SweepFile:
-    """A sweep's CSV, written a row at a time in case order, and beside it <name>.sweep.json,
-    what the sweep is (configuration, axes, model), so that --resume continues only the same
-    sweep. Rows are one line each (a reason's line breaks become spaces), so the rows done are
-    the complete lines; an interrupted last line is cut off when the sweep resumes."""
-
-    PLOTTED = ('status', 'front_beam.peak', 'rear_beam.peak', 'front_beam.dominant_hz', 'front_vertical.dominant_hz')
-
-    def __init__(self, path: Path, spec: dict, case_names: list[str], model: str):
-        from .sweep import columns
-        self.path, self.spec, self.case_names = path, json.loads(json.dumps(spec)), case_names
-        self.spec_path = path.with_name(path.name + '.sweep.json') if path.suffix != '.csv' else path.with_suffix('.sweep.json')
-        self.columns = columns(case_names, model)
-
-    def create(self) -> int:
-        if self.path.exists():
-            raise UsageError(f'{self.path}: exists already; a sweep is never overwritten (--resume continues it)')
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with self.path.open('x', newline='') as handle:
-                csv.writer(handle).writerow(self.columns)
-            self.spec_path.write_text(json.dumps(self.spec, indent=1) + '\n')
-        except OSError as exc:
-            raise UsageError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
-        return 0
-
-    def resume(self, cases) -> int:
-        """The number of cases already in the CSV (after checking that it is this sweep's)."""
-        try:
-            data = self.path.read_bytes()
-            spec = json.loads(self.spec_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise UsageError(f'--resume {self.path}: cannot read it and {self.spec_path.name} '
-                             f'({getattr(exc, "strerror", None) or exc})') from None
-        for key in self.spec:
-            if spec.get(key) != self.spec[key]:
-                detail = ''
-                if key == 'configuration':
-                    names = sorted(k for k in set(spec.get(key, {})) | set(self.spec[key])
-                                   if spec.get(key, {}).get(k) != self.spec[key].get(k))
-                    detail = f' ({", ".join(names[:5])})'
-                raise UsageError(f'--resume {self.path}: another sweep: its {key} differs{detail}')
-        complete = data[:data.rfind(b'\n') + 1]  # an interrupted last line is dropped
-        lines = complete.decode(errors='replace').splitlines()
-        if not lines or next(csv.reader(lines[:1])) != self.columns:
-            raise UsageError(f'--resume {self.path}: not this sweep\'s CSV (its header differs)')
-        rows = list(csv.DictReader(lines))
-        for i, row in enumerate(rows):
-            if i >= len(cases) or any(row[name] != str(cases[i][name]) for name in self.case_names):
-                raise UsageError(f'--resume {self.path}: row {i + 1} is not case {i + 1} of this sweep')
-        if len(complete) != len(data):
-            with self.path.open('r+b') as handle:
-                handle.truncate(len(complete))
-        return len(rows)
-
-    @contextlib.contextmanager
-    def appending(self):
-        with self.path.open('a', newline='') as handle:
-            writer = csv.DictWriter(handle, fieldnames=self.columns, extrasaction='ignore')
-
-            def append(row):
-                if isinstance(row.get('reason'), str):
-                    row = dict(row, reason=' '.join(row['reason'].split()))
-                writer.writerow(row)
-                handle.flush()  # as cases finish: an interruption loses no finished case
-            yield append
-
-    def read_rows(self) -> list[dict]:
-        """The rows, with what the plots use (numbers as floats)."""
-        def number(text):
-            try:
-                return float(text)
-            except ValueError:
-                return text
-        with self.path.open(newline='') as handle:
-            return [{k: (number(v) if k != 'status' else v) for k, v in row.items()
-                     if k in self.case_names or k in self.PLOTTED}
-                    for row in csv.DictReader(handle)]
 
 
 def _seed_axis(cfg, axes, seeds: int):

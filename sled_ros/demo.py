@@ -101,7 +101,11 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             start(AnalyzerNode)
             spinner = ros.Spinner(context, nodes).start()
             if viewer_wanted:
-                viewer = start(FoxgloveNode, port=foxglove_port)
+                try:
+                    viewer = start(FoxgloveNode, port=foxglove_port)
+                except RuntimeError as exc:  # the port is taken, say: no demo without its viewer
+                    print(f'error: {exc}', file=sys.stderr)
+                    return 2
                 spinner.add(viewer)
                 say(f'  Foxglove: {viewer.url} (in the Foxglove app: Open connection, Foxglove WebSocket; layout '
                     f"{ros_env.config_file('foxglove_layout.json')}); the run starts when a client "

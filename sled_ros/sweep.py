@@ -1,7 +1,11 @@
-"""Grids of runs over any parameters, on every core (no ROS, no bags).
+"""Grids of runs over any parameters, on every core or on a Dask cluster (no ROS, no bags).
 
     axes = parse_axis('slipper.play_inner=0:0.002:5'), ...
-    for row in run_grid(base_cfg, grid(axes), model='lateral'): ...
+    for row in run_grid(base_cfg, grid(axes), model='lateral'): ...        # this machine
+    for row in run_grid(base_cfg, cases, scheduler='tcp://host:8786'): ... # a Dask cluster
+
+Rows come in case order as cases finish, whichever runs them; `SweepFile` writes them to a
+CSV with fixed columns and lets an interrupted sweep resume.
 
 Each case is a complete run of the profile; its row holds the varied values and, per
 analysed channel, the dominant frequency in the coast phase and the peak and RMS over the
@@ -10,7 +14,11 @@ whole run (the quantities of the 1961 paper's Figs. 15, 16, 20 and 21).
 
 from __future__ import annotations
 
+import contextlib
+import csv
+import io
 import itertools
+import json
 import math
 import multiprocessing
 import os
@@ -131,9 +139,9 @@ _allocator_tuned = False
 def _keep_freed_memory() -> None:
     """In a worker process: let glibc keep freed memory for the next case. A case allocates
     and frees arrays of a few hundred kB thousands of times; above the mmap threshold each goes
-    back to the kernel and is faulted in again. Dask's workers make it worse: their
-    MALLOC_TRIM_THRESHOLD_=65536 also freezes that threshold at 128 kB (measured: 0.8 of the
-    local pool's cases per second; with this, as fast). The worker keeps at most ~128 MB."""
+    back to the kernel and is faulted in again (Dask's workers' MALLOC_TRIM_THRESHOLD_=65536
+    also freezes that threshold at 128 kB). Measured: a 100-case batch in 2.2 to 2.5 s instead
+    of 2.7 to 2.9 s. The worker keeps at most ~128 MB."""
     global _allocator_tuned
     if _allocator_tuned:
         return
@@ -344,6 +352,86 @@ def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[d
             rows = finished.pop(next_row)
             next_row += len(rows)
             yield from rows
+
+
+class SweepFile:
+    """A sweep's CSV, written a row at a time in case order, and beside it <name>.sweep.json,
+    what the sweep is (configuration, axes, model), so that --resume continues only the same
+    sweep. Rows are one line each (a reason's line breaks become spaces), so the rows done are
+    the complete lines; an interrupted last line is cut off when the sweep resumes."""
+
+    PLOTTED = ('status', 'front_beam.peak', 'rear_beam.peak', 'front_beam.dominant_hz', 'front_vertical.dominant_hz')
+
+    def __init__(self, path: Path, spec: dict, case_names: list[str], model: str):
+        self.path, self.spec, self.case_names = path, json.loads(json.dumps(spec)), case_names
+        self.spec_path = path.with_name(path.name + '.sweep.json') if path.suffix != '.csv' else path.with_suffix('.sweep.json')
+        self.columns = columns(case_names, model)
+
+    def create(self) -> int:
+        if self.path.exists():
+            raise ConfigError(f'{self.path}: exists already; a sweep is never overwritten (--resume continues it)')
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with self.path.open('x', newline='') as handle:
+                csv.writer(handle).writerow(self.columns)
+            self.spec_path.write_text(json.dumps(self.spec, indent=1) + '\n')
+        except OSError as exc:
+            raise ConfigError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+        return 0
+
+    def resume(self, cases) -> int:
+        """The number of cases already in the CSV (after checking that it is this sweep's)."""
+        try:
+            data = self.path.read_bytes()
+            spec = json.loads(self.spec_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f'--resume {self.path}: cannot read it and {self.spec_path.name} '
+                             f'({getattr(exc, "strerror", None) or exc})') from None
+        for key in self.spec:
+            if spec.get(key) != self.spec[key]:
+                detail = ''
+                if key == 'configuration':
+                    names = sorted(k for k in set(spec.get(key, {})) | set(self.spec[key])
+                                   if spec.get(key, {}).get(k) != self.spec[key].get(k))
+                    detail = f' ({", ".join(names[:5])})'
+                raise ConfigError(f'--resume {self.path}: another sweep: its {key} differs{detail}')
+        complete = data[:data.rfind(b'\n') + 1]  # an interrupted last line is dropped
+        lines = io.StringIO(complete.decode(errors='replace'), newline='')
+        if next(csv.reader(lines), None) != self.columns:
+            raise ConfigError(f'--resume {self.path}: not this sweep\'s CSV (its header differs)')
+        done = 0
+        for done, row in enumerate(csv.DictReader(lines, fieldnames=self.columns), 1):  # one at a time: 10^5 rows
+            case = cases[done - 1] if done <= len(cases) else None
+            if case is None or any(row[name] != str(case[name]) for name in self.case_names):
+                raise ConfigError(f'--resume {self.path}: row {done} is not case {done} of this sweep')
+        if len(complete) != len(data):
+            with self.path.open('r+b') as handle:
+                handle.truncate(len(complete))
+        return done
+
+    @contextlib.contextmanager
+    def appending(self):
+        with self.path.open('a', newline='') as handle:
+            writer = csv.DictWriter(handle, fieldnames=self.columns, extrasaction='ignore')
+
+            def append(row):
+                if isinstance(row.get('reason'), str):
+                    row = dict(row, reason=' '.join(row['reason'].split()))
+                writer.writerow(row)
+                handle.flush()  # as cases finish: an interruption loses no finished case
+            yield append
+
+    def read_rows(self) -> list[dict]:
+        """The rows, with what the plots use (numbers as floats)."""
+        def number(text):
+            try:
+                return float(text)
+            except ValueError:
+                return text
+        with self.path.open(newline='') as handle:
+            return [{k: (number(v) if k != 'status' else v) for k, v in row.items()
+                     if k in self.case_names or k in self.PLOTTED}
+                    for row in csv.DictReader(handle)]
 
 
 def iter_axes(texts: Iterable[str]) -> list[Axis]:

@@ -173,6 +173,15 @@ def test_sled_demo_foxglove_serves_the_run_from_when_a_client_subscribes(tmp_pat
     assert len(client.received[msgs.SLIPPERS]) > 0.9 * samples and len(client.received[STATIONS[0]]) > 0.9 * samples
     assert 'foxglove_layout.json' in output and 'bag:' in output
     assert sled_demo_usage_error('--port', '80') and sled_demo_usage_error('--foxglove', '--port', '70000')
+    with socket.socket() as taken:  # a port another program holds: the demo says so and stops
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        env = dict(os.environ)
+        env.pop('ROS_DOMAIN_ID', None)
+        busy = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', 'demo', '--foxglove', '--port',
+                               str(taken.getsockname()[1]), '--out-dir', str(tmp_path / 'bags2'), '--config',
+                               str(config_file(tmp_path))], capture_output=True, text=True, timeout=120, env=env)
+    assert busy.returncode == 2 and 'cannot serve on 127.0.0.1' in busy.stderr, busy.stdout + busy.stderr
 
 
 def sled_demo_usage_error(*args) -> bool:

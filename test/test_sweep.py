@@ -172,6 +172,16 @@ def test_resume_refuses_a_csv_whose_rows_are_not_the_sweeps_cases(tmp_path, conf
     assert sled('sweep', '--config', config, *GRID, '--resume').returncode == 2  # --resume needs --out
 
 
+@pytest.mark.parametrize('args, fragment', [
+    (['--workers', '0'], 'at least 1'),
+    (['--workers', '2', '--scheduler', 'tcp://127.0.0.1:8786'], 'its own workers'),
+    (['--scheduler', '127.0.0.1'], 'tcp://HOST'),
+])
+def test_bad_pool_or_cluster_arguments_give_one_line_and_status_2(tmp_path, config, args, fragment):
+    result = sled('sweep', '--config', config, *GRID, '--out', tmp_path / 'x.csv', *args)
+    assert result.returncode == 2 and fragment in result.stderr and not (tmp_path / 'x.csv').exists(), result.stderr
+
+
 def test_batches_keep_every_slot_busy_and_tasks_large():
     assert batch_size(10_000, 2) == 64  # 157 tasks of about 0.75 s
     assert batch_size(120, 2) == 8

@@ -94,10 +94,6 @@ class FoxgloveNode(ros.SledNode):
         self.create_timer(1.0, self._discover)
         self.create_timer(0.05, self._sync_subscriptions)
 
-    @property
-    def topics(self) -> list[str]:
-        return sorted(self._channels)
-
     def _follow_stations(self, changes: dict) -> None:
         for name in self._follower.config['instruments.stations']:
             topic = msgs.imu_topic(name)
@@ -110,10 +106,7 @@ class FoxgloveNode(ros.SledNode):
             if topic in self._channels or not types:
                 continue
             if topic in self._wanted or (self._prefixes and topic.startswith(self._prefixes)):
-                infos = self.get_publishers_info_by_topic(topic)
-                reliable = bool(infos) and all(i.qos_profile.reliability == 1 for i in infos)
-                transient = bool(infos) and all(i.qos_profile.durability == 1 for i in infos)
-                self._forward(topic, types[0], TopicQos(reliable, 100, transient))
+                self._forward(topic, types[0], ros.offered_qos(self, topic, VIEW_DEPTH))
 
     def _forward(self, topic: str, msgtype: str, qos: TopicQos | None) -> None:
         """Advertise the topic now; subscribe to it in ROS while a client watches it."""

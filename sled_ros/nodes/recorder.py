@@ -147,10 +147,7 @@ class RecorderNode(ros.SledNode):
             return
         for topic, types in self.get_topic_names_and_types():
             if (topic in wanted or (topic.startswith(self._prefixes) and topic not in self._subscribed)) and types:
-                infos = self.get_publishers_info_by_topic(topic)
-                reliable = bool(infos) and all(i.qos_profile.reliability == 1 for i in infos)
-                transient = bool(infos) and all(i.qos_profile.durability == 1 for i in infos)
-                self._subscribe(topic, types[0], TopicQos(reliable, 1000, transient))
+                self._subscribe(topic, types[0], ros.offered_qos(self, topic, 1000))
 
     def _subscribe(self, topic: str, msgtype: str, qos: TopicQos) -> None:
         self._types[topic] = (msgtype, qos)

@@ -113,6 +113,14 @@ def qos_profile(qos: TopicQos) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE)
 
 
+def offered_qos(node: Node, topic: str, depth: int) -> TopicQos:
+    """What a topic's publishers offer (reliable and transient-local only if all of them are),
+    for a subscription to a topic the project does not know."""
+    infos = node.get_publishers_info_by_topic(topic)
+    return TopicQos(bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos), depth,
+                    bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos))
+
+
 def publisher_qos(topic: str) -> QoSProfile:
     return qos_profile(TOPIC_QOS[topic])
 
