@@ -58,8 +58,8 @@ def _mcap_message_records(size: int) -> np.dtype:
 
 class _McapStorage(McapWriter):
     """rosbags' mcap storage, with `write_block`: a block of equal-sized messages of one topic
-    written as numpy rows, byte for byte what `write` would write message by message, at a
-    tenth of the cost (a reference run's 165 000 messages took most of `sled run`'s time)."""
+    written as numpy rows, byte for byte what `write` would write message by message, at about
+    a seventh of the cost (a reference run's 165 000 messages took most of `sled run`'s time)."""
 
     def write_block(self, connection, stamps: np.ndarray, messages: np.ndarray) -> None:
         n, size = messages.shape
@@ -153,6 +153,10 @@ class _Writer(Writer):
         """Equal-sized messages of one topic, oldest first, as rows of a uint8 array."""
         if connection not in self.connections:
             raise WriterError(f'Tried to write to unknown connection {connection!r}.')
+        if self.compression_mode == CompressionMode.MESSAGE:  # each message compressed alone: one by one
+            for stamp, row in zip(stamps.tolist(), messages):
+                self.write(connection, stamp, row.tobytes())
+            return
         self.storage.write_block(connection, stamps, messages)
         self.counts[connection.id] += len(stamps)
         self.min_timestamp = min(int(stamps[0]), self.min_timestamp)
