@@ -21,13 +21,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
+from stream import cpu_seconds  # noqa: E402 - bench/stream.py, beside this file
+
 SAMPLES = 27433
 TOPICS = ['/sled/odom', '/sled/accel', '/sled/slippers', '/clock']
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def server_port(proc, timeout_s: float = 30.0) -> int:

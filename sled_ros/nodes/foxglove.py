@@ -65,7 +65,7 @@ class FoxgloveNode(ros.SledNode):
         self.declare_parameter('reliable', False, d(bool, 'take the topics RELIABLE (no loss while this node keeps '
                                                    'up); default best effort: never slows a run', **fixed))
         topics = self.get_parameter('topics').value
-        self._prefixes = tuple(t[:-1] for t in topics if t.endswith('*'))
+        self._prefixes = ros.wildcards(topics)
         self._wanted = {t for t in topics if not t.endswith('*')}
         self._foxglove = foxglove.Context()  # its own: several servers in one process stay apart
         self._channels: dict[str, foxglove.Channel] = {}
@@ -95,9 +95,8 @@ class FoxgloveNode(ros.SledNode):
         self.create_timer(0.05, self._sync_subscriptions)
 
     def _follow_stations(self, changes: dict) -> None:
-        for name in self._follower.config['instruments.stations']:
-            topic = msgs.imu_topic(name)
-            if self._prefixes and topic.startswith(self._prefixes) and topic not in self._channels:
+        for topic in ros.station_topics(self._follower.config, self._prefixes):
+            if topic not in self._channels:
                 self._forward(topic, msgs.IMU_TYPE, None)
 
     def _discover(self) -> None:

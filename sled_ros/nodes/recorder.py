@@ -111,7 +111,7 @@ class RecorderNode(ros.SledNode):
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/start', self._srv_start)
         # the listed topics ending in * stand for every topic below them (topics is read-only)
-        self._prefixes = tuple(t[:-1] for t in self.get_parameter('topics').value if t.endswith('*'))
+        self._prefixes = ros.wildcards(self.get_parameter('topics').value)
         self._subscribe_known()
         # each station's /sled/imu topic as soon as the configuration names it (the simulator's
         # min_station_subscribers can then wait for it, so that no first sample is missed)
@@ -135,9 +135,8 @@ class RecorderNode(ros.SledNode):
                 self._subscribe(topic, msgs.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
 
     def _follow_stations(self, changes: dict) -> None:
-        for name in self._follower.config['instruments.stations']:
-            topic = msgs.imu_topic(name)
-            if self._prefixes and topic.startswith(self._prefixes) and topic not in self._subscribed:
+        for topic in ros.station_topics(self._follower.config, self._prefixes):
+            if topic not in self._subscribed:
                 self._subscribe(topic, msgs.IMU_TYPE, TOPIC_QOS[topic])
 
     def _discover(self) -> None:

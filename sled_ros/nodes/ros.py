@@ -113,6 +113,17 @@ def qos_profile(qos: TopicQos) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE)
 
 
+def wildcards(topics: Sequence[str]) -> tuple[str, ...]:
+    """The prefixes of the topics listed with a trailing `*` (each stands for every topic below it)."""
+    return tuple(t[:-1] for t in topics if t.endswith('*'))
+
+
+def station_topics(config, prefixes: tuple[str, ...]) -> list[str]:
+    """Each configured station's /sled/imu topic that the wildcard prefixes take in."""
+    topics = [msgs.imu_topic(name) for name in config['instruments.stations']]
+    return [t for t in topics if prefixes and t.startswith(prefixes)]
+
+
 def offered_qos(node: Node, topic: str, depth: int) -> TopicQos:
     """What a topic's publishers offer (reliable and transient-local only if all of them are),
     for a subscription to a topic the project does not know."""
