@@ -19,9 +19,10 @@ import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))  # the protocol client
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # (-P leaves bench/ off the path)
 
-from stream import cpu_seconds  # noqa: E402 - bench/stream.py, beside this file
+from stream import cpu_seconds  # noqa: E402 - bench/stream.py
 
 SAMPLES = 27433
 TOPICS = ['/sled/odom', '/sled/accel', '/sled/slippers', '/clock']
