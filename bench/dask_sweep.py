@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--parts', type=int, default=5, help='the grid in this many sweeps, pool and Dask in turn')
     args = parser.parse_args(argv)
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     from sled_ros.ros_env import config_file
     config = config_file()
     cores = os.cpu_count() or 1

@@ -51,7 +51,7 @@ def main() -> int:
     from foxglove_client import FoxgloveClient
 
     from sled_ros import ros_env
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     ros_env.keep_dds_local()
     with ros_env.DomainLease() as domain:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain))

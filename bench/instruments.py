@@ -25,7 +25,7 @@ SENSORS = ['--set', 'instruments.noise_density=0.01', '--set', 'instruments.band
 
 def stream_time(cfg, repeats=7):
     from sled_ros.model import Simulation
-    from sled_ros.stream import TelemetryStream
+    from sled_ros.telemetry.stream import TelemetryStream
     best = float('inf')
     for _ in range(repeats):
         start = time.perf_counter()
@@ -52,7 +52,7 @@ def run_times(settings_a, settings_b, repeats=5):
 
 
 def main():
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     from sled_ros.model.parameters import defaults
     none, two = run_times(['--set', 'instruments.stations=[]'], SENSORS)
     stream_time(defaults(), repeats=1)  # warm: the compiled kernel loaded, the rails generated

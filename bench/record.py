@@ -26,14 +26,14 @@ RELIABLE = ('/sled/slippers', '/sled/odom', '/sled/accel')
 
 
 def check_bag(path: Path) -> dict:
-    from sled_ros import messages as msgs
+    from sled_ros.telemetry import cdr, topics
     from sled_ros.bag import Bag
     bag = Bag(path)
     times, sizes, stamps = [], 0, {t: [] for t in RELIABLE}
-    decoder = msgs.TelemetryDecoder()
+    decoder = cdr.TelemetryDecoder()
     raws = {t: [] for t in RELIABLE}
     for topic, log_time, raw in bag.messages():
-        if topic in msgs.SAMPLE_TOPICS:
+        if topic in topics.SAMPLE_TOPICS:
             times.append(log_time)
             sizes += len(raw)
         if topic in raws:
@@ -51,7 +51,7 @@ def same_process(root: Path) -> dict:
     from rclpy.parameter import Parameter
 
     from sled_ros import ros_env
-    from sled_ros.nodes import ros
+    from sled_ros.nodes.spinner import Spinner
     from sled_ros.nodes.recorder import RecorderNode
     from sled_ros.nodes.simulator import SimulatorNode
     with ros_env.DomainLease() as domain:
@@ -60,7 +60,7 @@ def same_process(root: Path) -> dict:
         recorder = RecorderNode(context=context, parameter_overrides=[Parameter('root', value=str(root))])
         sim = SimulatorNode(context=context, parameter_overrides=[
             Parameter('time_scale', value=0.0), Parameter('min_subscribers', value=1), Parameter('config_wait_s', value=0.0)])
-        spinner = ros.Spinner(context, [recorder, sim]).start()
+        spinner = Spinner(context, [recorder, sim]).start()
         try:
             while not (sim.finished and recorder.closed):
                 time.sleep(0.05)
@@ -80,13 +80,13 @@ def other_process(root: Path) -> dict:
     from rclpy.parameter import Parameter
 
     from sled_ros import ros_env
-    from sled_ros.nodes import ros
+    from sled_ros.nodes.spinner import Spinner
     from sled_ros.nodes.recorder import RecorderNode
     with ros_env.DomainLease() as domain:
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         recorder = RecorderNode(context=context, parameter_overrides=[Parameter('root', value=str(root))])
-        spinner = ros.Spinner(context, [recorder]).start()
+        spinner = Spinner(context, [recorder]).start()
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
         sim = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.simulator', '--ros-args', '-p', 'time_scale:=0.0',
                                 '-p', 'min_subscribers:=1', '-p', 'config_wait_s:=0.0'], env=env,
@@ -119,7 +119,7 @@ def main():
                          f'({result["messages"]} messages in {result["span_s"]:.2f} s); '
                          + ('nothing lost' if result['complete'] else 'SAMPLES LOST'),
                          '>= 30 000 /s, no loss', rate >= 30000 and result['complete'] and result['bag_complete']))
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     print_figures(rows)
 
 

@@ -4,7 +4,7 @@
     .venv/bin/python bench/run_all.py [--markdown] [--quick]
 
 Runs each bench/*.py (but this one) in a process of its own, with DDS on loopback, and
-gathers the figure lines each prints (the format of sled_ros.figures).
+gathers the figure lines each prints (the format of sled_ros.bench_lines).
 """
 
 import argparse
@@ -18,9 +18,9 @@ HERE = Path(__file__).resolve().parent
 
 
 def main():
-    from sled_ros.figures import markdown, parse_figures
+    from sled_ros.bench_lines import markdown, parse_figures
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--markdown', action='store_true', help='print the table as markdown (for the README)')
+    parser.add_argument('--markdown', action='store_true', help='print the table as markdown (for docs/performance.md)')
     parser.add_argument('--quick', action='store_true', help='pass --quick to the benchmarks that have it')
     args = parser.parse_args()
     env = dict(os.environ)

@@ -71,7 +71,7 @@ def main():
     args = parser.parse_args()
 
     from sled_ros.model import load_config
-    from sled_ros.model.parameters import LB_PER_FT
+    from sled_ros.model.units import LB_PER_FT
     from sled_ros.sweep import Axis, grid, run_grid
     cfg = load_config(REFERENCE)
     duration = 27.43
@@ -104,7 +104,7 @@ def main():
         window = slice(first, first + 300)
         agree = np.abs(ours['y'][window] - sol.y[0][window]).max() / np.abs(sol.y[0][window]).max()
         rows.append(('  agreement over 0.3 s after the first contact', f'{agree:.1e} of peak |y| '
-                     '(later the rough-rail motion is chaotic: README)', '(info)', None))
+                     '(later the rough-rail motion is chaotic: docs/model.md)', '(info)', None))
 
     n_axis = 5 if args.quick else 10
     axes = [Axis('slipper.play_inner', tuple(np.linspace(0.0, 1.2e-3, n_axis))),
@@ -123,7 +123,7 @@ def main():
                  f'{wall:.1f} s ({wall / len(cases) * 1e3:.1f} ms a case; {diverged} diverged)',
                  f'<= {target:.0f} s', wall <= target))
 
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     print_figures(rows)
 
 

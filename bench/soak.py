@@ -72,7 +72,7 @@ def soak(label: str, runs: int, sled: str, root: Path, timeout_s: float, env: di
 
 def main():
     from sled_ros import ros_env
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--runs', type=int, default=50, help='runs per condition (default 50)')
     parser.add_argument('--quick', action='store_true', help='5 runs per condition')

@@ -14,7 +14,7 @@ import time
 
 def main():
     from sled_ros.analysis.srs import octave_frequencies, shock_response_spectrum
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     from sled_ros.model import Simulation
     from sled_ros.model.parameters import defaults
     sim = Simulation(defaults(), model='lateral', rate_hz=1000.0)

@@ -28,17 +28,18 @@ TOPICS_MAIN = ['/sled/slippers']
 TOPICS_ALL = ['/sled/slippers', '/sled/odom', '/sled/accel', '/clock']
 
 
-def subscriber(out: str, topics: list[str], timeout: float) -> None:
+def subscriber(out: str, wanted: list[str], timeout: float) -> None:
     """The other process: take the topics, note when each message came, stop at the run's end."""
     import rclpy
 
-    from sled_ros import messages as msgs
+    from sled_ros.telemetry import cdr, topics
     from sled_ros import ros_env
-    from sled_ros.nodes import ros
+    from sled_ros.nodes import wiring
+    from sled_ros.nodes.spinner import Spinner
     ros_env.use_project_dds_profile()
     rclpy.init()
     node = rclpy.create_node('bench_subscriber')
-    received = {topic: ([], []) for topic in topics}  # (receipt times, messages)
+    received = {topic: ([], []) for topic in wanted}  # (receipt times, messages)
     done = {'state': None, 'wall_start_ns': None}
 
     def keep(topic):
@@ -58,18 +59,18 @@ def subscriber(out: str, topics: list[str], timeout: float) -> None:
             done['state'] = values['state']
             done['late_ms'] = float(values.get('late_ms', 'nan'))
 
-    for topic in topics:
-        node.create_subscription(ros.message_type(topic), topic, keep(topic), ros.subscriber_qos(topic), raw=True)
-    node.create_subscription(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS, on_diagnostics,
-                             ros.subscriber_qos(msgs.DIAGNOSTICS))
+    for topic in wanted:
+        node.create_subscription(wiring.message_type(topic), topic, keep(topic), wiring.subscriber_qos(topic), raw=True)
+    node.create_subscription(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS, on_diagnostics,
+                             wiring.subscriber_qos(topics.DIAGNOSTICS))
     gc.freeze()  # what was built so far is never collected: gen-2 passes over it would stall the callbacks
-    spinner = ros.Spinner(rclpy.get_default_context(), [node]).start()
+    spinner = Spinner(rclpy.get_default_context(), [node]).start()
     deadline = time.monotonic() + timeout
     while done['state'] is None and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.5)  # the last messages
     spinner.shutdown()
-    decoder = msgs.TelemetryDecoder()
+    decoder = cdr.TelemetryDecoder()
     result = {'state': done['state'], 'wall_start_ns': done['wall_start_ns'], 'late_ms': done.get('late_ms'),
               'topics': {}}
     for topic, (times, raws) in received.items():
@@ -150,7 +151,7 @@ def main():
                          + (f' ({others}; /clock is best effort)' if others else ''),
                          '>= 20 000 /s, no loss' if label == '/sled/slippers' else '(info)',
                          complete and rate >= 20000 if label == '/sled/slippers' else None))
-    from sled_ros.figures import print_figures
+    from sled_ros.bench_lines import print_figures
     print_figures(rows)
 
 

@@ -1,5 +1,5 @@
 # The reference sled of Brauns & Melkus (1961) in the configuration of the paper's Fig. 11,
-# as reconstructed in MODEL.md (SI units; the paper's imperial values in the comments).
+# as reconstructed in docs/model.md (SI units; the paper's imperial values in the comments).
 # A ROS 2 parameter file: `ros2 run sled_ros params --ros-args --params-file <this file>`,
 # or `sled run --config <this file>`.
 sled_params:
@@ -24,7 +24,7 @@ sled_params:
       c_n_beta: -0.075
       c_n_r: -0.0914                # the paper's U c = -0.64 ft
       drag_area: 0.3615             # m^2 (3.891 ft^2)
-    vertical:                       # the monorail damper sled of MODEL.md part B
+    vertical:                       # the monorail damper sled of docs/model.md part B
       mass_body: 14.69
       inertia_y: 1.154
       mass_slipper: 0.79

@@ -1,4 +1,4 @@
-# The monorail sled with elastomer vibration dampers (MODEL.md part B, the monorail paper's
+# The monorail sled with elastomer vibration dampers (docs/model.md part B, the monorail paper's
 # Table 1 plus the reconstructed k_t and I_yy), on a rail with the vertical irregularity of
 # Holloman's tolerance, at a constant Mach 1 for 10 s. Only the parameters that differ from
 # the defaults (config/holloman_1961.yaml) are listed.

@@ -33,7 +33,7 @@ def sweep(config, seeds, **fixed):
     cases = [{'slipper.play_inner': p, 'slipper.play_outer': p, 'rail.seed': base['rail.seed'] + s}
              for p in PLAYS for s in range(seeds)]
     out = {}
-    for case, row in zip(cases, run_grid(base, cases)):
+    for case, row in zip(cases, run_grid(base, cases, model='lateral')):
         out.setdefault(case['slipper.play_inner'], []).append(
             (row['front_beam.peak'], row['rear_beam.peak'], row['front_beam.dominant_hz']))
     return out

@@ -61,9 +61,11 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
 
     from .analysis.plot import plot_run
     from .analysis.report import analyze, format_report
-    from .bag import read_run
+    from .analysis.recorded import read_run
     from .model.parameters import ConfigError, read_parameter_file
-    from .nodes import ros
+
+    from .nodes.spinner import Spinner
+    from .telemetry import topics
     from .nodes.analyzer import AnalyzerNode
     from .nodes.foxglove import FOXGLOVE, FoxgloveNode
     from .nodes.params import ParamsNode
@@ -88,7 +90,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         nodes = []
-        for name in (ros.PARAMS, ros.RECORDER, ros.ANALYZER, ros.SIMULATOR, FOXGLOVE):
+        for name in (topics.PARAMS, topics.RECORDER, topics.ANALYZER, topics.SIMULATOR, FOXGLOVE):
             # the summary below says what matters; warnings and errors still show
             rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
         try:
@@ -99,7 +101,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             start(ParamsNode, config_file=config)
             recorder = start(RecorderNode, root=root)
             start(AnalyzerNode)
-            spinner = ros.Spinner(context, nodes).start()
+            spinner = Spinner(context, nodes).start()
             if viewer_wanted:
                 try:
                     viewer = start(FoxgloveNode, port=foxglove_port)

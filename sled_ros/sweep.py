@@ -1,7 +1,7 @@
 """Grids of runs over any parameters, on every core or on a Dask cluster (no ROS, no bags).
 
     axes = parse_axis('slipper.play_inner=0:0.002:5'), ...
-    for row in run_grid(base_cfg, grid(axes), model='lateral'): ...        # this machine
+    for row in run_grid(base_cfg, grid(axes)): ...                         # this machine
     for row in run_grid(base_cfg, cases, scheduler='tcp://host:8786'): ... # a Dask cluster
 
 Rows come in case order as cases finish, whichever runs them; `SweepFile` writes them to a
@@ -31,6 +31,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from .model.channels import DEFAULT_MODEL, analysed_for, simulation_channel
 from .model.parameters import ConfigError, check_value, resolve, spec_of
 
 
@@ -89,11 +90,6 @@ def grid(axes: Sequence[Axis]) -> list[dict[str, Any]]:
     return cases
 
 
-SUMMARY_CHANNELS = {  # analysed channel -> simulation channel, per model
-    'lateral': {'front_beam': 's_front', 'rear_beam': 's_rear', 'front_left': 's1', 'front_right': 's2',
-                'rear_left': 's3', 'rear_right': 's4', 'yaw': 'psi'},
-    'vertical': {'front_vertical': 'contact1', 'rear_vertical': 'contact2', 'pitch': 'theta'},
-}
 DOMINANT = ('front_beam', 'rear_beam', 'yaw', 'front_vertical', 'pitch')  # the frequencies a sweep reports
 
 
@@ -110,9 +106,7 @@ def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, 
         sim = Simulation({**base, **overrides}, model=model, rate_hz=rate_hz)
     except (ConfigError, ValueError) as exc:
         return {**row, 'status': 'invalid', 'reason': str(exc)}
-    wanted = {}
-    for part in (('lateral', 'vertical') if model == 'both' else (model,)):
-        wanted.update(SUMMARY_CHANNELS[part])
+    wanted = {channel: simulation_channel(key) for channel, key in analysed_for(model).items()}
     data = sim.run_channels(('phase', *wanted.values()))
     row.update(status=sim.status, reason=sim.reason, samples=len(data['phase']), contact_changes=sim.contact_changes)
     coast = data['phase'] == COAST
@@ -160,9 +154,8 @@ def columns(case_names: Sequence[str], model: str) -> list[str]:
     """The CSV's columns, the same for every row whatever its status (an invalid case leaves
     the results empty): the varied parameters, the run's status, per channel its results."""
     out = [*case_names, 'status', 'reason', 'samples', 'contact_changes']
-    for part in (('lateral', 'vertical') if model == 'both' else (model,)):
-        for channel in SUMMARY_CHANNELS[part]:
-            out += [f'{channel}.peak', f'{channel}.rms'] + ([f'{channel}.dominant_hz'] if channel in DOMINANT else [])
+    for channel in analysed_for(model):
+        out += [f'{channel}.peak', f'{channel}.rms'] + ([f'{channel}.dominant_hz'] if channel in DOMINANT else [])
     return out
 
 
@@ -170,7 +163,7 @@ class SweepError(RuntimeError):
     """The sweep cannot go on (no Dask worker, a worker without sled_ros, ...): says why."""
 
 
-BATCH_MAX = 64  # cases a task at most: about 0.75 s of a lateral run each, so a task's overhead is small
+BATCH_MAX = 64  # cases a task at most: enough work that a task's overhead is small
 TASKS_A_SLOT = 8  # split the grid into at least this many tasks for each worker slot (balance at the end)
 IN_FLIGHT_A_SLOT = 4  # tasks submitted and not yet written, per slot: memory stays bounded
 NO_WORKER_S = 60.0  # a cluster without any worker for this long ends the sweep with SweepError
@@ -301,7 +294,7 @@ def _worker_check(paths: Mapping[str, str]) -> tuple[str, dict[str, str]]:
     return __version__, {key: _file_digest(path) for key, path in paths.items()}
 
 
-def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str = 'lateral',
+def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str = DEFAULT_MODEL,
              rate_hz: float = 1000.0, workers: int | None = None, scheduler: str | None = None,
              first: int = 0, progress: Callable[[int, int], None] | None = None) -> Iterator[dict[str, Any]]:
     """Rows of run_case for cases[first:], in case order, as they finish: on this machine's

@@ -82,7 +82,8 @@ class FoxgloveClient:
     def decoder(self, topic: str):
         """A function of a payload: the message, decoded with the advertised schema alone."""
         channel = self.channels[topic]
-        assert channel['encoding'] == 'cdr' and channel['schemaEncoding'] == 'ros2msg'
+        assert channel['encoding'] == 'cdr'
+        assert channel['schemaEncoding'] == 'ros2msg'
         schema = Schema(id=channel['id'], name=channel['schemaName'], encoding='ros2msg',
                         data=channel['schema'].encode())
         return DecoderFactory().decoder_for('cdr', schema)

@@ -12,9 +12,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from sled_ros import messages as msgs
+from sled_ros.telemetry import cdr
 from sled_ros import ros_env
-from sled_ros.nodes import ros
+from sled_ros.nodes import spinner, wiring
 
 ros_env.keep_dds_local()
 ros_env.use_project_dds_profile()
@@ -27,11 +27,11 @@ class Probe(Node):
         super().__init__(name, context=context, cli_args=cli_args)
         self.received: dict[str, list[bytes]] = {topic: [] for topic in topics}
         for topic in topics:
-            self.create_subscription(ros.message_type(topic), topic, self.received[topic].append,
-                                     ros.subscriber_qos(topic), raw=True)
+            self.create_subscription(wiring.message_type(topic), topic, self.received[topic].append,
+                                     wiring.subscriber_qos(topic), raw=True)
 
     def decoded(self, topic):
-        return [msgs.deserialize(raw, topic) for raw in self.received[topic]]
+        return [cdr.deserialize(raw, topic) for raw in self.received[topic]]
 
 
 class RosHarness:
@@ -40,7 +40,7 @@ class RosHarness:
         self.domain_id = self.lease.acquire()
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.spinner = ros.Spinner(self.context).start()
+        self.spinner = spinner.Spinner(self.context).start()
         self.nodes: list[Node] = []
 
     def start(self, node_class, cli_args=None, **parameters):

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from sled_ros import messages as msgs
+from sled_ros.telemetry import cdr, topics
 from sled_ros import ros_env
 from sled_ros.bag import Bag
 from sled_ros.model import resolve
@@ -100,9 +100,9 @@ def test_simulator_on_one_host_recorder_and_analyzer_on_another(two_hosts, tmp_p
     sent = int(sh('ip', 'netns', 'exec', host_a, 'cat', f'/sys/class/net/{veth_a}/statistics/tx_bytes').stdout)
     (bag_dir,) = [p for p in root.iterdir() if p.is_dir()]
     bag = Bag(bag_dir)
-    raws = [raw for _, _, raw in bag.messages([msgs.SLIPPERS])]
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, raws)['stamp']
+    raws = [raw for _, _, raw in bag.messages([topics.SLIPPERS])]
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, raws)['stamp']
     assert list(stamps) == [k * 1_000_000 for k in range(2001)]  # every sample crossed the veth
     assert sent > sum(len(r) for r in raws)  # through the veth, not shared memory
-    assert bag.topics[msgs.ANALYSIS].count > 0  # the analyzer on B analysed the stream from A
-    assert bag.topics[msgs.CONFIG].count >= 1
+    assert bag.topics[topics.ANALYSIS].count > 0  # the analyzer on B analysed the stream from A
+    assert bag.topics[topics.CONFIG].count >= 1

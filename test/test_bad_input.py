@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from sled_ros import messages as msgs
+from sled_ros.telemetry import cdr, topics
 from sled_ros.bag import Bag
 from sled_ros.model.parameters import SPECS, check_consistency, defaults, resolve, to_parameter_yaml
 from sled_ros.nodes.analyzer import AnalyzerNode
@@ -107,7 +107,7 @@ def live(tmp_path_factory):
         recorder = harness.start(RecorderNode, root=str(tmp / 'bags'))
         harness.start(AnalyzerNode)
         sim = harness.start(SimulatorNode, time_scale=1.0, min_subscribers=2)
-        harness.wait_for(lambda: recorder._bag is not None and sim.position_s > 0.2, 20, 'the run and its bag')
+        harness.wait_for(lambda: recorder.recording_run is not None and sim.position_s > 0.2, 20, 'the run and its bag')
         client_node = Node('bad_input_client', context=harness.context)
         clients = {name: client_node.create_client(SetParameters, f'/{name}/set_parameters')
                    for name in ('sled_params', 'sled_simulator', 'sled_analyzer', 'sled_recorder')}
@@ -135,7 +135,8 @@ def test_every_sled_parameter_refuses_every_bad_value(live, name, label, value):
     _, params, _, _, clients = live
     before = params.config
     results = set_remote(clients, 'sled_params', {name: value})
-    assert not results[0].successful and results[0].reason.strip(), results[0]
+    assert not results[0].successful, results[0]
+    assert results[0].reason.strip(), results[0]
     assert params.config == before
 
 
@@ -155,7 +156,8 @@ def test_inconsistent_combinations_are_refused_atomically(live, values):
         time.sleep(0.002)
     result = future.result().result
     params.destroy_client(client)
-    assert not result.successful and result.reason
+    assert not result.successful
+    assert result.reason
     assert params.config == before
 
 
@@ -194,7 +196,8 @@ def test_the_other_nodes_refuse_every_bad_value_of_every_parameter_they_declare(
 
 def test_after_all_that_the_run_lost_nothing_and_the_bag_is_unharmed(live):
     harness, params, sim, recorder, _ = live
-    assert sim._running and sim.dropped == 0
+    assert sim.running
+    assert sim.dropped == 0
     position = sim.position_s
     assert harness.call('/sled_recorder/stop', Trigger).success  # closes the bag, complete
     bag = recorder.closed[-1]
@@ -203,7 +206,7 @@ def test_after_all_that_the_run_lost_nothing_and_the_bag_is_unharmed(live):
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts['/sled/config'] == 1  # nothing was republished: nothing changed
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(bag).messages([msgs.SLIPPERS])])['stamp']
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, [r for _, _, r in Bag(bag).messages([topics.SLIPPERS])])['stamp']
     assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # from the start, without a gap
     assert stamps[-1] / 1e9 >= position - 0.5
 
@@ -245,7 +248,8 @@ def test_commands_refuse_bad_files_in_one_line(tmp_path, command, fault):
                             capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert result.returncode == 2, result.stdout + result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and str(path) in lines[0], result.stderr
+    assert len(lines) == 1, result.stderr
+    assert str(path) in lines[0], result.stderr
     assert key is None or key in lines[0]
     assert 'Traceback' not in result.stderr
 
@@ -254,7 +258,8 @@ def test_the_params_node_refuses_a_bad_file_at_start(tmp_path):
     path, _ = _file(tmp_path, 'wrong type')
     result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.nodes.params', '--ros-args', '-p',
                              f'config_file:={path}'], capture_output=True, text=True, timeout=60, cwd=tmp_path)
-    assert result.returncode == 2 and 'aero.rho' in result.stdout + result.stderr
+    assert result.returncode == 2
+    assert 'aero.rho' in result.stdout + result.stderr
 
 
 def test_the_reference_configuration_passes_every_check():

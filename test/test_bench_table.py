@@ -1,8 +1,8 @@
-"""The benchmarks' figure lines (sled_ros.figures): what a benchmark prints, bench/run_all.py reads."""
+"""The benchmarks' figure lines (sled_ros.bench_lines): what a benchmark prints, bench/run_all.py reads."""
 
 from pathlib import Path
 
-from sled_ros.figures import format_figures, markdown, parse_figures
+from sled_ros.bench_lines import format_figures, markdown, parse_figures
 
 BENCH = Path(__file__).resolve().parents[1] / 'bench'
 ROWS = [('time_scale 1, 1 kHz: samples received', '27433 of 27433 (100.00 %)', 'all', True),

@@ -7,49 +7,49 @@ import sys
 import pytest
 from rosbags.highlevel import AnyReader
 
-from conftest import MONORAIL, REFERENCE, write_params
+from helpers import MONORAIL, REFERENCE, config_file, sled, write_params
 from sled_ros.bag import Bag
 
-SHORT = '    profile:\n      hold_s: 1.0\n      u_max: 300.0\n'
-
-
-def sled(*args, cwd=None):
-    return subprocess.run([sys.executable, '-m', 'sled_ros.cli', *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
+ACCELERATING = {'profile.hold_s': 1.0, 'profile.u_max': 300.0}  # from u0, up to 300 m/s, 1 s there, down
 
 
 def test_run_writes_a_bag_and_reports_json(tmp_path):
-    config = write_params(tmp_path / 'short.yaml', SHORT)
+    config = config_file(tmp_path, ACCELERATING)
     out = tmp_path / 'bag'
     result = sled('run', '--config', config, '--out', out, '--json')
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     for key in ('bag', 'samples', 'sim_s', 'wall_s', 'realtime_factor', 'channels'):
         assert key in report
-    assert report['bag'] == str(out) and report['samples'] == round(report['sim_s'] * 1000)
+    assert report['bag'] == str(out)
+    assert report['samples'] == round(report['sim_s'] * 1000)
     assert set(report['channels']) >= {'front_beam', 'rear_beam', 'front_left', 'yaw', 'front_vertical', 'pitch'}
     assert set(report['channels']['front_beam']) == {'dominant_hz', 'peak', 'rms'}
     with AnyReader([out]) as reader:  # a complete rosbag2 bag, by another reader
         counts = {c.topic: c.msgcount for c in reader.connections}
     n = report['samples']
     assert counts['/sled/slippers'] == counts['/sled/odom'] == counts['/sled/accel'] == counts['/clock'] == n
-    assert counts['/sled/config'] == 1 and counts['/diagnostics'] >= 4
+    assert counts['/sled/config'] == 1
+    assert counts['/diagnostics'] >= 4
     assert Bag(out).topics['/sled/slippers'].count == n
 
 
 def test_run_prints_a_summary_and_uses_the_files_simulator_section(tmp_path):
     result = sled('run', '--config', MONORAIL, '--out', tmp_path / 'bag')
     assert result.returncode == 0, result.stderr
-    assert 'model vertical' in result.stdout and 'x real time' in result.stdout
-    assert 'front_vertical' in result.stdout and 'front_beam' not in result.stdout
+    assert 'model vertical' in result.stdout
+    assert 'x real time' in result.stdout
+    assert 'front_vertical' in result.stdout
+    assert 'front_beam' not in result.stdout
 
 
 def test_run_default_output_is_under_bags(tmp_path):
-    config = write_params(tmp_path / 'short.yaml', SHORT)
+    config = config_file(tmp_path, ACCELERATING)
     result = sled('run', '--config', config, '--json', cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     bag = json.loads(result.stdout)['bag']
-    assert bag.startswith('bags/short_') and (tmp_path / bag / 'metadata.yaml').exists()
+    assert bag.startswith('bags/short_')
+    assert (tmp_path / bag / 'metadata.yaml').exists()
 
 
 def test_modes_json_lists_the_lateral_and_vertical_modes():
@@ -58,8 +58,10 @@ def test_modes_json_lists_the_lateral_and_vertical_modes():
     report = json.loads(result.stdout)
     lateral = [m['frequency_hz'] for m in report['lateral']['modes']]
     vertical = [m['frequency_hz'] for m in report['vertical']['modes']]
-    assert report['lateral']['stable'] is True and lateral == sorted(lateral, reverse=True)
-    assert vertical == sorted(vertical) and len(vertical) == 4
+    assert report['lateral']['stable'] is True
+    assert lateral == sorted(lateral, reverse=True)
+    assert vertical == sorted(vertical)
+    assert len(vertical) == 4
     assert len(report['vertical']['modes'][0]['shape']) == 4
 
 
@@ -68,7 +70,8 @@ def test_modes_reports_the_unstable_case():
                   '--set', 'slipper.front.stiffness=29187.8', '--set', 'slipper.rear.stiffness=58375.6',
                   '--set', 'aero.c_y_beta=1.0')
     assert result.returncode == 0, result.stderr
-    assert 'UNSTABLE' in result.stdout and 'A0' in result.stdout
+    assert 'UNSTABLE' in result.stdout
+    assert 'A0' in result.stdout
 
 
 @pytest.mark.parametrize('make_args, fragment', [
@@ -88,14 +91,16 @@ def test_bad_input_gives_one_line_and_exit_status_2(tmp_path, make_args, fragmen
     result = sled(*make_args(tmp_path))
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0], result.stderr
-    assert 'Traceback' not in result.stderr and result.stdout == ''
+    assert len(lines) == 1, result.stderr
+    assert fragment in lines[0], result.stderr
+    assert 'Traceback' not in result.stderr
+    assert result.stdout == ''
 
 
 @pytest.mark.parametrize('args', [('bag', 'info', 'REF'), ('analyze', 'REF'), ('modes', '--config', str(REFERENCE))])
 def test_a_reader_that_stops_early_ends_the_command_quietly(args):
     """`sled bag info BAG | head -1`: the command ends without a traceback when its reader goes."""
-    from conftest import REPO
+    from helpers import REPO
     argv = [str(REPO / 'bags' / 'reference') if a == 'REF' else a for a in args]
     proc = subprocess.Popen([sys.executable, '-m', 'sled_ros.cli', *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)

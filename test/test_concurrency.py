@@ -1,4 +1,4 @@
-"""The concurrency model of the node layer (sled_ros/nodes/ros.py): no message that has
+"""The concurrency model of the node layer (sled_ros/nodes/spinner.py): no message that has
 arrived is left untaken, no thread is forgotten, no service sees half of a worker's step,
 and a run that cannot go on says why. Each race is forced with events, not sleeps."""
 
@@ -11,15 +11,15 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from conftest import config_file
-from sled_ros import messages as msgs
+from helpers import config_file
+from sled_ros.telemetry import cdr, diagnostics as diag, topics
 from sled_ros.bag import Bag
 from sled_ros.model.simulation import Simulation
-from sled_ros.nodes import ros as ros_nodes
+from sled_ros.nodes import spinner as spinner_module, wiring
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.nodes.simulator import SimulatorNode
-from sled_ros.stream import TelemetryStream
+from sled_ros.telemetry.stream import TelemetryStream
 
 LONG = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 60.0}
 
@@ -41,8 +41,8 @@ def test_messages_behind_a_lost_wake_up_are_still_taken(ros):
         if msg.data == '0':
             raise RuntimeError('the first message fails (as intended by the test)')
 
-    subscriber.create_subscription(String, '/chatter', take, ros_nodes.subscriber_qos(msgs.ODOM))
-    pub = publisher.create_publisher(String, '/chatter', ros_nodes.publisher_qos(msgs.ODOM))
+    subscriber.create_subscription(String, '/chatter', take, wiring.subscriber_qos(topics.ODOM))
+    pub = publisher.create_publisher(String, '/chatter', wiring.publisher_qos(topics.ODOM))
     ros.wait_for(lambda: pub.get_subscription_count() == 1, 10, 'the subscription')
     for i in range(10):
         pub.publish(String(data=str(i)))
@@ -65,14 +65,14 @@ def test_a_subscriber_slower_than_the_simulator_slows_it_down_and_loses_nothing(
         stamps.append(raw)
         time.sleep(0.0003)  # a slow consumer: the point of the test, not a wait for anything
 
-    listener.create_subscription(ros_nodes.message_type(msgs.SLIPPERS), msgs.SLIPPERS, take,
-                                 ros_nodes.subscriber_qos(msgs.SLIPPERS), raw=True)
+    listener.create_subscription(wiring.message_type(topics.SLIPPERS), topics.SLIPPERS, take,
+                                 wiring.subscriber_qos(topics.SLIPPERS), raw=True)
     ros.spinner.add(listener)
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 10.0}))))
     sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1, stall_s=5.0)
     ros.wait_for(lambda: sim.finished, 90, 'the run')
     ros.wait_for(lambda: len(stamps) == 10001, 10, 'every sample')
-    decoded = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, stamps)['stamp']
+    decoded = cdr.TelemetryDecoder().decode(topics.SLIPPERS, stamps)['stamp']
     assert list(decoded) == [k * 1_000_000 for k in range(10001)]
     assert sim.stall == ''
 
@@ -96,11 +96,11 @@ class GatedThread(threading.Thread):
 def test_a_pause_right_after_start_stops_the_executor_thread(ros, monkeypatch):
     """pause() comes before the new thread has run a single line: the thread still stops,
     and a later start() spins the executor on one thread, not two."""
-    spinner = ros_nodes.Spinner(ros.context)
+    spinner = spinner_module.Spinner(ros.context)
     try:
         spinner.start()
         spinner.pause()  # one ordinary cycle first
-        monkeypatch.setattr(ros_nodes, 'threading', types.SimpleNamespace(
+        monkeypatch.setattr(spinner_module, 'threading', types.SimpleNamespace(
             Thread=GatedThread, RLock=threading.RLock, current_thread=threading.current_thread))
         spinner.start()
         thread = spinner._thread
@@ -141,23 +141,23 @@ def test_a_stop_between_two_batches_of_the_writer_loses_nothing(ros, tmp_path):
     recorder = ros.start(RecorderNode, root=str(tmp_path))
     chunk = TelemetryStream(Simulation({'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 3.0},
                                        model='lateral'), 'run_gated').next(3000)
-    samples = [bytes(row.tobytes()) for row in chunk.messages[msgs.SLIPPERS]]
+    samples = [bytes(row.tobytes()) for row in chunk.messages[topics.SLIPPERS]]
     stamps = [int(s) for s in chunk.stamps]
     running = next(raw for _, _, raw in chunk.events)  # the run's first status names it
-    recorder._inbox.append((msgs.DIAGNOSTICS, stamps[0], running))
-    recorder._inbox.extend((msgs.SLIPPERS, t, raw) for t, raw in zip(stamps[:100], samples[:100]))
+    recorder._inbox.append((topics.DIAGNOSTICS, stamps[0], running))
+    recorder._inbox.extend((topics.SLIPPERS, t, raw) for t, raw in zip(stamps[:100], samples[:100]))
     ros.wait_for(lambda: recorder._bag is not None, 10, 'the bag of the run')
 
     gate = WriterGate(recorder._lock)
     recorder._lock, gate.armed = gate, True
-    recorder._inbox.extend((msgs.SLIPPERS, t, raw) for t, raw in zip(stamps[100:], samples[100:]))
+    recorder._inbox.extend((topics.SLIPPERS, t, raw) for t, raw in zip(stamps[100:], samples[100:]))
     assert gate.writer_waiting.wait(10)
     try:
         response = recorder._srv_stop(Trigger.Request(), Trigger.Response())
     finally:
         gate.release.set()
     assert response.success
-    assert [t for _, t, _ in Bag(recorder.closed[-1]).messages([msgs.SLIPPERS])] == stamps
+    assert [t for _, t, _ in Bag(recorder.closed[-1]).messages([topics.SLIPPERS])] == stamps
 
 
 class ResettingLookahead:
@@ -180,7 +180,9 @@ def test_the_progress_read_during_a_reset_is_whole(ros):
     with sim._cond:
         sim._ahead = ResettingLookahead(sim, sim._ahead, threading.current_thread())
     position, duration, status = sim.position_s, sim.run_duration_s, sim.run_status
-    assert position >= 0.0 and duration >= 0.0 and status in ('running', 'idle')
+    assert position >= 0.0
+    assert duration >= 0.0
+    assert status in ('running', 'idle')
 
 
 def test_a_subscriber_that_never_takes_is_reported_as_a_stall_and_its_departure_ends_it(ros):
@@ -189,14 +191,15 @@ def test_a_subscriber_that_never_takes_is_reported_as_a_stall_and_its_departure_
     once in the log and as an ERROR on /diagnostics that names the topic and the
     subscriptions; when that subscriber goes away the run moves on."""
     stuck = plain_node(ros, 'stuck_listener')  # never added to an executor
-    stuck.create_subscription(ros_nodes.message_type(msgs.ODOM), msgs.ODOM, lambda raw: None,
-                              ros_nodes.subscriber_qos(msgs.ODOM), raw=True)
-    probe = ros.probe(msgs.DIAGNOSTICS)
+    stuck.create_subscription(wiring.message_type(topics.ODOM), topics.ODOM, lambda raw: None,
+                              wiring.subscriber_qos(topics.ODOM), raw=True)
+    probe = ros.probe(topics.DIAGNOSTICS)
     sim = ros.start(SimulatorNode, time_scale=0.0, stall_s=1.0, min_subscribers=0, config_wait_s=0.0)
     ros.wait_for(lambda: sim.stall, 30, 'the stall to be reported')
-    assert msgs.ODOM in sim.stall and '/stuck_listener' in sim.stall
-    ros.wait_for(lambda: any(s.level == msgs.ERROR and s.message == sim.stall
-                             for a in probe.decoded(msgs.DIAGNOSTICS) for s in a.status), 5, 'the ERROR status')
+    assert topics.ODOM in sim.stall
+    assert '/stuck_listener' in sim.stall
+    ros.wait_for(lambda: any(s.level == diag.ERROR and s.message == sim.stall
+                             for a in probe.decoded(topics.DIAGNOSTICS) for s in a.status), 5, 'the ERROR status')
     stalled_at = sim.position_s
     ros.nodes.remove(stuck)
     stuck.destroy_node()

@@ -1,20 +1,89 @@
-"""The README says what the code does."""
+"""The documents say what the code does: the parameter table, the topics, the commands and
+the nodes' parameters are those of the code, and nothing points outside the repository."""
 
 import re
+import subprocess
 
-from conftest import REPO
+import pytest
+
+from helpers import REPO
 from sled_ros.model.parameters import markdown_table
+from sled_ros.telemetry import topics
 
 README = (REPO / 'README.md').read_text()
+DOCS = {path.name: path.read_text() for path in (REPO / 'docs').glob('*.md')}
+INTERFACE = DOCS['interface.md']
 
 
-def test_readme_parameter_table_is_the_parameter_schema():
-    table = re.search(r'<!-- parameters:begin -->\n(.*)\n<!-- parameters:end -->', README, re.S).group(1)
+def test_the_parameter_table_of_the_interface_is_the_parameter_schema():
+    table = re.search(r'<!-- parameters:begin -->\n(.*)\n<!-- parameters:end -->', INTERFACE, re.S).group(1)
     assert table == markdown_table(), 'regenerate the table: sled_ros.model.parameters.markdown_table()'
 
 
-def test_readme_has_the_two_setup_commands_and_ci_runs_the_test_one():
+def test_readme_has_the_two_setup_commands():
     assert 'scripts/bootstrap && .venv/bin/sled demo' in README
     assert 'scripts/bootstrap && scripts/test' in README
+
+
+def test_ci_runs_the_readme_test_command():
     ci = (REPO / '.ci' / 'run').read_text()
-    assert 'scripts/bootstrap' in ci and 'scripts/test' in ci
+    assert 'scripts/bootstrap' in ci
+    assert 'scripts/test' in ci
+
+
+def test_readme_links_every_document():
+    for name in DOCS:
+        assert f'(docs/{name})' in README, name
+
+
+def test_readme_is_read_in_five_minutes():
+    assert len(README.splitlines()) <= 160
+
+
+@pytest.mark.parametrize('name', sorted(DOCS) + ['README.md'])
+def test_every_relative_link_of_a_document_resolves(name):
+    text = README if name == 'README.md' else DOCS[name]
+    base = REPO if name == 'README.md' else REPO / 'docs'
+    for target in re.findall(r'\]\(([^)#:]+)(?:#[^)]*)?\)', text):
+        assert (base / target).exists(), target
+
+
+def test_nothing_in_the_repository_points_outside_it():
+    outside = '..' + '/shared'  # the project's steering folder beside the clone (split: this file may not say it)
+    files = subprocess.run(['git', 'ls-files'], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
+    for name in files:
+        path = REPO / name
+        if path.suffix in ('.py', '.md', '.yaml', '.xml', '.json', '.cfg', '.txt') or path.parent.name in ('scripts', '.ci'):
+            assert outside not in path.read_text(errors='replace'), name
+
+
+@pytest.mark.parametrize('topic', sorted(dict(topics.TOPIC_TYPES)))
+def test_the_interface_names_every_topic_with_its_type(topic):
+    assert f'`{topic}`' in INTERFACE
+    assert topics.TOPIC_TYPES[topic] in INTERFACE
+
+
+def test_the_interface_names_the_station_topics():
+    assert f'`{topics.IMU_PREFIX}<station>`' in INTERFACE or f'{topics.IMU_PREFIX}&lt;station&gt;' in INTERFACE
+
+
+@pytest.mark.parametrize('command', ['run', 'modes', 'analyze', 'sweep', 'srs', 'bag', 'demo'])
+def test_the_interface_gives_every_option_of_every_command(command):
+    from sled_ros.cli import build_parser
+    parser = build_parser()
+    sub = parser._subparsers._group_actions[0].choices[command]  # argparse keeps them only here
+    assert f'### sled {command}' in INTERFACE
+    section = INTERFACE.split(f'### sled {command}', 1)[1].split('\n### ', 1)[0]
+    for action in sub._actions:
+        for option in action.option_strings:
+            if option not in ('-h', '--help'):
+                assert option in section, f'sled {command} {option}'
+
+
+@pytest.mark.parametrize('node', ['simulator', 'analyzer', 'recorder', 'foxglove', 'params'])
+def test_the_interface_gives_every_parameter_each_node_declares(node):
+    source = (REPO / 'sled_ros' / 'nodes' / f'{node}.py').read_text()
+    declared = re.findall(r"declare_parameter\(\s*'([a-z_]+)'", source)
+    assert declared
+    for name in declared:
+        assert f'`{name}`' in INTERFACE, f'{node}: {name}'

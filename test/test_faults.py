@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from conftest import config_file
-from sled_ros import messages as msgs
+from helpers import config_file
+from sled_ros.telemetry import cdr, diagnostics as diag, topics
 from sled_ros.bag import Bag
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
@@ -44,26 +44,27 @@ def test_params_killed_and_restarted_the_simulator_carries_on_and_resynchronises
         ros.wait_for(lambda: sim.position_s > 0.5, 20, 'the run with sled_params')
         assert sim.config_source == 'sled_params'
     # sled_params is gone (SIGKILL): the simulator keeps its last values and runs on
-    before = dict(sim._sim.cfg)
+    before = sim.run_config
     t = sim.position_s
     ros.wait_for(lambda: sim.position_s > t + 1.0, 10, 'the run without sled_params')
-    assert sim._sim.cfg == before
+    assert sim.run_config == before
     changed = dict(LONG, **{'slipper.play_inner': 1.1e-3, 'slipper.play_outer': 1.1e-3})
     with Process(ros, 'params', '-p', f'config_file:={config_file(tmp_path, changed, "changed.yaml")}'):
-        ros.wait_for(lambda: sim._sim.cfg['slipper.play_inner'] == 1.1e-3, 20, 'the new sled_params to be followed')
-        assert sim._running and sim.dropped == 0
+        ros.wait_for(lambda: sim.run_config['slipper.play_inner'] == 1.1e-3, 20, 'the new sled_params to be followed')
+        assert sim.running
+        assert sim.dropped == 0
 
 
 def test_analyzer_restarted(ros, tmp_path):
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, LONG)))
-    probe = ros.probe(msgs.ANALYSIS, msgs.SLIPPERS)
+    probe = ros.probe(topics.ANALYSIS, topics.SLIPPERS)
     sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1)
     with Process(ros, 'analyzer', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25'):
-        ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= 2, 20, 'analyses')
-    count = len(probe.received[msgs.ANALYSIS])
+        ros.wait_for(lambda: len(probe.received[topics.ANALYSIS]) >= 2, 20, 'analyses')
+    count = len(probe.received[topics.ANALYSIS])
     with Process(ros, 'analyzer', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25'):
-        ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= count + 2, 20, 'analyses from the new analyzer')
-    assert sim._running
+        ros.wait_for(lambda: len(probe.received[topics.ANALYSIS]) >= count + 2, 20, 'analyses from the new analyzer')
+    assert sim.running
 
 
 def test_recorder_killed_and_restarted_makes_a_new_bag_and_the_old_one_stays_readable(ros, tmp_path):
@@ -79,7 +80,8 @@ def test_recorder_killed_and_restarted_makes_a_new_bag_and_the_old_one_stays_rea
     assert second.name == first.name + '_1'  # the same run, never overwritten
     for path in (first, second):
         bag = Bag(path)
-        assert not bag.complete and bag.topics[msgs.SLIPPERS].count > 500
+        assert not bag.complete
+        assert bag.topics[topics.SLIPPERS].count > 500
 
 
 @pytest.fixture
@@ -98,25 +100,26 @@ def small_disk(tmp_path):
 
 def test_a_full_disk_is_reported_and_recording_stops_cleanly(ros, tmp_path, small_disk):
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, LONG)))
-    probe = ros.probe(msgs.DIAGNOSTICS)
+    probe = ros.probe(topics.DIAGNOSTICS)
     recorder = ros.start(RecorderNode, root=str(small_disk))
     sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
     ros.wait_for(lambda: recorder.error, 60, 'the disk to fill up')
     assert 'No space left' in recorder.error
-    ros.wait_for(lambda: any(s.name == 'sled_recorder' and s.level == msgs.ERROR
-                             for m in probe.decoded(msgs.DIAGNOSTICS) for s in m.status), 10, 'the error on /diagnostics')
+    ros.wait_for(lambda: any(s.name == 'sled_recorder' and s.level == diag.ERROR
+                             for m in probe.decoded(topics.DIAGNOSTICS) for s in m.status), 10, 'the error on /diagnostics')
     ros.wait_for(lambda: sim.finished, 60, 'the run, which goes on')
     (path,) = [p for p in small_disk.iterdir() if p.is_dir()]
     bag = Bag(path)  # readable up to where the disk was full
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in bag.messages([msgs.SLIPPERS])])['stamp']
-    assert len(stamps) > 1000 and list(stamps) == [k * 1_000_000 for k in range(len(stamps))]
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, [r for _, _, r in bag.messages([topics.SLIPPERS])])['stamp']
+    assert len(stamps) > 1000
+    assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]
 
 
 def test_a_subscriber_killed_during_a_fast_run_holds_it_only_until_dds_drops_it(ros, tmp_path):
     """At time_scale 0 the run waits for every reliable subscriber; one that is SIGKILLed
     says nothing, and DDS drops it when its participant's lease (5 s, the project's DDS
     profile) runs out. The run then goes on, and no stall is reported (stall_s is 10 s)."""
-    probe = ros.probe(msgs.DIAGNOSTICS)
+    probe = ros.probe(topics.DIAGNOSTICS)
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 10.0}))))
     with Process(ros, 'analyzer') as analyzer:
         sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)  # the analyzer
@@ -124,9 +127,10 @@ def test_a_subscriber_killed_during_a_fast_run_holds_it_only_until_dds_drops_it(
         analyzer.kill()
         killed_at, wall = sim.position_s, time.monotonic()
     ros.wait_for(lambda: sim.finished, 30, 'the rest of the run')
-    assert sim.position_s > killed_at and time.monotonic() - wall < 15
-    errors = [s.message for m in probe.decoded(msgs.DIAGNOSTICS) for s in m.status
-              if s.name == 'sled_simulator' and s.level == msgs.ERROR]
+    assert sim.position_s > killed_at
+    assert time.monotonic() - wall < 15
+    errors = [s.message for m in probe.decoded(topics.DIAGNOSTICS) for s in m.status
+              if s.name == 'sled_simulator' and s.level == diag.ERROR]
     assert errors == []
 
 
@@ -142,11 +146,11 @@ def test_a_pace_the_machine_cannot_keep_is_refused_at_start_with_a_reason(tmp_pa
 
 def test_the_extremes_that_can_be_kept_run_without_loss(ros, tmp_path):
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 0.5}))))
-    probe = ros.probe(msgs.SLIPPERS)
+    probe = ros.probe(topics.SLIPPERS)
     sim = ros.start(SimulatorNode, time_scale=0.0, rate_hz=20000.0, min_subscribers=1)  # the fastest rate, flow control
     ros.wait_for(lambda: sim.finished, 60, 'the 20 kHz run')
-    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 10001, 10, 'every sample')
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, probe.received[msgs.SLIPPERS])['stamp']
+    ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 10001, 10, 'every sample')
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, probe.received[topics.SLIPPERS])['stamp']
     assert list(stamps) == [k * 50_000 for k in range(10001)]
 
 
@@ -163,14 +167,15 @@ def test_at_the_analog_pace_a_recorder_that_joins_late_still_learns_the_run_id(r
     """The run's own statuses come once a simulated second, 8 s apart at this pace; the
     simulator speaks at least once a wall second, so a late recorder names its bag after
     the run instead of falling back after run_wait_s."""
-    probe = ros.probe(msgs.DIAGNOSTICS)
+    probe = ros.probe(topics.DIAGNOSTICS)
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, dict(LONG, **{'profile.hold_s': 0.5}))))
     sim = ros.start(SimulatorNode, time_scale=0.125, rate_hz=200.0, min_subscribers=0)
     ros.wait_for(lambda: sim.position_s > 0.06, 10, 'half a wall second of the run')
     recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'), run_wait_s=2.0)
     ros.wait_for(lambda: sim.finished and recorder.closed, 20, 'the run and its bag')
-    assert [p.name for p in recorder.bags] == [sim._stream.run_id]
-    statuses = [msg.status[0] for msg in probe.decoded(msgs.DIAGNOSTICS) if msg.status[0].name == 'sled_simulator']
+    assert [p.name for p in recorder.bags] == [sim.run_id]
+    statuses = [msg.status[0] for msg in probe.decoded(topics.DIAGNOSTICS) if msg.status[0].name == 'sled_simulator']
     running = [float({kv.key: kv.value for kv in s.values}['t_s']) for s in statuses
                if {kv.key: kv.value for kv in s.values}.get('state') == 'running']
-    assert len(running) >= 4 and max(b - a for a, b in zip(running, running[1:])) <= 0.15  # 1.2 s of wall time
+    assert len(running) >= 4
+    assert max(b - a for a, b in zip(running, running[1:])) <= 0.15  # 1.2 s of wall time

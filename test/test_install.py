@@ -1,4 +1,4 @@
-"""Both install routes give the layout `ros2 run` uses (INTERFACE.md: Package)."""
+"""Both install routes give the layout `ros2 run` uses (docs/interface.md: Package)."""
 
 import os
 import shutil
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import sled_ros
-from conftest import REPO
+from helpers import REPO
 
 PREFIX = Path(sys.prefix)
 INSTALLED = Path(sled_ros.__file__).resolve().is_relative_to(PREFIX.resolve())
@@ -58,7 +58,8 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
                            cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120)
     assert probe.returncode == 0, probe.stderr
     module, ament = probe.stdout.split()
-    assert module.startswith(str(prefix)) and str(prefix) in ament.split(os.pathsep)
+    assert module.startswith(str(prefix))
+    assert str(prefix) in ament.split(os.pathsep)
 
 
 NODES = {'simulator': 'sled_simulator', 'params': 'sled_params', 'analyzer': 'sled_analyzer', 'recorder': 'sled_recorder',

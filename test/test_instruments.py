@@ -44,7 +44,8 @@ def test_the_noise_density_is_one_sided_on_a_motionless_run():
     sim = Simulation({'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}, model='both')
     b = sim.run()
     kinematic = station_acceleration(b, NOSE)
-    assert np.abs(kinematic[:, 1:]).max() == 0.0 and np.abs(kinematic[:, 0]).max() > 0  # only dU/dt
+    assert np.abs(kinematic[:, 1:]).max() == 0.0
+    assert np.abs(kinematic[:, 0]).max() > 0  # only dU/dt
     sensor = SensorModel(1000.0, noise_density=0.02, seed=7)
     noise = sensor(kinematic) - kinematic
     assert noise.std(axis=0) == pytest.approx(np.full(3, 0.02 * np.sqrt(500.0)), rel=0.02)
@@ -85,7 +86,9 @@ def test_a_run_in_chunks_reads_as_the_run_in_one_piece():
 def test_the_range_clips():
     accel = np.linspace(-300.0, 300.0, 601)[:, None] * np.ones(3)
     out = SensorModel(1000.0, range_=200.0)(accel)
-    assert out.max() == 200.0 and out.min() == -200.0 and np.array_equal(out[100:501], accel[100:501])
+    assert out.max() == 200.0
+    assert out.min() == -200.0
+    assert np.array_equal(out[100:501], accel[100:501])
 
 
 @pytest.mark.parametrize('bad', [dict(noise_density=-1.0), dict(bandwidth_hz=-5.0), dict(range_=-1.0),

@@ -1,5 +1,5 @@
 """The integrated time response: against the linear theory, an independent integrator,
-conservation laws and the symmetries of the model (MODEL.md part A and B).
+conservation laws and the symmetries of the model (docs/model.md part A and B).
 
 Two regimes appear below. With straight rails and a steady side wind (the paper's own
 disturbance: its analog computer's drift "can be interpreted as a moderate side wind") the
@@ -20,7 +20,8 @@ from sled_ros.analysis.spectrum import dominant_frequency
 from sled_ros.model import Simulation
 from sled_ros.model.dynamics import (P_VL1, P_VL2, reference_lateral_rhs, vertical_matrices,
                                      vertical_state_space)
-from sled_ros.model.parameters import FT, LB_PER_FT, defaults
+from sled_ros.model.parameters import defaults
+from sled_ros.model.units import FT, LB_PER_FT
 
 STRAIGHT = {'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}
 WIND = dict(STRAIGHT, **{'wind.force': 2000.0})  # the regular regime
@@ -89,7 +90,8 @@ def test_contact_changes_do_not_chatter():
     seen = 0
     for i in range(1, 5):  # the same contacts, to the sample (a change may fall either side of one)
         a, b = _contact_edges(coarse, i), _contact_edges(fine, i)
-        assert len(a) == len(b) and np.abs(a - b).max() <= 1
+        assert len(a) == len(b)
+        assert np.abs(a - b).max() <= 1
         seen += len(a)
     assert seen > 100
     # the integrator located exactly the changes the samples show: no flip-flopping
@@ -134,7 +136,8 @@ def test_integrator_keeps_fourth_order_with_contacts():
         assert s.contact_changes > 100
         errors.append(np.abs(b['y'] - ref.y[0]).max() / np.abs(ref.y[0]).max())
     assert errors[0] < 1e-3
-    assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10  # 16 for fourth order
+    assert errors[0] / errors[1] > 10
+    assert errors[1] / errors[2] > 10  # 16 for fourth order
 
 
 @settings(max_examples=6, deadline=None)
@@ -176,7 +179,7 @@ def test_mirror_image_run_mirrors_every_channel(tmp_path):
     _, a = run({'rail.file': str(rail), 'slipper.play_inner': 6e-4, 'slipper.play_outer': 9e-4,
                 'initial.y': 1e-4, 'initial.psi': -2e-4, 'wind.force': 3000.0, 'wind.x_cp': 0.4})
     # mirrored: y -> -y, left and right rails swapped and negated; the plays stay as they are
-    # (inner is toward the track centre on both rails: MODEL.md A)
+    # (inner is toward the track centre on both rails: docs/model.md A)
     _, b = run({'rail.file': str(mirror), 'slipper.play_inner': 6e-4, 'slipper.play_outer': 9e-4,
                 'initial.y': -1e-4, 'initial.psi': 2e-4, 'wind.force': -3000.0, 'wind.x_cp': 0.4})
     # rough rails: chaotic later (the module docstring). The mirrored run sums the slippers' moments
@@ -197,7 +200,8 @@ def test_the_inner_play_closes_first_when_the_wind_pushes_toward_it():
                                    'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 2.0}))
     touching = np.nonzero((b['s1'] != 0) | (b['s2'] != 0) | (b['s3'] != 0) | (b['s4'] != 0))[0]
     first = touching[0]
-    assert b['s1'][first] == 0 and b['s3'][first] == 0  # not the left ones
+    assert b['s1'][first] == 0
+    assert b['s3'][first] == 0  # not the left ones
     assert b['s2'][first] < 0 or b['s4'][first] < 0  # a right one, pushed back to the right
     assert b['y'][first - 1] < 4e-4 < b['y'][first]  # the sample before the touch, and the one after it
 
@@ -205,7 +209,7 @@ def test_the_inner_play_closes_first_when_the_wind_pushes_toward_it():
 def test_a_steady_wind_at_its_centre_of_pressure_gives_the_static_equilibrium():
     """Zero play, straight rails, constant speed: the run settles where the linear model's
     static equations put it, 2K y + (2L - Yb U^2) psi = W and
-    2L y + (2M - T* l3 - Nb U^2) psi = W x_cp (MODEL.md A, the linearized system)."""
+    2L y + (2M - T* l3 - Nb U^2) psi = W x_cp (docs/model.md A, the linearized system)."""
     u, wind, x_cp = 400.0, 3000.0, 0.8
     cfg = dict(STRAIGHT, **{'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'wind.force': wind,
                             'wind.x_cp': x_cp, 'profile.u0': u, 'profile.u_max': u, 'profile.hold_s': 90.0})
@@ -245,7 +249,8 @@ def test_agrees_with_an_independent_adaptive_integrator():
     t = sim.run()['t']
     ref = solve_ivp(reference_lateral_rhs(sim), (0.0, t[-1]), [4e-4, -3e-4, 0.0, 0.0],
                     method='RK45', rtol=1e-10, atol=1e-14, t_eval=t)
-    assert ref.success and sim.contact_changes > 20
+    assert ref.success
+    assert sim.contact_changes > 20
     step = defaults()['integration.step']
     for factor, tolerance in ((1, 1e-2), (4, 1e-4)):
         _, block = run(dict(cfg, **{'integration.step': step / factor}))

@@ -1,11 +1,12 @@
-"""The linearized lateral analysis against the 1961 paper's table (MODEL.md part A)."""
+"""The linearized lateral analysis against the 1961 paper's table (docs/model.md part A)."""
 
 import math
 
 import pytest
 
 from sled_ros.analysis.linear import coast_thrust, lateral_analysis, quartic, rigid_body_frequencies
-from sled_ros.model.parameters import FT, LB, LB_PER_FT, resolve
+from sled_ros.model.parameters import resolve
+from sled_ros.model.units import FT, LB, LB_PER_FT
 
 # The paper's table, every number as printed (strings: the digits say how precisely). Three
 # blocks of (k_F + k_R) [lb/ft], always k_R = 2 k_F, each at four conditions (U [ft/s],
@@ -34,10 +35,10 @@ PRINTED = {
           'n2': ['1.80', '1.25', None, '.75'], 'nu1': ['-.2976', '-.5865', None, '-.8429'],
           'nu2': ['-.1358', '-.2806', None, '-.4577']},
 }
-# How closely the reference sled (MODEL.md, reconstructed by least squares from this very
+# How closely the reference sled (docs/model.md, reconstructed by least squares from this very
 # table) reproduces each case, relative, on top of half a unit of the last printed digit:
 TOLERANCE = {6e5: 0.003, 6e4: 0.003, 6e3: 0.015}  # the soft block leans hardest on l1, l2, l3
-OUTLIER = (6e4, 3)  # MODEL.md's named outlier: 10.79 vs 10.66 cps; its A2 breaks its row's pattern
+OUTLIER = (6e4, 3)  # docs/model.md's named outlier: 10.79 vs 10.66 cps; its A2 breaks its row's pattern
 OUTLIER_TOLERANCE = 0.016
 
 
@@ -77,7 +78,8 @@ def test_every_number_of_the_1961_table(k_total, column, name, printed):
 
 def test_the_case_the_table_prints_unstable_is_unstable_because_a0_is_negative():
     _, result = computed(6e3, 2)
-    assert not result.stable and result.reason.startswith('A0')
+    assert not result.stable
+    assert result.reason.startswith('A0')
     assert all(computed(k, c)[1].stable for k in PRINTED for c in range(4) if (k, c) != (6e3, 2))
 
 

@@ -41,7 +41,8 @@ def test_twenty_runs_back_to_back_grow_no_memory_threads_or_files(ros, tmp_path)
         if run == 0:
             after_first = footprint()
     last = footprint()
-    assert len(recorder.closed) == RUNS and len({p.name for p in recorder.closed}) == RUNS  # a bag per run
+    assert len(recorder.closed) == RUNS
+    assert len({p.name for p in recorder.closed}) == RUNS  # a bag per run
     kept = {p.name: (Bag(p).complete, Bag(p).topics['/sled/slippers'].count) for p in recorder.closed}
     assert all(kept_ == (True, 1001) for kept_ in kept.values()), kept  # (complete, samples) of each bag
     assert analyzer.published >= RUNS * 2

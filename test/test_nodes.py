@@ -9,10 +9,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from sled_ros import messages as msgs
+from sled_ros.telemetry import cdr, diagnostics as diag, topics
 from sled_ros.analysis.linear import lateral_analysis
 from sled_ros.model import resolve
-from sled_ros.model.parameters import LB_PER_FT, parse_parameters
+from sled_ros.model.parameters import parse_parameters
+from sled_ros.model.units import LB_PER_FT
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
@@ -28,8 +29,8 @@ def params_file(tmp_path, overrides):
     return str(path)
 
 
-def stamps(probe, topic=msgs.SLIPPERS):
-    return msgs.TelemetryDecoder().decode(topic, probe.received[topic])['stamp']
+def stamps(probe, topic=topics.SLIPPERS):
+    return cdr.TelemetryDecoder().decode(topic, probe.received[topic])['stamp']
 
 
 def set_parameters(ros, node, **values):
@@ -40,7 +41,7 @@ def set_parameters(ros, node, **values):
 
 def diagnostics(probe):
     return [{kv.key: kv.value for kv in msg.status[0].values} | {'_level': msg.status[0].level, '_message': msg.status[0].message}
-            for msg in probe.decoded(msgs.DIAGNOSTICS) if msg.status[0].name == 'sled_simulator']
+            for msg in probe.decoded(topics.DIAGNOSTICS) if msg.status[0].name == 'sled_simulator']
 
 
 def finished(sim_node):
@@ -48,25 +49,28 @@ def finished(sim_node):
 
 
 def test_real_time_samples_arrive_at_the_rate_with_contiguous_stamps_and_clock(ros, tmp_path):
-    probe = ros.probe(msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL, msgs.CLOCK, msgs.DIAGNOSTICS)
+    probe = ros.probe(topics.SLIPPERS, topics.ODOM, topics.ACCEL, topics.CLOCK, topics.DIAGNOSTICS)
     ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
     sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=1.0, rate_hz=1000.0)
     ros.wait_for(finished(sim), 20, 'the run')
-    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 1001, 5, 'the last samples')
-    for topic in (msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL):  # every sample, stamps k / rate_hz
+    ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 1001, 5, 'the last samples')
+    for topic in (topics.SLIPPERS, topics.ODOM, topics.ACCEL):  # every sample, stamps k / rate_hz
         assert list(stamps(probe, topic)) == [k * 1_000_000 for k in range(1001)]
     # paced by the wall clock: 1 s of simulation took about 1 s
     diag = diagnostics(probe)
-    assert diag[0]['config_source'] == 'sled_params' and diag[-1]['state'] == 'finished'
-    clock = stamps(probe, msgs.CLOCK)  # best effort, as ROS expects: a subset, in order, to the end
-    assert len(clock) > 500 and set(clock) <= set(range(0, 1_001_000_000, 1_000_000))
-    assert np.all(np.diff(clock) > 0) and clock[-1] == 1_000_000_000
+    assert diag[0]['config_source'] == 'sled_params'
+    assert diag[-1]['state'] == 'finished'
+    clock = stamps(probe, topics.CLOCK)  # best effort, as ROS expects: a subset, in order, to the end
+    assert len(clock) > 500
+    assert set(clock) <= set(range(0, 1_001_000_000, 1_000_000))
+    assert np.all(np.diff(clock) > 0)
+    assert clock[-1] == 1_000_000_000
     assert sim.dropped == 0
 
 
 def test_ros_args_remap_topics_and_set_a_namespace(ros, tmp_path):
     remap = ['--ros-args', '-r', '/sled/slippers:=/track2/slippers']
-    probe = ros.probe(msgs.SLIPPERS, cli_args=remap)
+    probe = ros.probe(topics.SLIPPERS, cli_args=remap)
     ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
     recorder = ros.start(RecorderNode, cli_args=remap, root=str(tmp_path / 'bags'))
     sim = ros.start(SimulatorNode, cli_args=[*remap, '-r', '__ns:=/track2'], autostart=False, time_scale=0.0,
@@ -74,12 +78,13 @@ def test_ros_args_remap_topics_and_set_a_namespace(ros, tmp_path):
     assert sim.get_namespace() == '/track2'
     ros.wait_for(lambda: sim.config_source == 'sled_params', 10, 'sled_params (outside the namespace) to be heard')
     assert ros.call('/track2/sled_simulator/start', Trigger).success  # ~/start inside the namespace
-    ros.wait_for(lambda: sim.finished and len(probe.received[msgs.SLIPPERS]) == 1001, 20, 'the run on the new name')
+    ros.wait_for(lambda: sim.finished and len(probe.received[topics.SLIPPERS]) == 1001, 20, 'the run on the new name')
     assert list(stamps(probe)) == [k * 1_000_000 for k in range(1001)]
-    assert sim.count_publishers('/track2/slippers') == 1 and sim.count_publishers('/sled/slippers') == 0
+    assert sim.count_publishers('/track2/slippers') == 1
+    assert sim.count_publishers('/sled/slippers') == 0
     ros.wait_for(lambda: recorder.closed, 10, 'the bag')
     from sled_ros.bag import Bag
-    assert Bag(recorder.closed[0]).topics[msgs.SLIPPERS].count == 1001  # kept under the interface's name
+    assert Bag(recorder.closed[0]).topics[topics.SLIPPERS].count == 1001  # kept under the interface's name
 
 
 def test_float_parameters_take_integers_at_start_up_but_live_types_stay_strict(ros, tmp_path):
@@ -89,11 +94,13 @@ def test_float_parameters_take_integers_at_start_up_but_live_types_stay_strict(r
                        config_file=params_file(tmp_path, SHORT))
     sim = ros.start(SimulatorNode, cli_args=['--ros-args', '-p', 'time_scale:=0', '-p', 'rate_hz:=500'],
                     autostart=False)
-    assert params.get_parameter('slipper.play_inner').value == 0.0 and params.config['slipper.play_inner'] == 0.0
+    assert params.get_parameter('slipper.play_inner').value == 0.0
+    assert params.config['slipper.play_inner'] == 0.0
     assert (sim.get_parameter('time_scale').value, sim.get_parameter('rate_hz').value) == (0.0, 500.0)
     assert isinstance(sim.get_parameter('time_scale').value, float)
     (result,) = set_parameters(ros, 'sled_params', **{'slipper.play_inner': 1})  # live: an integer is refused
-    assert not result.successful and 'type' in result.reason.lower()
+    assert not result.successful
+    assert 'type' in result.reason.lower()
 
 
 def test_real_time_pacing_has_no_drift(ros, tmp_path):
@@ -108,7 +115,7 @@ def test_real_time_pacing_has_no_drift(ros, tmp_path):
 
 
 def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_path):
-    probe = ros.probe(msgs.SLIPPERS, msgs.CONFIG)
+    probe = ros.probe(topics.SLIPPERS, topics.CONFIG)
     cfg = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 4.0, 'rail.amplitude': 0.0, 'wind.force': 3000.0}
     ros.start(ParamsNode, config_file=params_file(tmp_path, cfg))
     sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=1.0)
@@ -118,11 +125,11 @@ def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_p
     assert all(r.successful for r in results)
     answered_at = sim.position_s
     ros.wait_for(finished(sim), 20, 'the run')
-    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 4001, 5, 'every sample')
-    latest = parse_parameters(probe.decoded(msgs.CONFIG)[-1].data, 'sled_params')
+    ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 4001, 5, 'every sample')
+    latest = parse_parameters(probe.decoded(topics.CONFIG)[-1].data, 'sled_params')
     assert latest['slipper.play_inner'] == 1.5e-3
     # the play the slippers felt: e - (-S / k) for slippers in contact, before and after
-    tel = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, probe.received[msgs.SLIPPERS])
+    tel = cdr.TelemetryDecoder().decode(topics.SLIPPERS, probe.received[topics.SLIPPERS])
     t = tel['stamp'] / 1e9
     k = resolve(cfg)['slipper.front.stiffness']
     for joint in ('front_left', 'front_right'):
@@ -130,7 +137,8 @@ def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_p
         felt = np.abs(e) - np.abs(force) / k
         contact = force != 0
         before, after = contact & (t < asked_at), contact & (t > answered_at + 0.1)
-        assert before.sum() > 50 and after.sum() > 50
+        assert before.sum() > 50
+        assert after.sum() > 50
         assert felt[before] == pytest.approx(0.0026 * 0.3048, rel=1e-6)
         assert felt[after] == pytest.approx(1.5e-3, rel=1e-6)
     assert list(tel['stamp']) == [i * 1_000_000 for i in range(4001)]  # the state carried on, nothing lost
@@ -148,30 +156,32 @@ def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_p
     ('profile.u_max', 10.0, 'u_max'),
 ])
 def test_invalid_values_are_refused_with_a_reason_and_the_run_goes_on(ros, tmp_path, name, value, fragment):
-    probe = ros.probe(msgs.SLIPPERS, msgs.CONFIG)
+    probe = ros.probe(topics.SLIPPERS, topics.CONFIG)
     params = ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
     before = params.config
     sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=2.0)
     ros.wait_for(lambda: sim.position_s > 0.1, 10, 'the start')
     result, = set_parameters(ros, 'sled_params', **{name: value})
-    assert not result.successful and result.reason and fragment in result.reason
+    assert not result.successful
+    assert result.reason
+    assert fragment in result.reason
     assert params.config == before
     ros.wait_for(finished(sim), 20, 'the run')
-    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 1001, 5, 'every sample')
+    ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 1001, 5, 'every sample')
     assert list(stamps(probe)) == [k * 1_000_000 for k in range(1001)]
-    assert len(probe.received[msgs.CONFIG]) == 1  # nothing was republished: nothing changed
+    assert len(probe.received[topics.CONFIG]) == 1  # nothing was republished: nothing changed
 
 
 def test_analyzer_frequency_equals_the_linear_prediction(ros, tmp_path):
     cfg = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 4.0, 'rail.amplitude': 0.0,
            'rail.vertical_amplitude': 0.0, 'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'initial.psi': 1e-3}
-    probe = ros.probe(msgs.ANALYSIS)
+    probe = ros.probe(topics.ANALYSIS)
     ros.start(ParamsNode, config_file=params_file(tmp_path, cfg))
     analyzer = ros.start(AnalyzerNode, window_s=2.0, hop_s=0.5)
     sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=0.0)
     ros.wait_for(finished(sim), 30, 'the run')
     ros.wait_for(lambda: analyzer.published >= 5, 10, 'the analyses')
-    last = {s.name: {kv.key: kv.value for kv in s.values} for s in probe.decoded(msgs.ANALYSIS)[-1].status}
+    last = {s.name: {kv.key: kv.value for kv in s.values} for s in probe.decoded(topics.ANALYSIS)[-1].status}
     predicted = lateral_analysis(resolve(cfg), 300.0)
     n1, n2 = (m.frequency_hz for m in predicted.modes[:2])
     assert float(last['lateral_linear']['n1_hz']) == pytest.approx(n1, rel=1e-6)
@@ -187,26 +197,29 @@ def test_analyzer_frequency_equals_the_linear_prediction(ros, tmp_path):
 def test_unstable_configuration_stops_cleanly_with_an_error(ros, tmp_path):
     unstable = {'slipper.front.stiffness': 2e3 * LB_PER_FT, 'slipper.rear.stiffness': 4e3 * LB_PER_FT,
                 'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'aero.c_y_beta': 1.0}
-    probe = ros.probe(msgs.SLIPPERS, msgs.ODOM, msgs.DIAGNOSTICS)
+    probe = ros.probe(topics.SLIPPERS, topics.ODOM, topics.DIAGNOSTICS)
     ros.start(ParamsNode, config_file=params_file(tmp_path, unstable))
     sim = ros.start(SimulatorNode, min_subscribers=1, time_scale=0.0)
     ros.wait_for(finished(sim), 30, 'the run')
-    ros.wait_for(lambda: any(d['_level'] == msgs.ERROR for d in diagnostics(probe)), 5, 'the error')
-    error = next(d for d in diagnostics(probe) if d['_level'] == msgs.ERROR)
-    assert 'diverged' in error['_message'] and error['state'] == 'diverged'
-    n = sim._sim.k
-    assert 0 < n < sim._sim.n_samples
-    ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == n, 5, 'the samples')
-    tel = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, probe.received[msgs.SLIPPERS])
+    ros.wait_for(lambda: any(d['_level'] == diag.ERROR for d in diagnostics(probe)), 5, 'the error')
+    error = next(d for d in diagnostics(probe) if d['_level'] == diag.ERROR)
+    assert 'diverged' in error['_message']
+    assert error['state'] == 'diverged'
+    n = sim.samples_published
+    assert 0 < n
+    assert n < sim.progress.n_samples
+    ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == n, 5, 'the samples')
+    tel = cdr.TelemetryDecoder().decode(topics.SLIPPERS, probe.received[topics.SLIPPERS])
     assert all(np.isfinite(v).all() for v in tel.values())
 
 
 def test_services_start_stop_reset(ros, tmp_path):
     ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 5.0})))
     sim = ros.start(SimulatorNode, autostart=False, time_scale=1.0)
-    assert not sim._running
+    assert not sim.running
     started = ros.call('/sled_simulator/start', Trigger)
-    assert started.success and 'started' in started.message
+    assert started.success
+    assert 'started' in started.message
     ros.wait_for(lambda: sim.position_s > 0.3, 5, 'progress')
     assert not ros.call('/sled_simulator/start', Trigger).success  # already running
     stopped = ros.call('/sled_simulator/stop', Trigger)
@@ -215,15 +228,18 @@ def test_services_start_stop_reset(ros, tmp_path):
     import time
     time.sleep(0.3)
     assert sim.position_s == t_stop  # paused
-    run_id = sim._stream.run_id
-    assert ros.call('/sled_simulator/start', Trigger).success and sim._stream.run_id == run_id  # resumed
-    assert ros.call('/sled_simulator/reset', Trigger).success and sim._sim is None
-    assert ros.call('/sled_simulator/start', Trigger).success and sim._stream.run_id != run_id
+    run_id = sim.run_id
+    assert ros.call('/sled_simulator/start', Trigger).success
+    assert sim.run_id == run_id  # resumed
+    assert ros.call('/sled_simulator/reset', Trigger).success
+    assert sim.run_id == ''  # no run
+    assert ros.call('/sled_simulator/start', Trigger).success
+    assert sim.run_id not in ('', run_id)  # a new one
     assert sim.position_s < 0.2  # a new run from t = 0
 
 
 def test_without_sled_params_the_reference_configuration_runs(ros):
-    probe = ros.probe(msgs.DIAGNOSTICS)
+    probe = ros.probe(topics.DIAGNOSTICS)
     sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=0.2)
     ros.wait_for(lambda: sim.position_s > 1.0, 10, 'the run')
     assert sim.config_source == 'reference'
@@ -233,7 +249,8 @@ def test_without_sled_params_the_reference_configuration_runs(ros):
 def test_params_node_descriptors_have_units_and_ranges(ros):
     params = ros.start(ParamsNode)
     stiffness = params.describe_parameter('slipper.front.stiffness')
-    assert '[N/m]' in stiffness.description and stiffness.floating_point_range[0].to_value == 1e10
+    assert '[N/m]' in stiffness.description
+    assert stiffness.floating_point_range[0].to_value == 1e10
     assert params.describe_parameter('rail.seed').integer_range[0].to_value == 2**31 - 1
     assert params.get_parameter('slipper.play_inner').value == pytest.approx(0.0026 * 0.3048)
 
@@ -246,21 +263,21 @@ def test_bringup_runs_the_nodes_in_one_process_and_passes_ros_args(ros, tmp_path
     from sled_ros.model.parameters import to_parameter_yaml
     path = tmp_path / 'short.yaml'
     path.write_text(to_parameter_yaml(resolve(SHORT)) + 'sled_simulator:\n  ros__parameters:\n    rate_hz: 500.0\n')
-    probe = ros.probe(msgs.SLIPPERS, msgs.ANALYSIS)
+    probe = ros.probe(topics.SLIPPERS, topics.ANALYSIS)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
     proc = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.bringup', '--ros-args', '--params-file',
                              str(path), '-p', 'time_scale:=0.0', '-p', 'min_subscribers:=3', '-p', 'window_s:=0.5', '-p', 'hop_s:=0.25',
                              '-p', f'root:={tmp_path / "bags"}'],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     try:
-        ros.wait_for(lambda: len(probe.received[msgs.SLIPPERS]) == 501, 60, 'the run (501 samples at 500 Hz)')
+        ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 501, 60, 'the run (501 samples at 500 Hz)')
         assert list(stamps(probe)) == [k * 2_000_000 for k in range(501)]  # rate_hz from the params file
-        ros.wait_for(lambda: len(probe.received[msgs.ANALYSIS]) >= 1, 10, 'the analyzer in the same process')
+        ros.wait_for(lambda: len(probe.received[topics.ANALYSIS]) >= 1, 10, 'the analyzer in the same process')
         from sled_ros.bag import Bag
         ros.wait_for(lambda: any((p / 'metadata.yaml').exists() for p in (tmp_path / 'bags').glob('*')), 10,
                      'the recorder in the same process')
         (bag,) = (tmp_path / 'bags').iterdir()
-        assert Bag(bag).topics[msgs.SLIPPERS].count == 501
+        assert Bag(bag).topics[topics.SLIPPERS].count == 501
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     finally:
@@ -299,7 +316,9 @@ def test_sigint_closes_the_bag_while_the_nodes_can_still_log_to_rosout(ros, tmp_
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, output
-    assert 'closed' in output and 'Failed' not in output and 'Traceback' not in output, output
+    assert 'closed' in output, output
+    assert 'Failed' not in output, output
+    assert 'Traceback' not in output, output
     (bag,) = (tmp_path / 'bags').glob('run_*')
     assert Bag(bag).complete
     ros.wait_for(lambda: any(m.name == 'sled_recorder' and m.msg.startswith('closed') for m in logs), 5,
@@ -308,35 +327,38 @@ def test_sigint_closes_the_bag_while_the_nodes_can_still_log_to_rosout(ros, tmp_
 
 def test_a_new_station_gets_parameters_of_its_own_live(ros, tmp_path):
     params = ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
-    probe = ros.probe(msgs.CONFIG)
+    probe = ros.probe(topics.CONFIG)
     assert params.get_parameter('instruments.nose.x').value == 2.6
     result = params.set_parameters([Parameter('instruments.stations', Parameter.Type.STRING_ARRAY, ['nose', 'tail'])])
     assert result[0].successful, result[0].reason
     assert params.get_parameter('instruments.tail.x').value == 0.0  # declared, at the c.g. until placed
     assert params.set_parameters([Parameter('instruments.tail.x', value=-3.5)])[0].successful
     refused = params.set_parameters([Parameter('instruments.tail.x', value=math.nan)])[0]
-    assert not refused.successful and refused.reason
+    assert not refused.successful
+    assert refused.reason
     assert not params.set_parameters([Parameter('instruments.stations', Parameter.Type.STRING_ARRAY,
                                                 ['nose', 'Bad/name'])])[0].successful
-    ros.wait_for(lambda: probe.received[msgs.CONFIG] and
-                 parse_parameters(msgs.deserialize(probe.received[msgs.CONFIG][-1], msgs.CONFIG).data,
+    ros.wait_for(lambda: probe.received[topics.CONFIG] and
+                 parse_parameters(cdr.deserialize(probe.received[topics.CONFIG][-1], topics.CONFIG).data,
                                   'sled_params').get('instruments.tail.x') == -3.5, 10, 'the new place on /sled/config')
 
 
 def test_the_analyzer_reports_each_station(ros, tmp_path):
     ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'wind.force': 3000.0})))  # it touches
-    probe = ros.probe(msgs.ANALYSIS)
+    probe = ros.probe(topics.ANALYSIS)
     ros.start(AnalyzerNode, window_s=0.5, hop_s=0.25)
     sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1, min_station_subscribers=1)
     ros.wait_for(lambda: sim.finished, 30, 'the run')
-    ros.wait_for(lambda: any(s.name == 'imu_payload' for m in probe.decoded(msgs.ANALYSIS) for s in m.status), 10,
+    ros.wait_for(lambda: any(s.name == 'imu_payload' for m in probe.decoded(topics.ANALYSIS) for s in m.status), 10,
                  'a station status')
-    statuses = [s for m in probe.decoded(msgs.ANALYSIS) for s in m.status if s.name.startswith('imu_')]
+    statuses = [s for m in probe.decoded(topics.ANALYSIS) for s in m.status if s.name.startswith('imu_')]
     assert {s.name for s in statuses} == {'imu_nose', 'imu_payload'}
     values = {kv.key: float(kv.value) for kv in statuses[-1].values}
     for key in ('peak_lateral', 'peak_vertical', 'rms_lateral', 'rms_vertical', 'peak_along', 'rms_along'):
-        assert math.isfinite(values[key]) and values[key] >= 0, key
-    assert values['peak_lateral'] >= values['rms_lateral'] > 0 and values['peak_vertical'] > 0
+        assert math.isfinite(values[key]), key
+        assert values[key] >= 0, key
+    assert values['peak_lateral'] >= values['rms_lateral'] > 0
+    assert values['peak_vertical'] > 0
 
 
 def test_dropped_counts_the_samples_that_were_not_published(ros):
@@ -355,8 +377,8 @@ def test_dropped_counts_the_samples_that_were_not_published(ros):
             self.real.publish(raw)
 
     from sled_ros.model.simulation import Simulation
-    from sled_ros.stream import TelemetryStream
+    from sled_ros.telemetry.stream import TelemetryStream
     stream = TelemetryStream(Simulation(dict(SHORT)), 'run_dropped')
-    sim._pubs[msgs.SLIPPERS] = Failing(sim._pubs[msgs.SLIPPERS])
+    sim._pubs[topics.SLIPPERS] = Failing(sim._pubs[topics.SLIPPERS])
     sim._publish(stream, stream.next(50), acknowledged=False)
     assert sim.dropped == 41

@@ -7,7 +7,7 @@ import sys
 import pytest
 import yaml
 
-from conftest import MONORAIL, REFERENCE, write_params
+from helpers import MONORAIL, REFERENCE, write_params
 from sled_ros.model.parameters import (ConfigError, names, check_consistency, check_value, defaults,
                                        load_config, read_parameter_file, resolve, to_parameter_yaml)
 
@@ -50,7 +50,8 @@ def test_wildcard_section_and_node_section_merge(tmp_path):
     path.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'aero': {'rho': 1.1}, 'slipper.play_inner': 1e-3}},
                                     'sled_params': {'ros__parameters': {'slipper': {'play_inner': 2e-3}}}}))
     cfg = load_config(path)
-    assert cfg['aero.rho'] == 1.1 and cfg['slipper.play_inner'] == 2e-3
+    assert cfg['aero.rho'] == 1.1
+    assert cfg['slipper.play_inner'] == 2e-3
 
 
 @pytest.mark.parametrize('value, fragment', [
@@ -96,7 +97,8 @@ def test_bad_files_name_the_file_and_the_key(tmp_path, body, fragment):
     path.write_text(body)
     with pytest.raises(ConfigError) as err:
         load_config(path)
-    assert str(path) in str(err.value) and fragment in str(err.value)
+    assert str(path) in str(err.value)
+    assert fragment in str(err.value)
 
 
 def test_missing_file(tmp_path):
@@ -139,7 +141,8 @@ def test_strings_stay_strings():
 
 def test_stations_are_listed_by_name_and_placed_by_their_own_parameters():
     cfg = resolve({'instruments.stations': ['nose', 'tail'], 'instruments.tail.x': -3.0})
-    assert cfg['instruments.tail.x'] == -3.0 and cfg['instruments.tail.y'] == 0.0  # a coordinate not given: 0
+    assert cfg['instruments.tail.x'] == -3.0
+    assert cfg['instruments.tail.y'] == 0.0  # a coordinate not given: 0
     assert cfg['instruments.nose.x'] == 2.6  # the reference place of a known station
     with pytest.raises(ConfigError, match='instruments.tail.z'):
         resolve({'instruments.stations': ['tail'], 'instruments.tail.z': 80.0})

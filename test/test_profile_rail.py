@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from conftest import write_params
+from helpers import write_params
 from sled_ros.model import Simulation, load_config
-from sled_ros.model.parameters import ConfigError, FT, G, defaults, resolve
+from sled_ros.model.parameters import defaults, resolve
+from sled_ros.model.units import FT, G, ConfigError
 from sled_ros.model.profile import ACCELERATE, BRAKE, COAST, STOPPED, VelocityProfile
 from sled_ros.model.dynamics import vertical_matrices, vertical_state_space
 from sled_ros.model.rail import RailProfile, fra_psd
@@ -33,7 +34,8 @@ def test_position_is_the_integral_of_speed():
 
 def test_constant_speed_profile():
     profile = VelocityProfile.from_config(resolve({'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 3.0}))
-    assert profile.duration == 3.0 and list(profile.phases) == [COAST]
+    assert profile.duration == 3.0
+    assert list(profile.phases) == [COAST]
 
 
 def test_measured_profile_from_csv(tmp_path):
@@ -59,7 +61,8 @@ def test_bad_profile_files_name_the_file_and_line(tmp_path, body, fragment):
     path.write_text(body)
     with pytest.raises(ConfigError) as err:
         VelocityProfile.from_csv(path)
-    assert str(path) in str(err.value) and fragment in str(err.value)
+    assert str(path) in str(err.value)
+    assert fragment in str(err.value)
 
 
 def test_generated_rails_have_the_requested_rms_and_are_independent():

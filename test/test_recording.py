@@ -13,34 +13,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2.storage_mcap import McapWriter
 
-from conftest import REPO, write_params
-from sled_ros import bag as bag_module
-from sled_ros import messages as msgs
-from sled_ros.bag import Bag, BagError, BagWriter, read_run, read_station
+from helpers import REFERENCE_BAG, REPO, SHORT, STORAGE_NAMES, config_file, sled, write_params
+from sled_ros.telemetry import cdr, diagnostics as diag, topics
+from sled_ros.analysis.recorded import read_run, read_station
+from sled_ros.bag import Bag, BagError, BagWriter
 from sled_ros.model import resolve
-from sled_ros.model.parameters import to_parameter_yaml
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode, bag_path, safe_name
 from sled_ros.nodes.simulator import SimulatorNode
 from std_srvs.srv import Trigger
 
-REFERENCE_BAG = REPO / 'bags' / 'reference'
 REFERENCE_COMMAND = ['run', '--config', str(REPO / 'config/holloman_1961.yaml'), '--model', 'lateral',
                      '--rate-hz', '200', '--compress']
-SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 2.0, 'wind.force': 1500.0}
-
-
-def sled(*args, cwd=None):
-    return subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
-
-
-def config_file(tmp_path, overrides=SHORT, name='short.yaml'):
-    path = tmp_path / name
-    path.write_text(to_parameter_yaml(resolve(overrides)))
-    return path
 
 
 def record_live(ros, tmp_path, overrides=SHORT, time_scale=0.0, **recorder):
@@ -56,7 +41,9 @@ def record_live(ros, tmp_path, overrides=SHORT, time_scale=0.0, **recorder):
 def test_live_recording_equals_the_offline_run(ros, tmp_path):
     config, rec, sim = record_live(ros, tmp_path)
     live = read_run(rec.bags[0])
-    assert live.complete and rec.bags[0].parent == tmp_path / 'bags' and rec.bags[0].name == sim._stream.run_id
+    assert live.complete
+    assert rec.bags[0].parent == tmp_path / 'bags'
+    assert rec.bags[0].name == sim.run_id
     result = sled('run', '--config', config, '--out', tmp_path / 'offline', '--json')
     assert result.returncode == 0, result.stderr
     offline = read_run(tmp_path / 'offline')
@@ -65,8 +52,10 @@ def test_live_recording_equals_the_offline_run(ros, tmp_path):
         assert np.array_equal(live.telemetry[key], value, equal_nan=True), key
     for station in ('nose', 'payload'):  # and every accelerometer sample, from the first
         (t_live, a_live), (t_off, a_off) = read_station(rec.bags[0], station), read_station(tmp_path / 'offline', station)
-        assert len(t_live) == len(live.telemetry['t']) and np.array_equal(t_live, t_off)
-        assert np.array_equal(a_live, a_off) and np.abs(a_live[:, 1]).max() > 1.0
+        assert len(t_live) == len(live.telemetry['t'])
+        assert np.array_equal(t_live, t_off)
+        assert np.array_equal(a_live, a_off)
+        assert np.abs(a_live[:, 1]).max() > 1.0
     from sled_ros.analysis.report import analyze
     printed = json.loads(result.stdout)['channels']
     for ours, theirs in ((analyze(live)['channels'], analyze(offline)['channels']), (analyze(live)['channels'], printed)):
@@ -74,18 +63,20 @@ def test_live_recording_equals_the_offline_run(ros, tmp_path):
         for channel in ours:  # the same frequencies (to the FFT's rounding)
             assert ours[channel] == pytest.approx(theirs[channel], rel=1e-12), channel
     # the bag says which configuration produced the samples
-    assert live.configs and live.config == resolve(SHORT)
+    assert live.configs
+    assert live.config == resolve(SHORT)
 
 
 def test_bag_metadata_has_types_and_offered_qos_and_an_independent_reader_agrees(ros, tmp_path):
     _, rec, sim = record_live(ros, tmp_path)
-    n = sim._sim.n_samples
+    n = sim.progress.n_samples
     with AnyReader([rec.bags[0]]) as reader:
         connections = {c.topic: c for c in reader.connections}
         assert connections['/sled/slippers'].msgtype == 'sensor_msgs/msg/JointState'
         assert connections['/sled/slippers'].msgcount == n
         slippers_qos = connections['/sled/slippers'].ext.offered_qos_profiles[0]
-        assert slippers_qos.reliability.name == 'RELIABLE' and slippers_qos.depth == 1000
+        assert slippers_qos.reliability.name == 'RELIABLE'
+        assert slippers_qos.depth == 1000
         assert connections['/clock'].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
         assert connections['/sled/config'].ext.offered_qos_profiles[0].durability.name == 'TRANSIENT_LOCAL'
     from mcap.reader import make_reader
@@ -149,31 +140,31 @@ def test_a_run_is_one_bag_even_when_the_simulator_is_slow_to_start_and_its_statu
     status that names the run. Fed straight into the recorder's inbox, in that order."""
     import time
     from sled_ros.model.simulation import Simulation
-    from sled_ros.stream import TelemetryStream
+    from sled_ros.telemetry.stream import TelemetryStream
     recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'), run_wait_s=0.3)
-    idle = msgs.diagnostic_array(0, [msgs.status('sled_simulator', msgs.OK, 'idle: no run', {'run_id': '', 'state': 'idle'})])
+    idle = diag.diagnostic_array(0, [diag.status('sled_simulator', diag.OK, 'idle: no run', {'run_id': '', 'state': 'idle'})])
     for _ in range(6):  # 1.2 s of a simulator that is not running yet
-        recorder._inbox.append((msgs.DIAGNOSTICS, time.time_ns(), idle))
+        recorder.inject(topics.DIAGNOSTICS, time.time_ns(), idle)
         time.sleep(0.2)
     assert recorder.bags == []  # no bag for statuses alone
     chunk = TelemetryStream(Simulation(resolve(SHORT), model='lateral'), 'run_late').next()
     for i in range(len(chunk)):
         for topic, rows in chunk.messages.items():
-            recorder._inbox.append((topic, time.time_ns(), rows[i].tobytes()))
+            recorder.inject(topic, time.time_ns(), rows[i].tobytes())
     for topic, _, raw in chunk.events:  # 'running' (and the end) only after every sample
-        recorder._inbox.append((topic, time.time_ns(), raw))
+        recorder.inject(topic, time.time_ns(), raw)
     ros.wait_for(lambda: recorder.closed, 10, 'the bag')
     assert [p.name for p in recorder.bags] == ['run_late']
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(recorder.closed[0]).messages([msgs.SLIPPERS])])['stamp']
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, [r for _, _, r in Bag(recorder.closed[0]).messages([topics.SLIPPERS])])['stamp']
     assert list(stamps) == [k * 1_000_000 for k in range(len(chunk))]
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+@pytest.mark.parametrize('storage', STORAGE_NAMES)
 def test_sigkill_of_the_recorder_loses_at_most_a_second_and_repair_completes_the_bag(ros, tmp_path, storage):
     path, killed_at = _kill_recorder_mid_run(ros, tmp_path, storage)
     bag = Bag(path)
     assert not bag.complete  # no metadata.yaml: the kill gave no chance to write it
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [raw for _, _, raw in bag.messages([msgs.SLIPPERS])])['stamp']
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, [raw for _, _, raw in bag.messages([topics.SLIPPERS])])['stamp']
     assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # in order, no gap
     assert stamps[-1] / 1e9 >= killed_at - 1.0  # readable up to at most 1 s before the kill
     counts = {name: topic.count for name, topic in bag.topics.items()}
@@ -191,58 +182,26 @@ def test_splitting_by_size_gives_one_bag_of_several_files(ros, tmp_path):
     assert len(files) >= 4
     with AnyReader([rec.bags[0]]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts['/sled/slippers'] == sim._sim.n_samples
+    assert counts['/sled/slippers'] == sim.progress.n_samples
     assert read_run(rec.bags[0]).telemetry['t'][-1] == pytest.approx(2.0)
 
 
 def test_splitting_by_duration_of_the_recording(tmp_path):
-    raw = msgs.string_message('x' * 100)
+    raw = diag.string_message('x' * 100)
     with BagWriter(tmp_path / 'b', split_duration_s=1.0) as bag:
         for i in range(50):
-            bag.write(msgs.CONFIG, i * 100_000_000, raw)  # 5 s of log time
+            bag.write(topics.CONFIG, i * 100_000_000, raw)  # 5 s of log time
     assert len(list((tmp_path / 'b').glob('*.mcap'))) == 5
     with AnyReader([tmp_path / 'b']) as reader:
         assert [c.msgcount for c in reader.connections] == [50]
         assert len(list(reader.messages())) == 50
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_path, monkeypatch, storage):
-    """write_many writes numpy rows, not message by message: the file must not differ by a
-    byte from rosbags' own writing (its close_chunk for the reference), across chunk limits."""
-    rng = np.random.default_rng(3)
-    blocks = [(msgs.ODOM, np.arange(9000) * 1_000_000, rng.integers(0, 256, (9000, 300), dtype=np.uint8)),
-              (msgs.SLIPPERS, np.arange(3000) * 1_000_000 + 5, rng.integers(0, 256, (3000, 90), dtype=np.uint8)),
-              (msgs.ODOM, 9_000_000_000 + np.arange(5000) * 1_000_000, rng.integers(0, 256, (5000, 300), dtype=np.uint8))]
-    files = {}
-    for name in ('one', 'all'):  # equal lengths: the bag's name is inside its file
-        if name == 'one':
-            monkeypatch.setattr(bag_module._McapStorage, 'close_chunk', McapWriter.close_chunk)
-        with BagWriter(tmp_path / name, storage=storage) as bag:
-            bag.write(msgs.CONFIG, 0, msgs.string_message('cfg'))
-            for topic, stamps, rows in blocks:
-                if name == 'one':
-                    for stamp, row in zip(stamps.tolist(), rows):
-                        bag.write(topic, stamp, row.tobytes())
-                else:
-                    bag.write_many(topic, stamps, rows)
-        monkeypatch.undo()
-        files[name] = {f.name.replace(name, '*'): f.read_bytes().replace(name.encode(), b'*')
-                       for f in (tmp_path / name).iterdir()}
-    assert files['one'] == files['all']
-    if storage == 'mcap':
-        assert len(files['all']['*.mcap']) > 4 * 2**20  # several chunks
-    with AnyReader([tmp_path / 'all']) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections} == {msgs.CONFIG: 1, msgs.ODOM: 14000, msgs.SLIPPERS: 3000}
-        got = [(t, raw) for c, t, raw in reader.messages() if c.topic == msgs.SLIPPERS]
-    assert [t for t, _ in got] == blocks[1][1].tolist() and got[17] == (blocks[1][1][17], blocks[1][2][17].tobytes())
-
-
 def test_sqlite3_storage(ros, tmp_path):
     _, rec, sim = record_live(ros, tmp_path, storage='sqlite3')
     assert list(rec.bags[0].glob('*.db3'))
     with AnyReader([rec.bags[0]]) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections}['/sled/odom'] == sim._sim.n_samples
+        assert {c.topic: c.msgcount for c in reader.connections}['/sled/odom'] == sim.progress.n_samples
 
 
 def test_writer_refuses_an_existing_bag(tmp_path):
@@ -253,7 +212,8 @@ def test_writer_refuses_an_existing_bag(tmp_path):
 
 def test_recorder_paths_stay_inside_bags(tmp_path):
     root = tmp_path / 'bags'
-    assert '/' not in safe_name('../../etc/passwd') and not safe_name('../../etc/passwd').startswith('.')
+    assert '/' not in safe_name('../../etc/passwd')
+    assert not safe_name('../../etc/passwd').startswith('.')
     assert bag_path(root, '', '../../escape').parent == root
     assert bag_path(root, 'sub/run', 'x') == root / 'sub' / 'run'
     with pytest.raises(BagError, match='inside'):
@@ -270,7 +230,7 @@ def test_reference_bag_is_small_and_what_its_command_makes(tmp_path):
     assert result.returncode == 0, result.stderr
     ours, again = read_run(REFERENCE_BAG), read_run(tmp_path / 'again')
     for key, value in ours.telemetry.items():
-        assert np.array_equal(value, again.telemetry[key], equal_nan=True), f'{key}: regenerate bags/reference (README)'
+        assert np.array_equal(value, again.telemetry[key], equal_nan=True), f'{key}: regenerate bags/reference (docs/interface.md)'
 
 
 def test_analyze_reports_phases_predictions_and_plots(tmp_path):
@@ -278,14 +238,20 @@ def test_analyze_reports_phases_predictions_and_plots(tmp_path):
     result = sled('analyze', REFERENCE_BAG, '--json', '--plot', plot)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert report['samples'] == 5487 and report['model'] == 'lateral' and report['complete']
+    assert report['samples'] == 5487
+    assert report['model'] == 'lateral'
+    assert report['complete']
     assert set(report['phases']) == {'accelerate', 'coast', 'brake'}
     assert {'front_beam', 'rear_beam', 'yaw'} <= set(report['phases']['coast'])
     coast = report['predicted']['coast']
-    assert coast['speed'] == pytest.approx(548.64) and coast['stable'] and len(coast['modes']) == 2
-    assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and plot.stat().st_size > 50_000
+    assert coast['speed'] == pytest.approx(548.64)
+    assert coast['stable']
+    assert len(coast['modes']) == 2
+    assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert plot.stat().st_size > 50_000
     text = sled('analyze', REFERENCE_BAG)
-    assert text.returncode == 0 and 'linear prediction, coast' in text.stdout
+    assert text.returncode == 0
+    assert 'linear prediction, coast' in text.stdout
 
 
 def test_analyze_plots_a_vertical_run(tmp_path):
@@ -293,7 +259,8 @@ def test_analyze_plots_a_vertical_run(tmp_path):
     assert sled('run', '--config', REPO / 'config/monorail_damper.yaml', '--set', 'profile.hold_s=2', '--out', out).returncode == 0
     result = sled('analyze', out, '--plot', tmp_path / 'v.png')
     assert result.returncode == 0, result.stderr
-    assert 'front_vertical' in result.stdout and (tmp_path / 'v.png').exists()
+    assert 'front_vertical' in result.stdout
+    assert (tmp_path / 'v.png').exists()
 
 
 @pytest.mark.parametrize('args, fragment', [
@@ -313,7 +280,8 @@ def test_bad_input_to_analyze_sweep_and_bag_gives_one_line_and_status_2(tmp_path
     result = sled(*args(tmp_path))
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0], result.stderr
+    assert len(lines) == 1, result.stderr
+    assert fragment in lines[0], result.stderr
     assert 'Traceback' not in result.stderr
 
 
@@ -326,9 +294,11 @@ def test_sweep_writes_a_csv_and_plots(tmp_path):
     assert result.returncode == 0, result.stderr
     import csv
     rows = list(csv.DictReader(out.open()))
-    assert len(rows) == 6 and all(r['status'] == 'finished' for r in rows)
+    assert len(rows) == 6
+    assert all(r['status'] == 'finished' for r in rows)
     assert [r['slipper.play_inner'] for r in rows] == [r['slipper.play_outer'] for r in rows]
-    assert float(rows[0]['front_beam.peak']) > 0 and float(rows[0]['front_beam.dominant_hz']) > 0
+    assert float(rows[0]['front_beam.peak']) > 0
+    assert float(rows[0]['front_beam.dominant_hz']) > 0
     for name in ('slipper.play_inner', 'slipper.front.stiffness'):
         assert (tmp_path / f'grid_{name}.png').exists()
     assert '6/6 runs' in result.stderr  # the progress bar
@@ -356,7 +326,9 @@ def test_sweep_plot_points_are_the_mean_over_the_hidden_axes_and_the_band_their_
             for p in (2, 1) for s in (0, 1, 2)]
     x, mean, low, high = _over_rest(rows, 'play')
     assert list(x) == [1.0, 2.0]
-    assert list(mean['peak']) == [11.0, 21.0] and list(low['peak']) == [10.0, 20.0] and list(high['peak']) == [12.0, 22.0]
+    assert list(mean['peak']) == [11.0, 21.0]
+    assert list(low['peak']) == [10.0, 20.0]
+    assert list(high['peak']) == [12.0, 22.0]
     assert list(mean['hz']) == [12.0, 12.0]  # a run without a frequency does not count
 
 
@@ -369,7 +341,9 @@ def test_demo_records_analyses_and_plots(tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
     bag = Path(next(line.split(maxsplit=1)[1] for line in result.stdout.splitlines() if line.startswith('bag:')))
     plot = Path(next(line.split(maxsplit=1)[1] for line in result.stdout.splitlines() if line.startswith('plot:')))
-    assert bag.parent == tmp_path / 'bags' and Bag(bag).complete and plot.exists()
+    assert bag.parent == tmp_path / 'bags'
+    assert Bag(bag).complete
+    assert plot.exists()
     assert read_run(bag).telemetry['t'][-1] == pytest.approx(3.0)
     assert 'DDS on loopback' in result.stdout
 
@@ -385,19 +359,19 @@ def test_a_bag_starts_when_its_run_does_and_says_kilted(ros, tmp_path):
     when the run begins, so the bag has no silent lead-in."""
     ros.start(ParamsNode, config_file=str(config_file(tmp_path)))
     rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
-    ros.wait_for(lambda: rec._config is not None, 10, 'the latched configuration')
+    ros.wait_for(lambda: rec.has_config, 10, 'the latched configuration')
     time.sleep(3.0)  # the configuration is 3 s old when the run begins: the lead-in to avoid
     sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
     ros.wait_for(lambda: sim.finished and rec.closed, 60, 'the run and its bag')
     info = metadata(rec.closed[0])
     assert info['ros_distro'] == 'kilted'
     logged = [(topic, t) for topic, t, _ in Bag(rec.closed[0]).messages()]
-    first_sample = min(t for topic, t in logged if topic == msgs.SLIPPERS)
+    first_sample = min(t for topic, t in logged if topic == topics.SLIPPERS)
     start = info['starting_time']['nanoseconds_since_epoch']
     assert start == min(t for _, t in logged)
     assert 0 <= first_sample - start < 0.5e9
     assert info['duration']['nanoseconds'] == max(t for _, t in logged) - start
-    assert msgs.CONFIG in {topic for topic, _ in logged}
+    assert topics.CONFIG in {topic for topic, _ in logged}
 
 
 def test_reset_with_autostart_begins_a_new_run_and_the_old_bag_closes_at_once(ros, tmp_path):
@@ -408,15 +382,18 @@ def test_reset_with_autostart_begins_a_new_run_and_the_old_bag_closes_at_once(ro
     first = sim.progress.run_id
     answer = ros.call('/sled_simulator/reset', Trigger)
     second = sim.progress.run_id
-    assert answer.success and f'{second} started at t = 0.000 s' in answer.message
-    assert second != first and sim.position_s < 0.5
+    assert answer.success
+    assert f'{second} started at t = 0.000 s' in answer.message
+    assert second != first
+    assert sim.position_s < 0.5
     assert re.fullmatch(r'run_\d{8}-\d{6}_[0-9a-f]{12}', second)  # random: unique across processes and hosts
     ros.wait_for(lambda: len(rec.closed) == 1, 2, 'the old bag to close')  # not at the end of the next run
     assert rec.closed[0].name == first
-    ros.wait_for(lambda: rec._run_id == second, 5, "the new run's bag")
-    stamps = msgs.TelemetryDecoder().decode(msgs.SLIPPERS, [r for _, _, r in Bag(rec.closed[0]).messages(
-        [msgs.SLIPPERS])])['stamp']
-    assert len(stamps) > 400 and list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # the old run alone
+    ros.wait_for(lambda: rec.recording_run == second, 5, "the new run's bag")
+    stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, [r for _, _, r in Bag(rec.closed[0]).messages(
+        [topics.SLIPPERS])])['stamp']
+    assert len(stamps) > 400
+    assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # the old run alone
 
 
 def test_sled_srs_of_a_recorded_station(tmp_path):
@@ -426,15 +403,20 @@ def test_sled_srs_of_a_recorded_station(tmp_path):
     assert result.returncode == 0, result.stderr
     srs = json.loads(result.stdout)
     assert {'station', 'axis', 'q', 'frequencies_hz', 'maximax', 'positive', 'negative'} <= set(srs)
-    assert srs['frequencies_hz'][0] == 5.0 and srs['frequencies_hz'][-1] <= 200.0  # 5 Hz to fs / 5
+    assert srs['frequencies_hz'][0] == 5.0
+    assert srs['frequencies_hz'][-1] <= 200.0  # 5 Hz to fs / 5
     assert np.allclose(srs['maximax'], np.maximum(srs['positive'], srs['negative']))
-    assert max(srs['maximax']) > 10.0 and (tmp_path / 's.png').stat().st_size > 10_000
+    assert max(srs['maximax']) > 10.0
+    assert (tmp_path / 's.png').stat().st_size > 10_000
     analysis = sled('analyze', tmp_path / 'run', '--json')
     assert analysis.returncode == 0, analysis.stderr
     stations = json.loads(analysis.stdout)['stations']
     assert set(stations) == {'nose', 'payload'}
     assert stations['nose']['lateral']['maximax'] == pytest.approx(srs['maximax'])  # the same spectrum
     missing = sled('srs', tmp_path / 'run', '--station', 'tail')
-    assert missing.returncode == 2 and 'nose, payload' in missing.stderr and 'Traceback' not in missing.stderr
+    assert missing.returncode == 2
+    assert 'nose, payload' in missing.stderr
+    assert 'Traceback' not in missing.stderr
     bad = sled('srs', tmp_path / 'run', '--station', 'nose', '--fmax', '900')
-    assert bad.returncode == 2 and 'half the sample rate' in bad.stderr
+    assert bad.returncode == 2
+    assert 'half the sample rate' in bad.stderr

@@ -5,7 +5,7 @@ import pytest
 
 from sled_ros.model import Simulation, Status
 from sled_ros.model.dynamics import CHANNELS
-from sled_ros.model.parameters import LB_PER_FT
+from sled_ros.model.units import LB_PER_FT
 
 # The 1961 table's unstable case: the soft block (k_F + k_R = 6e3 lb/ft) under the full thrust
 # of the acceleration phase, T* = 18074 lb at 1500 ft/s (A0 < 0). The reference profile takes
@@ -19,7 +19,8 @@ def test_blocks_join_into_the_whole_run():
     sim = Simulation(model='both')
     parts = [sim.advance(n).data for n in (1, 999, 5000, 30000)]
     assert np.array_equal(np.concatenate(parts), whole.data)
-    assert sim.status == Status.FINISHED and sim.done
+    assert sim.status == Status.FINISHED
+    assert sim.done
     assert len(whole) == sim.n_samples == 27433
 
 
@@ -35,7 +36,8 @@ def test_unstable_configuration_stops_with_a_reason_and_nothing_non_finite():
     block = sim.run()
     assert sim.status == Status.DIVERGED
     assert 'limits.max_angle' in sim.reason or 'limits.max_displacement' in sim.reason
-    assert block['phase'][-1] == 0 and block['u'][-1] > 1400 * 0.3048  # late in the burn
+    assert block['phase'][-1] == 0
+    assert block['u'][-1] > 1400 * 0.3048  # late in the burn
     assert 0 < len(block) < sim.n_samples
     assert np.isfinite(block.data).all()
     assert sim.advance(10).data.shape == (0, len(CHANNELS))  # a stopped run stays stopped
@@ -48,7 +50,8 @@ def test_leaving_the_small_angle_regime_is_flagged_not_hidden():
     block = sim.run()
     assert sim.status == Status.FINISHED
     flagged = block['small_angle'] > 0
-    assert flagged.any() and not flagged.all()
+    assert flagged.any()
+    assert not flagged.all()
     assert np.all(np.abs(block['psi'][flagged]) > sim.cfg['limits.small_angle'])
 
 
@@ -82,8 +85,10 @@ def test_invalid_live_changes_are_refused_and_change_nothing():
 def test_model_selection_leaves_the_other_model_silent():
     lateral = Simulation(model='lateral').run()
     vertical = Simulation(model='vertical').run()
-    assert np.abs(lateral['contact1']).max() == 0 and np.abs(lateral['s_front']).max() > 0
-    assert np.abs(vertical['s_front']).max() == 0 and np.abs(vertical['contact1']).max() > 0
+    assert np.abs(lateral['contact1']).max() == 0
+    assert np.abs(lateral['s_front']).max() > 0
+    assert np.abs(vertical['s_front']).max() == 0
+    assert np.abs(vertical['contact1']).max() > 0
     both = Simulation(model='both').run()
     assert np.array_equal(both['s_front'], lateral['s_front'])
     assert np.array_equal(both['contact1'], vertical['contact1'])

@@ -69,7 +69,8 @@ def test_the_spectrum_is_linear_and_its_sides_swap_with_the_sign():
 
 def test_twelfth_octave_frequencies():
     f = octave_frequencies(5.0, 200.0, 12)
-    assert f[0] == 5.0 and f[-1] <= 200.0 < f[-1] * 2 ** (1 / 12)
+    assert f[0] == 5.0
+    assert f[-1] <= 200.0 < f[-1] * 2 ** (1 / 12)
     assert np.diff(np.log2(f)) == pytest.approx(np.full(len(f) - 1, 1 / 12))
     assert len(f) == 64
 

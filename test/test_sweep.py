@@ -12,24 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from conftest import write_params
+from helpers import SHORT, config_file, sled, start_sled
 from sled_ros.ros_env import end_processes
 from sled_ros.sweep import batch_size
 
 BIN = Path(sys.executable).parent
-# a short run (4 s of track), about 10 ms a case
-SHORT = '    profile:\n      u0: 300.0\n      u_max: 300.0\n      hold_s: 2.0\n    wind:\n      force: 1500.0\n'
 GRID = ['--set', 'slipper.play_inner,slipper.play_outer=1e-4:1.2e-3:12', '--set', 'slipper.front.stiffness=1e6:4e6:10']
 
 
-def sled(*args, **kwargs):
-    return subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', *map(str, args)], capture_output=True,
-                          text=True, timeout=300, **kwargs)
-
-
-def start_sled(*args):
-    return subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.cli', *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
 
 
 def rows_in(path: Path) -> int:
@@ -48,7 +38,7 @@ def wait_for(predicate, timeout_s: float, what: str):
 
 @pytest.fixture
 def config(tmp_path):
-    return write_params(tmp_path / 'short.yaml', SHORT)
+    return config_file(tmp_path, SHORT)
 
 
 @pytest.fixture
@@ -101,7 +91,8 @@ def test_a_dask_cluster_writes_the_same_csv_row_for_row_and_a_lost_worker_costs_
         end_processes(sweep)
     assert sweep.returncode == 0, stderr
     assert out.read_bytes() == local_csv.read_bytes()
-    assert f'on the Dask cluster at {address}' in stdout and '120/120 runs' in stderr
+    assert f'on the Dask cluster at {address}' in stdout
+    assert '120/120 runs' in stderr
     assert nanny.poll() is None
 
 
@@ -122,11 +113,13 @@ def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason
                        '--scheduler', address)
     finally:
         end_processes(stranger)
-    assert refused.returncode == 1 and 'cannot run sled_ros' in refused.stderr, refused.stderr
+    assert refused.returncode == 1, refused.stderr
+    assert 'cannot run sled_ros' in refused.stderr, refused.stderr
     assert rows_in(tmp_path / 'a.csv') == 0
     nowhere = sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4,2e-4', '--out', tmp_path / 'b.csv',
                    '--scheduler', 'tcp://127.0.0.1:9')
-    assert nowhere.returncode == 1 and 'cannot connect' in nowhere.stderr, nowhere.stderr
+    assert nowhere.returncode == 1, nowhere.stderr
+    assert 'cannot connect' in nowhere.stderr, nowhere.stderr
 
 
 def test_an_interrupted_sweep_resumes_where_it_stopped_and_gives_the_uninterrupted_csv(tmp_path, config, local_csv):
@@ -139,7 +132,9 @@ def test_an_interrupted_sweep_resumes_where_it_stopped_and_gives_the_uninterrupt
     finally:
         end_processes(sweep)
     done = rows_in(out)
-    assert sweep.returncode == 130 and 'interrupted' in stderr and '--resume' in stderr, stderr
+    assert sweep.returncode == 130, stderr
+    assert 'interrupted' in stderr, stderr
+    assert '--resume' in stderr, stderr
     assert 10 <= done < 120
     with out.open('a') as handle:
         handle.write('0.0001,1000000.0,finis')  # a row cut off mid-line, as by a kill
@@ -159,7 +154,8 @@ def test_an_interrupted_sweep_resumes_where_it_stopped_and_gives_the_uninterrupt
 def test_resume_refuses_another_sweep(tmp_path, config, local_csv, change, fragment):
     args = ['--model', 'lateral', *change] if '--model' not in change else change
     result = sled('sweep', '--config', config, *args, '--out', local_csv, '--resume')
-    assert result.returncode == 2 and fragment in result.stderr, result.stderr
+    assert result.returncode == 2, result.stderr
+    assert fragment in result.stderr, result.stderr
 
 
 def test_resume_refuses_a_csv_whose_rows_are_not_the_sweeps_cases(tmp_path, config, local_csv):
@@ -168,7 +164,8 @@ def test_resume_refuses_a_csv_whose_rows_are_not_the_sweeps_cases(tmp_path, conf
     with local_csv.open('w', newline='') as handle:
         csv.writer(handle).writerows(rows)
     result = sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', local_csv, '--resume')
-    assert result.returncode == 2 and 'row 1 is not case 1' in result.stderr
+    assert result.returncode == 2
+    assert 'row 1 is not case 1' in result.stderr
     assert sled('sweep', '--config', config, *GRID, '--resume').returncode == 2  # --resume needs --out
 
 
@@ -179,7 +176,9 @@ def test_resume_refuses_a_csv_whose_rows_are_not_the_sweeps_cases(tmp_path, conf
 ])
 def test_bad_pool_or_cluster_arguments_give_one_line_and_status_2(tmp_path, config, args, fragment):
     result = sled('sweep', '--config', config, *GRID, '--out', tmp_path / 'x.csv', *args)
-    assert result.returncode == 2 and fragment in result.stderr and not (tmp_path / 'x.csv').exists(), result.stderr
+    assert result.returncode == 2, result.stderr
+    assert fragment in result.stderr, result.stderr
+    assert not (tmp_path / 'x.csv').exists(), result.stderr
 
 
 def test_batches_keep_every_slot_busy_and_tasks_large():

@@ -1,9 +1,9 @@
-"""The vertical/pitch modal analysis against the monorail paper (MODEL.md part B)."""
+"""The vertical/pitch modal analysis against the monorail paper (docs/model.md part B)."""
 
 import numpy as np
 import pytest
 
-from conftest import MONORAIL
+from helpers import MONORAIL
 from sled_ros.analysis.modal import vertical_modes
 from sled_ros.model import load_config
 from sled_ros.model.dynamics import vertical_matrices
@@ -22,13 +22,18 @@ def test_four_natural_frequencies_within_one_percent(modes):
 def test_mode_shape_pattern(modes):
     pitch, bounce, slipper_a, slipper_b = (np.array(m.shape) for m in modes)
     # 1: pitch of the body, the slippers in antiphase and small (paper u1 = [0, 0.99, -0.11, 0.11])
-    assert abs(pitch[1]) > 0.95 and pitch[2] * pitch[3] < 0 and max(abs(pitch[[0, 2, 3]])) < 0.2
+    assert abs(pitch[1]) > 0.95
+    assert pitch[2] * pitch[3] < 0
+    assert max(abs(pitch[[0, 2, 3]])) < 0.2
     assert pitch == pytest.approx([-0.03, 1.0, -0.13, 0.11], abs=0.02)
     # 2: bounce, body and both slippers in phase (paper u2 = [-0.73, 0, -0.48, -0.48])
-    assert abs(bounce[0]) > 0.65 and bounce[0] * bounce[2] > 0 and bounce[2] * bounce[3] > 0
+    assert abs(bounce[0]) > 0.65
+    assert bounce[0] * bounce[2] > 0
+    assert bounce[2] * bounce[3] > 0
     # 3, 4: slipper modes, the body nearly still; one antiphase (136 Hz), one in phase (138 Hz)
     for shape in (slipper_a, slipper_b):
-        assert abs(shape[0]) < 0.1 and min(abs(shape[2]), abs(shape[3])) > 0.6
+        assert abs(shape[0]) < 0.1
+        assert min(abs(shape[2]), abs(shape[3])) > 0.6
     assert slipper_a[2] * slipper_a[3] < 0 < slipper_b[2] * slipper_b[3]
 
 
@@ -49,7 +54,7 @@ def test_damped_eigenvalues_are_lightly_damped_and_stable(modes):
 
 
 def test_stiffness_without_contact_springs_is_singular():
-    # MODEL.md: the paper's K (no k_t on the slipper diagonal) has a free rigid translation
+    # docs/model.md: the paper's K (no k_t on the slipper diagonal) has a free rigid translation
     cfg = dict(load_config(MONORAIL))
     _, _, with_kt = vertical_matrices(cfg)
     without = with_kt.copy()

@@ -1,4 +1,4 @@
-"""Linearized lateral/yaw analysis (paper section VI, MODEL.md "Linearized system").
+"""Linearized lateral/yaw analysis (paper section VI, docs/model.md "Linearized system").
 
 Straight rails, zero play, sin psi = psi, cos psi = 1; per-slipper stiffnesses k_F, k_R:
 
@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
+
+from ..model.profile import thrust_surplus
 
 
 @dataclass(frozen=True)
@@ -38,7 +40,7 @@ class LateralAnalysis:
 
 def coast_thrust(cfg: Mapping, speed: float) -> float:
     """Thrust surplus that holds `speed`: the drag q A_drag [N]."""
-    return 0.5 * cfg['aero.rho'] * speed**2 * cfg['aero.drag_area']
+    return thrust_surplus(cfg, speed)
 
 
 def quartic(cfg: Mapping, speed: float, thrust: float) -> tuple[float, float, float, float, float]:

@@ -1,4 +1,4 @@
-"""Modal analysis of the 4-DOF vertical/pitch monorail sled (MODEL.md part B)."""
+"""Modal analysis of the 4-DOF vertical/pitch monorail sled (docs/model.md part B)."""
 
 from __future__ import annotations
 

@@ -6,11 +6,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..model.profile import COAST_THRESHOLD, PHASE_NAMES
+from ..model.profile import COAST_THRESHOLD, PHASE_NAMES, thrust_surplus
 from .linear import lateral_analysis
 from .modal import vertical_modes
 from .srs import octave_frequencies, shock_response_spectrum
-from .summary import summarize, summarize_by_phase
+from .summary import sample_rate, summarize, summarize_by_phase
 
 SRS_FMIN_HZ = 5.0
 
@@ -21,7 +21,7 @@ def phases_from_accel(accel: np.ndarray) -> np.ndarray:
 
 
 def predicted(cfg: Mapping, speed: float, accel: float) -> dict[str, Any]:
-    thrust = cfg['lateral.mass'] * accel + 0.5 * cfg['aero.rho'] * speed**2 * cfg['aero.drag_area']
+    thrust = thrust_surplus(cfg, speed, accel)
     result = lateral_analysis(cfg, speed, thrust)
     return {'speed': speed, 'thrust': thrust, 'stable': result.stable, 'reason': result.reason,
             'modes': [{'frequency_hz': m.frequency_hz, 'damping_per_s': m.damping_per_s} for m in result.modes]}
@@ -51,7 +51,7 @@ def analyze(run) -> dict[str, Any]:
 def station_spectra(t: np.ndarray, accel: np.ndarray, q: float = 10.0, per_octave: int = 12) -> dict[str, Any]:
     """A station's maximax SRS on its lateral and vertical axes (Q 10, 1/12 octave, 5 Hz to a
     fifth of the sample rate), each with its peak and where it is."""
-    fs = 1.0 / float(np.median(np.diff(t)))
+    fs = sample_rate(t)
     frequencies = octave_frequencies(SRS_FMIN_HZ, fs / 5, per_octave)
     out: dict[str, Any] = {'q': q}
     for axis, column in (('lateral', 1), ('vertical', 2)):

@@ -3,7 +3,7 @@
 A run's telemetry is a dict of equally long arrays: 't' [s], 'u' [m/s], 'psi', 'theta'
 [rad], ... and '<joint>.position|velocity|effort' for the JointState entries of
 /sled/slippers. It comes from a simulation block (`telemetry_from_block`) or from a bag
-(`sled_ros.bag.read_telemetry`), so both are analysed by the same code.
+(`sled_ros.analysis.recorded.read_run`), so both are analysed by the same code.
 """
 
 from __future__ import annotations
@@ -12,19 +12,11 @@ from typing import Mapping
 
 import numpy as np
 
-from ..messages import joints_for
+from ..model.channels import JOINT_FIELDS, analysed_for, joints_for
 from ..model.profile import PHASE_NAMES
 from .spectrum import channel_stats
 
-# analysed channel -> telemetry key (INTERFACE.md: /sled/analysis names)
-ANALYSED = {
-    'front_beam': 'front_beam.effort', 'rear_beam': 'rear_beam.effort',
-    'front_left': 'front_left.effort', 'front_right': 'front_right.effort',
-    'rear_left': 'rear_left.effort', 'rear_right': 'rear_right.effort',
-    'yaw': 'psi',
-    'front_vertical': 'front_vertical.effort', 'rear_vertical': 'rear_vertical.effort',
-    'pitch': 'theta',
-}
+ANALYSED = analysed_for('both')  # analysed channel -> telemetry key (the /sled/analysis names)
 KINEMATICS = {
     'common': ('x', 'u', 'accel'),
     'lateral': ('y', 'y_rate', 'y_accel', 'psi', 'psi_rate', 'psi_accel'),
@@ -39,8 +31,8 @@ def telemetry_from_block(block, model: str) -> dict[str, np.ndarray]:
     for group in groups:
         for key in KINEMATICS[group]:
             tel[key] = block[key]
-    for joint, channels in joints_for(model).items():
-        for kind, channel in zip(('position', 'velocity', 'effort'), channels):
+    for joint, sources in joints_for(model).items():
+        for kind, channel in zip(JOINT_FIELDS, sources):
             tel[f'{joint}.{kind}'] = block[channel]
     return tel
 

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Fast DDS settings for sled_ros (used unless FASTDDS_DEFAULT_PROFILES_FILE is set).
-     README, "Flow control at time_scale 0", says why each one is here. -->
+     docs/flow-control.md says why each one is here. -->
 <dds xmlns="http://www.eprosima.com">
   <!-- No intraprocess delivery: readers in the writer's process take the transport path too.
        On the intraprocess path a sample that a full KEEP_ALL reader refuses is never offered

@@ -1,6 +1,6 @@
 """The equations of motion of both sled models, and the integrators that step them.
 
-A. Lateral/yaw (Brauns & Melkus 1961, MODEL.md part A), state (y, psi, ydot, psidot):
+A. Lateral/yaw (Brauns & Melkus 1961, docs/model.md part A), state (y, psi, ydot, psidot):
 
     e1 = y + l1 sin psi - (D/2)(1 - cos psi) - r1(x + l1)      left front slipper
     e2 = y + l1 sin psi + (D/2)(1 - cos psi) - r2(x + l1)      right front
@@ -19,7 +19,7 @@ A. Lateral/yaw (Brauns & Melkus 1961, MODEL.md part A), state (y, psi, ydot, psi
   (implemented in `_lateral`; the aerodynamic terms are written with q beta =
   (rho/2)(U^2 psi - U ydot) so that nothing divides by U.)
 
-B. Vertical/pitch monorail sled (MODEL.md part B), q = (z_b, theta_b, z_w1, z_w2):
+B. Vertical/pitch monorail sled (docs/model.md part B), q = (z_b, theta_b, z_w1, z_w2):
 
     M qdd + C qdot + K q = (0, 0, kt1 z1(t), kt2 z2(t)),   z1 = zr(x + L1),  z2 = zr(x - L2)
 
@@ -37,7 +37,7 @@ at the end of a step is the first stage of the next and the sample record, so th
 costs no extra evaluation. The vertical model is linear and time-invariant: it is advanced by
 its exact transition matrix, with the rail input linear in time over its step
 (integration.vertical_step, short enough to sample the rail under the slippers).
-Compiled with numba (README: why numba).
+Compiled with numba (docs/performance.md: why numba).
 """
 
 from __future__ import annotations
@@ -47,6 +47,8 @@ from typing import Mapping
 import numpy as np
 import scipy.linalg
 from numba import njit
+
+from .profile import thrust_surplus
 
 # ---- packed parameter vector (built by pack_parameters) -------------------------------
 (P_INV_M, P_INV_IZ, P_M, P_L1, P_L2, P_L3, P_HALF_D, P_YB, P_NB, P_NR, P_DRAG, P_KF, P_KR,
@@ -80,8 +82,8 @@ CH = {name: i for i, name in enumerate(CHANNELS)}
  C_SMALL) = range(len(CHANNELS))
 
 # Compiled helpers: cached on disk, NumPy's float semantics, and no reference counting of
-# their array arguments (they never allocate; counting costs ~20 ns per array per call,
-# which made the per-sample record 4x slower).
+# their array arguments (they never allocate, and counting made the per-sample record
+# several times slower).
 HELPER = dict(cache=True, error_model='numpy', _nrt=False)
 
 # advance() status codes
@@ -91,7 +93,7 @@ EDGE_TOL = 1e-14  # m: a slipper this close to an edge of its play is on the edg
 
 
 def vertical_matrices(cfg: Mapping) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """M, C, K of the 4-DOF monorail sled (MODEL.md part B), q = (z_b, theta_b, z_w1, z_w2)."""
+    """M, C, K of the 4-DOF monorail sled (docs/model.md part B), q = (z_b, theta_b, z_w1, z_w2)."""
     mb, iyy, mw = cfg['vertical.mass_body'], cfg['vertical.inertia_y'], cfg['vertical.mass_slipper']
     kb, cb, kt = cfg['vertical.damper.stiffness'], cfg['vertical.damper.damping'], cfg['vertical.contact.stiffness']
     l1 = cfg['vertical.a1'] - cfg['vertical.e1']
@@ -165,7 +167,7 @@ def pack_parameters(cfg: Mapping, model_bits: int, rails: np.ndarray, rail_x0: f
 def initial_state(cfg: Mapping, rail_front: float = 0.0, rail_rear: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(lateral, vertical) state at t = 0. The vertical model starts at rest at its static
     equilibrium on the rail as it lies under the slippers (rail heights rail_front,
-    rail_rear [m]: K q = (0, 0, kt z1, kt z2)), plus initial.z and initial.theta (MODEL.md
+    rail_rear [m]: K q = (0, 0, kt z1, kt z2)), plus initial.z and initial.theta (docs/model.md
     B), so that a rail that is merely offset or tilted sets nothing ringing."""
     lateral = np.array([cfg['initial.y'], cfg['initial.psi'], 0.0, 0.0])
     _, _, stiffness = vertical_matrices(cfg)
@@ -225,7 +227,7 @@ def _profile(t, p, segs):
 def _gaps(i, p):
     """(lower, upper): slipper i's play below and above e = 0. The inner play closes toward
     the track centre, so it is below on the left rail (slippers 0, 2: y is positive to the
-    left) and above on the right (1, 3): left and right mirrored (MODEL.md A)."""
+    left) and above on the right (1, 3): left and right mirrored (docs/model.md A)."""
     if i % 2 == 0:
         return p[P_PIN], p[P_POUT]
     return p[P_POUT], p[P_PIN]
@@ -243,7 +245,7 @@ def _contact(e, lower, upper):
 
 @njit(**HELPER)
 def _spring(e, mode, lower, upper):
-    """Deflection of the slipper beam in contact mode `mode`: the dead zone dz(e) of MODEL.md,
+    """Deflection of the slipper beam in contact mode `mode`: the dead zone dz(e) of docs/model.md,
     continued smoothly past the edge while a step is integrated in one mode."""
     if mode == 1:
         return e - upper
@@ -601,7 +603,7 @@ def reference_lateral_rhs(sim) -> 'callable':
         q_beta = rho / 2 * (u * u * psi - u * yd)
         side_force = q_beta * d**2 * c_y
         yaw_moment = q_beta * d**3 * c_nb + rho / 2 * d**4 * c_nr * u * psid
-        thrust = m * a + rho / 2 * u * u * cfg['aero.drag_area']
+        thrust = thrust_surplus(cfg, u, a)
         wind = cfg['wind.force']
         if gust[2] > 0 and 0 <= t - gust[1] <= gust[2]:
             wind += gust[0] * 0.5 * (1 - np.cos(2 * np.pi * (t - gust[1]) / gust[2]))

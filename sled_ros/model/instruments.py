@@ -1,5 +1,5 @@
 """Virtual accelerometers at payload stations: rigid-body kinematics of the simulated motion
-and a sensor model (issue 11; the ROS topics come later). No ROS.
+and a sensor model. No ROS (the stream publishes them as /sled/imu/<station>).
 
 Kinematics. A station sits at r = (x, y, z) in body axes (x forward of the c.g., y left, z up,
 REP-103). The body's orientation is yaw psi about z, then pitch theta about y, as on

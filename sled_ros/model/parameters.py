@@ -2,9 +2,9 @@
 
 One table (`SPECS`) drives everything that knows about parameters: the parameter-file
 loader, validation, the ROS parameter descriptors of the `sled_params` node and the
-README's table. Defaults are the reference sled of MODEL.md in the 1961 paper's Fig. 11
+table of docs/interface.md. Defaults are the reference sled of docs/model.md in the 1961 paper's Fig. 11
 configuration (`config/holloman_1961.yaml` lists the same values) plus the monorail
-damper sled of MODEL.md part B for the vertical model. SI units throughout.
+damper sled of docs/model.md part B for the vertical model. SI units throughout.
 """
 
 from __future__ import annotations
@@ -18,14 +18,8 @@ from typing import Any, Mapping
 
 import yaml
 
-FT = 0.3048  # m
-LB = 4.4482216  # N
-G = 9.80665  # m/s^2
-LB_PER_FT = LB / FT  # N/m
-
-
-class ConfigError(ValueError):
-    """A configuration that cannot be used; the message names the file and the key."""
+from .profile import VelocityProfile, read_csv_columns
+from .units import FT, G, LB_PER_FT, ConfigError
 
 
 @dataclass(frozen=True)
@@ -65,9 +59,9 @@ SPECS: tuple[ParamSpec, ...] = (
     # slippers (paper: inner and outer play, beam stiffness per slipper)
     _p('slipper.play_inner', PLAY_FIG11, 'm', 'play of each slipper toward the track centre (dead zone)', 0.0, 0.05),
     _p('slipper.play_outer', PLAY_FIG11, 'm', 'play of each slipper away from the track centre (dead zone)', 0.0, 0.05),
-    _p('slipper.front.stiffness', 1e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each front slipper beam', 0.0, 1e10, True),
-    _p('slipper.rear.stiffness', 2e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each rear slipper beam', 0.0, 1e10, True),
-    # lateral/yaw rigid body (MODEL.md part A)
+    _p('slipper.front.stiffness', 1e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each front slipper (a beam of two: 2k)', 0.0, 1e10, True),
+    _p('slipper.rear.stiffness', 2e5 * LB_PER_FT, 'N/m', 'lateral stiffness of each rear slipper (a beam of two: 2k)', 0.0, 1e10, True),
+    # lateral/yaw rigid body (docs/model.md part A)
     _p('lateral.mass', 508.0, 'kg', 'sled (forebody) mass', 0.0, 1e6, True),
     _p('lateral.inertia_z', 1151.4, 'kg m^2', 'yaw moment of inertia about the c.g.', 0.0, 1e7, True),
     _p('lateral.l_front', 1.3271, 'm', 'front slipper beam ahead of the c.g. (l1)', 0.0, 50.0, True),
@@ -80,7 +74,7 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('aero.c_n_beta', -0.075, '1/rad', 'yaw-moment derivative (negative: weathercock-stable)', -20.0, 20.0),
     _p('aero.c_n_r', -0.0914, '1/rad', 'yaw damping derivative of the fins (negative: damping)', -20.0, 20.0),
     _p('aero.drag_area', 0.3615, 'm^2', 'drag area: F_drag = q drag_area', 0.0, 100.0),
-    # vertical/pitch 4-DOF monorail sled with elastomer dampers (MODEL.md part B)
+    # vertical/pitch 4-DOF monorail sled with elastomer dampers (docs/model.md part B)
     _p('vertical.mass_body', 14.69, 'kg', 'body mass m_b', 0.0, 1e6, True),
     _p('vertical.inertia_y', 1.154, 'kg m^2', 'body pitch inertia I_yy', 0.0, 1e7, True),
     _p('vertical.mass_slipper', 0.79, 'kg', 'mass of each slipper m_w', 0.0, 1e5, True),
@@ -264,7 +258,6 @@ def _file_problems(cfg: Mapping[str, Any]) -> list[str]:
 def _file_problem(key: str, path: str, version: tuple | None) -> str | None:
     """Read once per version of the file: every live change of any parameter checks the
     whole configuration, and a long rail file takes a while to read."""
-    from .profile import VelocityProfile, read_csv_columns
     try:
         if key == 'profile.file':
             VelocityProfile.from_csv(path)
@@ -408,7 +401,7 @@ def to_parameter_yaml(cfg: Mapping[str, Any], node: str = NODE_NAME) -> str:
 
 
 def markdown_table() -> str:
-    """The parameters of sled_params as the README's table (a test keeps the two equal)."""
+    """The parameters of sled_params as the table of docs/interface.md (a test keeps the two equal)."""
     lines = ['| parameter | default | unit | range | meaning |', '|---|---|---|---|---|']
     for s in SPECS:
         default = (f'`{s.default!r}`' if isinstance(s.default, (str, list)) else f'{s.default:.6g}')

@@ -14,10 +14,18 @@ from typing import Mapping
 
 import numpy as np
 
-from .parameters import ConfigError, G
+from .units import ConfigError, G
 
 ACCELERATE, COAST, BRAKE, STOPPED = 0, 1, 2, 3
 PHASE_NAMES = ('accelerate', 'coast', 'brake', 'stopped')
+
+
+def thrust_surplus(cfg: Mapping, speed, accel=0.0):
+    """The thrust surplus T* = m dU/dt + q A_drag [N] that prescribes the motion: positive when
+    pushing, q = rho U^2 / 2 (speed [m/s], accel [m/s^2]; scalars or arrays)."""
+    return cfg['lateral.mass'] * accel + 0.5 * cfg['aero.rho'] * speed * speed * cfg['aero.drag_area']
+
+
 # a measured profile's segment counts as coasting when |dU/dt| is below this
 COAST_THRESHOLD = 0.1 * G  # m/s^2
 

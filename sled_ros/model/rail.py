@@ -17,7 +17,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .parameters import ConfigError
+from .units import ConfigError
 from .profile import read_csv_columns
 
 
@@ -63,7 +63,7 @@ class RailProfile:
     def from_csv(cls, path: str | Path, x_min: float, x_max: float) -> 'RailProfile':
         """Read columns x, left, right, vertical [m]; must cover [x_min, x_max].
 
-        Sampled at the file's own resolution (MODEL.md B): a cubic spline through the file's
+        Sampled at the file's own resolution (docs/model.md B): a cubic spline through the file's
         points, on a uniform grid FILE_REFINE times finer than its closest points (the
         kernels interpolate linearly on a uniform grid, fast). A wavelength of six file
         spacings keeps 99.7 % of its amplitude; linear interpolation of the file's points

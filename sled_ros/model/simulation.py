@@ -16,12 +16,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from . import channels
 from . import dynamics as dyn
 from .parameters import resolve, spec_of, updated
 from .profile import PHASE_NAMES, STOPPED, VelocityProfile
 from .rail import RailProfile
 
-MODELS = {'lateral': dyn.LATERAL, 'vertical': dyn.VERTICAL, 'both': dyn.LATERAL | dyn.VERTICAL}
+MODELS = dict(zip(channels.MODELS, (dyn.LATERAL, dyn.VERTICAL, dyn.LATERAL | dyn.VERTICAL)))  # model -> its parts
 RAIL_MARGIN = 5.0  # m of rail generated beyond the slippers' travel
 
 

@@ -17,34 +17,35 @@ import threading
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 
-from .. import messages as msgs
+from ..telemetry import cdr, diagnostics as diag, topics
 from ..analysis.linear import lateral_analysis
 from ..analysis.modal import vertical_modes
 from ..analysis.spectrum import channel_stats
-from ..analysis.summary import ANALYSED
-from . import ros
+from ..analysis.summary import ANALYSED, sample_rate
+from ..model.profile import thrust_surplus
+from . import config_follower, spinner, wiring
 
-STREAMS = (msgs.SLIPPERS, msgs.ODOM, msgs.ACCEL)
+STREAMS = (topics.SLIPPERS, topics.ODOM, topics.ACCEL)
 
 
-class AnalyzerNode(ros.SledNode):
+class AnalyzerNode(wiring.SledNode):
     def __init__(self, **kwargs):
-        super().__init__(ros.ANALYZER, **kwargs)
-        d = ros.simple_descriptor
+        super().__init__(topics.ANALYZER, **kwargs)
+        d = wiring.simple_descriptor
         self.declare_parameter('window_s', 2.0, d(float, 'length of the analysed window [s of simulation time]', 0.05, 60.0))
         self.declare_parameter('hop_s', 0.5, d(float, 'interval between analyses [s of simulation time]', 0.01, 60.0))
-        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled '
+        self.declare_parameter('params_node', topics.PARAMS, d(str, 'the node whose parameters configure the sled '
                                                             '(at start-up)', read_only=True))
         self.add_on_set_parameters_callback(self._check_own)
         self._lock = threading.Lock()  # the analysis state, between the worker and the config callbacks
         self._inbox: dict[str, collections.deque] = {}  # topic -> serialized messages, appended by the executor
         self._data: dict[str, dict[str, np.ndarray]] = {}  # topic -> recent samples
-        self._decoder = msgs.TelemetryDecoder()
+        self._decoder = cdr.TelemetryDecoder()
         self._next_hop: int | None = None  # stamp [ns] of the next analysis
         self._run_start: int | None = None
         self.published = 0
-        self._pub = self.create_publisher(ros.message_type(msgs.ANALYSIS), msgs.ANALYSIS, ros.publisher_qos(msgs.ANALYSIS))
-        self._follower = ros.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
+        self._pub = self.create_publisher(wiring.message_type(topics.ANALYSIS), topics.ANALYSIS, wiring.publisher_qos(topics.ANALYSIS))
+        self._follower = config_follower.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self._modes_msg = self._vertical_status()
         for topic in STREAMS:
             self._take(topic)
@@ -60,13 +61,13 @@ class AnalyzerNode(ros.SledNode):
     def _take(self, topic: str) -> None:
         """Subscribe to a telemetry topic: its serialized messages go to the inbox."""
         self._inbox[topic] = inbox = collections.deque()
-        self.create_subscription(ros.message_type(topic), topic, lambda raw: inbox.append(raw),  # rclpy reads its signature
-                                 ros.subscriber_qos(topic), raw=True)
+        self.create_subscription(wiring.message_type(topic), topic, lambda raw: inbox.append(raw),  # rclpy reads its signature
+                                 wiring.subscriber_qos(topic), raw=True)
 
     def _follow_stations(self) -> None:
         """Subscribe to each configured station's /sled/imu topic (on the executor thread)."""
         for name in self.config['instruments.stations']:
-            topic = msgs.imu_topic(name)
+            topic = topics.imu_topic(name)
             if topic not in self._inbox:
                 self._stations[topic] = name
                 self._take(topic)
@@ -103,11 +104,11 @@ class AnalyzerNode(ros.SledNode):
             for topic, inbox in list(self._inbox.items()):
                 raws = [inbox.popleft() for _ in range(len(inbox))]
                 if raws:
-                    self._append(topic, msgs.decode_imu(raws, self._stations[topic]) if topic in self._stations
+                    self._append(topic, cdr.decode_imu(raws, self._stations[topic]) if topic in self._stations
                                  else self._decoder.decode(topic, raws))
             window = int(self.get_parameter('window_s').value * 1e9)
             hop = int(self.get_parameter('hop_s').value * 1e9)
-            slippers = self._data.get(msgs.SLIPPERS)
+            slippers = self._data.get(topics.SLIPPERS)
             if slippers is None or not len(slippers['stamp']):
                 return
             newest = int(slippers['stamp'][-1])
@@ -142,19 +143,19 @@ class AnalyzerNode(ros.SledNode):
     def _analyse(self, end: int, window: int) -> None:
         statuses = []
         parts = {topic: self._window(topic, end, window) for topic in STREAMS}
-        if parts[msgs.SLIPPERS] is None:
+        if parts[topics.SLIPPERS] is None:
             return
         sources = {}
-        for topic in (msgs.ACCEL, msgs.ODOM, msgs.SLIPPERS):  # the slippers' stamps last
+        for topic in (topics.ACCEL, topics.ODOM, topics.SLIPPERS):  # the slippers' stamps last
             if parts[topic] is not None:
                 sources.update(parts[topic])
-        rate = 1e9 / np.median(np.diff(sources['stamp']))
+        rate = sample_rate(sources['stamp'] / 1e9)
         for channel, key in ANALYSED.items():
             signal = sources.get(key)
             if signal is None:
                 continue
             stats = channel_stats(signal, rate)
-            statuses.append(msgs.status(channel, msgs.OK, f'{window / 1e9:g} s window', {
+            statuses.append(diag.status(channel, diag.OK, f'{window / 1e9:g} s window', {
                 'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
                 'window_s': window / 1e9, 'stamp': end / 1e9}))
         for topic, name in list(self._stations.items()):  # a copy: the executor thread adds stations
@@ -163,7 +164,7 @@ class AnalyzerNode(ros.SledNode):
                 statuses.append(self._station_status(name, part, end, window))
         statuses.append(self._lateral_status(sources, end))
         statuses.append(self._modes_msg)
-        self._pub.publish(msgs.diagnostic_array(end, statuses))
+        self._pub.publish(diag.diagnostic_array(end, statuses))
         self.published += 1
 
     @staticmethod
@@ -173,13 +174,13 @@ class AnalyzerNode(ros.SledNode):
             signal = part[key]
             values[f'peak_{axis}'] = float(np.abs(signal).max())
             values[f'rms_{axis}'] = float(np.sqrt(np.mean(signal**2)))
-        return msgs.status(f'imu_{name}', msgs.OK, f'station {name}, {window / 1e9:g} s window', values)
+        return diag.status(f'imu_{name}', diag.OK, f'station {name}, {window / 1e9:g} s window', values)
 
     def _lateral_status(self, sources: dict, end: int):
         cfg = self.config
         speed = float(sources['u'][-1]) if 'u' in sources else cfg['profile.u0']
         accel = float(sources['accel'][-1]) if 'accel' in sources else 0.0
-        thrust = cfg['lateral.mass'] * accel + 0.5 * cfg['aero.rho'] * speed**2 * cfg['aero.drag_area']
+        thrust = thrust_surplus(cfg, speed, accel)
         result = lateral_analysis(cfg, speed, thrust)
         modes = [m for m in result.modes if m.frequency_hz > 0] + [None, None]
         values = {'n1_hz': modes[0].frequency_hz if modes[0] else float('nan'),
@@ -187,18 +188,18 @@ class AnalyzerNode(ros.SledNode):
                   'nu1_per_s': modes[0].damping_per_s if modes[0] else float('nan'),
                   'nu2_per_s': modes[1].damping_per_s if modes[1] else float('nan'),
                   'stable': result.stable, 'speed': speed, 'thrust': thrust, 'stamp': end / 1e9}
-        level = msgs.OK if result.stable else msgs.WARN
+        level = diag.OK if result.stable else diag.WARN
         text = 'stable' if result.stable else f'unstable: {result.reason}'
-        return msgs.status('lateral_linear', level, text, values)
+        return diag.status('lateral_linear', level, text, values)
 
     def _vertical_status(self):
         modes = vertical_modes(self.config)
-        return msgs.status('vertical_modes', msgs.OK, 'natural frequencies',
+        return diag.status('vertical_modes', diag.OK, 'natural frequencies',
                            {f'f{i}_hz': m.frequency_hz for i, m in enumerate(modes, 1)})
 
 
 def main(args=None):
-    return ros.run([AnalyzerNode], args)
+    return spinner.run([AnalyzerNode], args)
 
 
 if __name__ == '__main__':

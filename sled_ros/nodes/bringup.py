@@ -4,7 +4,7 @@ users without `ros2 launch`. `--ros-args` apply to every node, as in any multi-n
 
 from __future__ import annotations
 
-from . import ros
+from . import spinner
 
 
 def node_factories():
@@ -16,7 +16,7 @@ def node_factories():
 
 
 def main(args=None):
-    return ros.run(node_factories(), args)
+    return spinner.run(node_factories(), args)
 
 
 if __name__ == '__main__':

@@ -22,20 +22,18 @@ import threading
 import foxglove
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from .. import messages as msgs
-from ..qos import TOPIC_QOS, TopicQos
-from . import ros
+from ..telemetry import cdr, topics
+from ..telemetry.qos import TOPIC_QOS, TopicQos
+from . import config_follower, spinner, wiring
 
 FOXGLOVE = 'sled_foxglove'
-DEFAULT_TOPICS = [msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS, msgs.IMU_PREFIX + '*', msgs.CONFIG, msgs.ANALYSIS,
-                  msgs.DIAGNOSTICS]
-LATCHED = (msgs.CONFIG,)  # sent again to each client that subscribes
+LATCHED = (topics.CONFIG,)  # sent again to each client that subscribes
 VIEW_DEPTH = 1000  # history of each subscription (1 s of samples at 1 kHz)
 
 
 def schema(msgtype: str) -> foxglove.Schema:
     """The message definition of msgtype with every type it uses, as rosbag2 writes it."""
-    text, _ = msgs.TYPESTORE.generate_msgdef(msgtype, ros_version=2)
+    text, _ = cdr.TYPESTORE.generate_msgdef(msgtype, ros_version=2)
     return foxglove.Schema(name=msgtype, encoding='ros2msg', data=text.encode())
 
 
@@ -52,21 +50,21 @@ class _Listener:
         self._node._on_unsubscribe(channel.topic)
 
 
-class FoxgloveNode(ros.SledNode):
+class FoxgloveNode(wiring.SledNode):
     def __init__(self, **kwargs):
         super().__init__(FOXGLOVE, **kwargs)
-        d = ros.simple_descriptor
+        d = wiring.simple_descriptor
         fixed = {'read_only': True}  # the server is bound at start-up
         self.declare_parameter('address', '127.0.0.1', d(str, 'interface to serve on (0.0.0.0: all of them, '
                                                            'reachable from other machines)', **fixed))
         self.declare_parameter('port', 8765, d(int, 'WebSocket port; 0: a free one (the log says which)', 0, 65535,
                                                **fixed))
-        self.declare_parameter('topics', DEFAULT_TOPICS, d(list, 'topics to forward', **fixed))
+        self.declare_parameter('topics', list(topics.DEFAULT_TOPICS), d(list, 'topics to forward', **fixed))
         self.declare_parameter('reliable', False, d(bool, 'take the topics RELIABLE (no loss while this node keeps '
                                                    'up); default best effort: never slows a run', **fixed))
-        topics = self.get_parameter('topics').value
-        self._prefixes = ros.wildcards(topics)
-        self._wanted = {t for t in topics if not t.endswith('*')}
+        listed = self.get_parameter('topics').value
+        self._prefixes = topics.wildcards(listed)
+        self._wanted = {t for t in listed if not t.endswith('*')}
         self._foxglove = foxglove.Context()  # its own: several servers in one process stay apart
         self._channels: dict[str, foxglove.Channel] = {}
         self._kinds: dict[str, tuple] = {}  # topic -> (message class, QoS profile)
@@ -88,16 +86,16 @@ class FoxgloveNode(ros.SledNode):
         self.get_logger().info(f'Foxglove WebSocket server on {self.url}: in the Foxglove app, Open connection, '
                                f'Foxglove WebSocket, {self.url}')
         for topic in sorted(self._wanted):
-            if topic in msgs.TOPIC_TYPES:
-                self._forward(topic, msgs.TOPIC_TYPES[topic], None)
-        self._follower = ros.ConfigFollower(self, self._follow_stations)
+            if topic in topics.TOPIC_TYPES:
+                self._forward(topic, topics.TOPIC_TYPES[topic], None)
+        self._follower = config_follower.ConfigFollower(self, self._follow_stations)
         self.create_timer(1.0, self._discover)
         self.create_timer(0.05, self._sync_subscriptions)
 
     def _follow_stations(self, changes: dict) -> None:
-        for topic in ros.station_topics(self._follower.config, self._prefixes):
+        for topic in topics.station_topics(self._follower.config, self._prefixes):
             if topic not in self._channels:
-                self._forward(topic, msgs.IMU_TYPE, None)
+                self._forward(topic, topics.IMU_TYPE, None)
 
     def _discover(self) -> None:
         """Forward the other requested topics once a publisher shows their type."""
@@ -105,18 +103,18 @@ class FoxgloveNode(ros.SledNode):
             if topic in self._channels or not types:
                 continue
             if topic in self._wanted or (self._prefixes and topic.startswith(self._prefixes)):
-                self._forward(topic, types[0], ros.offered_qos(self, topic, VIEW_DEPTH))
+                self._forward(topic, types[0], wiring.offered_qos(self, topic, VIEW_DEPTH))
 
     def _forward(self, topic: str, msgtype: str, qos: TopicQos | None) -> None:
         """Advertise the topic now; subscribe to it in ROS while a client watches it."""
         try:
-            cls = ros.message_type(topic) if topic in msgs.TOPIC_TYPES else ros.message_class(msgtype)
+            cls = wiring.message_type(topic) if topic in topics.TOPIC_TYPES else wiring.message_class(msgtype)
             definition = schema(msgtype)
         except (ImportError, AttributeError, ValueError, KeyError) as exc:
             self.get_logger().error(f'cannot forward {topic}: message type {msgtype} is not known ({exc})',
                                     throttle_duration_sec=60.0)
             return
-        profile = ros.qos_profile(TOPIC_QOS[topic] if topic in TOPIC_QOS else qos)
+        profile = wiring.qos_profile(TOPIC_QOS[topic] if topic in TOPIC_QOS else qos)
         if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:  # (a latched topic stays as it is)
             # KEEP_LAST, deep, and by default best effort: a viewer never holds up a run (the
             # recorder's reliable KEEP_ALL makes the simulator wait at time_scale 0; a viewer
@@ -182,7 +180,7 @@ class FoxgloveNode(ros.SledNode):
 
 
 def main(args=None):
-    return ros.run([FoxgloveNode], args)
+    return spinner.run([FoxgloveNode], args)
 
 
 if __name__ == '__main__':

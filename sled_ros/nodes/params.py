@@ -13,19 +13,20 @@ from rcl_interfaces.msg import SetParametersResult
 from std_msgs.msg import String
 
 from .. import ros_env
-from ..messages import CONFIG
 from ..model.parameters import (SPECS, ConfigError, check_consistency, load_config, names, normalize, spec_of,
                                 to_parameter_yaml, updated)
-from . import ros
+from ..telemetry import topics
+from ..telemetry.topics import CONFIG
+from . import spinner, wiring
 
 
-class ParamsNode(ros.SledNode):
+class ParamsNode(wiring.SledNode):
     def __init__(self, **kwargs):
-        super().__init__(ros.PARAMS, **kwargs)
+        super().__init__(topics.PARAMS, **kwargs)
         default_file = ros_env.config_file()
         path = self.declare_parameter(
             'config_file', str(default_file or ''),
-            ros.simple_descriptor(str, 'parameter file loaded at start (section sled_params); '
+            wiring.simple_descriptor(str, 'parameter file loaded at start (section sled_params); '
                                   '--params-file overrides apply on top')).value
         try:
             base = load_config(path) if path else load_config(default_file) if default_file else None
@@ -39,9 +40,9 @@ class ParamsNode(ros.SledNode):
         self._declaring = True
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
-        self._pub = self.create_publisher(String, CONFIG, ros.publisher_qos(CONFIG))
+        self._pub = self.create_publisher(String, CONFIG, wiring.publisher_qos(CONFIG))
         for spec in SPECS:
-            self.declare_parameter(spec.name, base[spec.name], ros.descriptor(spec))
+            self.declare_parameter(spec.name, base[spec.name], wiring.descriptor(spec))
         self._declare_stations(base)  # the stations as given, by the file or an override
         self._declaring = False
         reasons = check_consistency(self._cfg)
@@ -56,7 +57,7 @@ class ParamsNode(ros.SledNode):
         for name in names(self._cfg)[len(SPECS):]:
             if not self.has_parameter(name):
                 spec = spec_of(name)
-                self.declare_parameter(name, values.get(name, spec.default), ros.descriptor(spec))
+                self.declare_parameter(name, values.get(name, spec.default), wiring.descriptor(spec))
 
     @property
     def config(self) -> dict:
@@ -93,7 +94,7 @@ class ParamsNode(ros.SledNode):
 
 
 def main(args=None):
-    return ros.run([ParamsNode], args)
+    return spinner.run([ParamsNode], args)
 
 
 if __name__ == '__main__':

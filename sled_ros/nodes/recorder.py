@@ -18,24 +18,21 @@ import re
 import struct
 import threading
 import time
-from datetime import datetime
 from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 
-from .. import messages as msgs
+from ..telemetry import cdr, diagnostics as diag, topics
 from ..bag import STORAGES, BagError, BagWriter
-from ..qos import TOPIC_QOS, TopicQos
-from . import ros
+from ..telemetry.qos import TOPIC_QOS, TopicQos
+from . import config_follower, spinner, wiring
 
-DEFAULT_TOPICS = [msgs.CLOCK, msgs.ODOM, msgs.ACCEL, msgs.SLIPPERS, msgs.IMU_PREFIX + '*', msgs.CONFIG, msgs.ANALYSIS,
-                  msgs.DIAGNOSTICS, msgs.PARAMETER_EVENTS]  # a trailing * stands for every topic below
 
 
 def stamped(topic: str) -> bool:
     """A sample topic: a stamp at bytes 4..12 says which run a message belongs to."""
-    return topic in msgs.SAMPLE_TOPICS or msgs.is_imu_topic(topic)
+    return topic in topics.SAMPLE_TOPICS or topics.is_imu_topic(topic)
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
 PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
 END_GRACE_S = 1.0  # after a run's end, wait this long (and for 0.5 s of quiet) before closing its bag
@@ -67,22 +64,22 @@ def bag_path(root: str | Path, output: str, run_id: str) -> Path:
     return candidate
 
 
-class RecorderNode(ros.SledNode):
+class RecorderNode(wiring.SledNode):
     def __init__(self, **kwargs):
-        super().__init__(ros.RECORDER, **kwargs)
-        d = ros.simple_descriptor
+        super().__init__(topics.RECORDER, **kwargs)
+        d = wiring.simple_descriptor
         fixed = {'read_only': True}  # set at start-up; the bags in the making depend on them
         self.declare_parameter('output', '', d(str, 'bag folder; empty: <root>/<run id>, one bag per run', **fixed))
         self.declare_parameter('root', 'bags', d(str, 'folder of the default bags (relative to the working '
                                                  'directory)', **fixed))
         self.declare_parameter('storage', 'mcap', d(str, 'mcap or sqlite3', choices=tuple(STORAGES), **fixed))
-        self.declare_parameter('topics', DEFAULT_TOPICS, d(list, 'topics to record', **fixed))
+        self.declare_parameter('topics', list(topics.DEFAULT_TOPICS), d(list, 'topics to record', **fixed))
         self.declare_parameter('split_duration_s', 0.0, d(float, 'start a new file of the bag after this long [s]; 0: never', 0.0, 1e6))
         self.declare_parameter('split_size_mb', 0.0, d(float, 'start a new file of the bag after this many MB; 0: never', 0.0, 1e6))
         self.declare_parameter('run_wait_s', 2.0, d(float, 'samples before any run id: name the bag after the '
                                                      'time if no run id comes within this long [s]', 0.0, 60.0))
         if self.get_parameter('storage').value not in STORAGES:
-            raise ValueError(f'{ros.RECORDER}: storage must be one of {", ".join(STORAGES)}, '
+            raise ValueError(f'{topics.RECORDER}: storage must be one of {", ".join(STORAGES)}, '
                              f'not {self.get_parameter("storage").value!r}')
         self.add_on_set_parameters_callback(self._check_own)
         self._inbox: collections.deque = collections.deque()
@@ -106,16 +103,16 @@ class RecorderNode(ros.SledNode):
         self._now = (lambda: self.get_clock().now().nanoseconds) if self._sim_time else time.time_ns  # log times
         self._types: dict[str, tuple[str, TopicQos]] = {}
         self._subscribed: set[str] = set()
-        self._status = self.create_publisher(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS,
-                                             ros.publisher_qos(msgs.DIAGNOSTICS))
+        self._status = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
+                                             wiring.publisher_qos(topics.DIAGNOSTICS))
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/start', self._srv_start)
         # the listed topics ending in * stand for every topic below them (topics is read-only)
-        self._prefixes = ros.wildcards(self.get_parameter('topics').value)
+        self._prefixes = topics.wildcards(self.get_parameter('topics').value)
         self._subscribe_known()
         # each station's /sled/imu topic as soon as the configuration names it (the simulator's
         # min_station_subscribers can then wait for it, so that no first sample is missed)
-        self._follower = ros.ConfigFollower(self, self._follow_stations)
+        self._follower = config_follower.ConfigFollower(self, self._follow_stations)
         self.create_timer(1.0, self._discover)
         self.create_timer(1.0, self._publish_status)
         self._closing = threading.Event()
@@ -131,13 +128,13 @@ class RecorderNode(ros.SledNode):
     # ---- subscriptions: serialized messages into the inbox ---------------------------------
     def _subscribe_known(self) -> None:
         for topic in self.get_parameter('topics').value:
-            if topic in msgs.TOPIC_TYPES:
-                self._subscribe(topic, msgs.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
+            if topic in topics.TOPIC_TYPES:
+                self._subscribe(topic, topics.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
 
     def _follow_stations(self, changes: dict) -> None:
-        for topic in ros.station_topics(self._follower.config, self._prefixes):
+        for topic in topics.station_topics(self._follower.config, self._prefixes):
             if topic not in self._subscribed:
-                self._subscribe(topic, msgs.IMU_TYPE, TOPIC_QOS[topic])
+                self._subscribe(topic, topics.IMU_TYPE, TOPIC_QOS[topic])
 
     def _discover(self) -> None:
         """Subscribe to the other requested topics once a publisher shows their type."""
@@ -146,13 +143,13 @@ class RecorderNode(ros.SledNode):
             return
         for topic, types in self.get_topic_names_and_types():
             if (topic in wanted or (topic.startswith(self._prefixes) and topic not in self._subscribed)) and types:
-                self._subscribe(topic, types[0], ros.offered_qos(self, topic, 1000))
+                self._subscribe(topic, types[0], wiring.offered_qos(self, topic, 1000))
 
     def _subscribe(self, topic: str, msgtype: str, qos: TopicQos) -> None:
         self._types[topic] = (msgtype, qos)
-        profile = ros.subscriber_qos(topic) if topic in TOPIC_QOS else ros.qos_profile(qos)
+        profile = wiring.subscriber_qos(topic) if topic in TOPIC_QOS else wiring.qos_profile(qos)
         try:
-            cls = ros.message_type(topic) if topic in msgs.TOPIC_TYPES else ros.message_class(msgtype)
+            cls = wiring.message_type(topic) if topic in topics.TOPIC_TYPES else wiring.message_class(msgtype)
         except (ImportError, AttributeError, ValueError):
             self.get_logger().error(f'cannot record {topic}: message type {msgtype} is not installed',
                                     throttle_duration_sec=60.0)
@@ -166,6 +163,20 @@ class RecorderNode(ros.SledNode):
                 inbox.append((topic, clock(), raw))
         self.create_subscription(cls, topic, take, profile, raw=True)
         self._subscribed.add(topic)
+
+    def inject(self, topic: str, t: int, raw: bytes) -> None:
+        """A test hook: hand the writer a message as a subscription would (log time `t` [ns])."""
+        self._inbox.append((topic, t, raw))
+
+    @property
+    def recording_run(self) -> str | None:
+        """The run id of the bag being written (None while none is open)."""
+        return self._run_id if self._bag is not None else None
+
+    @property
+    def has_config(self) -> bool:
+        """The latest /sled/config has arrived (a bag opened now starts with it)."""
+        return self._config is not None
 
     # ---- the writer, on its own thread ------------------------------------------------------
     def _work(self) -> None:
@@ -187,9 +198,9 @@ class RecorderNode(ros.SledNode):
         """Into the open bag; else kept until a run id names one (a run's stragglers, after
         its bag is closed, are dropped: their stamps continue the closed run's)."""
         self._last_message = time.monotonic()
-        if topic == msgs.CONFIG:
+        if topic == topics.CONFIG:
             self._config = (t, raw)
-        if topic == msgs.DIAGNOSTICS:
+        if topic == topics.DIAGNOSTICS:
             self._on_status(raw, t)
         if not self._recording:
             return
@@ -211,8 +222,8 @@ class RecorderNode(ros.SledNode):
             self._pending.append((topic, t, raw, now))
 
     def _on_status(self, raw: bytes, t: int) -> None:
-        for status in msgs.deserialize(raw, msgs.DIAGNOSTICS).status:
-            if status.name != ros.SIMULATOR:
+        for status in cdr.deserialize(raw, topics.DIAGNOSTICS).status:
+            if status.name != topics.SIMULATOR:
                 continue
             values = {kv.key: kv.value for kv in status.values}
             run_id, state = values.get('run_id'), values.get('state')
@@ -240,7 +251,7 @@ class RecorderNode(ros.SledNode):
               and now - self._pending_since > self.get_parameter('run_wait_s').value):
             # samples, but no simulator names their run (sled_simulator speaks at least once a
             # wall second during a run, so a missed first status does not bring us here)
-            self._open_bag(f'recording_{datetime.now().strftime("%Y%m%d-%H%M%S")}', None)
+            self._open_bag(f'recording_{topics.timestamp()}', None)
 
     def _open_bag(self, run_id: str, opened_t: int | None) -> None:
         """A bag for the run, starting with what was held for it. Its time starts when the
@@ -268,8 +279,8 @@ class RecorderNode(ros.SledNode):
         pending, self._pending, self._pending_since = self._pending, [], None
         starts = [t for topic, t, _, _ in pending if stamped(topic)] + ([opened_t] if opened_t is not None else [])
         start = min(starts) if starts else self._now()
-        if self._config is not None and not any(m[0] == msgs.CONFIG for m in pending):
-            self._bag.write(msgs.CONFIG, max(self._config[0], start), self._config[1])
+        if self._config is not None and not any(m[0] == topics.CONFIG for m in pending):
+            self._bag.write(topics.CONFIG, max(self._config[0], start), self._config[1])
         for topic, t, raw, _ in pending:
             self._bag.write(topic, max(t, start), raw)
 
@@ -324,8 +335,8 @@ class RecorderNode(ros.SledNode):
         values = {'state': state, 'bag': str(bag.path) if bag else '', 'messages': bag.count if bag else 0,
                   'megabytes': round(bag.bytes / 1e6, 3) if bag else 0.0, 'files': bag.files if bag else 0,
                   'error': self.error}
-        level = msgs.ERROR if self.error else msgs.OK
-        raw = msgs.diagnostic_array(time.time_ns(), [msgs.status(ros.RECORDER, level, self.error or state, values)])
+        level = diag.ERROR if self.error else diag.OK
+        raw = diag.diagnostic_array(time.time_ns(), [diag.status(topics.RECORDER, level, self.error or state, values)])
         try:
             self._status.publish(raw)
         except Exception:  # noqa: BLE001 - at shutdown
@@ -350,7 +361,7 @@ def _stamp(raw: bytes) -> int:
 
 
 def main(args=None):
-    return ros.run([RecorderNode], args)
+    return spinner.run([RecorderNode], args)
 
 
 if __name__ == '__main__':

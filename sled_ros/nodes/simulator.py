@@ -17,15 +17,13 @@ with autostart a new one begins at t = 0 with a new run id, else at the next ~/s
 
 At time_scale 0 a run that waits `stall_s` for an acknowledgement is reported as stalled
 (the log, and ERROR on /diagnostics naming the topic and its subscriptions) until it moves.
-Threads and locks follow the model at the top of sled_ros/nodes/ros.py.
+Threads and locks follow the model at the top of sled_ros/nodes/spinner.py.
 """
 
 from __future__ import annotations
 
-import secrets
 import threading
 import time
-from datetime import datetime
 from typing import Any, NamedTuple
 
 from rcl_interfaces.msg import SetParametersResult
@@ -33,14 +31,15 @@ from rclpy.duration import Duration
 from rclpy.qos import ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from .. import messages as msgs
+from ..telemetry import diagnostics as diag, topics
+from ..model.channels import DEFAULT_MODEL
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
 from ..model.simulation import MODELS, Simulation
-from ..qos import TOPIC_QOS
-from ..stream import Chunk, TelemetryStream
-from . import ros
-from .ros import qualified
+from ..telemetry.qos import TOPIC_QOS
+from ..telemetry.stream import Chunk, TelemetryStream
+from . import config_follower, spinner, wiring
+from .config_follower import qualified
 
 MAX_RATE_HZ = 20000.0
 # Paced runs publish each sample at its time: past this many samples per wall second this
@@ -121,16 +120,16 @@ class Lookahead:
         self._chunk = None
 
 
-class SimulatorNode(ros.SledNode):
+class SimulatorNode(wiring.SledNode):
     def __init__(self, **kwargs):
-        super().__init__(ros.SIMULATOR, **kwargs)
-        d = ros.simple_descriptor
+        super().__init__(topics.SIMULATOR, **kwargs)
+        d = wiring.simple_descriptor
         self.declare_parameter('rate_hz', 1000.0, d(float, 'samples per simulated second [Hz] (next run)', 0.0, MAX_RATE_HZ))
         self.declare_parameter('time_scale', 1.0, d(float, 'simulated seconds per wall second: 1 real time, 0.125 '
                                                      'the analog computer, 0 as fast as subscribers take it', 0.0, 1000.0))
-        self.declare_parameter('model', 'both', d(str, 'lateral, vertical or both (next run)', choices=tuple(MODELS)))
+        self.declare_parameter('model', DEFAULT_MODEL, d(str, 'lateral, vertical or both (next run)', choices=tuple(MODELS)))
         self.declare_parameter('autostart', True, d(bool, 'start a run once the configuration is known'))
-        self.declare_parameter('params_node', ros.PARAMS, d(str, 'the node whose parameters configure the sled '
+        self.declare_parameter('params_node', topics.PARAMS, d(str, 'the node whose parameters configure the sled '
                                                             '(at start-up)', read_only=True))
         self.declare_parameter('config_wait_s', 2.0, d(float, 'wait for sled_params this long before '
                                                         'using the reference configuration [s]', 0.0, 60.0))
@@ -143,7 +142,7 @@ class SimulatorNode(ros.SledNode):
                                                   'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
         problem = run_settings_problem({name: self.get_parameter(name).value for name in ('rate_hz', 'time_scale', 'model')})
         if problem:
-            raise ValueError(f'{ros.SIMULATOR}: {problem}')
+            raise ValueError(f'{topics.SIMULATOR}: {problem}')
         self.add_on_set_parameters_callback(self._check_own)
 
         self._cond = threading.Condition()  # guards everything below that the run loop reads
@@ -156,7 +155,7 @@ class SimulatorNode(ros.SledNode):
         self._sim: Simulation | None = None
         self._stream: TelemetryStream | None = None
         self._ahead: Lookahead | None = None
-        self.progress = IDLE  # for every other thread (the module ros's concurrency model)
+        self.progress = IDLE  # for every other thread (the concurrency model of spinner.py)
         self.stall = ''  # why the run makes no progress (empty while it does)
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
@@ -166,13 +165,13 @@ class SimulatorNode(ros.SledNode):
         self.late_s = 0.0  # how long after its due time the last paced sample was published
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
-        self._pubs = {t: self.create_publisher(ros.message_type(t), t, ros.publisher_qos(t)) for t in msgs.SAMPLE_TOPICS}
+        self._pubs = {t: self.create_publisher(wiring.message_type(t), t, wiring.publisher_qos(t)) for t in topics.SAMPLE_TOPICS}
         self._station_publishers(self._cfg)
         # flow control at time_scale 0 waits on these (a best-effort writer is never acknowledged)
-        self._reliable = [self._pubs[t] for t in msgs.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
-        self._diag = self.create_publisher(ros.message_type(msgs.DIAGNOSTICS), msgs.DIAGNOSTICS,
-                                           ros.publisher_qos(msgs.DIAGNOSTICS))
-        self._follower = ros.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
+        self._reliable = [self._pubs[t] for t in topics.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
+        self._diag = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
+                                           wiring.publisher_qos(topics.DIAGNOSTICS))
+        self._follower = config_follower.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self.create_service(Trigger, '~/start', self._srv_start)
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/reset', self._srv_reset)
@@ -200,24 +199,24 @@ class SimulatorNode(ros.SledNode):
             self._cfg.update(changes)
             self._pending.update(changes)
             self._station_publishers(self._cfg)
-            self.config_source = ros.PARAMS
+            self.config_source = topics.PARAMS
             self._cond.notify_all()
 
     def _station_publishers(self, cfg) -> list[str]:
         """The /sled/imu topics of the configured stations, each with its publisher, made as
         soon as the configuration names it, so that subscribers can be there from the start
         (publishers of stations dropped later are kept: they cost nothing while silent)."""
-        topics = [msgs.imu_topic(name) for name in cfg['instruments.stations']]
-        for topic in topics:
+        stations = topics.station_topics(cfg)
+        for topic in stations:
             if topic not in self._pubs:
-                self._pubs[topic] = self.create_publisher(ros.message_type(topic), topic, ros.publisher_qos(topic))
-        return topics
+                self._pubs[topic] = self.create_publisher(wiring.message_type(topic), topic, wiring.publisher_qos(topic))
+        return stations
 
     def _subscribed(self) -> bool:
         """min_subscribers on /sled/slippers, min_station_subscribers on every station's topic."""
         stations = self.get_parameter('min_station_subscribers').value
-        return (self._pubs[msgs.SLIPPERS].get_subscription_count() >= self.get_parameter('min_subscribers').value
-                and all(self._pubs[msgs.imu_topic(name)].get_subscription_count() >= stations
+        return (self._pubs[topics.SLIPPERS].get_subscription_count() >= self.get_parameter('min_subscribers').value
+                and all(self._pubs[topics.imu_topic(name)].get_subscription_count() >= stations
                         for name in self._cfg['instruments.stations']))
 
     # ---- services ----------------------------------------------------------------------
@@ -270,14 +269,13 @@ class SimulatorNode(ros.SledNode):
         return True, f'{self._stream.run_id} started at t = {self.position_s:.3f} s'
 
     def _new_run(self) -> None:
-        # unique across processes and hosts: the time, and 48 random bits
-        run_id = f'run_{datetime.now().strftime("%Y%m%d-%H%M%S")}_{secrets.token_hex(6)}'
+        run_id = topics.new_run_id()
         self._sim = Simulation(self._cfg, model=self.get_parameter('model').value,
                                rate_hz=self.get_parameter('rate_hz').value)
         self._stream = TelemetryStream(self._sim, run_id, extra_values=self._node_values)
         self._ahead = Lookahead(self._stream)
-        topics = (*msgs.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
-        self._reliable = [self._pubs[t] for t in topics if TOPIC_QOS[t].reliable]
+        published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
+        self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
         self._pending.clear()
         self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
@@ -302,6 +300,27 @@ class SimulatorNode(ros.SledNode):
         return self.progress.status
 
     @property
+    def run_id(self) -> str:
+        """The current run's id ('' with none)."""
+        return self.progress.run_id
+
+    @property
+    def running(self) -> bool:
+        """A run is going (started and not paused, stopped or reset)."""
+        return self._running
+
+    @property
+    def samples_published(self) -> int:
+        """Samples of the current run published so far."""
+        return self.progress.next_k
+
+    @property
+    def run_config(self) -> dict:
+        """The configuration the current run integrates now (a copy; {} with no run)."""
+        sim = self._sim
+        return dict(sim.cfg) if sim is not None else {}
+
+    @property
     def position_s(self) -> float:
         """Simulation time of the next sample to publish [s]."""
         progress = self.progress
@@ -313,13 +332,13 @@ class SimulatorNode(ros.SledNode):
             with self._cond:
                 while not self._running and not self._closing:
                     if self._autostart and self._subscribed():
-                        if self.config_source == ros.PARAMS:
+                        if self.config_source == topics.PARAMS:
                             self._autostart = False
                             self._start()
                             break
                         if time.monotonic() >= self._wait_until:
                             self._autostart = False
-                            self.get_logger().warning(f'no {ros.PARAMS} within config_wait_s: running the reference '
+                            self.get_logger().warning(f'no {topics.PARAMS} within config_wait_s: running the reference '
                                                       'configuration (config/holloman_1961.yaml)')
                             self._start()
                             break
@@ -458,7 +477,7 @@ class SimulatorNode(ros.SledNode):
             sim, stream, running, progress = self._sim, self._stream, self._running, self.progress
         if stream is None:
             values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self.config_source}
-            raw = msgs.diagnostic_array(0, [msgs.status(ros.SIMULATOR, msgs.OK, 'idle: no run', values)])
+            raw = diag.diagnostic_array(0, [diag.status(topics.SIMULATOR, diag.OK, 'idle: no run', values)])
         else:
             state = 'running' if running else ('paused' if not progress.done else progress.status)
             k = progress.next_k
@@ -476,7 +495,7 @@ class SimulatorNode(ros.SledNode):
 
 
 def main(args=None):
-    return ros.run([SimulatorNode], args)
+    return spinner.run([SimulatorNode], args)
 
 
 if __name__ == '__main__':

@@ -1,4 +1,4 @@
-"""What the nodes share: QoS profiles, parameter descriptors and values, spinning, start-up.
+"""The executor thread of every node (`Spinner`) and the body of every executable (`run`).
 
 The concurrency model of the node layer (every node follows it)
 --------------------------------------------------------------
@@ -22,9 +22,9 @@ Handing work over.
 - Worker to callers: plain attributes holding immutable values (`SimulatorNode.progress`, a
   tuple replaced whole), so a reader on another thread never sees half an update.
 
-Locks. `SimulatorNode._cond` guards run control (running, closing, pending configuration,
-which run is current); `RecorderNode._lock` the bag and the routing state; `AnalyzerNode._lock`
-the analysis state; `Spinner._lock` the executor thread's start and stop. No lock is held
+Locks. `SimulatorNode`'s condition guards run control (running, closing, pending configuration,
+which run is current); `RecorderNode`'s lock the bag and the routing state; `AnalyzerNode`'s lock
+the analysis state; the `Spinner`'s lock the executor thread's start and stop. No lock is held
 while waiting for anything but its own Condition, and no code takes two of them.
 
 Shutdown order. `close()` of every node, newest first (its worker finishes: the recorder
@@ -43,7 +43,7 @@ waits until every reliable reader has acknowledged it. A reader acknowledges a s
 enters the reader's history, not when the executor takes it, so the history of a slow
 subscriber fills to its resource limit and then refuses samples; DDS repairs refused samples
 once there is room, but only on the transport path, never on Fast DDS's intraprocess path,
-which the project's profile therefore turns off (sled_ros/dds/fastdds.xml; README). Should a
+which the project's profile therefore turns off (sled_ros/dds/fastdds.xml; docs/flow-control.md). Should a
 run still make no progress, the simulator's stall detector says which topic and which
 subscriptions it waits for.
 """
@@ -58,147 +58,14 @@ import traceback
 from typing import Callable, Sequence
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.task import Future
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
-from .. import messages as msgs
 from .. import ros_env
-from ..model.parameters import ParamSpec
-from ..qos import TOPIC_QOS, TopicQos
-
-SIMULATOR, PARAMS, ANALYZER, RECORDER = 'sled_simulator', 'sled_params', 'sled_analyzer', 'sled_recorder'
-
-
-class SledNode(Node):
-    """A Node whose float parameters also take an integer at start-up (`-p time_scale:=0`, or
-    `play_inner: 0` in a --params-file), as a user would expect, instead of refusing to start.
-    Live changes keep ROS's strict types (`ros2 param set ... 0` is refused with a reason)."""
-
-    def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
-        override = self._parameter_overrides.get(name)  # rclpy keeps the --ros-args overrides here
-        if isinstance(value, float) and override is not None and override.type_ == Parameter.Type.INTEGER:
-            self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
-        return super().declare_parameter(name, value, descriptor, ignore_override)
-
-
-def message_type(topic: str):
-    """The rclpy message class of a project topic."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import AccelStamped
-    from nav_msgs.msg import Odometry
-    from rcl_interfaces.msg import ParameterEvent
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
-    if msgs.is_imu_topic(topic):
-        from sensor_msgs.msg import Imu
-        return Imu
-    return {msgs.ODOM: Odometry, msgs.ACCEL: AccelStamped, msgs.SLIPPERS: JointState, msgs.CLOCK: Clock,
-            msgs.DIAGNOSTICS: DiagnosticArray, msgs.ANALYSIS: DiagnosticArray, msgs.CONFIG: String,
-            msgs.PARAMETER_EVENTS: ParameterEvent}[topic]
-
-
-def qos_profile(qos: TopicQos) -> QoSProfile:
-    """The rclpy profile a publisher offers for a topic."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
-        reliability=ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE)
-
-
-def wildcards(topics: Sequence[str]) -> tuple[str, ...]:
-    """The prefixes of the topics listed with a trailing `*` (each stands for every topic below it)."""
-    return tuple(t[:-1] for t in topics if t.endswith('*'))
-
-
-def station_topics(config, prefixes: tuple[str, ...]) -> list[str]:
-    """Each configured station's /sled/imu topic that the wildcard prefixes take in."""
-    topics = [msgs.imu_topic(name) for name in config['instruments.stations']]
-    return [t for t in topics if prefixes and t.startswith(prefixes)]
-
-
-def offered_qos(node: Node, topic: str, depth: int) -> TopicQos:
-    """What a topic's publishers offer (reliable and transient-local only if all of them are),
-    for a subscription to a topic the project does not know."""
-    infos = node.get_publishers_info_by_topic(topic)
-    return TopicQos(bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos), depth,
-                    bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos))
-
-
-def publisher_qos(topic: str) -> QoSProfile:
-    return qos_profile(TOPIC_QOS[topic])
-
-
-def subscriber_qos(topic: str) -> QoSProfile:
-    """What the project's own subscribers ask for: the publisher's reliability and
-    durability, and KEEP_ALL for reliable topics, so that a reliable stream is taken whole
-    (the simulator at time_scale 0 waits for every acknowledgement)."""
-    qos = TOPIC_QOS[topic]
-    profile = qos_profile(qos)
-    if qos.reliable and not qos.transient_local:
-        profile.history = HistoryPolicy.KEEP_ALL
-    elif not qos.reliable:
-        profile.depth = max(profile.depth, BEST_EFFORT_DEPTH)
-    return profile
-
-
-# A best-effort subscription with a shallow history (rclcpp's ClockQoS for /clock: depth 1)
-# overwrites messages the executor has been told about; rclpy's EventsExecutor then stops
-# serving the node's other subscriptions (seen here: a reliable stream beside /clock stalled).
-BEST_EFFORT_DEPTH = 1000
-
-_PARAMETER_TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
-                    str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL,
-                    list: ParameterType.PARAMETER_STRING_ARRAY}
-
-
-def message_class(msgtype: str):
-    """The rclpy class of 'pkg/msg/Type'."""
-    import importlib
-    package, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
-
-
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """A parameter descriptor with the unit in the description and the range, if any."""
-    d = ParameterDescriptor(name=spec.name, type=_PARAMETER_TYPES[spec.kind], description=spec.describe())
-    if spec.kind is float and spec.low is not None and spec.high is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    elif spec.kind is int and spec.low is not None and spec.high is not None:
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
-    return d
-
-
-def simple_descriptor(kind: type, description: str, low=None, high=None, choices: Sequence[str] = (),
-                      read_only: bool = False) -> ParameterDescriptor:
-    """A descriptor for a node's own parameters (not the sled configuration). `read_only`:
-    set at start-up only (rclpy refuses a live change with a reason)."""
-    spec = ParamSpec('', kind(), '', description, low, high)
-    d = descriptor(spec)
-    if choices:
-        d.additional_constraints = f'one of: {", ".join(choices)}'
-    d.read_only = read_only
-    return d
-
-
-def parameter_changes(event, node_names: Sequence[str]) -> dict:
-    """{name: value} of the new and changed parameters in a ParameterEvent, if it comes from
-    one of `node_names` (fully qualified)."""
-    if event.node not in node_names:
-        return {}
-    return {p.name: parameter_value_to_python(p.value) for p in (*event.new_parameters, *event.changed_parameters)}
-
-
-def qualified(name: str, namespace: str = '/') -> str:
-    return name if name.startswith('/') else (namespace.rstrip('/') + '/' + name)
-
 
 DRAIN_PERIOD_S = 0.1  # the executor idle this long: take what every subscription still holds
 JOIN_TIMEOUT_S = 10.0  # a callback that blocks the executor thread longer than this is reported
@@ -207,7 +74,7 @@ JOIN_TIMEOUT_S = 10.0  # a callback that blocks the executor thread longer than 
 class Spinner:
     """An executor spinning nodes on a thread of its own.
 
-    rclpy's EventsExecutor takes a fast stream whole (README); its spin() does not return on
+    rclpy's EventsExecutor takes a fast stream whole (docs/flow-control.md); its spin() does not return on
     shutdown here, so it is driven by spin_until_future_complete with a timeout, and between
     two calls every subscription is drained (the module's "Lost wake-ups"). Each spin has a
     stop Future of its own, made by start() before the thread exists, so a pause() right after
@@ -228,7 +95,7 @@ class Spinner:
         while not stop.done() and self.context.ok():
             try:
                 # spin_once takes one message per wake-up and leaves the rest of a burst
-                # queued (measured: ~100 messages/s); this takes the queue as it fills
+                # queued; this takes the queue as it fills
                 self.executor.spin_until_future_complete(stop, timeout_sec=DRAIN_PERIOD_S)
                 self.drain()
             except ExternalShutdownException:
@@ -346,47 +213,3 @@ def run(node_factories: Sequence[Callable[[], Node]], args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-class ConfigFollower:
-    """Follows sled_params for a node: the whole configuration from /sled/config (latched:
-    at start, and again after sled_params restarts) and every change from /parameter_events.
-
-    on_change(changes, source) is called, on the executor's thread, with the parameters that
-    differ from what the node had ({name: value}); `source` is 'sled_params'.
-    """
-
-    def __init__(self, node: Node, on_change: Callable[[dict], None], params_node: str = PARAMS):
-        from ..model.parameters import ConfigError, defaults, parse_parameters, resolve, spec_of
-        self._spec_of, self._parse, self._resolve, self._error = spec_of, parse_parameters, resolve, ConfigError
-        self.node = node
-        self.config = defaults()
-        self.heard = False  # True once sled_params has been heard from
-        self._on_change = on_change
-        self._names = (qualified(params_node), qualified(params_node, node.get_namespace()))
-        node.create_subscription(message_type(msgs.CONFIG), msgs.CONFIG, self._on_config, subscriber_qos(msgs.CONFIG))
-        node.create_subscription(message_type(msgs.PARAMETER_EVENTS), msgs.PARAMETER_EVENTS, self._on_event,
-                                 subscriber_qos(msgs.PARAMETER_EVENTS))
-
-    def _on_config(self, msg) -> None:
-        try:
-            cfg = self._resolve(self._parse(msg.data, PARAMS, msgs.CONFIG), source=msgs.CONFIG)
-        except self._error as exc:
-            self.node.get_logger().error(f'ignoring an invalid /sled/config: {exc}')
-            return
-        first = not self.heard
-        self.heard = True
-        if first:
-            self.node.get_logger().info(f'configuration from {PARAMS}')
-        self._apply({k: v for k, v in cfg.items() if self.config.get(k) != v}, always=first)
-
-    def _on_event(self, event) -> None:
-        changes = {k: v for k, v in parameter_changes(event, self._names).items() if self._spec_of(k) is not None}
-        if changes:
-            self.heard = True
-            self._apply({k: v for k, v in changes.items() if self.config.get(k) != v})
-
-    def _apply(self, changes: dict, always: bool = False) -> None:
-        self.config.update(changes)
-        if changes or always:
-            self._on_change(changes)

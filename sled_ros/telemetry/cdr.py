@@ -1,12 +1,12 @@
-"""The project's messages as serialized CDR, without rclpy: built once, patched per sample.
+"""The telemetry as serialized CDR, without rclpy: templates built once, patched per sample.
 
 Every telemetry message of one topic has the same layout (same frame ids, same joint names,
 fixed-size arrays), so each topic has a template: a message serialized once by rosbags with
 a distinct sentinel in every numeric field, from which the byte offset of each field is
 read. A block of samples is then encoded by copying the template and writing the columns
-at those offsets, which is fast enough for 20 000 samples/s. The same bytes are published
-live (rclpy publishes raw bytes) and written to bags by `sled run`, so both are identical.
-Rare messages (/diagnostics, /sled/config, /sled/analysis) are serialized by rosbags directly.
+at those offsets. The same bytes are published live (rclpy publishes raw bytes) and written
+to bags by `sled run`, so both are identical. Also: the IMU codec, the orientation
+quaternion and `deserialize` for any project topic.
 """
 
 from __future__ import annotations
@@ -16,77 +16,12 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from .model.dynamics import CH
+from ..model.channels import JOINT_FIELDS, joints_for
+from ..model.dynamics import CH
+from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TOPIC_TYPES, TRACK_FRAME, imu_topic
 
 TYPESTORE = get_typestore(Stores.ROS2_KILTED)
 T = TYPESTORE.types
-
-CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
-CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
-IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
-
-
-def imu_topic(station: str) -> str:
-    return IMU_PREFIX + station
-
-
-def is_imu_topic(topic: str) -> bool:
-    """/sled/imu/<station> for a valid station name."""
-    from .model.parameters import STATION_NAME
-    return topic.startswith(IMU_PREFIX) and STATION_NAME.fullmatch(topic[len(IMU_PREFIX):]) is not None
-
-
-class TopicTable(dict):
-    """The project's fixed topics, and every station's /sled/imu/<station> (given `imu`)."""
-
-    def __init__(self, fixed, imu):
-        super().__init__(fixed)
-        self.imu = imu
-
-    def __missing__(self, topic):
-        if is_imu_topic(topic):
-            return self.imu
-        raise KeyError(topic)
-
-    def __contains__(self, topic) -> bool:
-        return super().__contains__(topic) or is_imu_topic(topic)
-
-    def get(self, topic, default=None):
-        return self[topic] if topic in self else default
-
-
-TOPIC_TYPES = TopicTable({
-    CLOCK: 'rosgraph_msgs/msg/Clock',
-    ODOM: 'nav_msgs/msg/Odometry',
-    ACCEL: 'geometry_msgs/msg/AccelStamped',
-    SLIPPERS: 'sensor_msgs/msg/JointState',
-    CONFIG: 'std_msgs/msg/String',
-    ANALYSIS: 'diagnostic_msgs/msg/DiagnosticArray',
-    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
-    PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
-}, IMU_TYPE)
-SAMPLE_TOPICS = (ODOM, ACCEL, SLIPPERS, CLOCK)  # one message each per sample
-TRACK_FRAME, SLED_FRAME = 'track', 'sled'
-
-# JointState entries: name -> (position, velocity, effort) channels of the simulation
-LATERAL_JOINTS = {
-    'front_left': ('e1', 'e1_rate', 's1'), 'front_right': ('e2', 'e2_rate', 's2'),
-    'rear_left': ('e3', 'e3_rate', 's3'), 'rear_right': ('e4', 'e4_rate', 's4'),
-    'front_beam': ('y_front', 'y_front_rate', 's_front'), 'rear_beam': ('y_rear', 'y_rear_rate', 's_rear'),
-}
-VERTICAL_JOINTS = {
-    'front_vertical': ('gap1', 'gap1_rate', 'contact1'), 'rear_vertical': ('gap2', 'gap2_rate', 'contact2'),
-}
-
-
-def joints_for(model: str) -> dict[str, tuple[str, str, str]]:
-    """The JointState entries published for a model ('lateral', 'vertical' or 'both')."""
-    joints = {}
-    if model in ('lateral', 'both'):
-        joints.update(LATERAL_JOINTS)
-    if model in ('vertical', 'both'):
-        joints.update(VERTICAL_JOINTS)
-    return joints
 
 
 class _Slots:
@@ -213,8 +148,6 @@ def _accel(v: _Slots):
                                          angular=_vector('geometry_msgs/msg/Vector3', v, ('roll_accel', 'theta_accel', 'psi_accel')))
     return T['geometry_msgs/msg/AccelStamped'](header=_header(v, SLED_FRAME), accel=accel)
 
-
-JOINT_FIELDS = ('position', 'velocity', 'effort')
 
 
 def _joint_state(names: Sequence[str]):
@@ -390,40 +323,10 @@ class TelemetryDecoder:
 
 
 def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _time(ns: int):
-    return T['builtin_interfaces/msg/Time'](sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
-
-
-OK, WARN, ERROR, STALE = 0, 1, 2, 3  # diagnostic_msgs/DiagnosticStatus levels
-
-
-def status(name: str, level: int, message: str, values: Mapping[str, object], hardware_id: str = 'sled'):
-    kv = [T['diagnostic_msgs/msg/KeyValue'](key=str(k), value=_format(v)) for k, v in values.items()]
-    return T['diagnostic_msgs/msg/DiagnosticStatus'](level=level, name=name, message=message,
-                                                     hardware_id=hardware_id, values=kv)
-
-
-def _format(value: object) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def diagnostic_array(stamp: int, statuses: Sequence) -> bytes:
-    """A serialized diagnostic_msgs/DiagnosticArray."""
-    msg = T['diagnostic_msgs/msg/DiagnosticArray'](header=T['std_msgs/msg/Header'](stamp=_time(stamp), frame_id=''),
-                                                   status=list(statuses))
-    return bytes(TYPESTORE.serialize_cdr(msg, 'diagnostic_msgs/msg/DiagnosticArray'))
-
-
-def string_message(text: str) -> bytes:
-    return bytes(TYPESTORE.serialize_cdr(T['std_msgs/msg/String'](data=text), 'std_msgs/msg/String'))
-
-
 def deserialize(raw: bytes, topic_or_type: str):
+    """A message of a project topic (or of a 'pkg/msg/Type'), deserialized by rosbags."""
     return TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES.get(topic_or_type, topic_or_type))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .messages import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, PARAMETER_EVENTS, SAMPLE_TOPICS, TopicTable
+from .topics import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, PARAMETER_EVENTS, SAMPLE_TOPICS, TopicTable
 
 
 @dataclass(frozen=True)

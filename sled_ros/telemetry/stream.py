@@ -15,10 +15,10 @@ from typing import Callable
 
 import numpy as np
 
-from . import messages as msgs
-from .model.instruments import SensorModel, Station, station_acceleration
-from .model.profile import PHASE_NAMES, STOPPED
-from .model.simulation import Block, Simulation, Status
+from . import cdr, diagnostics as diag, topics
+from ..model.instruments import SensorModel, Station, station_acceleration
+from ..model.profile import PHASE_NAMES, STOPPED
+from ..model.simulation import Block, Simulation, Status
 
 NODE = 'sled_simulator'
 
@@ -50,14 +50,14 @@ class TelemetryStream:
         self.sim = sim
         self.run_id = run_id
         self.extra_values = extra_values  # more values for /diagnostics (the node's own)
-        self.encoder = msgs.TelemetryEncoder(sim.model)
+        self.encoder = cdr.TelemetryEncoder(sim.model)
         cfg = sim.cfg
         self.stations = [Station(name, *(cfg[f'instruments.{name}.{axis}'] for axis in 'xyz'))
                          for name in cfg['instruments.stations']]
         self.sensors = [SensorModel(sim.rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz'],
                                     cfg['instruments.range'], cfg['instruments.seed'], index)
                         for index in range(len(self.stations))]
-        self.imu = [msgs.ImuEncoder(station.name, sensor.covariance) for station, sensor in zip(self.stations, self.sensors)]
+        self.imu = [cdr.ImuEncoder(station.name, sensor.covariance) for station, sensor in zip(self.stations, self.sensors)]
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
         self._phase = None
         self._small = False
@@ -80,13 +80,13 @@ class TelemetryStream:
             prev_small = np.concatenate(([self._small], small[:-1]))
             events = (phase != prev_phase) | (small != prev_small) | (k % self.status_every == 0)
             for i in np.nonzero(events)[0]:
-                chunk.events.append((msgs.DIAGNOSTICS, int(stamps[i]),
+                chunk.events.append((topics.DIAGNOSTICS, int(stamps[i]),
                                      self.status(int(stamps[i]), int(k[i]), int(phase[i]), bool(small[i]))))
             self._phase, self._small = int(phase[-1]), bool(small[-1])
         if sim.done and not self._final_sent:
             self._final_sent = True
             stamp = int(sim.stamp_ns(sim.k))
-            chunk.events.append((msgs.DIAGNOSTICS, stamp, self.status(stamp, sim.k, STOPPED, self._small)))
+            chunk.events.append((topics.DIAGNOSTICS, stamp, self.status(stamp, sim.k, STOPPED, self._small)))
         return chunk
 
     def snapshot(self) -> tuple:
@@ -108,16 +108,16 @@ class TelemetryStream:
         if state is None:
             state = sim.status if phase == STOPPED else Status.RUNNING
         if problem:
-            level, text = msgs.ERROR, problem
+            level, text = diag.ERROR, problem
         elif state == Status.DIVERGED:
-            level, text = msgs.ERROR, f'run stopped: {sim.reason}'
+            level, text = diag.ERROR, f'run stopped: {sim.reason}'
         elif small_angle:
-            level, text = msgs.WARN, f'outside the small-angle regime (> {sim.cfg["limits.small_angle"]} rad)'
+            level, text = diag.WARN, f'outside the small-angle regime (> {sim.cfg["limits.small_angle"]} rad)'
         elif state == Status.RUNNING:
-            level, text = msgs.OK, PHASE_NAMES[phase]
+            level, text = diag.OK, PHASE_NAMES[phase]
         else:
-            level, text = msgs.OK, f'run {state}'
+            level, text = diag.OK, f'run {state}'
         values = {'run_id': self.run_id, 'phase': PHASE_NAMES[phase], 't_s': sample / sim.rate_hz,
                   'sample': sample, 'model': sim.model, 'state': state, 'small_angle': small_angle,
                   'reason': sim.reason, **(self.extra_values() if self.extra_values else {})}
-        return msgs.diagnostic_array(stamp, [msgs.status(NODE, level, text, values)])
+        return diag.diagnostic_array(stamp, [diag.status(NODE, level, text, values)])

@@ -1,4 +1,4 @@
-"""The benchmarks' figure lines, written by each bench/*.py and read back by bench/run_all.py:
+"""The benchmark line format: the figure lines each bench/*.py prints and bench/run_all.py reads back:
 
     name  measured  [target T]  met|MISSED
 

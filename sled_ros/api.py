@@ -1,0 +1,371 @@
+"""The library behind every `sled` command (no ROS): run, modes, analyze, srs, sweep.
+
+    import sled_ros
+    result = sled_ros.run('config/holloman_1961.yaml', out='bags/ref')
+    report = sled_ros.analyze('bags/ref')
+
+Each function takes what the command's options say, in SI units, and returns what its
+`--json` prints; bad input raises `ConfigError` (a configuration or an argument that cannot
+be used) or `BagError` (a bag that cannot be read or written), each naming what was wrong.
+`sled_ros.cli` is argument parsing and printing around these.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from .model.channels import DEFAULT_MODEL, MODELS
+from .model.units import ConfigError
+from .telemetry import topics
+
+PathLike = str | Path
+DEFAULT_RATE_HZ = 1000.0  # the simulator's rate_hz default
+BLOCK_SAMPLES = 5000  # samples integrated, serialized and written at a time by run()
+
+
+def configuration(config: PathLike | Mapping[str, Any], overrides: Mapping[str, Any] | None = None,
+                  ) -> dict[str, Any]:
+    """The resolved sled configuration of a parameter file (or of a mapping), with overrides."""
+    from .model.parameters import load_config, resolve
+    if isinstance(config, Mapping):
+        return resolve({**config, **(overrides or {})})
+    cfg = load_config(config)
+    return resolve({**cfg, **overrides}, source=f'{config} (--set)') if overrides else cfg
+
+
+def simulator_settings(config: PathLike | Mapping[str, Any], model: str | None = None,
+                       rate_hz: float | None = None) -> tuple[str, float]:
+    """(model, rate_hz): as given, else the parameter file's sled_simulator section, else the
+    defaults (DEFAULT_MODEL, 1000 Hz). Checked: ConfigError for a model or rate that is not one."""
+    from .model.parameters import read_parameter_file
+    settings: dict[str, Any] = {}
+    if not isinstance(config, Mapping):
+        try:
+            settings = read_parameter_file(config, 'sled_simulator')
+        except ConfigError:
+            settings = {}  # the file has no sled_simulator section
+    model = model or settings.get('model', DEFAULT_MODEL)
+    rate_hz = float(rate_hz if rate_hz is not None else settings.get('rate_hz', DEFAULT_RATE_HZ))
+    if model not in MODELS:
+        raise ConfigError(f'model must be one of {", ".join(MODELS)}, not {model!r}')
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f'rate_hz must be a positive number, not {rate_hz:g}')
+    return model, rate_hz
+
+
+def default_bag_path(stem: str, root: PathLike = 'bags') -> Path:
+    """<root>/<stem>_<date-time>, with a counter if that exists already."""
+    base = f'{stem}_{topics.timestamp()}'
+    path, i = Path(root) / base, 1
+    while path.exists():
+        path, i = Path(root) / f'{base}_{i}', i + 1
+    return path
+
+
+def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, model: str | None = None,
+        rate_hz: float | None = None, overrides: Mapping[str, Any] | None = None, storage: str = 'mcap',
+        compress: bool = False) -> dict[str, Any]:
+    """A whole run without DDS, straight into a rosbag2 bag with the simulator's topics.
+
+    Parameters
+    ----------
+    config : path or mapping
+        A ROS parameter file (section ``sled_params``; its ``sled_simulator`` section gives
+        the model and rate), or a configuration mapping.
+    out : path, optional
+        The bag folder to create; it must not exist. Default ``bags/<config>_<date-time>``.
+    model : {'lateral', 'vertical', 'both'}, optional
+        Default: the file's, else 'both'.
+    rate_hz : float, optional
+        Sample rate [Hz]. Default: the file's, else 1000.
+    overrides : mapping, optional
+        Parameters set on top of the file's.
+    storage : {'mcap', 'sqlite3'}
+    compress : bool
+        zstd-compressed mcap chunks.
+
+    Returns
+    -------
+    dict
+        ``bag``, ``storage``, ``model``, ``rate_hz`` [Hz], ``samples``, ``messages``, ``sim_s``
+        and ``wall_s`` [s], ``realtime_factor``, ``integration_wall_s`` [s] (integrating and
+        serializing, without the bag), ``status`` ('finished' or 'diverged'), ``reason`` and
+        ``channels`` ({channel: {dominant_hz [Hz], peak, rms}}, forces in N, angles in rad).
+    """
+    import numpy as np
+
+    from .analysis.summary import summarize, telemetry_from_block
+    from .bag import BagWriter
+    from .model.parameters import to_parameter_yaml
+    from .model.simulation import Block, Simulation
+    from .telemetry.diagnostics import string_message
+    from .telemetry.stream import TelemetryStream
+
+    cfg = configuration(config, overrides)
+    model, rate_hz = simulator_settings(config, model, rate_hz)
+    try:
+        sim = Simulation(cfg, model=model, rate_hz=rate_hz)
+    except ValueError as exc:
+        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
+    stem = 'run' if isinstance(config, Mapping) else Path(config).stem
+    out = Path(out) if out else default_bag_path(stem)
+    writer = BagWriter(out, storage=storage, compress=compress)
+    stream = TelemetryStream(sim, out.name)
+    start = time.perf_counter()
+    blocks, integration = [], 0.0
+    with writer:
+        for topic in topics.SAMPLE_TOPICS:
+            writer.add_topic(topic)
+        writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(sim.cfg)))
+        while not sim.done:
+            tick = time.perf_counter()
+            chunk = stream.next(BLOCK_SAMPLES)
+            integration += time.perf_counter() - tick
+            for topic, raw in chunk.messages.items():
+                writer.write_many(topic, chunk.stamps, raw)
+            for topic, stamp, raw in chunk.events:
+                writer.write(topic, stamp, raw)
+            blocks.append(chunk.samples.data)
+    wall = time.perf_counter() - start
+    block = Block(0, np.concatenate(blocks))
+    channels = summarize(telemetry_from_block(block, model), rate_hz) if len(block) > 3 else {}
+    sim_s = len(block) / rate_hz
+    return {'bag': str(out), 'storage': storage, 'model': model, 'rate_hz': rate_hz,
+            'samples': len(block), 'messages': writer.count, 'sim_s': sim_s, 'wall_s': wall,
+            'realtime_factor': sim_s / wall if wall > 0 else float('inf'), 'integration_wall_s': integration,
+            'status': sim.status, 'reason': sim.reason, 'channels': channels}
+
+
+def modes(config: PathLike | Mapping[str, Any], speed: float | None = None, thrust: float | None = None,
+          overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The linearized lateral modes and stability at a speed and thrust, and the vertical modes.
+
+    Parameters
+    ----------
+    config : path or mapping
+        A ROS parameter file (section ``sled_params``) or a configuration mapping.
+    speed : float, optional
+        U [m/s], at least 0. Default: ``profile.u_max``.
+    thrust : float, optional
+        The thrust surplus T* [N]. Default: the drag at that speed (coasting).
+    overrides : mapping, optional
+
+    Returns
+    -------
+    dict
+        ``lateral``: ``speed`` [m/s], ``thrust`` [N], ``stable``, ``reason``, ``coefficients``
+        (A4 .. A0), ``hurwitz``, ``modes`` ([{frequency_hz [Hz], damping_per_s [1/s]}] by
+        descending frequency) and ``rigid_body_hz``; ``vertical``: ``modes`` ([{frequency_hz,
+        shape (z_b [m], theta_b [rad], z_w1, z_w2 [m], unit norm), damped_frequency_hz,
+        damping_ratio}] by ascending frequency).
+    """
+    from .analysis.linear import coast_thrust, lateral_analysis, rigid_body_frequencies
+    from .analysis.modal import vertical_modes
+
+    cfg = configuration(config, overrides)
+    speed = cfg['profile.u_max'] if speed is None else speed
+    for name, value in (('speed', speed), ('thrust', thrust)):
+        if value is not None and not math.isfinite(value):
+            raise ConfigError(f'{name} must be a finite number')
+    if speed < 0:
+        raise ConfigError('speed must not be negative')
+    thrust = coast_thrust(cfg, speed) if thrust is None else thrust
+    lat = lateral_analysis(cfg, speed, thrust)
+    return {
+        'lateral': {'speed': speed, 'thrust': thrust, 'stable': lat.stable, 'reason': lat.reason,
+                    'coefficients': dict(zip(('A4', 'A3', 'A2', 'A1', 'A0'), lat.coefficients)),
+                    'hurwitz': lat.hurwitz,
+                    'modes': [{'frequency_hz': m.frequency_hz, 'damping_per_s': m.damping_per_s} for m in lat.modes],
+                    'rigid_body_hz': list(rigid_body_frequencies(cfg))},
+        'vertical': {'modes': [{'frequency_hz': m.frequency_hz, 'shape': list(m.shape),
+                                'damped_frequency_hz': m.damped_frequency_hz, 'damping_ratio': m.damping_ratio}
+                               for m in vertical_modes(cfg)]},
+    }
+
+
+def analyze(bag: PathLike, plot: PathLike | None = None) -> dict[str, Any]:
+    """Frequencies, peak and RMS forces and the stations' SRS of a recorded run.
+
+    Parameters
+    ----------
+    bag : path
+        A bag folder from `run` or the recorder; a cut-short one is read as far as it goes.
+    plot : path, optional
+        A PNG to draw the run into (as Fig. 11 of the 1961 paper).
+
+    Returns
+    -------
+    dict
+        The report of `sled_ros.analysis.report.analyze` (and ``plot``, the PNG's path).
+    """
+    from .analysis.plot import plot_run
+    from .analysis.recorded import read_run
+    from .analysis.report import analyze as analyze_run
+
+    recorded = read_run(bag)
+    report = analyze_run(recorded)
+    if plot:
+        report['plot'] = str(plot_run(recorded, report, plot))
+    return report
+
+
+SRS_AXES = ('along', 'lateral', 'vertical')
+
+
+def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmin: float = 5.0,
+        fmax: float | None = None, per_octave: int = 12, plot: PathLike | None = None) -> dict[str, Any]:
+    """The absolute-acceleration shock response spectrum of a station's recorded acceleration.
+
+    Parameters
+    ----------
+    bag : path
+    station : str
+        The station (``/sled/imu/<station>`` in the bag).
+    axis : {'along', 'lateral', 'vertical'}
+    q : float
+        Quality factor of the oscillators, more than 0.5.
+    fmin, fmax : float
+        Lowest and highest natural frequency [Hz]; fmax defaults to a fifth of the sample
+        rate and must stay below half of it.
+    per_octave : int
+        Natural frequencies per octave, at least 1.
+    plot : path, optional
+        A log-log PNG of the spectrum.
+
+    Returns
+    -------
+    dict
+        ``station``, ``axis``, ``q``, ``samples``, ``rate_hz`` [Hz], ``frequencies_hz``
+        [Hz], ``maximax``, ``positive``, ``negative`` [m/s^2] (and ``plot``).
+    """
+    from .analysis.recorded import read_station
+    from .analysis.srs import octave_frequencies, shock_response_spectrum
+    from .analysis.summary import sample_rate
+
+    if axis not in SRS_AXES:
+        raise ConfigError(f'axis must be one of {", ".join(SRS_AXES)}, not {axis!r}')
+    t, accel = read_station(bag, station)
+    if len(t) < 3:
+        raise ConfigError(f'{bag}: /sled/imu/{station} has {len(t)} samples; an SRS needs more')
+    fs = sample_rate(t)
+    fmax = fmax if fmax is not None else fs / 5
+    if not (0 < fmin <= fmax < fs / 2):
+        raise ConfigError(f'need 0 < fmin ({fmin:g}) <= fmax ({fmax:g}) < half the sample rate ({fs / 2:g} Hz)')
+    if not q > 0.5:
+        raise ConfigError(f'q must be more than 0.5, not {q:g}')
+    if per_octave < 1:
+        raise ConfigError('per_octave must be at least 1')
+    spectrum = shock_response_spectrum(accel[:, SRS_AXES.index(axis)], fs, octave_frequencies(fmin, fmax, per_octave), q)
+    result = {'station': station, 'axis': axis, 'q': q, 'samples': len(t), 'rate_hz': fs,
+              'frequencies_hz': spectrum.frequencies_hz.tolist(), 'maximax': spectrum.maximax.tolist(),
+              'positive': spectrum.positive.tolist(), 'negative': spectrum.negative.tolist()}
+    if plot:
+        from .analysis.plot import plot_srs
+        result['plot'] = str(plot_srs({f'{station}, {axis}': spectrum}, plot,
+                                      f'{bag}: shock response spectrum, Q {q:g}, 1/{per_octave} octave'))
+    return result
+
+
+def seed_axis(cfg: Mapping[str, Any], axes: Sequence, seeds: int):
+    """The axis of `seeds` rails (rail.seed from the configuration's on): a single rough-rail
+    run is one sample of a spread (docs/model.md: the rough-rail run is chaotic)."""
+    from .sweep import Axis
+    if seeds < 1:
+        raise ConfigError(f'seeds {seeds}: must be at least 1')
+    if any('rail.seed' in axis.parameters for axis in axes):
+        raise ConfigError('seeds and an axis of rail.seed both vary the rails: give one of them')
+    first = int(cfg['rail.seed'])
+    if first + seeds - 1 > 2**31 - 1:
+        raise ConfigError(f'seeds {seeds}: rail.seed {first} + {seeds} passes 2147483647')
+    return Axis('rail.seed', tuple(range(first, first + seeds)))
+
+
+def rails_ignore_seed(cfg: Mapping[str, Any]) -> bool:
+    """The rails do not depend on rail.seed (straight rails, or a rail file)."""
+    return bool((cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0) or cfg['rail.file'])
+
+
+def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLike | None = None, *,
+          fix: Mapping[str, Any] | None = None, seeds: int | None = None, model: str | None = None,
+          rate_hz: float | None = None, workers: int | None = None, scheduler: str | None = None,
+          resume: bool = False, plot: bool = True,
+          on_start: Callable[[int, int, Path], None] | None = None,
+          progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """A grid of runs to a CSV (rows in case order, written as cases finish) and plots.
+
+    Parameters
+    ----------
+    config : path or mapping
+    axes : sequence of str
+        ``NAME=START:STOP:COUNT`` or ``NAME=V1,V2,...`` (NAME may list parameters that take
+        the same value, comma-separated); the last axis varies fastest.
+    out : path, optional
+        The CSV. Default ``sweeps/<config>_<date-time>.csv``; ``<out>.sweep.json`` beside it
+        records the sweep for `resume`.
+    fix : mapping, optional
+        Parameters held at other values than the file's.
+    seeds : int, optional
+        Every case on this many rails (rail.seed, rail.seed + 1, ...).
+    model, rate_hz
+        As for `run`.
+    workers : int, optional
+        Processes on this machine (default: every core).
+    scheduler : str, optional
+        A Dask scheduler's address (``tcp://HOST:PORT``): run the cases there instead.
+    resume : bool
+        Continue the interrupted sweep in `out`; its finished cases are not run again.
+    plot : bool
+        Draw the sweep's plots beside the CSV.
+    on_start : callable, optional
+        ``on_start(first, total, csv)`` before the first case: `first` cases are in the CSV already.
+    progress : callable, optional
+        ``progress(done, total)`` as cases finish.
+
+    Returns
+    -------
+    dict
+        ``csv`` (path), ``cases``, ``first`` (cases found in the CSV), ``rows`` (read back),
+        ``failed`` (rows whose status is not 'finished'), ``seconds``, ``plots`` (paths).
+        `KeyboardInterrupt` and `sled_ros.sweep.SweepError` leave the CSV resumable.
+    """
+    from . import __version__
+    from .sweep import SweepFile, grid, iter_axes, run_grid
+
+    cfg = configuration(config, fix)
+    parsed = iter_axes(axes)
+    if seeds is not None:
+        parsed.append(seed_axis(cfg, parsed, seeds))
+    cases = grid(parsed)
+    model, rate_hz = simulator_settings(config, model, rate_hz)
+    if resume and not out:
+        raise ConfigError('resume needs out: the CSV of the interrupted sweep')
+    if workers is not None and (workers < 1 or scheduler):
+        raise ConfigError(f'workers {workers}: ' + ('the cluster has its own workers (scheduler)' if scheduler
+                                                     else 'must be at least 1'))
+    if scheduler is not None and '://' not in scheduler:
+        raise ConfigError(f'scheduler {scheduler!r}: expected an address such as tcp://HOST:8786')
+    stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
+    out = Path(out) if out else Path('sweeps') / f'{stem}_{topics.timestamp()}.csv'
+    record = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
+                             'axes': [[list(a.parameters), list(a.values)] for a in parsed], 'cases': len(cases),
+                             'configuration': dict(sorted(cfg.items()))},
+                       list(cases[0]), model)
+    first = record.resume(cases) if resume else record.create()
+    if on_start:
+        on_start(first, len(cases), out)
+    start = time.monotonic()
+    with record.appending() as append:
+        for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=workers, scheduler=scheduler,
+                            first=first, progress=progress):
+            append(row)
+    rows = record.read_rows()
+    plots = []
+    if plot:
+        from .analysis.plot import plot_sweep
+        plots = [str(p) for p in plot_sweep(rows, [a.name for a in parsed], out)]
+    return {'csv': str(out), 'cases': len(cases), 'first': first, 'rows': len(rows),
+            'failed': sum(r['status'] != 'finished' for r in rows), 'seconds': time.monotonic() - start,
+            'plots': plots}

@@ -1,0 +1,34 @@
+"""Repairing a bag cut short by a crash: its readable messages rewritten into a complete bag."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from ..telemetry.qos import TOPIC_QOS
+from .errors import BagError
+from .reader import Bag, parse_qos
+from .writer import BagWriter
+
+
+def repair(path: str | Path) -> Path:
+    """Make a cut-short bag complete: its readable messages are rewritten by rosbags into a
+    new bag at `path`; the original is kept beside it as `<path>.orig`. Returns that path."""
+    path = Path(path)
+    bag = Bag(path)
+    storage = 'sqlite3' if bag.files[0].suffix == '.db3' else 'mcap'
+    original = path.with_name(path.name + '.orig')
+    if original.exists():
+        raise BagError(f'{original}: exists already; move it away first')
+    workdir = path.with_name(f'.{path.name}.repairing')
+    shutil.rmtree(workdir, ignore_errors=True)
+    fresh = workdir / path.name  # rosbags names the storage file after the folder
+    with BagWriter(fresh, storage=storage) as out:
+        for name, info in bag.topics.items():
+            out.add_topic(name, info.msgtype, parse_qos(info.offered_qos) or TOPIC_QOS.get(name))
+        for topic, stamp, raw in bag.messages():
+            out.write(topic, stamp, raw)
+    path.rename(original)
+    fresh.rename(path)
+    workdir.rmdir()
+    return original

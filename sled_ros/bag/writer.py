@@ -1,0 +1,229 @@
+"""Writing rosbag2 bags: `BagWriter`, the split/merge of multi-file bags, QoS metadata.
+
+Writing goes through rosbags' Writer (mcap by default, sqlite3 on request) with the project's
+fast storages (`fast_storage.py`). `flush()` hands everything written so far to the operating
+system, and the writer calls it at least every `flush_interval_s`, so a killed recording
+lacks only its last fraction of a second and its metadata.yaml (`repair.py` restores those).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import yaml
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+from ..telemetry.cdr import TYPESTORE
+from ..telemetry.qos import TOPIC_QOS, TopicQos
+from ..telemetry.topics import TOPIC_TYPES
+from .errors import BagError
+from .fast_storage import FastWriter
+
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+FLUSH_INTERVAL_S = 0.5  # at most this much is lost when the writer is killed
+_INFINITE = QosTime(2147483647, 4294967295)
+
+
+def rosbag_qos(qos: TopicQos) -> list[Qos]:
+    return [Qos(QosHistory.KEEP_LAST, qos.depth,
+                QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
+                QosDurability.TRANSIENT_LOCAL if qos.transient_local else QosDurability.VOLATILE,
+                _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)]
+
+
+class BagWriter:
+    """A rosbag2 bag being written. Refuses an existing path.
+
+        with BagWriter('bags/run1') as bag:
+            bag.write('/sled/slippers', stamp_ns, raw_cdr_bytes)
+
+    With split_duration_s or split_size_bytes the bag is written as several files (one
+    folder, one metadata.yaml listing them all, as rosbag2 splits): each file is written by
+    its own rosbags Writer in a hidden sub-folder, moved beside the metadata when it closes.
+    """
+
+    def __init__(self, path: str | Path, storage: str = 'mcap', flush_interval_s: float = FLUSH_INTERVAL_S,
+                 split_duration_s: float = 0.0, split_size_bytes: int = 0, compress: bool = False):
+        if storage not in STORAGES:
+            raise BagError(f'storage must be one of {", ".join(STORAGES)}, not {storage!r}')
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path}: exists already; a bag is never overwritten')
+        if compress and storage != 'mcap':
+            raise BagError('compression needs the mcap storage')
+        self.storage = storage
+        self.compress = compress  # zstd chunks (mcap)
+        self.flush_interval_s = flush_interval_s
+        self.split_duration_ns = int(split_duration_s * 1e9)
+        self.split_size_bytes = int(split_size_bytes)
+        self.splitting = bool(self.split_duration_ns or self.split_size_bytes)
+        self._topics: dict[str, tuple[str, TopicQos]] = {}
+        self._parts: list[dict] = []  # metadata of the closed files
+        self.count = 0
+        self.bytes = 0
+        self.closed = False
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.splitting:
+                self.path.mkdir()
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+        self._open_part()
+
+    @property
+    def files(self) -> int:
+        return len(self._parts) + (0 if self.closed else 1)
+
+    def _part_dir(self, index: int) -> Path:
+        return self.path / f'.part_{index}' if self.splitting else self.path
+
+    def _open_part(self) -> None:
+        index = len(self._parts)
+        self._writer = FastWriter(self._part_dir(index), version=9, storage_plugin=STORAGES[self.storage])
+        if self.compress:
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        try:
+            self._writer.open()
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+        self._connections = {}
+        for topic, (msgtype, qos) in self._topics.items():
+            self._connect(topic, msgtype, qos)
+        self._part_start: int | None = None
+        self._part_bytes = 0
+        self._last_flush = time.monotonic()
+
+    def _connect(self, topic: str, msgtype: str, qos: TopicQos):
+        self._connections[topic] = self._writer.add_connection(
+            topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=rosbag_qos(qos))
+        return self._connections[topic]
+
+    def add_topic(self, topic: str, msgtype: str | None = None, qos: TopicQos | None = None):
+        """Register a topic (its type and offered QoS go into the bag's metadata)."""
+        if topic not in self._topics:
+            self._topics[topic] = (msgtype or TOPIC_TYPES[topic],
+                                   qos or TOPIC_QOS.get(topic, TopicQos(reliable=True, depth=10)))
+            self._connect(topic, *self._topics[topic])
+        return self._connections[topic]
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        timestamp_ns = int(timestamp_ns)
+        if self.splitting:
+            self._maybe_split(timestamp_ns)
+        connection = self._connections.get(topic) or self.add_topic(topic)
+        try:
+            self._writer.write(connection, timestamp_ns, data)
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
+        self.count += 1
+        self.bytes += len(data)
+        self._part_bytes += len(data)
+        if time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+
+    def write_many(self, topic: str, timestamps_ns: Sequence[int], messages: np.ndarray) -> None:
+        """Messages as rows of a uint8 array (TelemetryEncoder output), oldest first."""
+        stamps = np.asarray(timestamps_ns, dtype=np.int64)
+        if self.splitting:  # a split may fall inside the block: message by message
+            for stamp, row in zip(stamps.tolist(), messages):
+                self.write(topic, stamp, row.tobytes())
+            return
+        if not len(stamps):
+            return
+        connection = self._connections.get(topic) or self.add_topic(topic)
+        try:
+            self._writer.write_block(connection, stamps, messages)
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
+        self.count += len(stamps)
+        self.bytes += messages.size
+        self._part_bytes += messages.size
+        if time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+
+    def _maybe_split(self, timestamp_ns: int) -> None:
+        if self._part_start is None:
+            self._part_start = timestamp_ns
+            return
+        if ((self.split_duration_ns and timestamp_ns - self._part_start >= self.split_duration_ns)
+                or (self.split_size_bytes and self._part_bytes >= self.split_size_bytes)):
+            self._close_part()
+            self._open_part()
+            self._part_start = timestamp_ns
+
+    def flush(self) -> None:
+        """Hand every message written so far to the operating system."""
+        try:
+            self._writer.flush()
+        except (OSError, sqlite3.Error) as exc:
+            raise BagError(f'{self.path}: cannot write: {getattr(exc, "strerror", None) or exc}') from None
+        self._last_flush = time.monotonic()
+
+    def maybe_flush(self) -> None:
+        """Flush if the last flush is older than the interval (call it from a timer)."""
+        if not self.closed and time.monotonic() - self._last_flush >= self.flush_interval_s:
+            self.flush()
+
+    def _close_part(self) -> None:
+        try:
+            self._writer.close()
+        except (OSError, sqlite3.Error) as exc:
+            raise BagError(f'{self.path}: cannot close: {getattr(exc, "strerror", None) or exc}') from None
+        if not self.splitting:
+            return
+        folder = self._part_dir(len(self._parts))
+        info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        (old,) = info['relative_file_paths']
+        name = f'{self.path.name}_{len(self._parts)}{Path(old).suffix}'
+        (folder / old).rename(self.path / name)
+        (folder / 'metadata.yaml').unlink()
+        folder.rmdir()
+        for entry in info['files']:
+            entry['path'] = name
+        info['relative_file_paths'] = [name]
+        self._parts.append(info)
+
+    def close(self) -> None:
+        """Write the rest and the metadata: the bag is complete."""
+        if self.closed:
+            return
+        self.closed = True
+        self._close_part()
+        if self.splitting:
+            (self.path / 'metadata.yaml').write_text(yaml.safe_dump(
+                {'rosbag2_bagfile_information': _merge_metadata(self._parts)}, sort_keys=False))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _merge_metadata(parts: list[dict]) -> dict:
+    """One bag's metadata from the metadata of its files."""
+    merged = dict(parts[0])
+    starts = [p['starting_time']['nanoseconds_since_epoch'] for p in parts if p['message_count']]
+    ends = [p['starting_time']['nanoseconds_since_epoch'] + p['duration']['nanoseconds'] for p in parts if p['message_count']]
+    start = min(starts) if starts else 0
+    merged['starting_time'] = {'nanoseconds_since_epoch': start}
+    merged['duration'] = {'nanoseconds': (max(ends) - start) if ends else 0}
+    merged['message_count'] = sum(p['message_count'] for p in parts)
+    merged['relative_file_paths'] = [name for p in parts for name in p['relative_file_paths']]
+    merged['files'] = [entry for p in parts for entry in p['files']]
+    topics: dict[str, dict] = {}
+    for part in parts:
+        for entry in part['topics_with_message_count']:
+            name = entry['topic_metadata']['name']
+            if name in topics:
+                topics[name]['message_count'] += entry['message_count']
+            else:
+                topics[name] = {'message_count': entry['message_count'], 'topic_metadata': entry['topic_metadata']}
+    merged['topics_with_message_count'] = list(topics.values())
+    return merged

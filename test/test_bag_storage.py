@@ -1,0 +1,61 @@
+"""The fast storages (sled_ros/bag/fast_storage.py), the one place that relies on rosbags'
+internals: when a rosbags upgrade changes what they rely on, these tests fail."""
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2.storage_mcap import McapWriter
+
+from helpers import STORAGE_NAMES
+from sled_ros.bag import BagWriter, fast_storage
+from sled_ros.telemetry import diagnostics as diag, topics
+
+
+@pytest.mark.parametrize('storage', STORAGE_NAMES)
+def test_the_rosbags_internals_the_fast_storages_use_are_there(tmp_path, storage):
+    with BagWriter(tmp_path / 'b', storage=storage) as bag:
+        writer = bag._writer  # the FastWriter: what this test is about
+        for name in ('storage', 'connections', 'counts', 'min_timestamp', 'max_timestamp', 'compression_mode',
+                     'metapath'):
+            assert hasattr(writer, name), f'rosbags Writer.{name}'
+        wanted = (('chunk', 'bio', 'chunks', 'compressor', 'compression', 'channel_stats', 'message_start_time',
+                   'message_end_time') if storage == 'mcap' else ('cursor', 'conn'))
+        for name in wanted:
+            assert hasattr(writer.storage, name), f'rosbags {type(writer.storage).__mro__[1].__name__}.{name}'
+        if storage == 'mcap':
+            for name in ('bio', 'msgs', 'message_start_time', 'message_end_time'):
+                assert hasattr(writer.storage.chunk, name), f'rosbags PendingChunk.{name}'
+
+
+@pytest.mark.parametrize('storage', STORAGE_NAMES)
+def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_path, monkeypatch, storage):
+    """write_many writes numpy rows, not message by message: the file must not differ by a
+    byte from rosbags' own writing (its close_chunk for the reference), across chunk limits."""
+    rng = np.random.default_rng(3)
+    blocks = [(topics.ODOM, np.arange(9000) * 1_000_000, rng.integers(0, 256, (9000, 300), dtype=np.uint8)),
+              (topics.SLIPPERS, np.arange(3000) * 1_000_000 + 5, rng.integers(0, 256, (3000, 90), dtype=np.uint8)),
+              (topics.ODOM, 9_000_000_000 + np.arange(5000) * 1_000_000, rng.integers(0, 256, (5000, 300), dtype=np.uint8))]
+    files = {}
+    for name in ('one', 'all'):  # equal lengths: the bag's name is inside its file
+        if name == 'one':
+            monkeypatch.setattr(fast_storage.McapStorage, 'close_chunk', McapWriter.close_chunk)
+        # no timed flush: when a sqlite3 transaction commits must not depend on the machine's speed
+        with BagWriter(tmp_path / name, storage=storage, flush_interval_s=float('inf')) as bag:
+            bag.write(topics.CONFIG, 0, diag.string_message('cfg'))
+            for topic, stamps, rows in blocks:
+                if name == 'one':
+                    for stamp, row in zip(stamps.tolist(), rows):
+                        bag.write(topic, stamp, row.tobytes())
+                else:
+                    bag.write_many(topic, stamps, rows)
+        monkeypatch.undo()
+        files[name] = {f.name.replace(name, '*'): f.read_bytes().replace(name.encode(), b'*')
+                       for f in (tmp_path / name).iterdir()}
+    assert files['one'] == files['all']
+    if storage == 'mcap':
+        assert len(files['all']['*.mcap']) > 4 * 2**20  # several chunks
+    with AnyReader([tmp_path / 'all']) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == {topics.CONFIG: 1, topics.ODOM: 14000, topics.SLIPPERS: 3000}
+        got = [(t, raw) for c, t, raw in reader.messages() if c.topic == topics.SLIPPERS]
+    assert [t for t, _ in got] == blocks[1][1].tolist()
+    assert got[17] == (blocks[1][1][17], blocks[1][2][17].tobytes())
