@@ -3,11 +3,11 @@
 
     .venv/bin/python bench/record.py
 
-The simulator publishes the reference run (27 433 samples, four messages each, plus
-/diagnostics) as fast as the recorder takes it (the simulator waits for every
+The simulator publishes the reference run (27 433 samples, six messages each: odom, accel,
+slippers, /clock and two stations; plus /diagnostics) as fast as the recorder takes it (the simulator waits for every
 acknowledgement, so what is measured is the recorder); the recorder is in the same process,
 then in another one. Prints messages/s and MB/s recorded, and checks that nothing was lost:
-every sample of every reliable topic in the bag, in order. Target: >= 30 000 messages/s,
+every sample of every reliable topic in the bag (each station's too), in order. Target: >= 30 000 messages/s,
 ten times the 1 kHz telemetry rate. (For reference, `ros2 bag record` is reported to top
 out around 110 to 120 MB/s on a fast desktop; our messages are small, so messages/s is what
 binds.) DDS stays on loopback, on a leased domain id.
@@ -22,27 +22,31 @@ from pathlib import Path
 
 
 SAMPLES = 27433
-RELIABLE = ('/sled/slippers', '/sled/odom', '/sled/accel')
+STATIONS = ('nose', 'payload')  # the reference configuration's
 
 
 def check_bag(path: Path) -> dict:
-    from sled_ros.telemetry import cdr, topics
+    """Counts and stamps of every topic written once a sample: each reliable one (every
+    station's too) must hold every sample, in order; /clock is best effort (not counted)."""
     from sled_ros.bag import Bag
+    from sled_ros.telemetry import cdr, topics
     bag = Bag(path)
-    times, sizes, stamps = [], 0, {t: [] for t in RELIABLE}
-    decoder = cdr.TelemetryDecoder()
-    raws = {t: [] for t in RELIABLE}
+    reliable = [topics.ODOM, topics.ACCEL, topics.SLIPPERS, *map(topics.imu_topic, STATIONS)]
+    times, sizes, raws = [], 0, {t: [] for t in reliable}
     for topic, log_time, raw in bag.messages():
-        if topic in topics.SAMPLE_TOPICS:
+        if topics.is_sample_topic(topic):
             times.append(log_time)
             sizes += len(raw)
         if topic in raws:
             raws[topic].append(raw)
-    for topic in RELIABLE:
-        stamps[topic] = decoder.decode(topic, raws[topic])['stamp']
-    complete = all(list(s) == [k * 1_000_000 for k in range(SAMPLES)] for s in stamps.values())
+    decoder = cdr.TelemetryDecoder()
+    counts = {t: len(r) for t, r in raws.items()}
+    expected = [k * 1_000_000 for k in range(SAMPLES)]
+    complete = all(list(decoder.decode(t, raws[t])['stamp'] if not topics.is_imu_topic(t)
+                        else cdr.decode_imu(raws[t], topics.station_of(t))['stamp']) == expected for t in reliable)
     span = (max(times) - min(times)) / 1e9
-    return {'messages': len(times), 'bytes': sizes, 'span_s': span, 'complete': complete, 'bag_complete': bag.complete}
+    return {'messages': len(times), 'bytes': sizes, 'span_s': span, 'complete': complete, 'counts': counts,
+            'bag_complete': bag.complete}
 
 
 def same_process(root: Path) -> dict:
@@ -117,7 +121,8 @@ def main():
             rate = result['messages'] / result['span_s']
             rows.append((label, f'{rate:,.0f} messages/s, {result["bytes"] / result["span_s"] / 1e6:.1f} MB/s '
                          f'({result["messages"]} messages in {result["span_s"]:.2f} s); '
-                         + ('nothing lost' if result['complete'] else 'SAMPLES LOST'),
+                         + ('nothing lost on ' + ', '.join(result['counts']) if result['complete'] else
+                            'SAMPLES LOST: ' + ', '.join(f'{t} {n} of {SAMPLES}' for t, n in result['counts'].items())),
                          '>= 30 000 /s, no loss', rate >= 30000 and result['complete'] and result['bag_complete']))
     from sled_ros.bench_lines import print_figures
     print_figures(rows)

@@ -14,9 +14,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from sled_ros.telemetry import cdr, topics
+from physical_limits import LIMITS, boundary_values
 from sled_ros.bag import Bag
-from sled_ros.model.parameters import SPECS, check_consistency, defaults, resolve, to_parameter_yaml
+from sled_ros.model.parameters import SPECS, check_consistency, check_value, defaults, resolve, to_parameter_yaml
+from sled_ros.nodes.foxglove import FoxgloveNode
+from sled_ros.telemetry import cdr, topics
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
@@ -51,6 +53,9 @@ MATRIX = [(s.name, label, value) for s in SPECS for label, value in bad_values(s
 MATRIX += [(name, label, value) for name in ('instruments.nose.x', 'instruments.payload.z')
            for label, value in [('nan', math.nan), ('+inf', math.inf), ('text', 'far'), ('above range', 51.0),
                                 ('below range', -51.0), ('bool', True)]]
+# just past each bound of the independent table of what a sled can be
+MATRIX += [(name, label, value) for name in LIMITS for label, value, allowed in boundary_values(name) if not allowed]
+BOUNDARIES = [(name, label, value, allowed) for name in LIMITS for label, value, allowed in boundary_values(name)]
 INCONSISTENT = [
     {'profile.u_max': 50.0},  # below u0
     {'vertical.e1': 0.5},  # lever arm L1 <= 0
@@ -94,6 +99,17 @@ def declared_bad_values(descriptor, value):
     return bad
 
 
+def test_the_table_of_limits_covers_every_numeric_parameter():
+    numeric = {s.name for s in SPECS if s.kind in (float, int)}
+    assert numeric <= set(LIMITS)
+
+
+@pytest.mark.parametrize('name, label, value, allowed', BOUNDARIES, ids=[f'{n}-{label}' for n, label, _, _ in BOUNDARIES])
+def test_each_bound_is_where_a_sled_puts_it(name, label, value, allowed):
+    reason = check_value(name, value)
+    assert (reason is None) == allowed, reason or f'{name} = {value!r} is allowed'
+
+
 @pytest.fixture(scope='module')
 def live(tmp_path_factory):
     """params, simulator (real time), analyzer and recorder, running through the whole module."""
@@ -106,11 +122,12 @@ def live(tmp_path_factory):
         params = harness.start(ParamsNode, config_file=str(config))
         recorder = harness.start(RecorderNode, root=str(tmp / 'bags'))
         harness.start(AnalyzerNode)
+        harness.start(FoxgloveNode, port=0)  # a free port on 127.0.0.1
         sim = harness.start(SimulatorNode, time_scale=1.0, min_subscribers=2)
         harness.wait_for(lambda: recorder.recording_run is not None and sim.position_s > 0.2, 20, 'the run and its bag')
         client_node = Node('bad_input_client', context=harness.context)
         clients = {name: client_node.create_client(SetParameters, f'/{name}/set_parameters')
-                   for name in ('sled_params', 'sled_simulator', 'sled_analyzer', 'sled_recorder')}
+                   for name in ('sled_params', 'sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove')}
         harness.spinner.add(client_node)
         harness.nodes.append(client_node)
         for client in clients.values():
@@ -165,8 +182,8 @@ def the_other_nodes_cases(harness):
     """(node, parameter, bad value) for every parameter every node but sled_params declares."""
     cases = list(CROSS_PARAMETER)
     for node in harness.nodes:
-        if node.get_name() in ('sled_simulator', 'sled_analyzer', 'sled_recorder'):
-            names = sorted(node._parameters)
+        if node.get_name() in ('sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove'):
+            names = sorted(node.get_parameters_by_prefix(''))
             for name, descriptor in zip(names, node.describe_parameters(names)):
                 cases += [(node.get_name(), name, bad)
                           for bad in declared_bad_values(descriptor, node.get_parameter(name).value)]
@@ -178,7 +195,8 @@ def test_the_other_nodes_refuse_every_bad_value_of_every_parameter_they_declare(
     cases = the_other_nodes_cases(harness)
     covered = {(node, name) for node, name, _ in cases}
     assert {('sled_simulator', 'params_node'), ('sled_analyzer', 'params_node'), ('sled_recorder', 'root'),
-            ('sled_simulator', 'use_sim_time'), ('sled_recorder', 'use_sim_time'), ('sled_simulator', 'stall_s')} <= covered
+            ('sled_simulator', 'use_sim_time'), ('sled_recorder', 'use_sim_time'), ('sled_simulator', 'stall_s'),
+            ('sled_foxglove', 'port'), ('sled_foxglove', 'reliable')} <= covered
     accepted = []
     for node, name, value in cases:
         target = next(n for n in harness.nodes if n.get_name() == node)

@@ -59,3 +59,43 @@ def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_
         got = [(t, raw) for c, t, raw in reader.messages() if c.topic == topics.SLIPPERS]
     assert [t for t, _ in got] == blocks[1][1].tolist()
     assert got[17] == (blocks[1][1][17], blocks[1][2][17].tobytes())
+
+
+@pytest.mark.parametrize('storage', STORAGE_NAMES)
+def test_a_writer_killed_mid_bag_loses_at_most_what_it_wrote_since_its_last_flush(tmp_path, monkeypatch, storage):
+    """The promise behind a SIGKILLed recorder: at most the last flush interval (0.5 s) is lost.
+    A clock of the test's own drives the writer (1 kHz for 2 s); the files as they stand
+    then, copied as a kill leaves them (no metadata.yaml), hold every message written up to
+    its last flush (1.5 s), read by this project's reader and, for mcap, the mcap library's."""
+    import shutil
+    import types
+
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    from sled_ros.bag import Bag, writer as writer_module
+    clock = [0.0]
+    monkeypatch.setattr(writer_module, 'time', types.SimpleNamespace(monotonic=lambda: clock[0]))
+    raw = diag.string_message('x' * 50)
+    bag = BagWriter(tmp_path / 'live', storage=storage)
+    try:
+        for k in range(2000):
+            clock[0] = k / 1000
+            bag.write(topics.CONFIG, k * 1_000_000, raw)
+        shutil.copytree(tmp_path / 'live', tmp_path / 'killed')
+    finally:
+        bag.close()
+    stamps = [t for _, t, _ in Bag(tmp_path / 'killed').messages()]
+    assert stamps[:1501] == [k * 1_000_000 for k in range(1501)]  # up to the flush at 1.5 s
+    assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # and nothing else out of order
+    if storage == 'mcap':
+        (file,) = (tmp_path / 'killed').glob('*.mcap')
+        count = 0
+        with file.open('rb') as f:  # the mcap library's own stream reader, as far as the file is whole
+            try:
+                for record in StreamReader(f).records:
+                    count += isinstance(record, Message)
+            except EndOfFile:
+                pass
+        assert count >= 1501

@@ -18,7 +18,7 @@ from sled_ros.model.simulation import Simulation
 from sled_ros.nodes import spinner as spinner_module, wiring
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
-from sled_ros.nodes.simulator import SimulatorNode
+from sled_ros.nodes.simulator import RunProgress, SimulatorNode
 from sled_ros.telemetry.stream import TelemetryStream
 
 LONG = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 60.0}
@@ -160,29 +160,30 @@ def test_a_stop_between_two_batches_of_the_writer_loses_nothing(ros, tmp_path):
     assert [t for _, t, _ in Bag(recorder.closed[-1]).messages([topics.SLIPPERS])] == stamps
 
 
-class ResettingLookahead:
-    """The run's Lookahead, which resets the run the moment the test's thread reads it:
-    the worst moment for a reader of the run's progress."""
-
-    def __init__(self, sim, real, reader):
-        self._sim, self._real, self._reader, self.fired = sim, real, reader, False
-
-    def __getattr__(self, name):
-        if threading.current_thread() is self._reader and not self.fired:
-            self.fired = True
-            self._sim._srv_reset(Trigger.Request(), Trigger.Response())
-        return getattr(self._real, name)
-
-
 def test_the_progress_read_during_a_reset_is_whole(ros):
-    sim = ros.start(SimulatorNode, time_scale=1.0, config_wait_s=0.0)
+    """~/reset replaces the run's progress while another thread reads its position, between
+    the two fields position_s divides: the reader still gets one run's position, whole."""
+    sim = ros.start(SimulatorNode, time_scale=1.0, config_wait_s=0.0, autostart=False)
+    assert ros.call('/sled_simulator/start', Trigger).success
     ros.wait_for(lambda: sim.position_s > 0.05, 10, 'the run')
-    with sim._cond:
-        sim._ahead = ResettingLookahead(sim, sim._ahead, threading.current_thread())
-    position, duration, status = sim.position_s, sim.run_duration_s, sim.run_status
-    assert position >= 0.0
-    assert duration >= 0.0
-    assert status in ('running', 'idle')
+    assert ros.call('/sled_simulator/stop', Trigger).success  # the worker replaces the progress no more
+    reader, fired = threading.current_thread(), []
+
+    class ResettingProgress(RunProgress):
+        __slots__ = ()
+
+        def __getattribute__(self, name):
+            if name == 'next_k' and threading.current_thread() is reader and not fired:
+                fired.append(name)
+                assert ros.call('/sled_simulator/reset', Trigger).success  # on the executor's thread
+            return super().__getattribute__(name)
+
+    snapshot = ResettingProgress(*sim.progress)
+    sim.progress = snapshot  # what the worker would have published last
+    position = sim.position_s
+    assert fired == ['next_k']  # the reset came in the middle of the read
+    assert sim.run_id == ''  # and replaced the progress
+    assert position == tuple.__getitem__(snapshot, 1) / tuple.__getitem__(snapshot, 3)  # next_k / rate_hz of one run
 
 
 def test_a_subscriber_that_never_takes_is_reported_as_a_stall_and_its_departure_ends_it(ros):

@@ -91,8 +91,10 @@ def test_the_range_clips():
     assert np.array_equal(out[100:501], accel[100:501])
 
 
-@pytest.mark.parametrize('bad', [dict(noise_density=-1.0), dict(bandwidth_hz=-5.0), dict(range_=-1.0),
-                                 dict(bandwidth_hz=500.0), dict(bandwidth_hz=800.0)])
-def test_bad_sensor_values_are_refused_with_a_reason(bad):
-    with pytest.raises(ValueError, match='.'):
+@pytest.mark.parametrize('bad, reason', [(dict(noise_density=-1.0), 'must be >= 0'), (dict(bandwidth_hz=-5.0), 'must be >= 0'),
+                                         (dict(range_=-1.0), 'must be >= 0'),
+                                         (dict(bandwidth_hz=500.0), 'below half the sample rate'),
+                                         (dict(bandwidth_hz=800.0), 'below half the sample rate')])
+def test_bad_sensor_values_are_refused_with_a_reason(bad, reason):
+    with pytest.raises(ValueError, match=reason):
         SensorModel(1000.0, **bad)

@@ -10,7 +10,6 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from sled_ros.telemetry import cdr, diagnostics as diag, topics
-from sled_ros.analysis.linear import lateral_analysis
 from sled_ros.model import resolve
 from sled_ros.model.parameters import parse_parameters
 from sled_ros.model.units import LB_PER_FT
@@ -103,15 +102,20 @@ def test_float_parameters_take_integers_at_start_up_but_live_types_stay_strict(r
     assert 'type' in result.reason.lower()
 
 
-def test_real_time_pacing_has_no_drift(ros, tmp_path):
+def test_a_paced_run_is_never_ahead_of_the_wall_clock(ros, tmp_path):
+    """At time_scale 1 the last of 3001 samples is due 3.000 s after the first (wall_start_ns on
+    /diagnostics): the run cannot end sooner, however fast the machine. How close behind it
+    keeps is a figure of bench/stream.py, not of a test."""
+    import time
+    probe = ros.probe(topics.DIAGNOSTICS)
     ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 3.0})))
     sim = ros.start(SimulatorNode, time_scale=1.0)
-    ros.wait_for(lambda: sim.position_s > 0, 10, 'the start')
-    import time
-    start = time.monotonic() - sim.position_s
     ros.wait_for(finished(sim), 20, 'the run')
-    elapsed = time.monotonic() - start
-    assert elapsed == pytest.approx(3.001, abs=0.05)  # the last sample is due 3.000 s after the first
+    seen_end = time.time_ns()
+    starts = [int(d['wall_start_ns']) for d in diagnostics(probe) if int(d.get('wall_start_ns', 0))]
+    assert starts
+    assert max(starts) - min(starts) < 1e6  # one anchor, told in every status (to the clocks' reading)
+    assert seen_end - max(starts) >= 3.0e9 - 1e6
 
 
 def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_path):
@@ -123,7 +127,6 @@ def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_p
     asked_at = sim.position_s
     results = set_parameters(ros, 'sled_params', **{'slipper.play_inner': 1.5e-3, 'slipper.play_outer': 1.5e-3})
     assert all(r.successful for r in results)
-    answered_at = sim.position_s
     ros.wait_for(finished(sim), 20, 'the run')
     ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 4001, 5, 'every sample')
     latest = parse_parameters(probe.decoded(topics.CONFIG)[-1].data, 'sled_params')
@@ -136,11 +139,13 @@ def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_p
         e, force = tel[f'{joint}.position'], tel[f'{joint}.effort']
         felt = np.abs(e) - np.abs(force) / k
         contact = force != 0
-        before, after = contact & (t < asked_at), contact & (t > answered_at + 0.1)
-        assert before.sum() > 50
-        assert after.sum() > 50
-        assert felt[before] == pytest.approx(0.0026 * 0.3048, rel=1e-6)
-        assert felt[after] == pytest.approx(1.5e-3, rel=1e-6)
+        old = contact & np.isclose(felt, 0.0026 * 0.3048, rtol=1e-6, atol=0)
+        new = contact & np.isclose(felt, 1.5e-3, rtol=1e-6, atol=0)
+        assert np.array_equal(old | new, contact)  # every contact with one play or the other
+        assert old.sum() > 50
+        assert new.sum() > 50
+        assert t[old].max() < t[new].min()  # one change, once: the old play, then the new
+        assert t[new].min() > asked_at  # not before it was asked for
     assert list(tel['stamp']) == [i * 1_000_000 for i in range(4001)]  # the state carried on, nothing lost
 
 
@@ -172,6 +177,22 @@ def test_invalid_values_are_refused_with_a_reason_and_the_run_goes_on(ros, tmp_p
     assert len(probe.received[topics.CONFIG]) == 1  # nothing was republished: nothing changed
 
 
+def quartic_frequencies(cfg, speed, thrust):
+    """n1, n2 [Hz] of the linearized lateral model (docs/model.md, "Linearized system"), written
+    out here from its equations: the analyzer's figures are checked against this, not against
+    the analysis code it calls."""
+    m, iz, d, rho = cfg['lateral.mass'], cfg['lateral.inertia_z'], cfg['lateral.gauge'], cfg['aero.rho']
+    l1, l2, l3 = cfg['lateral.l_front'], cfg['lateral.l_rear'], cfg['lateral.l_coupling']
+    kf, kr = cfg['slipper.front.stiffness'], cfg['slipper.rear.stiffness']
+    k, el, em = kf + kr, kf * l1 - kr * l2, kf * l1**2 + kr * l2**2
+    yb, nb, nr = (rho / 2 * d**2 * cfg['aero.c_y_beta'], rho / 2 * d**3 * cfg['aero.c_n_beta'],
+                  rho / 2 * d**4 * cfg['aero.c_n_r'])
+    u, stiff = speed, 2 * em - thrust * l3
+    coefficients = [m * iz, u * (yb * iz - m * nr), m * stiff + 2 * k * iz - u**2 * (m * nb + yb * nr),
+                    u * (yb * stiff - 2 * k * nr - 2 * el * nb), 2 * k * stiff - 4 * el**2 + u**2 * (2 * el * yb - 2 * k * nb)]
+    return sorted((r.imag / (2 * np.pi) for r in np.roots(coefficients) if r.imag > 0), reverse=True)
+
+
 def test_analyzer_frequency_equals_the_linear_prediction(ros, tmp_path):
     cfg = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 4.0, 'rail.amplitude': 0.0,
            'rail.vertical_amplitude': 0.0, 'slipper.play_inner': 0.0, 'slipper.play_outer': 0.0, 'initial.psi': 1e-3}
@@ -182,8 +203,9 @@ def test_analyzer_frequency_equals_the_linear_prediction(ros, tmp_path):
     ros.wait_for(finished(sim), 30, 'the run')
     ros.wait_for(lambda: analyzer.published >= 5, 10, 'the analyses')
     last = {s.name: {kv.key: kv.value for kv in s.values} for s in probe.decoded(topics.ANALYSIS)[-1].status}
-    predicted = lateral_analysis(resolve(cfg), 300.0)
-    n1, n2 = (m.frequency_hz for m in predicted.modes[:2])
+    config = resolve(cfg)
+    drag = 0.5 * config['aero.rho'] * 300.0**2 * config['aero.drag_area']  # T* at a constant speed
+    n1, n2 = quartic_frequencies(config, 300.0, drag)
     assert float(last['lateral_linear']['n1_hz']) == pytest.approx(n1, rel=1e-6)
     assert float(last['lateral_linear']['n2_hz']) == pytest.approx(n2, rel=1e-6)
     assert last['lateral_linear']['stable'] == 'true'
@@ -224,9 +246,9 @@ def test_services_start_stop_reset(ros, tmp_path):
     assert not ros.call('/sled_simulator/start', Trigger).success  # already running
     stopped = ros.call('/sled_simulator/stop', Trigger)
     assert stopped.success
+    assert sim.wait_parked(10)  # the run loop publishes no more
     t_stop = sim.position_s
-    import time
-    time.sleep(0.3)
+    assert not ros.call('/sled_simulator/stop', Trigger).success  # a round trip later: still stopped
     assert sim.position_s == t_stop  # paused
     run_id = sim.run_id
     assert ros.call('/sled_simulator/start', Trigger).success

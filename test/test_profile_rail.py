@@ -65,11 +65,26 @@ def test_bad_profile_files_name_the_file_and_line(tmp_path, body, fragment):
     assert fragment in str(err.value)
 
 
-def test_generated_rails_have_the_requested_rms_and_are_independent():
+def fra_band_power(lo: float, hi: float, cutoff: float) -> float:
+    """The integral of the FRA shape Omega_c^2 / (Omega^2 (Omega^2 + Omega_c^2)) from lo to hi
+    [rad/m], in closed form (1/Omega^2 - 1/(Omega^2 + Omega_c^2) integrates to
+    -1/Omega - atan(Omega / Omega_c) / Omega_c)."""
+    antiderivative = lambda w: -1 / w - np.arctan(w / cutoff) / cutoff  # noqa: E731
+    return antiderivative(hi) - antiderivative(lo)
+
+
+def test_generated_rails_follow_the_fra_spectrum_and_are_independent():
+    """The power of each octave of wavenumbers, as a share of the four octaves', is the FRA
+    spectrum's (docs/model.md), within the scatter of one 5-km rail."""
+    from scipy.signal import welch
     cfg = defaults()
     rail = RailProfile.from_config(cfg, -10.0, 5000.0)
-    assert np.sqrt(np.mean(rail.left**2)) == pytest.approx(cfg['rail.amplitude'], rel=1e-9)
-    assert np.sqrt(np.mean(rail.right**2)) == pytest.approx(2 * cfg['rail.amplitude'], rel=1e-9)
+    f, psd = welch(rail.left, fs=1 / cfg['rail.spacing'], nperseg=4096)  # f in cycles/m
+    wavenumber = 2 * np.pi * f
+    edges = [0.2, 0.4, 0.8, 1.6, 3.2]  # rad/m, inside the kept band (1 to 100 m)
+    measured = np.array([psd[(wavenumber >= lo) & (wavenumber < hi)].sum() for lo, hi in zip(edges, edges[1:])])
+    expected = np.array([fra_band_power(lo, hi, cfg['rail.psd_cutoff']) for lo, hi in zip(edges, edges[1:])])
+    assert measured / measured.sum() == pytest.approx(expected / expected.sum(), rel=0.2)
     assert abs(np.corrcoef(rail.left, rail.right)[0, 1]) < 0.2
     again = RailProfile.from_config(cfg, -10.0, 5000.0)
     assert np.array_equal(rail.left, again.left)  # the seed fixes the rails

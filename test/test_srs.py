@@ -75,9 +75,12 @@ def test_twelfth_octave_frequencies():
     assert len(f) == 64
 
 
-@pytest.mark.parametrize('bad', [dict(frequencies_hz=[0.0]), dict(frequencies_hz=[FS / 2]), dict(q=0.5),
-                                 dict(frequencies_hz=[])])
-def test_bad_input_is_refused_with_a_reason(bad):
+@pytest.mark.parametrize('bad, reason', [(dict(frequencies_hz=[0.0]), 'frequencies must lie in'),
+                                         (dict(frequencies_hz=[FS / 2]), 'frequencies must lie in'),
+                                         (dict(q=0.5), 'Q must be more than 0.5'),
+                                         (dict(frequencies_hz=[]), 'frequencies must lie in'),
+                                         (dict(accel=np.ones(1)), 'at least two samples')])
+def test_bad_input_is_refused_with_a_reason(bad, reason):
     args = dict(accel=np.ones(10), fs=FS, frequencies_hz=[100.0], q=10.0) | bad
-    with pytest.raises(ValueError, match='.'):
+    with pytest.raises(ValueError, match=reason):
         shock_response_spectrum(**args)

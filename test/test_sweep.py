@@ -1,6 +1,7 @@
 """sled sweep beyond one process: on a Dask cluster of processes, and resumed after an
 interruption. The CSV must be the same, byte for byte, whichever way it was made."""
 
+import contextlib
 import csv
 import json
 import os
@@ -77,18 +78,37 @@ def worker_pids(address: str) -> list[int]:
 
 def test_a_dask_cluster_writes_the_same_csv_row_for_row_and_a_lost_worker_costs_no_case(tmp_path, config,
                                                                                         local_csv, cluster):
+    from distributed import Client
     address, nanny = cluster
     first, second = worker_pids(address)
     out = tmp_path / 'dask.csv'
-    sweep = start_sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--scheduler', address)
-    try:
-        # a worker killed while cases are running: its batch must run again elsewhere
-        wait_for(lambda: rows_in(out) >= 5 or sweep.poll() is not None, 120, 'the first rows')
-        assert sweep.poll() is None, 'the sweep ended before a worker could be lost'
-        os.kill(first, signal.SIGKILL)  # a worker process of the cluster this test started
-        stdout, stderr = sweep.communicate(timeout=240)
-    finally:
-        end_processes(sweep)
+    with Client(address, timeout='20s', set_as_default=False) as watcher:
+        worker_of = {pid: worker for worker, pid in watcher.run(os.getpid).items()}
+        sweep = start_sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--scheduler', address)
+        try:
+            # the moment the first worker holds a batch of the sweep, both workers are stopped
+            # (processes of the cluster this test started); while they stand still the
+            # scheduler is asked again: a batch there, the sweep not over, so the kill loses
+            # one, however fast the machine (else they go on, and the next batch is waited for)
+            deadline = time.monotonic() + 120
+            while True:
+                assert time.monotonic() < deadline, 'the first worker was never given a batch'
+                assert sweep.poll() is None, 'the sweep ended before a worker could be lost'
+                if watcher.processing([worker_of[first]])[worker_of[first]]:
+                    for pid in (first, second):
+                        os.kill(pid, signal.SIGSTOP)
+                    if watcher.processing([worker_of[first]])[worker_of[first]] and rows_in(out) < 120:
+                        break
+                    for pid in (first, second):
+                        os.kill(pid, signal.SIGCONT)
+                time.sleep(0.001)
+            os.kill(first, signal.SIGKILL)  # with its batch: it must run again elsewhere
+            os.kill(second, signal.SIGCONT)
+            stdout, stderr = sweep.communicate(timeout=240)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(second, signal.SIGCONT)
+            end_processes(sweep)
     assert sweep.returncode == 0, stderr
     assert out.read_bytes() == local_csv.read_bytes()
     assert f'on the Dask cluster at {address}' in stdout
@@ -126,8 +146,11 @@ def test_an_interrupted_sweep_resumes_where_it_stopped_and_gives_the_uninterrupt
     out = tmp_path / 'resumed.csv'
     sweep = start_sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--workers', '2')
     try:
-        wait_for(lambda: rows_in(out) >= 10 or sweep.poll() is not None, 120, 'the first rows')
+        wait_for(lambda: rows_in(out) >= 1 or sweep.poll() is not None, 120, 'the first row')
+        sweep.send_signal(signal.SIGSTOP)  # it writes no more rows: the Ctrl-C comes mid-sweep, whatever the speed
+        assert rows_in(out) < 120, 'the sweep was over before it could be interrupted'
         sweep.send_signal(signal.SIGINT)  # Ctrl-C
+        sweep.send_signal(signal.SIGCONT)
         _, stderr = sweep.communicate(timeout=60)
     finally:
         end_processes(sweep)
@@ -135,7 +158,7 @@ def test_an_interrupted_sweep_resumes_where_it_stopped_and_gives_the_uninterrupt
     assert sweep.returncode == 130, stderr
     assert 'interrupted' in stderr, stderr
     assert '--resume' in stderr, stderr
-    assert 10 <= done < 120
+    assert 1 <= done < 120
     with out.open('a') as handle:
         handle.write('0.0001,1000000.0,finis')  # a row cut off mid-line, as by a kill
     again = sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--resume')

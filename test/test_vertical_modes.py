@@ -25,6 +25,7 @@ def test_mode_shape_pattern(modes):
     assert abs(pitch[1]) > 0.95
     assert pitch[2] * pitch[3] < 0
     assert max(abs(pitch[[0, 2, 3]])) < 0.2
+    # the reconstruction's own shape (docs/model.md), kept so that a change of it shows
     assert pitch == pytest.approx([-0.03, 1.0, -0.13, 0.11], abs=0.02)
     # 2: bounce, body and both slippers in phase (paper u2 = [-0.73, 0, -0.48, -0.48])
     assert abs(bounce[0]) > 0.65
@@ -35,6 +36,27 @@ def test_mode_shape_pattern(modes):
         assert abs(shape[0]) < 0.1
         assert min(abs(shape[2]), abs(shape[3])) > 0.6
     assert slipper_a[2] * slipper_a[3] < 0 < slipper_b[2] * slipper_b[3]
+
+
+def same_sign(shape, like):
+    shape = np.asarray(shape)
+    return shape if np.dot(shape, like) >= 0 else -shape
+
+
+def test_the_pitch_mode_is_the_papers_printed_shape(modes):
+    """u1 as the paper prints it, to half its last digit (0.005) plus what reconstructing k_t
+    and I_yy from the frequencies, not the shapes, allows (0.03)."""
+    printed = np.array([0.0, 0.99, -0.11, 0.11])
+    assert same_sign(modes[0].shape, printed) == pytest.approx(printed, abs=0.035)
+
+
+def test_the_bounce_mode_is_the_papers_but_for_the_pitch_the_reconstruction_couples_in(modes):
+    """u2 = [-0.73, 0, -0.48, -0.48] in the paper; the reconstruction's unequal lever arms
+    couple about 0.25 of pitch into it (docs/model.md), so body and slippers are compared as a
+    direction of their own, to the same 0.035 plus the slippers' asymmetry the arms give."""
+    printed = np.array([-0.73, -0.48, -0.48])
+    shape = same_sign(np.array(modes[1].shape)[[0, 2, 3]], printed)
+    assert shape / np.linalg.norm(shape) == pytest.approx(printed / np.linalg.norm(printed), abs=0.04)
 
 
 def test_shapes_are_unit_vectors_orthogonal_in_the_mass_metric(modes):

@@ -66,10 +66,9 @@ class AnalyzerNode(wiring.SledNode):
 
     def _follow_stations(self) -> None:
         """Subscribe to each configured station's /sled/imu topic (on the executor thread)."""
-        for name in self.config['instruments.stations']:
-            topic = topics.imu_topic(name)
+        for topic in topics.station_topics(self.config):
             if topic not in self._inbox:
-                self._stations[topic] = name
+                self._stations[topic] = topics.station_of(topic)
                 self._take(topic)
 
     def _check_own(self, parameters) -> SetParametersResult:

@@ -110,9 +110,11 @@ class RecorderNode(wiring.SledNode):
         # the listed topics ending in * stand for every topic below them (topics is read-only)
         self._prefixes = topics.wildcards(self.get_parameter('topics').value)
         self._subscribe_known()
-        # each station's /sled/imu topic as soon as the configuration names it (the simulator's
-        # min_station_subscribers can then wait for it, so that no first sample is missed)
+        # each station's /sled/imu topic as soon as the configuration names it, from the start
+        # those of the reference configuration (the simulator's without sled_params), so that a
+        # run started with the recorder loses no first sample of any station
         self._follower = config_follower.ConfigFollower(self, self._follow_stations)
+        self._follow_stations({})
         self.create_timer(1.0, self._discover)
         self.create_timer(1.0, self._publish_status)
         self._closing = threading.Event()

@@ -151,6 +151,7 @@ class SimulatorNode(wiring.SledNode):
         self._pending: dict[str, Any] = {}  # configuration changes for the next step
         self._running = False
         self._closing = False
+        self._parked = threading.Event()  # the run loop waits for a start (publishes nothing)
         # the current run: replaced under the lock, used by the run loop alone while it runs
         self._sim: Simulation | None = None
         self._stream: TelemetryStream | None = None
@@ -299,6 +300,11 @@ class SimulatorNode(wiring.SledNode):
         """running, finished or diverged of the current run; idle with none."""
         return self.progress.status
 
+    def wait_parked(self, timeout: float) -> bool:
+        """Wait until the run loop has stopped publishing (after ~/stop, at the end of a run, or
+        before the first start); True if it has within `timeout` [s]."""
+        return self._parked.wait(timeout)
+
     @property
     def run_id(self) -> str:
         """The current run's id ('' with none)."""
@@ -331,6 +337,7 @@ class SimulatorNode(wiring.SledNode):
         while self.context.ok():
             with self._cond:
                 while not self._running and not self._closing:
+                    self._parked.set()
                     if self._autostart and self._subscribed():
                         if self.config_source == topics.PARAMS:
                             self._autostart = False
@@ -343,6 +350,7 @@ class SimulatorNode(wiring.SledNode):
                             self._start()
                             break
                     self._cond.wait(timeout=0.05)
+                self._parked.clear()
                 if self._closing:
                     return
                 sim, stream, ahead = self._sim, self._stream, self._ahead

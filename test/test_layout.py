@@ -1,0 +1,65 @@
+"""The rooms of the package (README, Layout): each imports only the rooms below it, the physics,
+the analysis and the wire format import no ROS, and every module's first line says what it holds."""
+
+import ast
+
+import pytest
+
+from helpers import REPO
+
+PACKAGE = REPO / 'sled_ros'
+# bottom first; a room may import its own and those before it
+ROOMS = ['model', 'telemetry', 'bag', 'analysis', 'sweep', 'api', 'ros_env', 'progress', 'nodes', 'demo', 'cli']
+NO_ROS = {'model', 'telemetry', 'bag', 'analysis', 'sweep', 'api'}
+MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
+
+
+def room_of(path) -> str:
+    parts = path.relative_to(PACKAGE).with_suffix('').parts
+    return parts[0]
+
+
+def imports(path) -> set[str]:
+    """The absolute names of the modules `path` imports, at any depth of the file."""
+    package = path.relative_to(REPO).parent.parts  # ('sled_ros', 'model') for sled_ros/model/units.py
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level + 1] if node.level else ()
+            module = '.'.join((*base, *(node.module.split('.') if node.module else ())))
+            out.add(module)
+            if not node.module:  # from . import a, b
+                out.update(f'{module}.{alias.name}' for alias in node.names)
+    return out
+
+
+@pytest.mark.parametrize('path', MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_a_module_imports_only_its_own_room_and_the_rooms_below(path):
+    room = room_of(path)
+    for name in imports(path):
+        parts = name.split('.')
+        if parts[0] != 'sled_ros' or len(parts) == 1 or parts[1] == '__version__':
+            continue
+        target = parts[1]
+        if room == '__init__':  # the package's face: the library, when first asked for
+            assert target == 'api', name
+        elif room == 'bench_lines':  # the benchmarks' line format stands alone
+            assert False, name
+        else:
+            assert ROOMS.index(target) <= ROOMS.index(room), f'{room} imports {name}'
+
+
+@pytest.mark.parametrize('path', [p for p in MODULES if room_of(p) in NO_ROS],
+                         ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_the_core_imports_no_ros(path):
+    for name in imports(path):
+        assert not name.startswith(('rclpy', 'rcl_interfaces', 'std_msgs', 'sensor_msgs', 'nav_msgs')), name
+
+
+@pytest.mark.parametrize('path', MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_every_module_says_what_it_holds_on_its_first_line(path):
+    docstring = ast.get_docstring(ast.parse(path.read_text()))
+    assert docstring, path
+    assert len(docstring.splitlines()[0]) > 20, path
