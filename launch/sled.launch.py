@@ -1,4 +1,4 @@
-"""`ros2 launch sled_ros sled.launch.py [params_file:=FILE] [time_scale:=1.0] [model:=both]`:
+"""`ros2 launch sled_ros sled.launch.py [params_file:=FILE] [time_scale:=1.0] [model:=both]`: a launch file,
 the nodes of sled_ros, each in its own process (bringup runs them in one)."""
 
 from launch import LaunchDescription
@@ -6,6 +6,8 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
+
+from sled_ros.model.channels import DEFAULT_MODEL
 
 NODES = [('params', 'sled_params'), ('simulator', 'sled_simulator'), ('analyzer', 'sled_analyzer'),
          ('recorder', 'sled_recorder')]
@@ -18,7 +20,7 @@ def generate_launch_description():
             [FindPackageShare('sled_ros'), 'config', 'holloman_1961.yaml']),
             description='ROS parameter file (sections sled_params, sled_simulator, ...)'),
         DeclareLaunchArgument('time_scale', default_value='1.0', description='1 real time, 0 as fast as possible'),
-        DeclareLaunchArgument('model', default_value='both', description='lateral, vertical or both'),
+        DeclareLaunchArgument('model', default_value=DEFAULT_MODEL, description='lateral, vertical or both'),
     ]
     nodes = [Node(package='sled_ros', executable=executable, name=name, output='screen',
                   parameters=[params_file] + ([{'time_scale': LaunchConfiguration('time_scale'),

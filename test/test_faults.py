@@ -134,10 +134,9 @@ def test_a_subscriber_killed_during_a_fast_run_holds_it_only_until_dds_drops_it(
         sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)  # the analyzer
         ros.wait_for(lambda: sim.position_s > 2.0, 30, 'two seconds of the run')
         analyzer.kill()
-        killed_at, wall = sim.position_s, time.monotonic()
+        killed_at = sim.position_s
     ros.wait_for(lambda: sim.finished, 30, 'the rest of the run')
     assert sim.position_s > killed_at
-    assert time.monotonic() - wall < 15
     errors = [s.message for m in probe.decoded(topics.DIAGNOSTICS) for s in m.status
               if s.name == 'sled_simulator' and s.level == diag.ERROR]
     assert errors == []

@@ -105,6 +105,19 @@ def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch
             proc.wait()
 
 
+def test_the_launch_file_describes_every_node_when_launch_ros_is_there():
+    """launch_ros is not on PyPI: with a full ROS install (colcon) this runs, here it is skipped."""
+    pytest.importorskip('launch_ros')
+    import importlib.util
+
+    from launch_ros.actions import Node
+    spec = importlib.util.spec_from_file_location('sled_launch', REPO / 'launch' / 'sled.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    nodes = [e for e in module.generate_launch_description().entities if isinstance(e, Node)]
+    assert sorted(node.node_executable for node in nodes) == ['analyzer', 'params', 'recorder', 'simulator']
+
+
 def test_launch_file_is_installed_and_names_every_node():
     import ast
     source = (REPO / 'launch' / 'sled.launch.py').read_text()

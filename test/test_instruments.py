@@ -98,3 +98,28 @@ def test_the_range_clips():
 def test_bad_sensor_values_are_refused_with_a_reason(bad, reason):
     with pytest.raises(ValueError, match=reason):
         SensorModel(1000.0, **bad)
+
+
+def test_the_imu_messages_carry_the_fields_the_docs_give():
+    """docs/instruments.md's table, message by message, from the stream a run publishes: the
+    stamp and frame, the orientation as on /sled/odom, and covariances as REP-145 has them
+    (orientation_covariance[0] = -1: not estimated; the noise variance on the acceleration's
+    diagonal; zero for exact rates)."""
+    from sled_ros.model.parameters import resolve
+    from sled_ros.telemetry import cdr, topics
+    from sled_ros.telemetry.stream import TelemetryStream
+    cfg = resolve({'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 0.2, 'initial.psi': 0.004,
+                   'instruments.noise_density': 0.02})
+    chunk = TelemetryStream(Simulation(cfg, model='both'), 'run_imu').next(50)
+    odom = [cdr.deserialize(row.tobytes(), topics.ODOM) for row in chunk.messages[topics.ODOM]]
+    imu = [cdr.deserialize(row.tobytes(), topics.IMU_TYPE) for row in chunk.messages[topics.imu_topic('nose')]]
+    variance = (0.02 * np.sqrt(1000.0 / 2)) ** 2
+    for k, (o, m) in enumerate(zip(odom, imu)):
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == (0, k * 1_000_000)
+        assert m.header.frame_id == 'nose'
+        assert (m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w) == (
+            o.pose.pose.orientation.x, o.pose.pose.orientation.y, o.pose.pose.orientation.z, o.pose.pose.orientation.w)
+        assert list(m.orientation_covariance) == [-1.0] + [0.0] * 8
+        assert list(m.angular_velocity_covariance) == [0.0] * 9
+        assert np.diag(np.reshape(m.linear_acceleration_covariance, (3, 3))) == pytest.approx([variance] * 3)
+        assert (m.angular_velocity.y, m.angular_velocity.z) == (o.twist.twist.angular.y, o.twist.twist.angular.z)

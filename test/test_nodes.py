@@ -401,6 +401,48 @@ def test_dropped_counts_the_samples_that_were_not_published(ros):
     from sled_ros.model.simulation import Simulation
     from sled_ros.telemetry.stream import TelemetryStream
     stream = TelemetryStream(Simulation(dict(SHORT)), 'run_dropped')
-    sim._pubs[topics.SLIPPERS] = Failing(sim._pubs[topics.SLIPPERS])
-    sim._publish(stream, stream.next(50), acknowledged=False)
+    sim.wrap_publisher(topics.SLIPPERS, Failing)
+    sim._publish(stream, stream.next(50), acknowledged=False)  # the publishing step alone
     assert sim.dropped == 41
+
+
+def test_a_paced_run_that_falls_behind_says_so_and_catches_up(ros, tmp_path):
+    """A publisher that stalls once for 1 s in the middle of a 3-s paced run (as a busy machine
+    would): the simulator logs that it is behind, then publishes the backlog at once and
+    keeps the pace again, so the run ends with every sample, well before 1 s late."""
+    import threading
+    import time
+
+    class StallingOnce:
+        def __init__(self, real):
+            self.real, self.calls, self.stalled = real, 0, threading.Event()
+
+        def publish(self, raw):
+            self.calls += 1
+            if self.calls == 1000:  # 1 s into the run
+                time.sleep(1.0)  # the fault this test makes, not a wait for anything
+                self.stalled.set()
+            self.real.publish(raw)
+
+    from rcl_interfaces.msg import Log
+    from rclpy.node import Node
+    probe = ros.probe(topics.SLIPPERS, topics.DIAGNOSTICS)
+    logs = []
+    listener = Node('rosout_listener', context=ros.context)
+    listener.create_subscription(Log, '/rosout', logs.append, 1000)
+    ros.nodes.append(listener)
+    ros.spinner.add(listener)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, dict(SHORT, **{'profile.hold_s': 3.0})))
+    sim = ros.start(SimulatorNode, time_scale=1.0, min_subscribers=1, autostart=False)
+    wrapped = []
+    sim.wrap_publisher(topics.SLIPPERS, lambda real: wrapped.append(StallingOnce(real)) or wrapped[-1])
+    ros.wait_for(lambda: sim.config_source == topics.PARAMS, 10, 'the configuration of sled_params')
+    assert ros.call('/sled_simulator/start', Trigger).success
+    ros.wait_for(finished(sim), 30, 'the run')
+    seen_end = time.time_ns()
+    assert wrapped[0].stalled.is_set()
+    ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 3001, 10, 'every sample')
+    assert list(stamps(probe)) == [k * 1_000_000 for k in range(3001)]
+    start = min(int(d['wall_start_ns']) for d in diagnostics(probe) if int(d.get('wall_start_ns', 0)))
+    assert seen_end - start < 3.0e9 + 0.9e9  # the backlog of the 1-s stall made up, not carried to the end
+    ros.wait_for(lambda: any('behind the pace' in log.msg for log in logs), 5, 'the warning on /rosout')

@@ -1,13 +1,13 @@
 """The configuration: parameter files, defaults, validation with reasons."""
 
+import json
 import math
-import subprocess
-import sys
 
 import pytest
 import yaml
 
-from helpers import MONORAIL, REFERENCE, write_params
+import sled_ros
+from helpers import MONORAIL, REFERENCE, sled, write_params
 from sled_ros.model.parameters import (ConfigError, names, check_consistency, check_value, defaults,
                                        load_config, read_parameter_file, resolve, to_parameter_yaml)
 
@@ -129,9 +129,11 @@ def test_numbers_are_numbers_however_they_are_written(tmp_path, written, value):
     """As ROS's own parameter parser reads them; PyYAML's YAML 1.1 would keep 5e-05 a string."""
     path = write_params(tmp_path / 'p.yaml', f'    slipper:\n      play_inner: {written}\n      play_outer: {written}\n')
     assert load_config(path)['slipper.play_inner'] == value
-    result = subprocess.run([sys.executable, '-m', 'sled_ros.cli', 'modes', '--config', str(REFERENCE), '--json',
-                             '--set', f'slipper.play_inner={written}'], capture_output=True, text=True, timeout=120)
+    # on the command line too: the air density, which the modes depend on, written that way
+    result = sled('modes', '--config', REFERENCE, '--json', '--set', f'aero.rho={written}')
     assert result.returncode == 0, result.stderr
+    expected = sled_ros.modes(REFERENCE, overrides={'aero.rho': value})
+    assert json.loads(result.stdout)['lateral']['coefficients'] == expected['lateral']['coefficients']
 
 
 def test_strings_stay_strings():

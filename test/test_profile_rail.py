@@ -176,3 +176,20 @@ def test_straight_rails_leave_a_centred_sled_at_rest():
     block = Simulation({'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0}, model='both').run()
     for channel in ('y', 'psi', 's_front', 's_rear', 'z', 'theta', 'contact1'):
         assert np.abs(block[channel]).max() == 0.0
+
+
+def test_a_sine_of_six_file_spacings_keeps_its_amplitude(tmp_path):
+    """docs/model.md: a rail file is read at its own resolution; a sine of six spacings keeps
+    99.7 % of its amplitude (and the spline adds no more than that)."""
+    spacing, wavelength, amplitude = 0.5, 3.0, 1e-3
+    x = np.arange(-20.0, 200.0 + spacing / 2, spacing)
+    wave = amplitude * np.sin(2 * np.pi * x / wavelength)
+    path = tmp_path / 'rail.csv'
+    np.savetxt(path, np.column_stack([x, wave, wave, wave]), delimiter=',', header='x,left,right,vertical',
+               comments='')
+    rail = RailProfile.from_csv(path, 0.0, 150.0)
+    inside = (rail.x > 10.0) & (rail.x < 140.0)
+    basis = np.column_stack([np.sin(2 * np.pi * rail.x[inside] / wavelength), np.cos(2 * np.pi * rail.x[inside] / wavelength)])
+    fitted = np.hypot(*np.linalg.lstsq(basis, rail.left[inside], rcond=None)[0])
+    assert fitted / amplitude >= 0.997
+    assert fitted / amplitude <= 1.003

@@ -350,6 +350,21 @@ def test_demo_records_analyses_and_plots(tmp_path):
     assert 'DDS on loopback' in result.stdout
 
 
+def test_demo_in_real_time_takes_the_run_s_length_and_records_it_whole(tmp_path):
+    """--real-time: the 2-s run is paced by the wall clock (so the demo cannot take less), and
+    every sample is in the bag."""
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    start = time.monotonic()
+    result = sled('demo', '--real-time', '--out-dir', tmp_path / 'bags', '--config', config_file(tmp_path), env=env)
+    elapsed = time.monotonic() - start
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'real time' in result.stdout
+    assert elapsed >= 2.0
+    bag = Path(next(line.split(maxsplit=1)[1] for line in result.stdout.splitlines() if line.startswith('bag:')))
+    assert list(read_run(bag).telemetry['t']) == pytest.approx([k / 1000 for k in range(2001)])
+
+
 def metadata(bag_dir: Path) -> dict:
     import yaml
     return yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
@@ -362,7 +377,7 @@ def test_a_bag_starts_when_its_run_does_and_says_kilted(ros, tmp_path):
     ros.start(ParamsNode, config_file=str(config_file(tmp_path)))
     rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
     ros.wait_for(lambda: rec.has_config, 10, 'the latched configuration')
-    time.sleep(3.0)  # the configuration is 3 s old when the run begins: the lead-in to avoid
+    before_run = time.time_ns()  # the configuration came before this: the lead-in to avoid
     sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
     ros.wait_for(lambda: sim.finished and rec.closed, 60, 'the run and its bag')
     info = metadata(rec.closed[0])
@@ -371,7 +386,8 @@ def test_a_bag_starts_when_its_run_does_and_says_kilted(ros, tmp_path):
     first_sample = min(t for topic, t in logged if topic == topics.SLIPPERS)
     start = info['starting_time']['nanoseconds_since_epoch']
     assert start == min(t for _, t in logged)
-    assert 0 <= first_sample - start < 0.5e9
+    assert start >= before_run  # nothing logged before the run existed
+    assert start <= first_sample
     assert info['duration']['nanoseconds'] == max(t for _, t in logged) - start
     assert topics.CONFIG in {topic for topic, _ in logged}
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sled_ros.model import Simulation, Status
+from sled_ros.model import Simulation, Status, resolve
 from sled_ros.model.dynamics import CHANNELS
 from sled_ros.model.units import LB_PER_FT
 
@@ -99,3 +99,19 @@ def test_model_selection_leaves_the_other_model_silent():
 def test_bad_run_settings(kwargs, fragment):
     with pytest.raises(ValueError, match=fragment):
         Simulation(**kwargs)
+
+
+def test_a_gust_is_one_minus_cosine():
+    """Without air (rho 0) and clear of the slippers (a 5-cm play), the side force is the wind
+    alone: m ydd = W(t), W = A (1 - cos(2 pi (t - t0) / T)) / 2 from t0 to t0 + T, else 0."""
+    cfg = resolve({'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 2.0, 'aero.rho': 0.0,
+                   'rail.amplitude': 0.0, 'rail.vertical_amplitude': 0.0, 'slipper.play_inner': 0.05,
+                   'slipper.play_outer': 0.05, 'wind.gust.amplitude': 10.0, 'wind.gust.start': 0.5,
+                   'wind.gust.duration': 1.0})
+    data = Simulation(cfg, model='lateral').run_channels(('t', 'y_accel', 's_front', 's_rear'))
+    assert not np.any(data['s_front'])  # no slipper touched
+    assert not np.any(data['s_rear'])
+    t = data['t']
+    tau = t - 0.5
+    wind = np.where((tau >= 0) & (tau <= 1.0), 10.0 * 0.5 * (1 - np.cos(2 * np.pi * tau / 1.0)), 0.0)
+    assert data['y_accel'] * cfg['lateral.mass'] == pytest.approx(wind, abs=1e-9)

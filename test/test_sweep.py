@@ -116,6 +116,26 @@ def test_a_dask_cluster_writes_the_same_csv_row_for_row_and_a_lost_worker_costs_
     assert nanny.poll() is None
 
 
+def refused_by_a_worker(address, config, out, env, cwd=None, sweep_cwd=None, fix=()):
+    """A third worker (its environment and folder given) joins; what the sweep, refusing to
+    run on that cluster (status 1, no row), says."""
+    from distributed import Client
+    stranger = subprocess.Popen([BIN / 'dask', 'worker', address, '--nthreads', '1', '--no-dashboard'],
+                                env=dict(os.environ, **env), cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with Client(address, timeout='20s', set_as_default=False) as client:
+            client.wait_for_workers(3, timeout=60)
+        refused = sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4,2e-4', *fix, '--out', out,
+                       '--scheduler', address, cwd=sweep_cwd)
+    finally:
+        end_processes(stranger)
+        with Client(address, timeout='20s', set_as_default=False) as client:  # back to the cluster's two
+            wait_for(lambda: len(client.nthreads()) == 2, 60, 'the third worker to leave')
+    assert refused.returncode == 1, refused.stderr
+    assert rows_in(out) == 0
+    return refused.stderr
+
+
 def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason(tmp_path, config, cluster):
     address, _ = cluster
     worker_pids(address)
@@ -136,6 +156,19 @@ def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason
     assert refused.returncode == 1, refused.stderr
     assert 'cannot run sled_ros' in refused.stderr, refused.stderr
     assert rows_in(tmp_path / 'a.csv') == 0
+    other = tmp_path / 'other' / 'sled_ros'  # a sled_ros of another version
+    other.mkdir(parents=True)
+    (other / '__init__.py').write_text("__version__ = '0.0.1'\n")
+    (other / 'sweep.py').write_text('def _worker_check(paths):\n    return "0.0.1", {}\n')
+    assert 'has sled_ros 0.0.1, this is' in refused_by_a_worker(address, config, tmp_path / 'c.csv',
+                                                                  dict(PYTHONPATH=str(other.parent)))
+    here, there = tmp_path / 'here', tmp_path / 'there'  # the same rail.file path, another file on the worker
+    for folder, offset in ((here, 0.0), (there, 1e-4)):
+        folder.mkdir()
+        (folder / 'rail.csv').write_text('x,left,right,vertical\n' + ''.join(
+            f'{x},{offset},{offset},0\n' for x in range(-100, 2000, 10)))
+    assert 'does not have rail.file rail.csv as here (other content)' in refused_by_a_worker(
+        address, config, tmp_path / 'd.csv', {}, cwd=there, sweep_cwd=here, fix=['--fix', 'rail.file=rail.csv'])
     nowhere = sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4,2e-4', '--out', tmp_path / 'b.csv',
                    '--scheduler', 'tcp://127.0.0.1:9')
     assert nowhere.returncode == 1, nowhere.stderr

@@ -300,6 +300,11 @@ class SimulatorNode(wiring.SledNode):
         """running, finished or diverged of the current run; idle with none."""
         return self.progress.status
 
+    def wrap_publisher(self, topic: str, wrap) -> None:
+        """A test hook: publish `topic` through `wrap(publisher)` (an object with `publish`),
+        to make a publisher fail or stall as a fault test needs."""
+        self._pubs[topic] = wrap(self._pubs[topic])
+
     def wait_parked(self, timeout: float) -> bool:
         """Wait until the run loop has stopped publishing (after ~/stop, at the end of a run, or
         before the first start); True if it has within `timeout` [s]."""
