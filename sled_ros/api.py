@@ -24,6 +24,10 @@ from .telemetry import topics
 PathLike = str | Path
 DEFAULT_RATE_HZ = 1000.0  # the simulator's rate_hz default
 BLOCK_SAMPLES = 5000  # samples integrated, serialized and written at a time by run()
+MCAP_RECORD_BYTES = 31  # an mcap message record around its data, and its index entry
+MAX_THRUST_N = 1e10  # |T*| at most: a 1000-t sled at 1000 g
+MAX_PER_OCTAVE = 96  # SRS frequencies per octave at most (test practice: 1/3 to 1/24 octave)
+SCHEDULER_SCHEMES = ('tcp', 'tls', 'ws', 'wss', 'ucx', 'inproc')  # the addresses Dask's comms take
 
 
 def configuration(config: PathLike | Mapping[str, Any], overrides: Mapping[str, Any] | None = None,
@@ -51,8 +55,9 @@ def simulator_settings(config: PathLike | Mapping[str, Any], model: str | None =
     rate_hz = float(rate_hz if rate_hz is not None else settings.get('rate_hz', DEFAULT_RATE_HZ))
     if model not in MODELS:
         raise ConfigError(f'model must be one of {", ".join(MODELS)}, not {model!r}')
-    if not (math.isfinite(rate_hz) and rate_hz > 0):
-        raise ConfigError(f'rate_hz must be a positive number, not {rate_hz:g}')
+    from .model.simulation import MAX_RATE_HZ
+    if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
+        raise ConfigError(f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz, not {rate_hz:g}')
     return model, rate_hz
 
 
@@ -63,6 +68,25 @@ def default_bag_path(stem: str, root: PathLike = 'bags') -> Path:
     while path.exists():
         path, i = Path(root) / f'{base}_{i}', i + 1
     return path
+
+
+def estimated_bytes(stream, compress: bool = False) -> int:
+    """What a run's bag will take on disk: every sample's messages with their mcap records
+    (uncompressed; zstd takes telemetry to about a quarter, counted as a third to be safe)."""
+    per_sample = sum(t.size + MCAP_RECORD_BYTES for t in stream.encoder.templates.values())
+    per_sample += sum(imu.template.size + MCAP_RECORD_BYTES for imu in stream.imu)
+    total = stream.sim.n_samples * per_sample
+    return total // 3 if compress else total
+
+
+def check_room(out: Path, needed: int) -> None:
+    """ConfigError when the bag would not fit in the free space of the disk it goes to."""
+    import shutil
+    folder = next((p for p in (out.parent, *out.parent.parents) if p.exists()), Path('.'))
+    free = shutil.disk_usage(folder).free
+    if needed > free:
+        raise ConfigError(f'{out}: the bag would take about {needed / 1e6:.0f} MB and {folder} has '
+                          f'{free / 1e6:.0f} MB free')
 
 
 def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, model: str | None = None,
@@ -112,8 +136,12 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
         raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
     stem = 'run' if isinstance(config, Mapping) else Path(config).stem
     out = Path(out) if out else default_bag_path(stem)
+    try:
+        stream = TelemetryStream(sim, out.name)  # before the bag: a sensor that cannot sample leaves none
+    except ValueError as exc:
+        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
+    check_room(out, estimated_bytes(stream, compress))
     writer = BagWriter(out, storage=storage, compress=compress)
-    stream = TelemetryStream(sim, out.name)
     start = time.perf_counter()
     blocks, integration = [], 0.0
     with writer:
@@ -148,9 +176,9 @@ def modes(config: PathLike | Mapping[str, Any], speed: float | None = None, thru
     config : path or mapping
         A ROS parameter file (section ``sled_params``) or a configuration mapping.
     speed : float, optional
-        U [m/s], at least 0. Default: ``profile.u_max``.
+        U [m/s], from 0 to the fastest a profile may reach (3000). Default: ``profile.u_max``.
     thrust : float, optional
-        The thrust surplus T* [N]. Default: the drag at that speed (coasting).
+        The thrust surplus T* [N], within +-MAX_THRUST_N. Default: the drag at that speed (coasting).
     overrides : mapping, optional
 
     Returns
@@ -165,13 +193,14 @@ def modes(config: PathLike | Mapping[str, Any], speed: float | None = None, thru
     from .analysis.linear import coast_thrust, lateral_analysis, rigid_body_frequencies
     from .analysis.modal import vertical_modes
 
+    from .model.parameters import spec_of
     cfg = configuration(config, overrides)
     speed = cfg['profile.u_max'] if speed is None else speed
-    for name, value in (('speed', speed), ('thrust', thrust)):
-        if value is not None and not math.isfinite(value):
-            raise ConfigError(f'{name} must be a finite number')
-    if speed < 0:
-        raise ConfigError('speed must not be negative')
+    fastest = spec_of('profile.u_max').high  # what a sled's profile may reach
+    if not (math.isfinite(speed) and 0 <= speed <= fastest):
+        raise ConfigError(f'speed must be from 0 to {fastest:g} m/s, not {speed:g}')
+    if thrust is not None and not (math.isfinite(thrust) and abs(thrust) <= MAX_THRUST_N):
+        raise ConfigError(f'thrust must be a number within +-{MAX_THRUST_N:g} N, not {thrust:g}')
     thrust = coast_thrust(cfg, speed) if thrust is None else thrust
     lat = lateral_analysis(cfg, speed, thrust)
     return {
@@ -231,7 +260,7 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         Lowest and highest natural frequency [Hz]; fmax defaults to a fifth of the sample
         rate and must stay below half of it.
     per_octave : int
-        Natural frequencies per octave, at least 1.
+        Natural frequencies per octave, 1 to MAX_PER_OCTAVE.
     plot : path, optional
         A log-log PNG of the spectrum.
 
@@ -256,8 +285,8 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         raise ConfigError(f'need 0 < fmin ({fmin:g}) <= fmax ({fmax:g}) < half the sample rate ({fs / 2:g} Hz)')
     if not q > 0.5:
         raise ConfigError(f'q must be more than 0.5, not {q:g}')
-    if per_octave < 1:
-        raise ConfigError('per_octave must be at least 1')
+    if not 1 <= per_octave <= MAX_PER_OCTAVE:
+        raise ConfigError(f'per_octave must be from 1 to {MAX_PER_OCTAVE}, not {per_octave}')
     spectrum = shock_response_spectrum(accel[:, SRS_AXES.index(axis)], fs, octave_frequencies(fmin, fmax, per_octave), q)
     result = {'station': station, 'axis': axis, 'q': q, 'samples': len(t), 'rate_hz': fs,
               'frequencies_hz': spectrum.frequencies_hz.tolist(), 'maximax': spectrum.maximax.tolist(),
@@ -345,8 +374,10 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
     if workers is not None and (workers < 1 or scheduler):
         raise ConfigError(f'workers {workers}: ' + ('the cluster has its own workers (scheduler)' if scheduler
                                                      else 'must be at least 1'))
-    if scheduler is not None and '://' not in scheduler:
-        raise ConfigError(f'scheduler {scheduler!r}: expected an address such as tcp://HOST:8786')
+    scheme, _, where = (scheduler or '').partition('://')
+    if scheduler is not None and (scheme not in SCHEDULER_SCHEMES or not where):
+        raise ConfigError(f'scheduler {scheduler!r}: expected a Dask address such as tcp://HOST:8786 '
+                          f'({", ".join(s + "://" for s in SCHEDULER_SCHEMES)})')
     stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
     out = Path(out) if out else Path('sweeps') / f'{stem}_{topics.timestamp()}.csv'
     record = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,

@@ -227,8 +227,11 @@ def cmd_demo(args) -> int:
     config = args.config or ros_env.config_file()
     if config is None:
         raise UsageError('sled demo: config/holloman_1961.yaml not found; give --config FILE')
-    with _bad_input():
-        api.configuration(config)  # refuse a bad file before starting any node
+    from .model.instruments import sensor_problem
+    with _bad_input():  # refuse a bad file before starting any node
+        problem = sensor_problem(api.configuration(config), api.simulator_settings(config)[1])
+    if problem:
+        raise UsageError(f'{config}: {problem}')
     if args.port is not None and not args.foxglove:
         raise UsageError('sled demo: --port is the Foxglove server\'s: give --foxglove too')
     if args.port is not None and not 0 <= args.port <= 65535:
@@ -334,6 +337,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Unix tools do; what is still buffered goes nowhere instead of raising at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, as a shell reports a tool ended by the pipe
+    except OSError as exc:  # the machine, not the input: a full disk, a folder gone
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'error: {where}{exc.strerror or exc}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

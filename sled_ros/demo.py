@@ -67,7 +67,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     from .nodes.spinner import Spinner
     from .telemetry import topics
     from .nodes.analyzer import AnalyzerNode
-    from .nodes.foxglove import FOXGLOVE, FoxgloveNode
+    from .nodes.foxglove import FoxgloveNode
     from .nodes.params import ParamsNode
     from .nodes.recorder import RecorderNode
     from .nodes.simulator import SimulatorNode
@@ -90,7 +90,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         nodes = []
-        for name in (topics.PARAMS, topics.RECORDER, topics.ANALYZER, topics.SIMULATOR, FOXGLOVE):
+        for name in (topics.PARAMS, topics.RECORDER, topics.ANALYZER, topics.SIMULATOR, topics.FOXGLOVE):
             # the summary below says what matters; warnings and errors still show
             rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
         try:

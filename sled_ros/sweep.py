@@ -69,6 +69,8 @@ def parse_axis(text: str) -> Axis:
     if ':' in spec:
         if count < 1:
             raise ConfigError(f'--set {text!r}: COUNT must be at least 1 (an empty grid)')
+        if count > MAX_CASES:
+            raise ConfigError(f'--set {text!r}: COUNT must be at most {MAX_CASES}')
         values = np.linspace(start, stop, count).tolist()
     if not values:
         raise ConfigError(f'--set {text!r}: no values (an empty grid)')
@@ -82,8 +84,15 @@ def parse_axis(text: str) -> Axis:
     return Axis(name, tuple(values), names if len(names) > 1 else ())
 
 
+MAX_CASES = 1_000_000  # a sweep's cases at most: days of work on a 2-core machine, a CSV of about 1 GB
+
+
 def grid(axes: Sequence[Axis]) -> list[dict[str, Any]]:
     """Every combination of the axes' values, the last axis varying fastest."""
+    total = math.prod(len(a.values) for a in axes)
+    if total > MAX_CASES:
+        raise ConfigError(f'the grid has {total:.3g} cases; a sweep takes at most {MAX_CASES} (fewer values, or '
+                          'several sweeps)')
     cases = []
     for combo in itertools.product(*(a.values for a in axes)):
         cases.append({name: value for axis, value in zip(axes, combo) for name in axis.parameters})
@@ -357,7 +366,9 @@ class SweepFile:
 
     def __init__(self, path: Path, spec: dict, case_names: list[str], model: str):
         self.path, self.spec, self.case_names = path, json.loads(json.dumps(spec)), case_names
-        self.spec_path = path.with_name(path.name + '.sweep.json') if path.suffix != '.csv' else path.with_suffix('.sweep.json')
+        if path.suffix != '.csv':
+            raise ConfigError(f'{path}: a sweep is written to a .csv file (its record beside it, <name>.sweep.json)')
+        self.spec_path = path.with_suffix('.sweep.json')
         self.columns = columns(case_names, model)
 
     def create(self) -> int:
@@ -367,7 +378,11 @@ class SweepFile:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             with self.path.open('x', newline='') as handle:
                 csv.writer(handle).writerow(self.columns)
-            self.spec_path.write_text(json.dumps(self.spec, indent=1) + '\n')
+            with self.spec_path.open('x') as handle:  # another sweep's record is never overwritten
+                handle.write(json.dumps(self.spec, indent=1) + '\n')
+        except FileExistsError:
+            self.path.unlink()
+            raise ConfigError(f'{self.spec_path}: exists already: the record of another sweep; give another --out') from None
         except OSError as exc:
             raise ConfigError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
         return 0

@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
+from helpers import REPO, sled
 from physical_limits import LIMITS, boundary_values
 from sled_ros.bag import Bag
 from sled_ros.model.parameters import SPECS, check_consistency, check_value, defaults, resolve, to_parameter_yaml
@@ -67,7 +68,8 @@ INCONSISTENT = [
 # or on what the node accepts beyond its declared range; the rest come from the declarations.
 CROSS_PARAMETER = [('sled_simulator', 'rate_hz', 5000.0), ('sled_simulator', 'rate_hz', 0.0),
                    ('sled_simulator', 'time_scale', 8.0), ('sled_simulator', 'time_scale', 1e300),
-                   ('sled_analyzer', 'window_s', 1e300)]
+                   ('sled_analyzer', 'window_s', 1e300),
+                   ('sled_params', 'config_file', '/nonexistent.yaml')]  # read-only: loaded at start
 
 
 def declared_bad_values(descriptor, value):
@@ -240,17 +242,20 @@ def _file(tmp_path, kind):
         'wrong type': 'sled_params:\n  ros__parameters:\n    aero:\n      rho: dense\n',
         'profile rows missing': 'sled_params:\n  ros__parameters:\n    profile:\n      file: short.csv\n',
         'profile not monotonic': 'sled_params:\n  ros__parameters:\n    profile:\n      file: back.csv\n',
+        'misspelled section': 'sled_parms:\n  ros__parameters:\n    slipper:\n      play_inner: 0.001\n',
+        'no sled_params section': 'sled_simulator:\n  ros__parameters:\n    rate_hz: 500.0\n',
     }[kind]
     path.write_text(body)
     (tmp_path / 'short.csv').write_text('t,u\n0,100\n1\n2,100\n')
     (tmp_path / 'back.csv').write_text('t,u\n0,100\n2,100\n1,100\n')
     key = {'unknown name': 'slipper.ply_inner', 'wrong type': 'aero.rho', 'profile rows missing': 'profile.file',
-           'profile not monotonic': 'profile.file'}.get(kind)
+           'profile not monotonic': 'profile.file', 'misspelled section': 'sled_parms',
+           'no sled_params section': 'no sled_params section'}.get(kind)
     return path, key
 
 
 FILE_FAULTS = ['missing', 'empty', 'invalid yaml', 'unknown name', 'wrong type', 'profile rows missing',
-               'profile not monotonic']
+               'profile not monotonic', 'misspelled section', 'no sled_params section']
 COMMANDS = {'run': ['run', '--config'], 'modes': ['modes', '--config'],
             'sweep': ['sweep', '--set', 'slipper.play_inner=0:0.001:2', '--config'], 'demo': ['demo', '--config']}
 
@@ -282,3 +287,44 @@ def test_the_params_node_refuses_a_bad_file_at_start(tmp_path):
 
 def test_the_reference_configuration_passes_every_check():
     assert check_consistency(defaults()) == []
+
+
+REFERENCE_FILE = str(REPO / 'config' / 'holloman_1961.yaml')
+BAD_ARGUMENTS = {  # what the one line must say
+    'a rate the disk cannot take': (['run', '--config', REFERENCE_FILE, '--rate-hz', '1e9', '--out', 'b'], 'rate_hz'),
+    'no rate at all': (['run', '--config', REFERENCE_FILE, '--rate-hz', '0', '--out', 'b'], 'rate_hz'),
+    'a filter at Nyquist': (['run', '--config', REFERENCE_FILE, '--set', 'instruments.bandwidth_hz=500', '--out', 'b'],
+                            'below half the sample rate'),
+    'a speed past any sled': (['modes', '--config', REFERENCE_FILE, '--speed', '1e300'], 'speed'),
+    'an SRS of 1e8 frequencies an octave': (['srs', str(REPO / 'bags' / 'reference'), '--station', 'nose',
+                                             '--per-octave', '100000000'], 'station'),
+    'a grid of 1e8 cases': (['sweep', '--config', REFERENCE_FILE, '--set', 'slipper.play_inner=0:0.01:10000',
+                             '--set', 'slipper.play_outer=0:0.01:10000', '--out', 's.csv'], '1e+08 cases'),
+    'a scheduler that is not Dask': (['sweep', '--config', REFERENCE_FILE, '--set', 'slipper.play_inner=1e-4,2e-4',
+                                      '--scheduler', 'foo://x', '--out', 't.csv'], 'foo://x'),
+    'a sweep that is not a CSV': (['sweep', '--config', REFERENCE_FILE, '--set', 'slipper.play_inner=1e-4,2e-4',
+                                   '--out', 'sweeps/play'], '.csv'),
+    'a plot in no folder': (['analyze', str(REPO / 'bags' / 'reference'), '--plot', 'nowhere/x.png'], 'nowhere'),
+    'a dangling link as the bag': (['run', '--config', REFERENCE_FILE, '--out', 'dangling'], 'exists already'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_ARGUMENTS))
+def test_bad_arguments_get_one_line_status_2_and_nothing_on_disk(tmp_path, case):
+    args, fragment = BAD_ARGUMENTS[case]
+    (tmp_path / 'dangling').symlink_to(tmp_path / 'no-such-target')
+    before = sorted(p.name for p in tmp_path.iterdir())
+    result = sled(*args, cwd=tmp_path, timeout=120)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert fragment in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing made, nothing changed
+
+
+def test_the_demo_refuses_a_filter_at_nyquist_before_starting_a_node(tmp_path):
+    config = tmp_path / 'nyquist.yaml'
+    config.write_text(to_parameter_yaml(resolve({'instruments.bandwidth_hz': 500.0})))
+    result = sled('demo', '--config', config, '--out-dir', tmp_path / 'bags', timeout=120)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert 'below half the sample rate' in result.stderr
+    assert not (tmp_path / 'bags').exists()

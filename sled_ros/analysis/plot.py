@@ -13,9 +13,25 @@ import numpy as np  # noqa: E402
 from scipy import signal  # noqa: E402
 
 from ..model.profile import PHASE_NAMES  # noqa: E402
+from ..model.units import ConfigError  # noqa: E402
 from .report import phases_from_accel  # noqa: E402
 
 PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
+
+
+def save(fig, path: str | Path) -> Path:
+    """Write the figure to `path` (PNG) and close it. Only the file asked for is made: its folder
+    must exist (ConfigError, as for any write that fails)."""
+    path = Path(path)
+    try:
+        if not path.parent.is_dir():
+            raise ConfigError(f'{path}: no folder {path.parent} to write the plot into')
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot write the plot: {exc.strerror or exc}') from None
+    finally:
+        plt.close(fig)
+    return path
 
 # Fig. 11, top to bottom: (telemetry key, label, unit, scale from SI)
 LATERAL_TRACES = [
@@ -94,11 +110,7 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
                  + (f'; front dominant {front["dominant_hz"]:.2f} Hz, peak {front["peak"] / 1e3:.2f} kN' if front else ''),
                  fontsize=11)
     fig.subplots_adjust(left=0.2, right=0.9, top=0.94, bottom=0.05, hspace=0.3 if stations else 0.12)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def _plot_station_spectra(ax, stations: Mapping[str, Mapping]) -> None:
@@ -161,9 +173,7 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
         ax_force.set_title(title, fontsize=10)
         out = path.with_name(f'{path.stem}_{name}.png')
         fig.tight_layout()
-        fig.savefig(out, dpi=110)
-        plt.close(fig)
-        written.append(out)
+        written.append(save(fig, out))
     return written
 
 
@@ -201,7 +211,5 @@ def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Pat
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 

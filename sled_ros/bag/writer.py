@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 import yaml
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import StoragePlugin, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
 from ..telemetry.cdr import TYPESTORE
@@ -53,7 +53,7 @@ class BagWriter:
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {", ".join(STORAGES)}, not {storage!r}')
         self.path = Path(path)
-        if self.path.exists():
+        if self.path.exists() or self.path.is_symlink():  # a dangling link too: it names something
             raise BagError(f'{self.path}: exists already; a bag is never overwritten')
         if compress and storage != 'mcap':
             raise BagError('compression needs the mcap storage')
@@ -90,8 +90,8 @@ class BagWriter:
             self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         try:
             self._writer.open()
-        except OSError as exc:
-            raise BagError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+        except (OSError, WriterError) as exc:
+            raise BagError(f'{self.path}: cannot create: {getattr(exc, "strerror", None) or exc}') from None
         self._connections = {}
         for topic, (msgtype, qos) in self._topics.items():
             self._connect(topic, msgtype, qos)

@@ -73,6 +73,15 @@ def station_acceleration(channels, station: Station) -> np.ndarray:
     return out
 
 
+def sensor_problem(cfg, rate_hz: float) -> str | None:
+    """Why the configuration's accelerometers cannot sample at rate_hz (None when they can):
+    the anti-alias corner must lie below half the sample rate."""
+    bandwidth = cfg['instruments.bandwidth_hz']
+    if bandwidth >= rate_hz / 2:
+        return f'instruments.bandwidth_hz ({bandwidth:g} Hz) must be below half the sample rate ({rate_hz / 2:g} Hz)'
+    return None
+
+
 class SensorModel:
     """One station's accelerometer (three axes): filter, noise, clipping, with state."""
 
@@ -82,9 +91,9 @@ class SensorModel:
             raise ValueError(f'rate_hz must be positive, not {rate_hz}')
         if noise_density < 0 or bandwidth_hz < 0 or range_ < 0:
             raise ValueError('noise_density, bandwidth_hz and range must be >= 0')
-        if bandwidth_hz >= rate_hz / 2:
-            raise ValueError(f'instruments.bandwidth_hz ({bandwidth_hz:g} Hz) must be below half the sample rate '
-                             f'({rate_hz / 2:g} Hz)')
+        problem = sensor_problem({'instruments.bandwidth_hz': bandwidth_hz}, rate_hz)
+        if problem:
+            raise ValueError(problem)
         self.rate_hz = float(rate_hz)
         self.sigma = noise_density * np.sqrt(rate_hz / 2.0)  # the one-sided density over 0 .. fs/2
         self.range = range_

@@ -139,6 +139,8 @@ MAX_STATIONS = 16
 
 SPEC: dict[str, ParamSpec] = {s.name: s for s in SPECS}
 NODE_NAME = 'sled_params'
+# the nodes a parameter file may configure (its top-level sections; '/**' is every node)
+NODE_NAMES = (NODE_NAME, 'sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove')
 
 
 def station_spec(name: str) -> ParamSpec | None:
@@ -372,6 +374,26 @@ def parse_parameters(text: str, node: str, source: str = 'configuration') -> dic
     return merged
 
 
+def check_sections(path: str | Path) -> None:
+    """A sled parameter file has a sled_params (or '/**') section and no section for a node
+    that does not exist (a misspelled one would be silently ignored): ConfigError naming
+    the sections it has."""
+    try:
+        doc = load_yaml(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return  # read_parameter_file says what is wrong with it
+    if not isinstance(doc, Mapping):
+        return
+    known = {*NODE_NAMES, *(f'/{n}' for n in NODE_NAMES), '/**'}
+    sections = ', '.join(map(str, doc)) or 'none'
+    unknown = [str(s) for s in doc if s not in known]
+    if unknown:
+        raise ConfigError(f'{path}: unknown section {unknown[0]!r}: a parameter file configures '
+                          f'{", ".join(NODE_NAMES)} or /** (it has {sections})')
+    if not {NODE_NAME, f'/{NODE_NAME}', '/**'} & set(doc):
+        raise ConfigError(f'{path}: no {NODE_NAME} section (it has {sections})')
+
+
 def load_config(path: str | Path) -> dict[str, Any]:
     """The complete, checked sled configuration from a parameter file (section sled_params).
 
@@ -379,6 +401,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
     Relative `profile.file` / `rail.file` paths are taken relative to the parameter file.
     """
     path = Path(path)
+    check_sections(path)
     values = read_parameter_file(path, NODE_NAME)
     values.pop('use_sim_time', None)  # a standard ROS parameter every node has
     for key in ('profile.file', 'rail.file'):

@@ -26,7 +26,6 @@ from ..telemetry import cdr, topics
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
-FOXGLOVE = 'sled_foxglove'
 LATCHED = (topics.CONFIG,)  # sent again to each client that subscribes
 VIEW_DEPTH = 1000  # history of each subscription (1 s of samples at 1 kHz)
 
@@ -52,7 +51,7 @@ class _Listener:
 
 class FoxgloveNode(wiring.SledNode):
     def __init__(self, **kwargs):
-        super().__init__(FOXGLOVE, **kwargs)
+        super().__init__(topics.FOXGLOVE, **kwargs)
         d = wiring.simple_descriptor
         fixed = {'read_only': True}  # the server is bound at start-up
         self.declare_parameter('address', '127.0.0.1', d(str, 'interface to serve on (0.0.0.0: all of them, '
@@ -80,7 +79,7 @@ class FoxgloveNode(wiring.SledNode):
             self.server = foxglove.start_server(name='sled_ros', host=address, port=port, context=self._foxglove,
                                                 server_listener=_Listener(self))
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types (address in use, ...)
-            raise RuntimeError(f'{FOXGLOVE}: cannot serve on {address}:{port}: {exc}') from None
+            raise RuntimeError(f'{topics.FOXGLOVE}: cannot serve on {address}:{port}: {exc}') from None
         self.port = self.server.port
         self.url = f'ws://{address}:{self.port}'
         self.get_logger().info(f'Foxglove WebSocket server on {self.url}: in the Foxglove app, Open connection, '

@@ -27,7 +27,7 @@ class ParamsNode(wiring.SledNode):
         path = self.declare_parameter(
             'config_file', str(default_file or ''),
             wiring.simple_descriptor(str, 'parameter file loaded at start (section sled_params); '
-                                  '--params-file overrides apply on top')).value
+                                  '--params-file overrides apply on top', read_only=True)).value
         try:
             base = load_config(path) if path else load_config(default_file) if default_file else None
         except ConfigError as exc:

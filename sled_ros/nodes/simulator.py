@@ -35,13 +35,12 @@ from ..telemetry import diagnostics as diag, topics
 from ..model.channels import DEFAULT_MODEL
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
-from ..model.simulation import MODELS, Simulation
+from ..model.simulation import MAX_RATE_HZ, MODELS, Simulation
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
 from .config_follower import qualified
 
-MAX_RATE_HZ = 20000.0
 # Paced runs publish each sample at its time: past this many samples per wall second this
 # machine's simulator no longer keeps up (bench/stream.py: 20 % of a core at 1000 /s), and
 # rather than fall behind it refuses. time_scale 0 has no such limit (flow control).
@@ -256,6 +255,16 @@ class SimulatorNode(wiring.SledNode):
             self._publish_status()
         return response
 
+    def _autostarted(self) -> bool:
+        """Start the run autostart waited for (the lock is held); a configuration that cannot run
+        is reported (the log, ERROR on /diagnostics) and the node waits for ~/start."""
+        started, message = self._start()
+        if not started:
+            self.get_logger().error(message)
+            self._diag.publish(diag.diagnostic_array(0, [diag.status(
+                topics.SIMULATOR, diag.ERROR, message, {'run_id': '', 'state': 'idle', **self._node_values()})]))
+        return started
+
     def _start(self) -> tuple[bool, str]:
         """Begin or resume a run (the lock is held)."""
         if self._running:
@@ -271,10 +280,9 @@ class SimulatorNode(wiring.SledNode):
 
     def _new_run(self) -> None:
         run_id = topics.new_run_id()
-        self._sim = Simulation(self._cfg, model=self.get_parameter('model').value,
-                               rate_hz=self.get_parameter('rate_hz').value)
-        self._stream = TelemetryStream(self._sim, run_id, extra_values=self._node_values)
-        self._ahead = Lookahead(self._stream)
+        sim = Simulation(self._cfg, model=self.get_parameter('model').value, rate_hz=self.get_parameter('rate_hz').value)
+        stream = TelemetryStream(sim, run_id, extra_values=self._node_values)  # checks the sensors at this rate
+        self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
         self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
@@ -346,14 +354,14 @@ class SimulatorNode(wiring.SledNode):
                     if self._autostart and self._subscribed():
                         if self.config_source == topics.PARAMS:
                             self._autostart = False
-                            self._start()
-                            break
-                        if time.monotonic() >= self._wait_until:
+                            if self._autostarted():
+                                break
+                        elif time.monotonic() >= self._wait_until:
                             self._autostart = False
                             self.get_logger().warning(f'no {topics.PARAMS} within config_wait_s: running the reference '
                                                       'configuration (config/holloman_1961.yaml)')
-                            self._start()
-                            break
+                            if self._autostarted():
+                                break
                     self._cond.wait(timeout=0.05)
                 self._parked.clear()
                 if self._closing:

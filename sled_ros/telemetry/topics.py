@@ -10,10 +10,10 @@ import secrets
 from datetime import datetime
 from typing import Sequence
 
-from ..model.parameters import NODE_NAME as PARAMS  # noqa: F401  (a node name, as on the wire)
+from ..model.parameters import NODE_NAMES
 from ..model.parameters import STATION_NAME
 
-SIMULATOR, ANALYZER, RECORDER, FOXGLOVE = 'sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove'
+PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE = NODE_NAMES  # the nodes' names
 
 CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
 CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
