@@ -413,6 +413,24 @@ def test_reset_with_autostart_begins_a_new_run_and_the_old_bag_closes_at_once(ro
         [topics.SLIPPERS])])['stamp']
     assert len(stamps) > 400
     assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]  # the old run alone
+    counts = {name: topic.count for name, topic in Bag(rec.closed[0]).topics.items() if topics.is_sample_topic(name)}
+    for topic in (topics.ODOM, topics.ACCEL, topics.imu_topic('nose'), topics.imu_topic('payload')):
+        assert counts[topic] == len(stamps), topic  # every sample whole, the last one too
+
+
+def test_a_run_s_bag_ends_with_the_run(ros, tmp_path):
+    """The simulator repeats its last status after the run (at least once a wall second): the
+    bag ends with the status that ended the run and its last samples, nothing after."""
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path)))
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
+    ros.wait_for(lambda: sim.finished and rec.closed, 60, 'the run and its bag')
+    logged = list(Bag(rec.closed[0]).messages())
+    ends = [i for i, (topic, _, raw) in enumerate(logged) if topic == topics.DIAGNOSTICS and any(
+        s.name == 'sled_simulator' and {kv.key: kv.value for kv in s.values}.get('state') == 'finished'
+        for s in cdr.deserialize(raw, topics.DIAGNOSTICS).status)]
+    assert len(ends) == 1  # the status that ended it, not its repeats
+    assert all(topics.is_sample_topic(topic) for topic, _, _ in logged[ends[0] + 1:])  # then only its last samples
 
 
 def test_sled_srs_of_a_recorded_station(tmp_path):

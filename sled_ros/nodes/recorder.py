@@ -31,11 +31,12 @@ from . import config_follower, spinner, wiring
 
 
 def stamped(topic: str) -> bool:
-    """A sample topic: a stamp at bytes 4..12 says which run a message belongs to."""
-    return topic in topics.SAMPLE_TOPICS or topics.is_imu_topic(topic)
+    """A sample topic (topics.is_sample_topic): a stamp at bytes 4..12 says which run a
+    message belongs to."""
+    return topics.is_sample_topic(topic)
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
 PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
-END_GRACE_S = 1.0  # after a run's end, wait this long (and for 0.5 s of quiet) before closing its bag
+END_GRACE_S = 1.0  # after a run's end, its last sample's messages are waited for this long at most [s]
 SAFE_NAME = re.compile(r'[^A-Za-z0-9._-]')
 
 
@@ -87,6 +88,8 @@ class RecorderNode(wiring.SledNode):
         self._bag: BagWriter | None = None
         self._run_id: str | None = None  # the run being recorded
         self._ended_at: float | None = None  # monotonic time its end was announced
+        self._end_stamp: int | None = None  # the stamp of its last sample [ns], once announced
+        self._next_run: tuple[str, int] | None = None  # a run that began while the last one's bag ends
         self._last_stamp: dict[str, int] = {}  # per topic, the newest sample stamp of the run being recorded
         self._last_message = time.monotonic()
         self._pending: list[tuple[str, int, bytes, float]] = []  # waiting for a run id (with their arrival)
@@ -202,18 +205,22 @@ class RecorderNode(wiring.SledNode):
         self._last_message = time.monotonic()
         if topic == topics.CONFIG:
             self._config = (t, raw)
-        if topic == topics.DIAGNOSTICS:
-            self._on_status(raw, t)
+        ending = self._end_stamp is not None  # the run's end was announced before this message
+        status_of = self._on_status(raw, t) if topic == topics.DIAGNOSTICS else None
         if not self._recording:
             return
         stamp = _stamp(raw) if stamped(topic) else None
         if self._bag is not None:
-            if stamp is not None and stamp < self._last_stamp.get(topic, -1):
+            going_back = stamp is not None and stamp < self._last_stamp.get(topic, -1)  # another run's
+            if ending and stamp is None and status_of == self._run_id:
+                return  # the run is over: its bag ends with it (no repeated statuses after it)
+            if going_back and not ending:
                 self._close_bag('its stamps went back: another run')  # the new run's first samples
-            else:
+            elif not going_back and not (ending and stamp is None):  # (the rest waits for the next run)
                 if stamp is not None:
                     self._last_stamp[topic] = stamp
                 self._bag.write(topic, t, raw)
+                self._close_if_whole()
                 return
         if stamp is not None and self._done_run is not None and stamp > self._done_last_stamp.get(topic, -1):
             return  # a straggler of the run whose bag is closed
@@ -223,7 +230,10 @@ class RecorderNode(wiring.SledNode):
                 self._pending_since = now  # run_wait_s counts from here, not from an idle status
             self._pending.append((topic, t, raw, now))
 
-    def _on_status(self, raw: bytes, t: int) -> None:
+    def _on_status(self, raw: bytes, t: int) -> str | None:
+        """Follow the simulator's statuses: a run begins, ends, is reset. Returns the run id
+        the message speaks of (None for other nodes' statuses)."""
+        named = None
         for status in cdr.deserialize(raw, topics.DIAGNOSTICS).status:
             if status.name != topics.SIMULATOR:
                 continue
@@ -231,19 +241,33 @@ class RecorderNode(wiring.SledNode):
             run_id, state = values.get('run_id'), values.get('state')
             if not run_id:
                 continue
+            named = run_id
             if run_id != self._run_id and run_id != self._done_run and state == 'running':
-                self._open_bag(run_id, t)
-            elif run_id == self._run_id and state == 'reset':
-                self._close_bag('the run was reset')  # nothing more of it will come
-            elif run_id == self._run_id and state in ('finished', 'diverged') and self._ended_at is None:
+                if self._end_stamp is not None:  # the last run's bag takes its last samples first
+                    self._next_run = (run_id, t)
+                else:
+                    self._open_bag(run_id, t)
+            elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
+                # the status names the next sample, the run has published those before it
+                samples, t_s = int(values.get('sample', 0)), float(values.get('t_s', 0.0))
+                self._end_stamp = round((samples - 1) * t_s / samples * 1e9) if samples > 0 else -1
                 self._ended_at = time.monotonic()
+        return named
+
+    def _close_if_whole(self) -> None:
+        """Close the bag of a run that has ended once every reliable sample topic in it has the
+        run's last sample (a topic's messages may come after the status that ends the run)."""
+        if self._end_stamp is None or self._bag is None:
+            return
+        if all(stamp >= self._end_stamp - 1000 for topic, stamp in self._last_stamp.items() if topic != topics.CLOCK):
+            self._close_bag('the run ended')
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
         if self._bag is not None:
             self._bag.maybe_flush()
-            if self._ended_at is not None and now - self._ended_at > END_GRACE_S and now - self._last_message > 0.5:
-                self._close_bag('the run ended')
+            if self._ended_at is not None and now - self._ended_at > END_GRACE_S:
+                self._close_bag('the run ended (some of its last samples never came)')
         elif self._pending_since is None:
             # no samples yet: statuses and parameter events from before a run are not kept for
             # long (the bag starts with the latest /sled/config, which sums them up)
@@ -274,7 +298,7 @@ class RecorderNode(wiring.SledNode):
                               split_size_bytes=int(self.get_parameter('split_size_mb').value * 1e6))
         for topic, (msgtype, qos) in list(self._types.items()):  # a copy: the executor thread adds to it
             self._bag.add_topic(topic, msgtype, qos)
-        self._run_id, self._ended_at, self._last_stamp, self._done_run = run_id, None, {}, None
+        self._run_id, self._ended_at, self._end_stamp, self._last_stamp, self._done_run = run_id, None, None, {}, None
         self._done_last_stamp = {}
         self.bags.append(path)
         self.get_logger().info(f'recording {run_id} to {path}')
@@ -288,7 +312,7 @@ class RecorderNode(wiring.SledNode):
 
     def _close_bag(self, why: str) -> None:
         bag = self._bag
-        self._done_run, self._run_id, self._ended_at = self._run_id, None, None
+        self._done_run, self._run_id, self._ended_at, self._end_stamp = self._run_id, None, None, None
         self._done_last_stamp, self._last_stamp = self._last_stamp, {}
         if bag is not None:
             self._single_bag_done = True
@@ -296,6 +320,9 @@ class RecorderNode(wiring.SledNode):
             self._bag = None
             self.closed.append(bag.path)
             self.get_logger().info(f'closed {bag.path} ({bag.count} messages, {bag.bytes / 1e6:.1f} MB): {why}')
+        if self._next_run is not None:  # the run that began meanwhile: its bag, with what was held for it
+            (run_id, t), self._next_run = self._next_run, None
+            self._open_bag(run_id, t)
 
     def _fail(self, reason: str) -> None:
         """A write failed (a full disk, say): report it, keep what is on disk, stop recording."""
@@ -315,6 +342,7 @@ class RecorderNode(wiring.SledNode):
         with self._lock:
             self._drain()
             was = self._bag.path if self._bag else None
+            self._next_run = None  # no new bag: recording stops
             self._close_bag('stopped')
             self._recording = False
         response.success, response.message = True, f'closed {was}' if was else 'stopped (no bag open)'
@@ -351,6 +379,7 @@ class RecorderNode(wiring.SledNode):
         with self._lock:
             try:
                 self._drain()
+                self._next_run = None
                 self._close_bag('shutdown')
             except BagError as exc:
                 self._fail(str(exc))
