@@ -77,7 +77,9 @@ sled_params:
       stations: [nose, payload]
       nose: {x: 2.6, y: 0.0, z: 0.3}        # ahead of the front slipper beam [m, body axes]
       payload: {x: 0.4, y: 0.0, z: 0.25}    # the guidance package under test, near the c.g.
-      noise_density: 0.0            # m/s^2/sqrt(Hz), one-sided
+      noise_density: 0.0            # m/s^2/sqrt(Hz), one-sided, before the filter
+      bias: 0.0                     # turn-on bias, standard deviation [m/s^2]
+      bias_walk: 0.0                # bias random walk [m/s^2/sqrt(s)]
       bandwidth_hz: 0.0             # anti-alias corner; 0: none
       range: 0.0                    # full scale [m/s^2]; 0: no clipping
       seed: 0

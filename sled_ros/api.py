@@ -245,7 +245,8 @@ SRS_AXES = ('along', 'lateral', 'vertical')
 
 
 def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmin: float = 5.0,
-        fmax: float | None = None, per_octave: int = 12, plot: PathLike | None = None) -> dict[str, Any]:
+        fmax: float | None = None, per_octave: int = 12, plot: PathLike | None = None, keep_static: bool = False,
+        pseudo_velocity: bool = False) -> dict[str, Any]:
     """The absolute-acceleration shock response spectrum of a station's recorded acceleration.
 
     Parameters
@@ -262,13 +263,20 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
     per_octave : int
         Natural frequencies per octave, 1 to MAX_PER_OCTAVE.
     plot : path, optional
-        A log-log PNG of the spectrum.
+        A log-log PNG of the spectrum (a tripartite one of the pseudo-velocity with
+        `pseudo_velocity`).
+    keep_static : bool
+        Count the record's first level (gravity, the steady acceleration it starts in) as
+        part of the response (sled_ros.analysis.srs: its conventions).
+    pseudo_velocity : bool
+        Add ``pseudo_velocity`` [m/s], maximax / (2 pi fn).
 
     Returns
     -------
     dict
-        ``station``, ``axis``, ``q``, ``samples``, ``rate_hz`` [Hz], ``frequencies_hz``
-        [Hz], ``maximax``, ``positive``, ``negative`` [m/s^2] (and ``plot``).
+        ``station``, ``axis``, ``q``, ``samples``, ``rate_hz`` [Hz], ``keep_static``,
+        ``frequencies_hz`` [Hz], ``maximax``, ``positive``, ``negative`` [m/s^2] (and
+        ``pseudo_velocity``, ``plot``).
     """
     from .analysis.recorded import read_station
     from .analysis.srs import octave_frequencies, shock_response_spectrum
@@ -287,14 +295,18 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         raise ConfigError(f'q must be more than 0.5, not {q:g}')
     if not 1 <= per_octave <= MAX_PER_OCTAVE:
         raise ConfigError(f'per_octave must be from 1 to {MAX_PER_OCTAVE}, not {per_octave}')
-    spectrum = shock_response_spectrum(accel[:, SRS_AXES.index(axis)], fs, octave_frequencies(fmin, fmax, per_octave), q)
-    result = {'station': station, 'axis': axis, 'q': q, 'samples': len(t), 'rate_hz': fs,
+    spectrum = shock_response_spectrum(accel[:, SRS_AXES.index(axis)], fs, octave_frequencies(fmin, fmax, per_octave), q,
+                                       keep_static=keep_static)
+    result = {'station': station, 'axis': axis, 'q': q, 'samples': len(t), 'rate_hz': fs, 'keep_static': keep_static,
               'frequencies_hz': spectrum.frequencies_hz.tolist(), 'maximax': spectrum.maximax.tolist(),
               'positive': spectrum.positive.tolist(), 'negative': spectrum.negative.tolist()}
+    if pseudo_velocity:
+        result['pseudo_velocity'] = spectrum.pseudo_velocity.tolist()
     if plot:
-        from .analysis.plot import plot_srs
-        result['plot'] = str(plot_srs({f'{station}, {axis}': spectrum}, plot,
-                                      f'{bag}: shock response spectrum, Q {q:g}, 1/{per_octave} octave'))
+        from .analysis import plot as plots
+        title = f'{bag}: shock response spectrum, Q {q:g}, 1/{per_octave} octave'
+        draw = plots.plot_tripartite if pseudo_velocity else plots.plot_srs
+        result['plot'] = str(draw({f'{station}, {axis}': spectrum}, plot, title))
     return result
 
 

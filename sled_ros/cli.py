@@ -131,7 +131,8 @@ def cmd_analyze(args) -> int:
 # ---- sled srs --------------------------------------------------------------------------
 def cmd_srs(args) -> int:
     with _bad_input():
-        result = api.srs(args.bag, args.station, args.axis, args.q, args.fmin, args.fmax, args.per_octave, args.plot)
+        result = api.srs(args.bag, args.station, args.axis, args.q, args.fmin, args.fmax, args.per_octave, args.plot,
+                         keep_static=args.keep_static, pseudo_velocity=args.pseudo_velocity)
     if args.json:
         _emit_json({k: v for k, v in result.items() if k not in ('samples', 'rate_hz')})
         return 0
@@ -139,9 +140,10 @@ def cmd_srs(args) -> int:
     print(f'{args.bag}: station {args.station}, {args.axis} axis, Q {args.q:g}, {result["samples"]} samples at '
           f'{result["rate_hz"]:g} Hz')
     print(f'maximax peak {result["maximax"][top]:.4g} m/s^2 at {result["frequencies_hz"][top]:.4g} Hz')
-    print('  f [Hz]    maximax   positive   negative  [m/s^2]')
-    for row in zip(result['frequencies_hz'], result['maximax'], result['positive'], result['negative']):
-        print(f'{row[0]:8.2f} {row[1]:10.4g} {row[2]:10.4g} {row[3]:10.4g}')
+    pv = result.get('pseudo_velocity')
+    print('  f [Hz]    maximax   positive   negative  [m/s^2]' + ('   PV [m/s]' if pv else ''))
+    for i, row in enumerate(zip(result['frequencies_hz'], result['maximax'], result['positive'], result['negative'])):
+        print(f'{row[0]:8.2f} {row[1]:10.4g} {row[2]:10.4g} {row[3]:10.4g}' + (f' {pv[i]:10.4g}' if pv else ''))
     if args.plot:
         print(f'plot: {result["plot"]}')
     return 0
@@ -297,6 +299,10 @@ def build_parser() -> argparse.ArgumentParser:
     srs.add_argument('--fmin', type=float, default=5.0, help='lowest natural frequency [Hz] (default 5)')
     srs.add_argument('--fmax', type=float, help='highest [Hz] (default: a fifth of the sample rate)')
     srs.add_argument('--per-octave', type=int, default=12, help='frequencies per octave (default 12)')
+    srs.add_argument('--keep-static', action='store_true',
+                     help="count the record's first level (gravity, a steady acceleration) in the response")
+    srs.add_argument('--pseudo-velocity', action='store_true',
+                     help='add the pseudo-velocity [m/s]; the plot becomes a tripartite one')
     srs.add_argument('--json', action='store_true')
     srs.add_argument('--plot', metavar='PNG', help='the spectrum, log-log')
     srs.set_defaults(func=cmd_srs)

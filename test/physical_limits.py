@@ -72,6 +72,8 @@ LIMITS = {
     # accelerometers: a noise density, a corner, a full scale (none with 0)
     'instruments.noise_density': (0.0, CLOSED, 100.0, CLOSED, 'none to a very poor sensor'),
     'instruments.bandwidth_hz': (0.0, CLOSED, 1e5, CLOSED, 'none, or a corner'),
+    'instruments.bias': (0.0, CLOSED, 1e3, CLOSED, 'none to a hundred g: a broken sensor'),
+    'instruments.bias_walk': (0.0, CLOSED, 100.0, CLOSED, 'none to a very poor sensor'),
     'instruments.range': (0.0, CLOSED, 1e7, CLOSED, 'none, or a full scale'),
     'instruments.seed': (0, CLOSED, 2**31 - 1, CLOSED, 'a 32-bit signed seed'),
     'instruments.nose.x': (-50.0, CLOSED, 50.0, CLOSED, 'on a sled'),

@@ -84,7 +84,7 @@ def test_modes_reports_the_unstable_case():
     (lambda d: ['run', '--config', REFERENCE, '--out', d], 'exists already'),
     (lambda d: ['run'], 'required: --config'),
     (lambda d: ['modes', '--config', REFERENCE, '--speed', 'fast'], 'invalid float value'),
-    (lambda d: ['modes', '--config', REFERENCE, '--speed', 'nan'], 'finite'),
+    (lambda d: ['modes', '--config', REFERENCE, '--speed', 'nan'], 'speed must be from 0 to 3000 m/s'),
     (lambda d: ['fly'], 'invalid choice'),
 ])
 def test_bad_input_gives_one_line_and_exit_status_2(tmp_path, make_args, fragment):

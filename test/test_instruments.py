@@ -6,7 +6,7 @@ import pytest
 from scipy.signal import welch
 
 from sled_ros.model import Simulation
-from sled_ros.model.instruments import SensorModel, Station, station_acceleration
+from sled_ros.model.instruments import SensorModel, Station, body_rates, specific_force, station_acceleration
 
 NOSE = Station('nose', 2.4, 0.3, 0.5)
 
@@ -122,4 +122,61 @@ def test_the_imu_messages_carry_the_fields_the_docs_give():
         assert list(m.orientation_covariance) == [-1.0] + [0.0] * 8
         assert list(m.angular_velocity_covariance) == [0.0] * 9
         assert np.diag(np.reshape(m.linear_acceleration_covariance, (3, 3))) == pytest.approx([variance] * 3)
-        assert (m.angular_velocity.y, m.angular_velocity.z) == (o.twist.twist.angular.y, o.twist.twist.angular.z)
+        theta, psid = 2 * np.arcsin(o.pose.pose.orientation.y / np.cos(np.arctan2(
+            o.pose.pose.orientation.z, o.pose.pose.orientation.w))), o.twist.twist.angular.z  # (no roll)
+        assert (m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z) == pytest.approx(
+            (-psid * np.sin(theta), o.twist.twist.angular.y, psid * np.cos(theta)), abs=1e-12)  # body rates
+
+
+def test_a_sled_at_rest_reads_one_g_up_on_every_station():
+    """REP-145: an accelerometer reads specific force, +9.80665 m/s^2 on z at rest (constant
+    speed, straight rails, no wind: nothing moves but the along-track position)."""
+    sim = Simulation({'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 0.2, 'rail.amplitude': 0.0,
+                      'rail.vertical_amplitude': 0.0}, model='both')
+    block = sim.run()
+    for station in (NOSE, Station('tail', -3.0, 0.5, -0.2)):
+        force = specific_force(block, station)
+        assert np.abs(force[:, :2]).max() == 0.0
+        assert force[:, 2] == pytest.approx(9.80665, abs=1e-12)
+
+
+def test_the_gyro_reads_the_body_rates():
+    """R^T dR/dt = [omega]x: the body rates from finite differences of the orientation."""
+    rate = 20000.0
+    sim = Simulation({'initial.psi': 0.004, 'initial.theta': 0.004, 'profile.u0': 300.0, 'profile.u_max': 300.0,
+                      'profile.hold_s': 0.2}, model='both', rate_hz=rate)
+    b = sim.run()
+    rotations = np.array([rotation(psi, th) for psi, th in zip(b['psi'], b['theta'])])
+    derivative = (rotations[2:] - rotations[:-2]) * rate / 2
+    skew = np.einsum('nji,njk->nik', rotations[1:-1], derivative)
+    fd = np.column_stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]])
+    ours = body_rates(b)[1:-1]
+    assert np.abs(fd - ours).max() < 1e-3 * np.abs(ours).max()
+
+
+def test_the_noise_is_filtered_with_the_signal():
+    """Noise enters before the anti-alias filter, as in a real sensor: above the corner it falls
+    with the signal, and the covariance the messages carry is what comes out."""
+    sensor = SensorModel(1000.0, noise_density=0.02, bandwidth_hz=100.0, seed=3)
+    out = sensor(np.zeros((200_000, 3)))
+    f, psd = welch(out[:, 1], fs=1000.0, nperseg=4096)
+    assert psd[(f > 50) & (f < 80)].mean() == pytest.approx(0.02**2, rel=0.15)  # in band: the density
+    assert psd[(f > 300) & (f < 450)].mean() < 0.01 * 0.02**2  # far above: filtered (4 poles)
+    assert out[1000:].var(axis=0) == pytest.approx([sensor.covariance] * 3, rel=0.05)
+
+
+def test_the_turn_on_bias_is_drawn_once_and_walks_as_asked():
+    """Over 400 sensors (seeds): the turn-on bias has the standard deviation asked and holds
+    still; with a walk, the bias' variance after t is bias_walk^2 t."""
+    fixed = np.array([SensorModel(100.0, bias=0.5, seed=s)(np.zeros((50, 3))) for s in range(400)])
+    assert np.ptp(fixed, axis=1).max() == 0.0  # constant over each run
+    assert fixed[:, 0, :].std() == pytest.approx(0.5, rel=0.1)
+    walking = np.array([SensorModel(100.0, bias_walk=0.1, seed=s)(np.zeros((400, 3))) for s in range(400)])
+    assert walking[:, -1, :].var() == pytest.approx(0.1**2 * 4.0, rel=0.15)  # 400 samples at 100 Hz: 4 s
+
+
+def test_with_bias_and_noise_zero_the_sequences_of_the_noise_are_those_of_before():
+    """The bias draws from generators of its own: a run's noise does not change with it."""
+    plain = SensorModel(1000.0, noise_density=0.02, seed=5)(np.zeros((100, 3)))
+    biased = SensorModel(1000.0, noise_density=0.02, seed=5, bias=0.3)(np.zeros((100, 3)))
+    assert np.ptp(biased - plain, axis=0).max() < 1e-12  # a constant apart

@@ -36,7 +36,10 @@ def oscillator_peaks(fn, q, t_eval):
 def test_each_oscillator_agrees_with_an_independent_integration(fn):
     t, pulse = half_sine()
     spectrum = shock_response_spectrum(pulse, FS, [fn], q=10.0)
-    high, low = oscillator_peaks(fn, 10.0, t)  # at the same instants: peaks between samples are not the point
+    # at the same instants (peaks between samples are not the point), the record and the
+    # free response after it: 1.5 periods of the oscillator, the docs' residual
+    t = np.arange(len(t) + int(np.ceil(1.5 * FS / fn))) / FS
+    high, low = oscillator_peaks(fn, 10.0, t)
     assert spectrum.positive[0] == pytest.approx(high, rel=2e-3)
     assert spectrum.negative[0] == pytest.approx(-low, rel=2e-3)
 
@@ -84,3 +87,36 @@ def test_bad_input_is_refused_with_a_reason(bad, reason):
     args = dict(accel=np.ones(10), fs=FS, frequencies_hz=[100.0], q=10.0) | bad
     with pytest.raises(ValueError, match=reason):
         shock_response_spectrum(**args)
+
+
+def test_a_record_that_starts_in_a_steady_acceleration_gets_no_step():
+    """A sled already at 8 g when the record begins: the steady 78.5 m/s^2 is not a shock, so
+    the spectrum is that of the vibration on top of it; with keep_static the oscillators read
+    the steady level too, still without a step (far above the vibration: 78.5 + its amplitude)."""
+    t = np.arange(int(0.5 * FS)) / FS
+    vibration = 5.0 * np.sin(2 * np.pi * 40.0 * t)
+    frequencies = [10.0, 40.0, 400.0, 3000.0]
+    alone = shock_response_spectrum(vibration, FS, frequencies)
+    riding = shock_response_spectrum(78.5 + vibration, FS, frequencies)
+    assert riding.maximax == pytest.approx(alone.maximax, rel=1e-9)
+    kept = shock_response_spectrum(78.5 + vibration, FS, frequencies, keep_static=True)
+    assert kept.positive[-1] == pytest.approx(78.5 + 5.0, rel=0.01)
+    assert kept.negative[-1] == 0.0  # never below zero: 78.5 - 5 at the least
+
+
+def test_the_residual_after_a_record_counts():
+    """A record that ends with its pulse: a 5-Hz oscillator has barely moved by then; its
+    peak comes in the free response after, which the independent integration finds too."""
+    t, pulse = half_sine(record_s=DURATION + 2 / FS)  # the last sample is the pulse's end, 0
+    spectrum = shock_response_spectrum(pulse, FS, [5.0])
+    after = np.arange(len(t) + int(np.ceil(1.5 * FS / 5.0))) / FS
+    high, low = oscillator_peaks(5.0, 10.0, after)
+    assert spectrum.maximax[0] == pytest.approx(max(high, -low), rel=2e-3)
+    within_high, within_low = oscillator_peaks(5.0, 10.0, t)
+    assert spectrum.maximax[0] > 2 * max(within_high, -within_low)  # most of it is the residual
+
+
+def test_pseudo_velocity_is_the_maximax_over_omega():
+    t, pulse = half_sine()
+    spectrum = shock_response_spectrum(pulse, FS, [10.0, 100.0])
+    assert spectrum.pseudo_velocity == pytest.approx(spectrum.maximax / (2 * np.pi * np.array([10.0, 100.0])))

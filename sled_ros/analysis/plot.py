@@ -213,3 +213,29 @@ def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Pat
     fig.tight_layout()
     return save(fig, path)
 
+
+def plot_tripartite(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
+    """Pseudo-velocity SRS on tripartite paper: PV [m/s] against f [Hz], log-log, with the
+    lines of constant peak relative displacement (PV / 2 pi f) and acceleration (PV 2 pi f)."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    f_lo = min(float(s.frequencies_hz.min()) for s in spectra.values())
+    f_hi = max(float(s.frequencies_hz.max()) for s in spectra.values())
+    pv = np.concatenate([s.pseudo_velocity for s in spectra.values()])
+    pv = pv[pv > 0]
+    v_lo, v_hi = (pv.min() / 3, pv.max() * 3) if len(pv) else (1e-3, 1.0)
+    f = np.geomspace(f_lo, f_hi, 50)
+    for decade in range(-8, 6):  # constant displacement 10^d m and acceleration 10^d m/s^2
+        for line, style in ((10.0**decade * 2 * np.pi * f, '#bbbbbb'), (10.0**decade / (2 * np.pi * f), '#dddddd')):
+            ax.loglog(f, line, color=style, lw=0.6, zorder=0)
+    for i, (label, spectrum) in enumerate(spectra.items()):
+        ax.loglog(spectrum.frequencies_hz, spectrum.pseudo_velocity, color=f'C{i}', lw=1.8, label=label)
+    ax.set_xlim(f_lo, f_hi)
+    ax.set_ylim(v_lo, v_hi)
+    ax.set_xlabel('natural frequency [Hz]')
+    ax.set_ylabel('pseudo-velocity [m/s]')
+    ax.set_title(title + '\ngrey: constant displacement (rising) and acceleration (falling), per decade', fontsize=9)
+    ax.grid(True, which='major', alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save(fig, path)
+

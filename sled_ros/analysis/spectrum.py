@@ -59,5 +59,9 @@ def peak(signal: np.ndarray) -> float:
     return float(np.max(np.abs(x))) if len(x) else float('nan')
 
 
-def channel_stats(signal: np.ndarray, rate_hz: float) -> dict[str, float]:
-    return {'dominant_hz': dominant_frequency(signal, rate_hz), 'peak': peak(signal), 'rms': rms(signal)}
+def channel_stats(signal: np.ndarray, rate_hz: float, settled: np.ndarray | None = None) -> dict[str, float]:
+    """dominant_hz [Hz], peak and rms of a channel. The dominant frequency is taken over the
+    `settled` samples only (a boolean mask: the record without its start-up transient; all
+    of it if None); peak and RMS over the whole signal."""
+    steady = signal if settled is None else signal[settled]
+    return {'dominant_hz': dominant_frequency(steady, rate_hz), 'peak': peak(signal), 'rms': rms(signal)}

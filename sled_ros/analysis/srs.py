@@ -10,8 +10,18 @@ wd = w sqrt(1 - zeta^2), E = exp(-zeta w h), K = wd h, C = E cos K, S = E sin K,
     y[n] = (1 - S') x[n] + 2 (S' - C) x[n-1] + (E^2 - S') x[n-2] + 2 C y[n-1] - E^2 y[n-2]
 
 (x the base acceleration, y the oscillator's absolute acceleration). `positive` is the
-largest y, `negative` the largest -y, `maximax` the larger of the two, each over the record
-(pad it with zeros to include the residual response after a short pulse).
+largest y, `negative` the largest -y, `maximax` the larger of the two.
+
+Conventions, as a test engineer reads a shock:
+- The static part is not a shock. A record starts where it starts (a sled already at 8 g, an
+  accelerometer reading 1 g of gravity): the oscillators start at rest in that first level,
+  so no step at t = 0 is invented; the spectrum is of the record less its first value.
+  `keep_static` adds the first value back to every response (the oscillators then read it,
+  as the accelerometer does), still with no step.
+- The residual counts: after the record the oscillators ring on, the base held at its last
+  level, for one and a half periods of the lowest natural frequency, and their peaks there
+  are part of the maximax (primary and residual together).
+- Pseudo-velocity is maximax / (2 pi fn) [m/s], the quantity of a tripartite plot.
 """
 
 from __future__ import annotations
@@ -32,6 +42,14 @@ class Spectrum:
     @property
     def maximax(self) -> np.ndarray:
         return np.maximum(self.positive, self.negative)
+
+    @property
+    def pseudo_velocity(self) -> np.ndarray:
+        """maximax / (2 pi fn) [m/s for a record in m/s^2]."""
+        return self.maximax / (2.0 * np.pi * self.frequencies_hz)
+
+
+RESIDUAL_PERIODS = 1.5  # the free response after the record, in periods of the lowest frequency
 
 
 def octave_frequencies(fmin: float, fmax: float, per_octave: int = 12) -> np.ndarray:
@@ -55,10 +73,30 @@ def smallwood_coefficients(fn: float, fs: float, q: float) -> tuple[np.ndarray, 
     return np.array([1.0 - sp, 2.0 * (sp - c), e**2 - sp]), np.array([1.0, -2.0 * c, e**2])
 
 
-def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0) -> Spectrum:
-    """The SRS of `accel` (sampled at fs [Hz]) at each natural frequency. Oscillators above
-    fs / 2 cannot be represented; a fifth of fs is the usual upper end (ten samples a cycle
-    keep the filter within a fraction of a percent)."""
+def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0, keep_static: bool = False) -> Spectrum:
+    """The SRS of `accel` (sampled at fs [Hz]) at each natural frequency, by the module's
+    conventions (no step at the start, the residual included). Oscillators above fs / 2
+    cannot be represented; a fifth of fs is the usual upper end (ten samples a cycle keep the
+    filter within a fraction of a percent).
+
+    Parameters
+    ----------
+    accel : array of n >= 2
+        The base acceleration [m/s^2].
+    fs : float
+        Its sample rate [Hz].
+    frequencies_hz : array
+        Natural frequencies, in (0, fs / 2) [Hz].
+    q : float
+        Quality factor, more than 0.5.
+    keep_static : bool
+        Count the record's first level (gravity, a steady acceleration) in the response.
+
+    Returns
+    -------
+    Spectrum
+        positive, negative, maximax and pseudo_velocity at each frequency.
+    """
     x = np.asarray(accel, dtype=float)
     f = np.asarray(frequencies_hz, dtype=float)
     if x.ndim != 1 or len(x) < 2:
@@ -67,9 +105,13 @@ def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0) -
         raise ValueError(f'Q must be more than 0.5 (an underdamped oscillator), not {q}')
     if f.size == 0 or f.min() <= 0 or f.max() >= fs / 2:
         raise ValueError(f'frequencies must lie in (0, fs/2) = (0, {fs / 2:g}) Hz')
+    static = x[0]
+    residual = int(np.ceil(RESIDUAL_PERIODS * fs / f.min()))
+    dynamic = np.concatenate([x - static, np.full(residual, x[-1] - static)])  # from rest; the base held after
+    offset = static if keep_static else 0.0
     positive, negative = np.empty(len(f)), np.empty(len(f))
     for i, fn in enumerate(f):  # each oscillator is one C-speed pass over the record
         b, a = smallwood_coefficients(fn, fs, q)
-        y = lfilter(b, a, x)
+        y = lfilter(b, a, dynamic) + offset
         positive[i], negative[i] = max(y.max(), 0.0), max(-y.min(), 0.0)
     return Spectrum(f, positive, negative, float(q))

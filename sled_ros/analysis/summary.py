@@ -17,6 +17,9 @@ from ..model.profile import PHASE_NAMES
 from .spectrum import channel_stats
 
 ANALYSED = analysed_for('both')  # analysed channel -> telemetry key (the /sled/analysis names)
+# A run's first half second is its start-up transient (the sled settling from its initial
+# state onto the rails): dominant frequencies leave it out, peaks and RMS keep it.
+TRANSIENT_S = 0.5
 KINEMATICS = {
     'common': ('x', 'u', 'accel'),
     'lateral': ('y', 'y_rate', 'y_accel', 'psi', 'psi_rate', 'psi_accel'),
@@ -47,13 +50,15 @@ def sample_rate(t: np.ndarray) -> float:
 def summarize(tel: Mapping[str, np.ndarray], rate_hz: float | None = None,
               mask: np.ndarray | None = None) -> dict[str, dict[str, float]]:
     """{channel: {dominant_hz, peak, rms}} for the analysed channels present in `tel`,
-    over the samples selected by `mask` (all by default)."""
+    over the samples selected by `mask` (all by default); dominant_hz after TRANSIENT_S."""
     rate_hz = sample_rate(tel['t']) if rate_hz is None else rate_hz
+    t = tel['t'] if mask is None else tel['t'][mask]
+    settled = t >= TRANSIENT_S
     out = {}
     for channel, key in ANALYSED.items():
         if key in tel:
             signal = tel[key] if mask is None else tel[key][mask]
-            out[channel] = channel_stats(signal, rate_hz)
+            out[channel] = channel_stats(signal, rate_hz, settled)
     return out
 
 

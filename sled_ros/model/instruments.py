@@ -10,23 +10,25 @@ accelerates by a_cg + Rdd r there, and its accelerometer's axes read
     a_body = R^T (a_cg + Rdd r) = R^T a_cg + alpha x r + omega x (omega x r)
 
 (exact rigid-body kinematics, no small-angle step: it holds the angular acceleration and the
-centripetal terms, (psidd x - psid^2 y) on the lateral axis for instance). This is the
-kinematic acceleration, without gravity: both models move about their static equilibrium. A
-real accelerometer reads specific force, the kinematic acceleration minus gravity: this plus
-R^T (0, 0, g), i.e. g cos theta on the vertical axis and -g sin theta on the along axis
-(g = 9.80665 m/s^2); add it where a test article's calibration wants the 1-g offset.
+centripetal terms, (psidd x - psid^2 y) on the lateral axis for instance). An accelerometer
+reads specific force (REP-145), the acceleration less gravity: `specific_force` adds
+R^T (0, 0, g) = g (-sin theta, 0, cos theta), so that a sled at rest reads +9.80665 m/s^2 on
+z. A gyro reads the body rates, `body_rates` = omega = (-psid sin theta, thetad, psid cos theta).
 
-Sensor model, the same for every station and axis, applied in this order:
-1. anti-alias low-pass at `bandwidth_hz`: a 4-pole Butterworth filter (scipy.signal.butter:
-   digital, by the bilinear transform with the corner prewarped, so -3 dB at bandwidth_hz and
-   |H(f)| = 1 / sqrt(1 + (tan(pi f / fs) / tan(pi bandwidth_hz / fs))^8)), applied causally,
-   as the analog filter in front of an ADC is, from rest; 0: none;
-2. white noise of one-sided density `noise_density` [m/s^2/sqrt(Hz)]: at the sample rate fs
-   its standard deviation is noise_density sqrt(fs / 2) (the density over the band 0 to fs/2);
-   drawn from `seed` and the station's index, so runs repeat; 0: none;
-3. clipping at +-`range` [m/s^2]; 0: none.
-With all three 0 the output is the kinematic acceleration exactly. The model keeps its
-filter and noise state, so that a run streamed in chunks reads as the same run in one piece.
+Sensor model, the same for every station and axis, as a MEMS accelerometer and its ADC:
+1. the specific force, plus a bias: a turn-on bias drawn once (standard deviation `bias`
+   [m/s^2]) and a random walk (`bias_walk` [m/s^2/sqrt(s)]: after t seconds its standard
+   deviation is bias_walk sqrt(t)); 0: none;
+2. plus white noise of one-sided density `noise_density` [m/s^2/sqrt(Hz)]: at the sample rate
+   fs its standard deviation is noise_density sqrt(fs / 2); 0: none;
+3. the anti-alias low-pass at `bandwidth_hz`, over the signal and its noise together: a 4-pole
+   Butterworth filter (scipy.signal.butter: digital, by the bilinear transform with the corner
+   prewarped, so -3 dB at bandwidth_hz), applied causally from rest in the first sample's
+   level; 0: none;
+4. clipping at +-`range` [m/s^2]; 0: none.
+Noise and bias are drawn from `seed` and the station's index, so runs repeat. With every
+term 0 the output is the exact specific force. The model keeps its filter, noise and bias
+state, so that a run streamed in chunks reads as the same run in one piece.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .units import G
 
 FILTER_ORDER = 4
 
@@ -73,6 +77,24 @@ def station_acceleration(channels, station: Station) -> np.ndarray:
     return out
 
 
+def body_rates(channels) -> np.ndarray:
+    """(n, 3) angular velocity of the body in body axes [rad/s]: what a gyro reads,
+    (-psid sin theta, thetad, psid cos theta) for R = Rz(psi) Ry(theta)."""
+    theta, dpsi = np.asarray(channels['theta'], dtype=float), np.asarray(channels['psi_rate'], dtype=float)
+    return np.column_stack([-dpsi * np.sin(theta), np.asarray(channels['theta_rate'], dtype=float),
+                            dpsi * np.cos(theta)])
+
+
+def specific_force(channels, station: Station) -> np.ndarray:
+    """(n, 3) specific force at the station in body axes [m/s^2]: the station's acceleration
+    less gravity, what an accelerometer reads (REP-145: +G on z at rest)."""
+    theta = np.asarray(channels['theta'], dtype=float)
+    out = station_acceleration(channels, station)
+    out[:, 0] -= G * np.sin(theta)
+    out[:, 2] += G * np.cos(theta)
+    return out
+
+
 def sensor_problem(cfg, rate_hz: float) -> str | None:
     """Why the configuration's accelerometers cannot sample at rate_hz (None when they can):
     the anti-alias corner must lie below half the sample rate."""
@@ -86,45 +108,69 @@ class SensorModel:
     """One station's accelerometer (three axes): filter, noise, clipping, with state."""
 
     def __init__(self, rate_hz: float, noise_density: float = 0.0, bandwidth_hz: float = 0.0,
-                 range_: float = 0.0, seed: int = 0, index: int = 0):
+                 range_: float = 0.0, seed: int = 0, index: int = 0, bias: float = 0.0, bias_walk: float = 0.0):
         if not rate_hz > 0:
             raise ValueError(f'rate_hz must be positive, not {rate_hz}')
-        if noise_density < 0 or bandwidth_hz < 0 or range_ < 0:
-            raise ValueError('noise_density, bandwidth_hz and range must be >= 0')
+        if noise_density < 0 or bandwidth_hz < 0 or range_ < 0 or bias < 0 or bias_walk < 0:
+            raise ValueError('noise_density, bandwidth_hz, range, bias and bias_walk must be >= 0')
         problem = sensor_problem({'instruments.bandwidth_hz': bandwidth_hz}, rate_hz)
         if problem:
             raise ValueError(problem)
         self.rate_hz = float(rate_hz)
         self.sigma = noise_density * np.sqrt(rate_hz / 2.0)  # the one-sided density over 0 .. fs/2
-        self.range = range_
+        self.range, self.bandwidth_hz = range_, bandwidth_hz
         self._rng = np.random.default_rng([seed, index])
+        # the bias of each axis, from generators of their own (the noise repeats without them)
+        self._bias = np.random.default_rng([seed, index, 1]).normal(0.0, bias, 3) if bias > 0 else np.zeros(3)
+        self._walk_step = bias_walk / np.sqrt(rate_hz)  # per sample: bias_walk sqrt(dt)
+        self._walk_rng = np.random.default_rng([seed, index, 2])
         self._sos = self._zi = None
         if bandwidth_hz > 0:
-            from scipy.signal import butter
+            from scipy.signal import butter, sosfilt_zi
             self._sos = butter(FILTER_ORDER, bandwidth_hz, fs=rate_hz, output='sos')
-            self._zi = np.zeros((self._sos.shape[0], 2, 3))  # at rest, as the sled is at the start
+            self._zi_unit = sosfilt_zi(self._sos)[:, :, None]  # the steady state of a unit input
 
     @property
     def covariance(self) -> float:
-        """Variance of each axis' noise [(m/s^2)^2] (the diagonal of the Imu covariance)."""
-        return self.sigma**2
+        """Variance of each axis' noise at the output [(m/s^2)^2] (the diagonal of the Imu
+        covariance): the white noise through the filter, sigma^2 times the sum of the squared
+        impulse response."""
+        if self._sos is None:
+            return self.sigma**2
+        from scipy.signal import sosfilt
+        impulse = np.zeros(int(40 * self.rate_hz / self.bandwidth_hz) + 64)  # decayed long before its end
+        impulse[0] = 1.0
+        return float(self.sigma**2 * np.sum(sosfilt(self._sos, impulse) ** 2))
 
-    def __call__(self, accel: np.ndarray) -> np.ndarray:
-        """The sensor's output for the next samples of (n, 3) kinematic acceleration."""
-        out = np.array(accel, dtype=float, copy=True)
-        if self._sos is not None and len(out):
-            from scipy.signal import sosfilt
-            out, self._zi = sosfilt(self._sos, out, axis=0, zi=self._zi)
+    def __call__(self, force: np.ndarray) -> np.ndarray:
+        """The sensor's output for the next samples of (n, 3) specific force [m/s^2]."""
+        out = np.array(force, dtype=float, copy=True)
+        if not len(out):
+            return out
+        if self._walk_step > 0:
+            walk = self._bias + np.cumsum(self._walk_rng.normal(0.0, self._walk_step, out.shape), axis=0)
+            out += walk
+            self._bias = walk[-1].copy()
+        elif self._bias.any():
+            out += self._bias
         if self.sigma > 0:
             out += self._rng.normal(0.0, self.sigma, out.shape)
+        if self._sos is not None:
+            from scipy.signal import sosfilt
+            if self._zi is None:  # in the first sample's level, as the sled sits at the start
+                self._zi = self._zi_unit * out[0][None, None, :]
+            out, self._zi = sosfilt(self._sos, out, axis=0, zi=self._zi)
         if self.range > 0:
             np.clip(out, -self.range, self.range, out=out)
         return out
 
     def snapshot(self):
-        return (None if self._zi is None else self._zi.copy()), self._rng.bit_generator.state
+        return ((None if self._zi is None else self._zi.copy()), self._rng.bit_generator.state, self._bias.copy(),
+                self._walk_rng.bit_generator.state)
 
     def restore(self, snapshot) -> None:
-        zi, state = snapshot
+        zi, state, bias, walk_state = snapshot
         self._zi = None if zi is None else zi.copy()
         self._rng.bit_generator.state = state
+        self._bias = bias.copy()
+        self._walk_rng.bit_generator.state = walk_state

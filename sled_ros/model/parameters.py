@@ -123,12 +123,15 @@ SPECS: tuple[ParamSpec, ...] = (
     # virtual accelerometers (sled_ros.model.instruments): stations, and one sensor model for all
     _p('instruments.stations', ['nose', 'payload'], '', 'accelerometer stations, one /sled/imu/<name> each, placed by '
        'instruments.<name>.x, .y, .z', live=False),
-    _p('instruments.noise_density', 0.0, 'm/s^2/sqrt(Hz)', 'white noise of each axis, one-sided density (0: none)',
-       0.0, 100.0, live=False),
+    _p('instruments.noise_density', 0.0, 'm/s^2/sqrt(Hz)', 'white noise of each axis, one-sided density, '
+       'before the anti-alias filter (0: none)', 0.0, 100.0, live=False),
+    _p('instruments.bias', 0.0, 'm/s^2', 'turn-on bias of each axis, standard deviation (0: none)', 0.0, 1e3, live=False),
+    _p('instruments.bias_walk', 0.0, 'm/s^2/sqrt(s)', 'random walk of the bias: its standard deviation after t is '
+       'bias_walk sqrt(t) (0: none)', 0.0, 100.0, live=False),
     _p('instruments.bandwidth_hz', 0.0, 'Hz', 'anti-alias low-pass corner, 4-pole Butterworth, below rate_hz / 2 '
        '(0: none)', 0.0, 1e5, live=False),
     _p('instruments.range', 0.0, 'm/s^2', 'full scale: the output is clipped at +-range (0: none)', 0.0, 1e7, live=False),
-    _p('instruments.seed', 0, '', 'random seed of the accelerometer noise', 0, 2**31 - 1, live=False),
+    _p('instruments.seed', 0, '', 'random seed of the accelerometer noise and bias', 0, 2**31 - 1, live=False),
 )
 # Where the default stations sit (x forward of the c.g., y left, z up [m]): at the nose, ahead
 # of the front slipper beam (l_front 1.33 m), and the payload under test just ahead of the c.g.

@@ -21,7 +21,7 @@ from ..telemetry import cdr, diagnostics as diag, topics
 from ..analysis.linear import lateral_analysis
 from ..analysis.modal import vertical_modes
 from ..analysis.spectrum import channel_stats
-from ..analysis.summary import ANALYSED, sample_rate
+from ..analysis.summary import ANALYSED, TRANSIENT_S, sample_rate
 from ..model.profile import thrust_surplus
 from . import config_follower, spinner, wiring
 
@@ -153,7 +153,7 @@ class AnalyzerNode(wiring.SledNode):
             signal = sources.get(key)
             if signal is None:
                 continue
-            stats = channel_stats(signal, rate)
+            stats = channel_stats(signal, rate, sources['stamp'] >= TRANSIENT_S * 1e9)
             statuses.append(diag.status(channel, diag.OK, f'{window / 1e9:g} s window', {
                 'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
                 'window_s': window / 1e9, 'stamp': end / 1e9}))

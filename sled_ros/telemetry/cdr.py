@@ -165,7 +165,7 @@ def _clock(v: _Slots):
 def _imu(frame: str, variance: float):
     """sensor_msgs/Imu of a station (REP-145): the orientation as on /sled/odom, but not an
     estimate of the sensor's (covariance[0] = -1); the body rates, exact (no gyro model:
-    covariance 0); the acceleration with the sensor model's noise variance on the diagonal."""
+    covariance 0); the specific force with the sensor model's noise variance on the diagonal."""
     def build(v: _Slots):
         quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
         not_estimated = np.zeros(9)
@@ -205,12 +205,13 @@ class ImuEncoder:
         self.topic = imu_topic(station)
         self.template = Template(IMU_TYPE, _imu(station, variance))
 
-    def encode(self, accel: np.ndarray, data: np.ndarray, stamps_ns: np.ndarray) -> np.ndarray:
-        """(n, size) messages: accel (n, 3) in body axes; data: the samples' CHANNELS."""
+    def encode(self, accel: np.ndarray, rates: np.ndarray, data: np.ndarray, stamps_ns: np.ndarray) -> np.ndarray:
+        """(n, size) messages: accel (n, 3) specific force and rates (n, 3) body rates, both in
+        body axes; data: the samples' CHANNELS (for the orientation)."""
         stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
         qx, qy, qz, qw = orientation(data[:, CH['psi']], data[:, CH['theta']])
         values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=qx, qy=qy, qz=qz, qw=qw,
-                      theta_rate=data[:, CH['theta_rate']], psi_rate=data[:, CH['psi_rate']],
+                      roll_rate=rates[:, 0], theta_rate=rates[:, 1], psi_rate=rates[:, 2],
                       ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2])
         return self.template.encode(values, len(data))
 

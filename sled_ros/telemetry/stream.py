@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from . import cdr, diagnostics as diag, topics
-from ..model.instruments import SensorModel, Station, station_acceleration
+from ..model.instruments import SensorModel, Station, body_rates, specific_force
 from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
 
@@ -55,7 +55,8 @@ class TelemetryStream:
         self.stations = [Station(name, *(cfg[f'instruments.{name}.{axis}'] for axis in 'xyz'))
                          for name in cfg['instruments.stations']]
         self.sensors = [SensorModel(sim.rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz'],
-                                    cfg['instruments.range'], cfg['instruments.seed'], index)
+                                    cfg['instruments.range'], cfg['instruments.seed'], index,
+                                    cfg['instruments.bias'], cfg['instruments.bias_walk'])
                         for index in range(len(self.stations))]
         self.imu = [cdr.ImuEncoder(station.name, sensor.covariance) for station, sensor in zip(self.stations, self.sensors)]
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
@@ -71,7 +72,8 @@ class TelemetryStream:
         chunk = Chunk(block, stamps, self.encoder.encode(block.data, stamps) if len(block) else {})
         if len(block):
             for station, sensor, imu in zip(self.stations, self.sensors, self.imu):
-                chunk.messages[imu.topic] = imu.encode(sensor(station_acceleration(block, station)), block.data, stamps)
+                chunk.messages[imu.topic] = imu.encode(sensor(specific_force(block, station)), body_rates(block),
+                                                       block.data, stamps)
         if len(block):
             phase = block['phase'].astype(int)
             small = block['small_angle'] > 0
