@@ -8,9 +8,9 @@ sled_params:
       play_inner: 0.00079248        # 0.0026 ft
       play_outer: 0.00079248        # 0.0026 ft
       front:
-        stiffness: 1459390.3        # N/m per slipper; front beam 2e5 lb/ft
+        stiffness: 1459390.2887139106  # N/m per slipper (1e5 lb/ft, exactly); front beam 2e5 lb/ft
       rear:
-        stiffness: 2918780.6        # N/m per slipper; rear beam 4e5 lb/ft
+        stiffness: 2918780.5774278212  # N/m per slipper (2e5 lb/ft, exactly); rear beam 4e5 lb/ft
     lateral:
       mass: 508.0                   # kg (34.81 slug: 8960 lb of thrust give 8 g)
       inertia_z: 1151.4             # kg m^2 (849.2 slug ft^2)
@@ -61,7 +61,7 @@ sled_params:
       right_ratio: 2.0              # other rail: 0.01 in
       vertical_amplitude: 0.000127
       seed: 1961
-      psd_cutoff: 2.7050525         # rad/m: FRA Omega_c = 0.8245 rad/ft
+      psd_cutoff: 2.70505249343832  # rad/m: FRA Omega_c = 0.8245 rad/ft, exactly
       wavelength_min: 1.0
       wavelength_max: 100.0
       spacing: 0.25

@@ -19,7 +19,6 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .model.channels import DEFAULT_MODEL, MODELS
 from .model.units import ConfigError
-from .telemetry import topics
 
 PathLike = str | Path
 DEFAULT_RATE_HZ = 1000.0  # the simulator's rate_hz default
@@ -63,7 +62,8 @@ def simulator_settings(config: PathLike | Mapping[str, Any], model: str | None =
 
 def default_bag_path(stem: str, root: PathLike = 'bags') -> Path:
     """<root>/<stem>_<date-time>, with a counter if that exists already."""
-    base = f'{stem}_{topics.timestamp()}'
+    from .telemetry.topics import timestamp
+    base = f'{stem}_{timestamp()}'
     path, i = Path(root) / base, 1
     while path.exists():
         path, i = Path(root) / f'{base}_{i}', i + 1
@@ -125,6 +125,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     from .bag import BagWriter
     from .model.parameters import to_parameter_yaml
     from .model.simulation import Block, Simulation
+    from .telemetry import topics
     from .telemetry.diagnostics import string_message
     from .telemetry.stream import TelemetryStream
 
@@ -391,7 +392,8 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
         raise ConfigError(f'scheduler {scheduler!r}: expected a Dask address such as tcp://HOST:8786 '
                           f'({", ".join(s + "://" for s in SCHEDULER_SCHEMES)})')
     stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
-    out = Path(out) if out else Path('sweeps') / f'{stem}_{topics.timestamp()}.csv'
+    from .telemetry.topics import timestamp
+    out = Path(out) if out else Path('sweeps') / f'{stem}_{timestamp()}.csv'
     record = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
                              'axes': [[list(a.parameters), list(a.values)] for a in parsed], 'cases': len(cases),
                              'configuration': dict(sorted(cfg.items()))},

@@ -297,7 +297,7 @@ BAD_ARGUMENTS = {  # what the one line must say
                             'below half the sample rate'),
     'a speed past any sled': (['modes', '--config', REFERENCE_FILE, '--speed', '1e300'], 'speed'),
     'an SRS of 1e8 frequencies an octave': (['srs', str(REPO / 'bags' / 'reference'), '--station', 'nose',
-                                             '--per-octave', '100000000'], 'station'),
+                                             '--per-octave', '100000000'], 'per_octave'),
     'a grid of 1e8 cases': (['sweep', '--config', REFERENCE_FILE, '--set', 'slipper.play_inner=0:0.01:10000',
                              '--set', 'slipper.play_outer=0:0.01:10000', '--out', 's.csv'], '1e+08 cases'),
     'a scheduler that is not Dask': (['sweep', '--config', REFERENCE_FILE, '--set', 'slipper.play_inner=1e-4,2e-4',

@@ -63,3 +63,14 @@ def test_every_module_says_what_it_holds_on_its_first_line(path):
     docstring = ast.get_docstring(ast.parse(path.read_text()))
     assert docstring, path
     assert len(docstring.splitlines()[0]) > 20, path
+
+
+def test_the_command_line_parser_loads_no_numerics():
+    """`sled --help` and every command's argument parsing import neither numpy nor ROS: the
+    work a command needs is imported when it runs."""
+    import subprocess
+    import sys
+    code = ('import sys, sled_ros.cli; sled_ros.cli.build_parser(); '
+            'print(sorted(m for m in ("numpy", "scipy", "rclpy", "matplotlib", "numba") if m in sys.modules))')
+    loaded = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True, timeout=60, check=True)
+    assert loaded.stdout.strip() == '[]'

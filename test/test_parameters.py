@@ -16,11 +16,8 @@ def test_reference_file_lists_every_parameter_at_its_default():
     listed = read_parameter_file(REFERENCE, 'sled_params')
     assert set(listed) == set(names(defaults()))
     cfg = load_config(REFERENCE)
-    for name, value in defaults().items():
-        if isinstance(value, (str, list)):
-            assert cfg[name] == value, name
-        else:
-            assert cfg[name] == pytest.approx(value, rel=1e-6, abs=1e-12), name
+    for name, value in defaults().items():  # exactly: the rough-rail run is chaotic, 1e-8 gives another run
+        assert cfg[name] == value, name
 
 
 def test_reference_is_the_fig11_configuration(reference_cfg):
@@ -90,7 +87,7 @@ def test_inconsistent_combinations_are_named():
     ('sled_params:\n  ros__parameters:\n    lateral:\n      mass: heavy\n', 'lateral.mass: expected a number'),
     ('sled_params:\n  ros__parameters:\n    aero:\n      rho: .nan\n', 'aero.rho: nan is not a finite number'),
     ('sled_params:\n  mass: 1\n', 'ros__parameters'),
-    ('other:\n  x: 1\n', 'no ros__parameters'),
+    ('other:\n  x: 1\n', "unknown section 'other'"),
 ])
 def test_bad_files_name_the_file_and_the_key(tmp_path, body, fragment):
     path = tmp_path / 'bad.yaml'

@@ -227,12 +227,15 @@ def test_recorder_paths_stay_inside_bags(tmp_path):
 
 def test_reference_bag_is_small_and_what_its_command_makes(tmp_path):
     size = sum(f.stat().st_size for f in REFERENCE_BAG.iterdir())
-    assert size <= 2_000_000
+    assert size <= 2_500_000
     result = sled(*REFERENCE_COMMAND, '--out', tmp_path / 'again')
     assert result.returncode == 0, result.stderr
     ours, again = read_run(REFERENCE_BAG), read_run(tmp_path / 'again')
     for key, value in ours.telemetry.items():
         assert np.array_equal(value, again.telemetry[key], equal_nan=True), f'{key}: regenerate bags/reference (docs/interface.md)'
+    assert sorted(ours.stations) == ['nose', 'payload']
+    for station, (t, accel) in ours.stations.items():
+        assert np.array_equal(accel, again.stations[station][1]), f'{station}: regenerate bags/reference'
 
 
 def test_analyze_reports_phases_predictions_and_plots(tmp_path):

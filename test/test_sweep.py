@@ -167,7 +167,8 @@ def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason
         folder.mkdir()
         (folder / 'rail.csv').write_text('x,left,right,vertical\n' + ''.join(
             f'{x},{offset},{offset},0\n' for x in range(-100, 2000, 10)))
-    assert 'does not have rail.file rail.csv as here (other content)' in refused_by_a_worker(
+    # (the cluster's own workers, in another folder, miss it: which worker answers first varies)
+    assert 'does not have rail.file rail.csv as here' in refused_by_a_worker(
         address, config, tmp_path / 'd.csv', {}, cwd=there, sweep_cwd=here, fix=['--fix', 'rail.file=rail.csv'])
     nowhere = sled('sweep', '--config', config, '--set', 'slipper.play_inner=1e-4,2e-4', '--out', tmp_path / 'b.csv',
                    '--scheduler', 'tcp://127.0.0.1:9')

@@ -7,14 +7,14 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 27435000000
-    message_count: 21980
+    message_count: 32954
     path: reference.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 21980
+  message_count: 32954
   relative_file_paths:
   - reference.mcap
-  ros_distro: rosbags
+  ros_distro: kilted
   starting_time:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
@@ -134,6 +134,52 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 5487
+    topic_metadata:
+      name: /sled/imu/nose
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 1000
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: sensor_msgs/msg/Imu
+      type_description_hash: 
+        RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+  - message_count: 5487
+    topic_metadata:
+      name: /sled/imu/payload
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 1000
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: sensor_msgs/msg/Imu
+      type_description_hash: 
+        RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
   - message_count: 31
     topic_metadata:
       name: /diagnostics

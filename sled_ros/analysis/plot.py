@@ -109,7 +109,7 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     fig.suptitle(f'{Path(str(run.path)).name}: model {run.model}, {run.rate_hz:g} Hz'
                  + (f'; front dominant {front["dominant_hz"]:.2f} Hz, peak {front["peak"] / 1e3:.2f} kN' if front else ''),
                  fontsize=11)
-    fig.subplots_adjust(left=0.2, right=0.9, top=0.94, bottom=0.05, hspace=0.3 if stations else 0.12)
+    fig.subplots_adjust(left=0.2, right=0.9, top=0.94, bottom=0.06, hspace=0.45 if stations else 0.12)
     return save(fig, path)
 
 
@@ -129,6 +129,13 @@ def _plot_station_spectra(ax, stations: Mapping[str, Mapping]) -> None:
 REPLICATE = 'rail.seed'  # an axis of repetitions (other rails), never a curve of its own
 
 
+def _with_unit(name: str) -> str:
+    """A parameter's name with its unit, for an axis label."""
+    from ..model.parameters import spec_of
+    spec = spec_of(name)
+    return f'{name} [{spec.unit}]' if spec is not None and spec.unit else name
+
+
 def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | Path) -> list[Path]:
     """Peak beam forces and dominant frequency against each varied parameter, one curve per
     value of another varied parameter (the paper's Figs. 15/16 against play, 20/21 against
@@ -146,33 +153,42 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
         groups: dict = {}
         for row in ok:
             groups.setdefault(row[group_key] if group_key else None, []).append(row)
-        fig, (ax_force, ax_freq) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
+        fig, (ax_force, ax_freq) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True, layout='constrained')
         ordered = sorted(groups.items(), key=lambda kv: (kv[0] is None, kv[0]))
-        for colour, (value, members) in zip(plt.cm.viridis(np.linspace(0, 0.9, max(1, len(ordered)))), ordered):
+        # one axis: each beam its own colour; grouped: a colour per value of the other
+        # parameter (a colour bar, not a legend of every value), the beams told by line style
+        cmap = plt.cm.viridis
+        values = [v for v, _ in ordered]
+        span = (min(values), max(values)) if group_key else (0.0, 1.0)
+        norm = matplotlib.colors.Normalize(*span) if span[1] > span[0] else matplotlib.colors.Normalize(span[0] - 1, span[0] + 1)
+        for value, members in ordered:
             x, mean, low, high = _over_rest(members, name)
-            label = '' if group_key is None else f'{group_key} = {value:.4g}'
-            curves = [(ax_force, f'{channel}.peak', 1e-3, style, f'{channel.replace("_", " ")} {label}'.strip())
-                      for channel, style in (('front_beam', '-'), ('rear_beam', '--'))]  # one colour, front solid
+            colours = ([cmap(0.9 * norm(value))] * 2) if group_key else ['C0', 'C1']
+            curves = [(ax_force, f'{channel}.peak', 1e-3, style, colour, channel.replace('_', ' '))
+                      for (channel, style), colour in zip((('front_beam', '-'), ('rear_beam', '--')), colours)]
             frequency = 'front_beam.dominant_hz' if 'front_beam.dominant_hz' in mean else 'front_vertical.dominant_hz'
-            curves.append((ax_freq, frequency, 1.0, '-', label or None))
-            for ax, key, scale, style, curve_label in curves:
+            curves.append((ax_freq, frequency, 1.0, '-', colours[0], None))
+            for ax, key, scale, style, colour, curve_label in curves:
                 if key in mean:
-                    ax.plot(x, mean[key] * scale, style, marker='o', ms=3, color=colour, label=curve_label)
+                    ax.plot(x, mean[key] * scale, style, marker='o', ms=3, color=colour,
+                            label=curve_label if value == ordered[0][0] else None)
                     if np.any(high[key] > low[key]):
                         ax.fill_between(x, low[key] * scale, high[key] * scale, color=colour, alpha=0.15, lw=0)
         ax_force.set_ylabel('peak beam force [kN]')
         ax_freq.set_ylabel('dominant frequency [Hz]\n(front beam, coast phase)')
-        ax_freq.set_xlabel(name)
+        ax_freq.set_xlabel(_with_unit(name))
         for ax in (ax_force, ax_freq):
             ax.grid(alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=7)
+        if ax_force.get_legend_handles_labels()[0]:
+            ax_force.legend(fontsize=7, loc='best')
+        if group_key:
+            bar = fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=(ax_force, ax_freq), shrink=0.6)
+            bar.set_label(_with_unit(group_key), fontsize=8)
         title = f'{len(ok)} runs: peak forces and dominant frequency against {name}'
         if hidden and len(ok) > len({(r[name], r[group_key] if group_key else None) for r in ok}):
             title += f'\nmean over {", ".join(hidden)}; shaded: their range'
         ax_force.set_title(title, fontsize=10)
         out = path.with_name(f'{path.stem}_{name}.png')
-        fig.tight_layout()
         written.append(save(fig, out))
     return written
 

@@ -144,16 +144,18 @@ class AnalyzerNode(wiring.SledNode):
         parts = {topic: self._window(topic, end, window) for topic in STREAMS}
         if parts[topics.SLIPPERS] is None:
             return
-        sources = {}
+        sources, settled = {}, {}  # each field, and the mask of its samples after the start-up transient
         for topic in (topics.ACCEL, topics.ODOM, topics.SLIPPERS):  # the slippers' stamps last
             if parts[topic] is not None:
                 sources.update(parts[topic])
+                after = parts[topic]['stamp'] >= TRANSIENT_S * 1e9
+                settled.update({key: after for key in parts[topic]})
         rate = sample_rate(sources['stamp'] / 1e9)
         for channel, key in ANALYSED.items():
             signal = sources.get(key)
             if signal is None:
                 continue
-            stats = channel_stats(signal, rate, sources['stamp'] >= TRANSIENT_S * 1e9)
+            stats = channel_stats(signal, rate, settled[key])
             statuses.append(diag.status(channel, diag.OK, f'{window / 1e9:g} s window', {
                 'dominant_hz': stats['dominant_hz'], 'rms': stats['rms'], 'peak': stats['peak'],
                 'window_s': window / 1e9, 'stamp': end / 1e9}))

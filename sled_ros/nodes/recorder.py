@@ -36,7 +36,7 @@ def stamped(topic: str) -> bool:
     return topics.is_sample_topic(topic)
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
 PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
-END_GRACE_S = 1.0  # after a run's end, its last sample's messages are waited for this long at most [s]
+END_GRACE_S = 1.0  # after a run's end, its last samples are waited for this long (and 0.5 s of quiet) at most [s]
 SAFE_NAME = re.compile(r'[^A-Za-z0-9._-]')
 
 
@@ -248,9 +248,7 @@ class RecorderNode(wiring.SledNode):
                 else:
                     self._open_bag(run_id, t)
             elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
-                # the status names the next sample, the run has published those before it
-                samples, t_s = int(values.get('sample', 0)), float(values.get('t_s', 0.0))
-                self._end_stamp = round((samples - 1) * t_s / samples * 1e9) if samples > 0 else -1
+                self._end_stamp = round(float(values.get('last_t_s', -1.0)) * 1e9)  # the run's last sample
                 self._ended_at = time.monotonic()
         return named
 
@@ -259,14 +257,15 @@ class RecorderNode(wiring.SledNode):
         run's last sample (a topic's messages may come after the status that ends the run)."""
         if self._end_stamp is None or self._bag is None:
             return
-        if all(stamp >= self._end_stamp - 1000 for topic, stamp in self._last_stamp.items() if topic != topics.CLOCK):
+        waited = [t for t in self._subscribed if stamped(t) and TOPIC_QOS.get(t, TopicQos(True, 1)).reliable]
+        if all(self._last_stamp.get(topic, -1) >= self._end_stamp - 1000 for topic in waited):
             self._close_bag('the run ended')
 
     def _housekeeping(self) -> None:
         now = time.monotonic()
         if self._bag is not None:
             self._bag.maybe_flush()
-            if self._ended_at is not None and now - self._ended_at > END_GRACE_S:
+            if self._ended_at is not None and now - self._ended_at > END_GRACE_S and now - self._last_message > 0.5:
                 self._close_bag('the run ended (some of its last samples never came)')
         elif self._pending_since is None:
             # no samples yet: statuses and parameter events from before a run are not kept for
@@ -309,6 +308,8 @@ class RecorderNode(wiring.SledNode):
             self._bag.write(topics.CONFIG, max(self._config[0], start), self._config[1])
         for topic, t, raw, _ in pending:
             self._bag.write(topic, max(t, start), raw)
+            if stamped(topic):
+                self._last_stamp[topic] = max(self._last_stamp.get(topic, -1), _stamp(raw))
 
     def _close_bag(self, why: str) -> None:
         bag = self._bag

@@ -122,4 +122,7 @@ class TelemetryStream:
         values = {'run_id': self.run_id, 'phase': PHASE_NAMES[phase], 't_s': sample / sim.rate_hz,
                   'sample': sample, 'model': sim.model, 'state': state, 'small_angle': small_angle,
                   'reason': sim.reason, **(self.extra_values() if self.extra_values else {})}
+        if state in (Status.FINISHED, Status.DIVERGED, 'reset'):  # the run's last sample: a recorder waits for it
+            last = sim.k - 1 if state != 'reset' else sample - 1  # (a reset names the next unpublished one)
+            values['last_t_s'] = last / sim.rate_hz
         return diag.diagnostic_array(stamp, [diag.status(NODE, level, text, values)])
