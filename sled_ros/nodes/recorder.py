@@ -23,17 +23,12 @@ from pathlib import Path
 from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 
-from ..telemetry import cdr, diagnostics as diag, topics
 from ..bag import STORAGES, BagError, BagWriter
+from ..telemetry import cdr, diagnostics as diag, topics
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
-
-
-def stamped(topic: str) -> bool:
-    """A sample topic (topics.is_sample_topic): a stamp at bytes 4..12 says which run a
-    message belongs to."""
-    return topics.is_sample_topic(topic)
+# A sample topic's message (topics.is_sample_topic) says by its stamp which run it belongs to.
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
 PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
 END_GRACE_S = 1.0  # after a run's end, its last samples are waited for this long (and 0.5 s of quiet) at most [s]
@@ -209,7 +204,7 @@ class RecorderNode(wiring.SledNode):
         status_of = self._on_status(raw, t) if topic == topics.DIAGNOSTICS else None
         if not self._recording:
             return
-        stamp = _stamp(raw) if stamped(topic) else None
+        stamp = _stamp(raw) if topics.is_sample_topic(topic) else None
         if self._bag is not None:
             going_back = stamp is not None and stamp < self._last_stamp.get(topic, -1)  # another run's
             if ending and stamp is None and status_of == self._run_id:
@@ -257,7 +252,7 @@ class RecorderNode(wiring.SledNode):
         run's last sample (a topic's messages may come after the status that ends the run)."""
         if self._end_stamp is None or self._bag is None:
             return
-        waited = [t for t in self._subscribed if stamped(t) and TOPIC_QOS.get(t, TopicQos(True, 1)).reliable]
+        waited = [t for t in tuple(self._subscribed) if topics.is_sample_topic(t) and TOPIC_QOS.get(t, TopicQos(True, 1)).reliable]
         if all(self._last_stamp.get(topic, -1) >= self._end_stamp - 1000 for topic in waited):
             self._close_bag('the run ended')
 
@@ -302,13 +297,13 @@ class RecorderNode(wiring.SledNode):
         self.bags.append(path)
         self.get_logger().info(f'recording {run_id} to {path}')
         pending, self._pending, self._pending_since = self._pending, [], None
-        starts = [t for topic, t, _, _ in pending if stamped(topic)] + ([opened_t] if opened_t is not None else [])
+        starts = [t for topic, t, _, _ in pending if topics.is_sample_topic(topic)] + ([opened_t] if opened_t is not None else [])
         start = min(starts) if starts else self._now()
         if self._config is not None and not any(m[0] == topics.CONFIG for m in pending):
             self._bag.write(topics.CONFIG, max(self._config[0], start), self._config[1])
         for topic, t, raw, _ in pending:
             self._bag.write(topic, max(t, start), raw)
-            if stamped(topic):
+            if topics.is_sample_topic(topic):
                 self._last_stamp[topic] = max(self._last_stamp.get(topic, -1), _stamp(raw))
 
     def _close_bag(self, why: str) -> None:
