@@ -17,11 +17,10 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from .model.channels import DEFAULT_MODEL, MODELS
+from .model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ, MODELS
 from .model.units import ConfigError
 
 PathLike = str | Path
-DEFAULT_RATE_HZ = 1000.0  # the simulator's rate_hz default
 BLOCK_SAMPLES = 5000  # samples integrated, serialized and written at a time by run()
 MCAP_RECORD_BYTES = 31  # an mcap message record around its data, and its index entry
 MAX_THRUST_N = 1e10  # |T*| at most: a 1000-t sled at 1000 g
@@ -54,7 +53,6 @@ def simulator_settings(config: PathLike | Mapping[str, Any], model: str | None =
     rate_hz = float(rate_hz if rate_hz is not None else settings.get('rate_hz', DEFAULT_RATE_HZ))
     if model not in MODELS:
         raise ConfigError(f'model must be one of {", ".join(MODELS)}, not {model!r}')
-    from .model.simulation import MAX_RATE_HZ
     if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
         raise ConfigError(f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz, not {rate_hz:g}')
     return model, rate_hz

@@ -1,4 +1,5 @@
-"""The simulation's output channels under their public names (imports nothing).
+"""The simulation's output channels under their public names, and the models and sample
+rates a run may have (imports nothing).
 
 The slippers' JointState entries of /sled/slippers and the channels the analysis reports
 (/sled/analysis, `sled run`, `sled sweep`) are named here once, each with the simulation
@@ -30,6 +31,8 @@ ANALYSED = {
 }
 MODELS = ('lateral', 'vertical', 'both')
 DEFAULT_MODEL = 'both'  # every command and node runs both models unless told otherwise
+DEFAULT_RATE_HZ = 1000.0  # samples per simulated second, unless told otherwise [Hz]
+MAX_RATE_HZ = 20000.0  # the fastest sample rate of a run [Hz]: 20 samples per cycle of the 1-kHz slipper modes
 
 
 def parts(model: str) -> tuple[str, ...]:

@@ -45,15 +45,13 @@ class Block:
         return self.data[:, dyn.CH[name]]
 
 
-MAX_RATE_HZ = 20000.0  # the fastest sample rate of a run [Hz]: 20 samples per cycle of the 1-kHz slipper modes
-
-
 class Simulation:
-    def __init__(self, cfg: Mapping[str, Any] | None = None, model: str = 'both', rate_hz: float = 1000.0):
+    def __init__(self, cfg: Mapping[str, Any] | None = None, model: str = channels.DEFAULT_MODEL,
+                 rate_hz: float = channels.DEFAULT_RATE_HZ):
         if model not in MODELS:
             raise ValueError(f'model must be one of {", ".join(MODELS)}, not {model!r}')
-        if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
-            raise ValueError(f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz, not {rate_hz!r}')
+        if not (math.isfinite(rate_hz) and 0 < rate_hz <= channels.MAX_RATE_HZ):
+            raise ValueError(f'rate_hz must be in (0, {channels.MAX_RATE_HZ:g}] Hz, not {rate_hz!r}')
         self.cfg = resolve(cfg)
         self.model = model
         self.rate_hz = float(rate_hz)

@@ -32,10 +32,10 @@ from rclpy.qos import ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from ..telemetry import diagnostics as diag, topics
-from ..model.channels import DEFAULT_MODEL
+from ..model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
-from ..model.simulation import MAX_RATE_HZ, MODELS, Simulation
+from ..model.simulation import MODELS, Simulation
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
@@ -123,7 +123,7 @@ class SimulatorNode(wiring.SledNode):
     def __init__(self, **kwargs):
         super().__init__(topics.SIMULATOR, **kwargs)
         d = wiring.simple_descriptor
-        self.declare_parameter('rate_hz', 1000.0, d(float, 'samples per simulated second [Hz] (next run)', 0.0, MAX_RATE_HZ))
+        self.declare_parameter('rate_hz', DEFAULT_RATE_HZ, d(float, 'samples per simulated second [Hz] (next run)', 0.0, MAX_RATE_HZ))
         self.declare_parameter('time_scale', 1.0, d(float, 'simulated seconds per wall second: 1 real time, 0.125 '
                                                      'the analog computer, 0 as fast as subscribers take it', 0.0, 1000.0))
         self.declare_parameter('model', DEFAULT_MODEL, d(str, 'lateral, vertical or both (next run)', choices=tuple(MODELS)))
