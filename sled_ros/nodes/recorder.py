@@ -84,6 +84,7 @@ class RecorderNode(wiring.SledNode):
         self._run_id: str | None = None  # the run being recorded
         self._ended_at: float | None = None  # monotonic time its end was announced
         self._end_stamp: int | None = None  # the stamp of its last sample [ns], once announced
+        self._end_logged = 0  # the log time of the status that announced it [ns]
         self._next_run: tuple[str, int] | None = None  # a run that began while the last one's bag ends
         self._last_stamp: dict[str, int] = {}  # per topic, the newest sample stamp of the run being recorded
         self._last_message = time.monotonic()
@@ -209,6 +210,9 @@ class RecorderNode(wiring.SledNode):
             going_back = stamp is not None and stamp < self._last_stamp.get(topic, -1)  # another run's
             if ending and stamp is None and status_of == self._run_id:
                 return  # the run is over: its bag ends with it (no repeated statuses after it)
+            if ending and topic == topics.CONFIG:  # the configuration it ran with, come late (from another host):
+                self._bag.write(topic, min(t, self._end_logged), raw)  # in its bag, which still ends with the run
+                return
             if going_back and not ending:
                 self._close_bag('its stamps went back: another run')  # the new run's first samples
             elif not going_back and not (ending and stamp is None):  # (the rest waits for the next run)
@@ -244,7 +248,7 @@ class RecorderNode(wiring.SledNode):
                     self._open_bag(run_id, t)
             elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
                 self._end_stamp = round(float(values.get('last_t_s', -1.0)) * 1e9)  # the run's last sample
-                self._ended_at = time.monotonic()
+                self._ended_at, self._end_logged = time.monotonic(), t
         return named
 
     def _close_if_whole(self) -> None:
