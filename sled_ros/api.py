@@ -129,16 +129,13 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
 
     cfg = configuration(config, overrides)
     model, rate_hz = simulator_settings(config, model, rate_hz)
-    try:
+    named = not isinstance(config, Mapping)
+    out = Path(out) if out else default_bag_path(Path(config).stem if named else 'run')
+    try:  # before the bag: a run or a sensor that cannot be leaves none
         sim = Simulation(cfg, model=model, rate_hz=rate_hz)
+        stream = TelemetryStream(sim, out.name)
     except ValueError as exc:
-        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
-    stem = 'run' if isinstance(config, Mapping) else Path(config).stem
-    out = Path(out) if out else default_bag_path(stem)
-    try:
-        stream = TelemetryStream(sim, out.name)  # before the bag: a sensor that cannot sample leaves none
-    except ValueError as exc:
-        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
+        raise ConfigError(f'{config if named else "configuration"}: {exc}') from None
     check_room(out, estimated_bytes(stream, compress))
     writer = BagWriter(out, storage=storage, compress=compress)
     start = time.perf_counter()

@@ -256,7 +256,8 @@ class RecorderNode(wiring.SledNode):
         run's last sample (a topic's messages may come after the status that ends the run)."""
         if self._end_stamp is None or self._bag is None:
             return
-        waited = [t for t in tuple(self._subscribed) if topics.is_sample_topic(t) and TOPIC_QOS.get(t, TopicQos(True, 1)).reliable]
+        waited = [t for t in tuple(self._subscribed)  # a copy: the executor thread adds to it
+                  if topics.is_sample_topic(t) and TOPIC_QOS.get(t, TopicQos(True, 1)).reliable]
         if all(self._last_stamp.get(topic, -1) >= self._end_stamp - 1000 for topic in waited):
             self._close_bag('the run ended')
 
