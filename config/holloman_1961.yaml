@@ -68,6 +68,7 @@ sled_params:
       file: ''
     integration:
       step: 0.001
+      rtol: 1.0e-05
       vertical_step: 0.0005
     limits:
       small_angle: 0.0174

@@ -8,21 +8,83 @@ machine never see each other.
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import os
 import random
+import re
 import signal
 import subprocess
+import tempfile
+import time
 from pathlib import Path
 
 FASTDDS_PROFILE = Path(__file__).with_name('dds') / 'fastdds.xml'
+LOOPBACK_MARKER = '<!-- sled_ros: loopback transports -->'
+LOOPBACK_TRANSPORTS = ('<userTransports><transport_id>sled_ros_loopback</transport_id></userTransports>'
+                       '<useBuiltinTransports>false</useBuiltinTransports>')
+SHM_DIR = Path('/dev/shm')
+SHM_LOCK_FILE = re.compile(r'fastdds_(?:[0-9a-f]{16}|port\d{1,5})_el')  # a segment's or a port's lock
 LEASE_DIR = Path(os.environ.get('SLED_ROS_LEASE_DIR', '/tmp/sled_ros-domains'))
 DOMAINS = range(1, 101)  # valid for any participant count on Linux
 
 
 def use_project_dds_profile(environ=os.environ) -> None:
-    """Fast DDS writer defaults of the project (a short heartbeat), unless the user has a file.
+    """The project's Fast DDS settings (docs/flow-control.md), unless the user has a file of
+    their own; with LOCALHOST discovery, also a UDP transport on the loopback interface only.
+    Removes the shared-memory files of Fast DDS processes that died (clean_stale_shared_memory).
     Must run before the first rclpy.init of the process."""
-    environ.setdefault('FASTDDS_DEFAULT_PROFILES_FILE', str(FASTDDS_PROFILE))
+    clean_stale_shared_memory()
+    if 'FASTDDS_DEFAULT_PROFILES_FILE' not in environ:
+        local = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
+        environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(loopback_profile() if local else FASTDDS_PROFILE)
+
+
+def loopback_profile() -> Path:
+    """The project's profile with its participant on the loopback transport alone, written
+    once per version of the profile to this user's temporary folder."""
+    text = FASTDDS_PROFILE.read_text().replace(LOOPBACK_MARKER, LOOPBACK_TRANSPORTS)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    folder = Path(tempfile.gettempdir()) / f'sled_ros-{os.getuid()}'
+    path = folder / f'fastdds-loopback-{digest}.xml'
+    if not path.exists():
+        folder.mkdir(mode=0o700, exist_ok=True)
+        partial = path.with_suffix(f'.{os.getpid()}.part')
+        partial.write_text(text)
+        os.replace(partial, path)  # whole or absent, for a process starting beside this one
+    return path
+
+
+def clean_stale_shared_memory(directory: Path = SHM_DIR, min_age_s: float = 10.0) -> int:
+    """Remove the shared-memory files (Fast DDS segments and ports in /dev/shm) that no live
+    process holds, as `fastdds shm clean` does: a segment's or port's owner holds a lock on
+    its `_el` file while it lives, so a lock that can be taken marks a dead owner (a killed
+    process). Only this user's files, none younger than min_age_s (a process that is just
+    creating its own). Returns the number of files removed."""
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return 0
+    removed, now = 0, time.time()
+    for name in names:
+        if not SHM_LOCK_FILE.fullmatch(name):
+            continue
+        lock = directory / name
+        try:
+            info = lock.stat()
+            if info.st_uid != os.getuid() or now - info.st_mtime < min_age_s:
+                continue
+            with open(lock, 'rb') as handle:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises while the owner lives
+                base = name[:-len('_el')]
+                for victim in (base, f'sem.{base}_mutex', name):
+                    try:
+                        (directory / victim).unlink()
+                        removed += 1
+                    except FileNotFoundError:
+                        pass
+        except OSError:  # held (BlockingIOError), gone meanwhile, or not ours to remove
+            continue
+    return removed
 
 
 def end_processes(*procs: subprocess.Popen, timeout_s: float = 10.0) -> None:

@@ -66,6 +66,7 @@ LIMITS = {
     # the integrator: a step, at most a sample interval of 100 Hz
     'integration.step': (0.0, STRICT, 0.01, CLOSED, 'a step'),
     'integration.vertical_step': (0.0, STRICT, 0.01, CLOSED, 'a step'),
+    'integration.rtol': (0.0, CLOSED, 0.01, CLOSED, 'a tolerance: none (fixed steps) to a percent'),
     'limits.small_angle': (0.0, STRICT, 1.0, CLOSED, 'an angle'),
     'limits.max_angle': (0.0, STRICT, 1.5, CLOSED, 'short of a quarter turn'),
     'limits.max_displacement': (0.0, STRICT, 10.0, CLOSED, 'off the track'),

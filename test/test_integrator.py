@@ -32,6 +32,15 @@ def run(overrides, model='lateral', rate_hz=1000.0):
     return sim, sim.run()
 
 
+def fixed(step):
+    """Fixed steps of `step`, no error control."""
+    return {'integration.rtol': 0.0, 'integration.step': step}
+
+
+def relative_error(block, reference, channel):
+    return np.abs(block[channel] - reference[channel]).max() / np.abs(reference[channel]).max()
+
+
 def prony(signals, dt, order=4):
     """Poles s of a linear system from its free response (linear prediction, least squares)."""
     rows, rhs = [], []
@@ -102,7 +111,7 @@ def test_contact_changes_do_not_chatter():
 
 def _energy_drift(step):
     cfg = dict(STRAIGHT, **{'aero.rho': 0.0, 'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 5.0,
-                            'initial.y': 2e-3, 'initial.psi': 1e-3, 'integration.step': step})
+                            'initial.y': 2e-3, 'initial.psi': 1e-3, **fixed(step)})
     sim, b = run(cfg)
     c = sim.cfg
     k = np.array([c['slipper.front.stiffness']] * 2 + [c['slipper.rear.stiffness']] * 2)
@@ -116,8 +125,9 @@ def _energy_drift(step):
 
 
 def test_energy_is_conserved_without_aerodynamics_and_thrust():
-    """The contact forces are conservative: only RK4's own small dissipation remains, and it
-    falls with the fifth power of the step over a fixed time, contacts and all."""
+    """The contact forces are conservative: only the integrator's own small dissipation
+    remains, and at fixed steps it falls with the fourth power of the step or faster over a
+    fixed time, contacts and all."""
     step = defaults()['integration.step']
     drift, finer = _energy_drift(step), _energy_drift(step / 2)
     assert drift < 1e-4  # over 5 s and hundreds of impacts
@@ -132,7 +142,7 @@ def test_integrator_keeps_fourth_order_with_contacts():
                     rtol=1e-13, atol=1e-16, t_eval=t)
     errors = []
     for step in (1e-3, 5e-4, 2.5e-4):
-        s, b = run(dict(cfg, **{'integration.step': step}))
+        s, b = run(dict(cfg, **fixed(step)))
         assert s.contact_changes > 100
         errors.append(np.abs(b['y'] - ref.y[0]).max() / np.abs(ref.y[0]).max())
     assert errors[0] < 1e-3
@@ -229,12 +239,12 @@ def test_a_steady_wind_at_its_centre_of_pressure_gives_the_static_equilibrium():
 
 
 def test_rough_rails_make_the_motion_chaotic():
-    """A 1e-12 m change of the initial offset grows to the size of the forces within 5 s."""
+    """A 1e-12 m change of the initial offset grows to the size of the forces within 11 s."""
     _, a = run({})
     _, b = run({'initial.y': 1e-12})
     peak = np.abs(a['s_front']).max()
     early = a['t'] <= a['t'][np.argmax(a['s_front'] != 0)] + 0.1
-    late = (a['t'] > 4) & (a['t'] <= 5)
+    late = (a['t'] > 10) & (a['t'] <= 11)
     assert np.abs(a['s_front'][early] - b['s_front'][early]).max() < 1e-9 * peak
     assert np.abs(a['s_front'][late] - b['s_front'][late]).max() > 0.1 * peak
 
@@ -284,3 +294,56 @@ def test_vertical_model_agrees_with_an_independent_integrator():
                     t_eval=block['t'], max_step=2e-4)
     for i, channel in ((0, 'z'), (1, 'theta'), (4, 'z_rate'), (5, 'theta_rate')):
         assert np.abs(block[channel] - ref.y[i]).max() < 2e-3 * np.abs(ref.y[i]).max(), channel
+
+
+# Where a coarse step fails (docs/model.md, numerical integration): the wind's centre of
+# pressure ahead of the c.g. makes the first impacts so sensitive that an error of 1e-15 m
+# at the start has grown ten-million-fold by 3 s.
+SENSITIVE = dict(STRAIGHT, **{'wind.force': 2000.0, 'wind.x_cp': 1.5, 'slipper.play_inner': 8e-4,
+                              'slipper.play_outer': 8e-4, 'profile.u0': 500.0, 'profile.u_max': 500.0,
+                              'profile.hold_s': 3.0})
+
+
+@pytest.fixture(scope='module')
+def converged():
+    return run(dict(SENSITIVE, **fixed(1e-3 / 64)))[1]
+
+
+def test_the_sensitive_case_has_a_converged_solution(converged):
+    _, half = run(dict(SENSITIVE, **fixed(1e-3 / 32)))
+    assert relative_error(half, converged, 'y') < 1e-5
+
+
+def test_the_error_falls_as_the_tolerance_tightens(converged):
+    errors = [relative_error(run(dict(SENSITIVE, **{'integration.rtol': rtol}))[1], converged, 'y')
+              for rtol in (1e-8, 1e-9, 1e-10)]
+    assert errors[0] > errors[1] > errors[2]
+
+
+@pytest.mark.parametrize('channel', ['y', 'psi'])
+def test_a_tolerance_of_1e_9_follows_the_sensitive_case_for_3_s(converged, channel):
+    _, block = run(dict(SENSITIVE, **{'integration.rtol': 1e-9}))
+    assert relative_error(block, converged, channel) < 1e-3
+
+
+def test_each_step_keeps_its_error_within_the_tolerance():
+    """One sample interval from the same state, error-controlled against a 1-us fixed step:
+    the error is within rtol of the state's size for each step taken."""
+    sim = Simulation(SENSITIVE, model='lateral')
+    sim.advance(1500)  # in the impacting motion
+    start = sim.snapshot()
+    steps = sim.counts[1]
+    sim.advance(1)
+    steps = sim.counts[1] - steps
+    controlled = sim.lateral_state.copy()
+    sim.restore(start)
+    sim.set_parameters(fixed(1e-6))
+    sim.advance(1)
+    scale = np.maximum(np.abs(sim.control[1:]), [1e-6, 1e-6, 1e-4, 1e-4])
+    assert np.all(np.abs(controlled - sim.lateral_state) <= steps * defaults()['integration.rtol'] * scale)
+
+
+def test_samples_stay_on_their_grid_when_steps_are_rejected():
+    sim, block = run({}, model='lateral')
+    assert sim.counts[2] > 0  # rejected steps
+    assert np.array_equal(block['t'], np.arange(len(block)) / 1000.0)

@@ -11,12 +11,22 @@
     <intraprocess_delivery>OFF</intraprocess_delivery>
   </library_settings>
   <profiles>
+    <!-- The loopback interface only: used when discovery is LOCALHOST (sled_ros/ros_env.py puts
+         this transport in the participant at the marker below); docs/flow-control.md. -->
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>sled_ros_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>
     <!-- A participant that is gone without saying so (a SIGKILLed subscriber) is dropped when
          its lease runs out, and only then is its reader no longer waited for: 5 s instead of
          the default 20 s, announced every second, so that a killed subscriber holds a
          time_scale-0 run for at most about 5 s, less than the simulator's stall_s (10 s). -->
     <participant profile_name="sled_ros_participant" is_default_profile="true">
       <rtps>
+        <!-- sled_ros: loopback transports -->
         <builtin>
           <discovery_config>
             <leaseDuration><sec>5</sec><nanosec>0</nanosec></leaseDuration>

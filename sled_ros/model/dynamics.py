@@ -25,18 +25,20 @@ B. Vertical/pitch monorail sled (docs/model.md part B), q = (z_b, theta_b, z_w1,
 
   (matrices in `vertical_matrices`.)
 
-Integration. The lateral model: classical RK4 at a fixed step (integration.step) that
-divides the output interval, with event location. Each step is integrated with the slippers'
-contact modes fixed (the dead zone continued smoothly past its edges), so the right-hand side
-is smooth over the step; if a slipper's displacement has crossed an edge of its play, the
-crossing is the first root of the cubic Hermite interpolant of e_i (through its extrema, so a
-grazing touch inside a step is caught too), the step is cut there, that slipper's mode
-switched and the rest of the step integrated anew. Steps are also cut at the profile's
-breakpoints, where the thrust jumps. This keeps RK4's fourth order with play. The derivative
-at the end of a step is the first stage of the next and the sample record, so the event check
-costs no extra evaluation. The vertical model is linear and time-invariant: it is advanced by
-its exact transition matrix, with the rail input linear in time over its step
-(integration.vertical_step, short enough to sample the rail under the slippers).
+Integration. The lateral model: classical RK4 with an error estimate that costs no
+evaluation (see _rk4), with event location. Steps end
+exactly on every sample time (and on the profile's breakpoints, where the thrust jumps), are
+never longer than integration.step, and with integration.rtol > 0 are chosen so that each
+step's error estimate is within rtol of each state's size; a step that is not is rejected
+and retried shorter. Each step is integrated with the slippers' contact modes fixed (the dead
+zone continued smoothly past its edges), so the right-hand side is smooth over the step; if a
+slipper's displacement has crossed an edge of its play, the crossing is the first root of the
+cubic Hermite interpolant of e_i (through its extrema, so a grazing touch inside a step is
+caught too), the step is cut there, that slipper's mode switched and the rest integrated
+anew. The derivative at the end of a step is the next step's first stage and the sample
+record, so neither costs an extra evaluation. The vertical model is linear and time-invariant:
+it is advanced by its exact transition matrix, with the rail input linear in time over its
+step (integration.vertical_step, short enough to sample the rail under the slippers).
 Compiled with numba (docs/performance.md: why numba).
 """
 
@@ -53,8 +55,9 @@ from .profile import thrust_surplus
 # ---- packed parameter vector (built by pack_parameters) -------------------------------
 (P_INV_M, P_INV_IZ, P_M, P_L1, P_L2, P_L3, P_HALF_D, P_YB, P_NB, P_NR, P_DRAG, P_KF, P_KR,
  P_PIN, P_POUT, P_WIND, P_GUST_A, P_GUST_T0, P_GUST_T, P_SMALL, P_MAX_ANGLE, P_MAX_DISP,
- P_VL1, P_VL2, P_KT, P_RAIL_X0, P_RAIL_INV_DX, P_RAIL_N, P_N_BREAKS, P_MODEL, P_WIND_X) = range(31)
-N_PARAMS = 31
+ P_VL1, P_VL2, P_KT, P_RAIL_X0, P_RAIL_INV_DX, P_RAIL_N, P_N_BREAKS, P_MODEL, P_WIND_X,
+ P_RTOL, P_H_MAX) = range(33)
+N_PARAMS = 33
 # Sizes of the rail and profile arrays live in p: a compiled helper that reads an array
 # argument's shape costs ~40 ns per call (numba reference counting), too much in the loop.
 LATERAL, VERTICAL = 1, 2  # bits of P_MODEL
@@ -89,6 +92,11 @@ HELPER = dict(cache=True, error_model='numpy', _nrt=False)
 # advance() status codes
 OK, DIVERGED, NON_FINITE = 0, 2, 3
 MAX_EVENT_SPLITS = 16  # contact changes located in one step (four slippers, two edges each)
+# error control (integration.rtol): the step grows at most fivefold from one to the next, is
+# accepted whatever its error below H_MIN, and a component's tolerance is rtol times its size,
+# never less than rtol times these floors (a state at rest has no size)
+GROWTH_MAX, H_MIN = 5.0, 1e-10  # -, s
+FLOOR_DISPLACEMENT, FLOOR_RATE = 1e-6, 1e-4  # m or rad; m/s or rad/s
 EDGE_TOL = 1e-14  # m: a slipper this close to an edge of its play is on the edge
 
 
@@ -161,6 +169,7 @@ def pack_parameters(cfg: Mapping, model_bits: int, rails: np.ndarray, rail_x0: f
     p[P_RAIL_X0], p[P_RAIL_INV_DX], p[P_RAIL_N] = rail_x0, 1.0 / rail_dx, rails.shape[1]
     p[P_N_BREAKS] = segs.shape[1]
     p[P_MODEL] = model_bits
+    p[P_RTOL], p[P_H_MAX] = cfg['integration.rtol'], cfg['integration.step']
     return p
 
 
@@ -307,9 +316,17 @@ def _modes_of(d, p):
 
 
 @njit(**HELPER)
-def _rk4(t, h, y, psi, yd, psid, d1, modes, p, segs, rails):
-    """One RK4 step of the lateral model in fixed contact modes; d1 = _lateral at (t, state)."""
+def _rk4(t, h, s, d1, modes, p, segs, rails):
+    """One classical RK4 step of the lateral model in fixed contact modes from state
+    s = (y, psi, ydot, psidot), d1 = _lateral at (t, s). Returns (the state at t + h,
+    _lateral there, an estimate of the step's error for each component).
+
+    The estimate is free: the derivative at the step's end (the next step's first stage)
+    is a fifth stage, and the third-order solution that weighs it instead of the fourth
+    stage, y + h (k1 + 2 k2 + 2 k3 + k5) / 6, differs from RK4's by h (k4 - k5) / 6. It is the
+    error of that third-order solution, O(h^4): it bounds RK4's own, O(h^5), from above."""
     h2 = 0.5 * h
+    y, psi, yd, psid = s[0], s[1], s[2], s[3]
     d2 = _lateral(t + h2, y + h2 * yd, psi + h2 * psid, yd + h2 * d1[0], psid + h2 * d1[1], modes, p, segs, rails)
     yd2, psid2 = yd + h2 * d1[0], psid + h2 * d1[1]
     d3 = _lateral(t + h2, y + h2 * yd2, psi + h2 * psid2, yd + h2 * d2[0], psid + h2 * d2[1], modes, p, segs, rails)
@@ -317,10 +334,13 @@ def _rk4(t, h, y, psi, yd, psid, d1, modes, p, segs, rails):
     d4 = _lateral(t + h, y + h * yd3, psi + h * psid3, yd + h * d3[0], psid + h * d3[1], modes, p, segs, rails)
     yd4, psid4 = yd + h * d3[0], psid + h * d3[1]
     h6 = h / 6.0
-    return (y + h6 * (yd + 2.0 * yd2 + 2.0 * yd3 + yd4),
-            psi + h6 * (psid + 2.0 * psid2 + 2.0 * psid3 + psid4),
-            yd + h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0]),
-            psid + h6 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1]))
+    s1 = (y + h6 * (yd + 2.0 * yd2 + 2.0 * yd3 + yd4),
+          psi + h6 * (psid + 2.0 * psid2 + 2.0 * psid3 + psid4),
+          yd + h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0]),
+          psid + h6 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1]))
+    d5 = _lateral(t + h, s1[0], s1[1], s1[2], s1[3], modes, p, segs, rails)
+    err = (h6 * (yd4 - s1[2]), h6 * (psid4 - s1[3]), h6 * (d4[0] - d5[0]), h6 * (d4[1] - d5[1]))
+    return s1, d5, err
 
 
 @njit(**HELPER)
@@ -407,37 +427,75 @@ def _with_mode(modes, i, mode):
 
 
 @njit(**HELPER)
-def _lateral_interval(t, t_end, lat, d, modes, p, segs, rails, counts):
-    """Advance the lateral state `lat` (in place) from t to t_end in one RK4 step, cut
-    wherever a slipper enters or leaves its play (counted in counts[0]).
+def _error_ratio(s, s1, err, ctl, rtol):
+    """The largest of the step's error estimates over its tolerance: rtol times the component's
+    size (the larger of its values at both ends, its peak so far in the run and a floor)."""
+    worst = 0.0
+    for i in range(4):
+        floor = FLOOR_DISPLACEMENT if i < 2 else FLOOR_RATE
+        scale = rtol * max(abs(s[i]), abs(s1[i]), ctl[1 + i], floor)
+        worst = max(worst, abs(err[i]) / scale)
+    return worst
 
-    Each piece is integrated with the contact modes fixed, so that its right-hand side is
-    smooth and the interpolant that locates the next change is accurate to O(h^4).
-    d: _lateral at (t, lat) in `modes`. Returns (_lateral at t_end, the modes there).
+
+@njit(**HELPER)
+def _lateral_to(t, t_end, lat, d, modes, p, segs, rails, counts, ctl):
+    """Advance the lateral state `lat` (in place) from t to t_end, ending exactly there.
+
+    Steps of at most integration.step (P_H_MAX), as many equal ones as fit; with
+    integration.rtol > 0 the step is also chosen so that each step's error estimate stays
+    within its tolerance (_error_ratio), a rejected step retried shorter. Each step is
+    integrated with the contact modes fixed, so that its right-hand side is smooth and the
+    interpolant that locates a contact change is accurate; the step is cut at the change
+    (counted in counts[0]), that slipper's mode switched, and integration goes on from there.
+    counts[1]: accepted steps, counts[2]: rejected ones. ctl: (the next step to try, the
+    peak |y|, |psi|, |ydot|, |psidot| so far). d: _lateral at (t, lat) in `modes`.
+    Returns (_lateral at t_end, the modes there).
     """
-    y, psi, yd, psid = lat[0], lat[1], lat[2], lat[3]
-    p_in, p_out = p[P_PIN], p[P_POUT]
-    locate = p_in > 0.0 or p_out > 0.0
-    on_edge, on_side = -1, 0
-    for split in range(MAX_EVENT_SPLITS + 1):
-        h = t_end - t
-        y1, psi1, yd1, psid1 = _rk4(t, h, y, psi, yd, psid, d, modes, p, segs, rails)
-        d_end = _lateral(t_end, y1, psi1, yd1, psid1, modes, p, segs, rails)
-        if not locate or split == MAX_EVENT_SPLITS:
-            break
-        theta, which, new_mode, on_side = _first_contact_change(h, d, d_end, modes, p, on_edge, on_side)
-        if theta > 1.0:
-            break
-        # step exactly to the contact change, switch that slipper's mode, go on from there
-        t_hit = t + theta * h
-        y, psi, yd, psid = _rk4(t, t_hit - t, y, psi, yd, psid, d, modes, p, segs, rails)
-        modes = _with_mode(modes, which, new_mode)
-        on_edge = which
-        d = _lateral(t_hit, y, psi, yd, psid, modes, p, segs, rails)
-        t = t_hit
-        counts[0] += 1
-    lat[0], lat[1], lat[2], lat[3] = y1, psi1, yd1, psid1
-    return d_end, modes
+    s = (lat[0], lat[1], lat[2], lat[3])
+    rtol, h_max = p[P_RTOL], p[P_H_MAX]
+    locate = p[P_PIN] > 0.0 or p[P_POUT] > 0.0
+    on_edge, on_side, events = -1, 0, 0
+    while t < t_end:
+        h_try = h_max if rtol == 0.0 else min(ctl[0], h_max)
+        # equal pieces of what is left, none longer than h_max nor more than a tenth over h_try
+        pieces = max(1.0, np.ceil((t_end - t) / h_max - 1e-9), np.ceil((t_end - t) / (1.1 * h_try) - 1e-9))
+        t1 = t_end if pieces == 1.0 else t + (t_end - t) / pieces
+        h = t1 - t
+        s1, d1, err = _rk4(t, h, s, d, modes, p, segs, rails)
+        ratio = 0.0
+        if rtol > 0.0:
+            ratio = _error_ratio(s, s1, err, ctl, rtol)
+            if ratio > 1.0 and h > H_MIN:
+                ctl[0] = h * max(0.2, 0.9 * ratio ** -0.25)
+                counts[2] += 1
+                continue
+        if locate and events < MAX_EVENT_SPLITS:
+            theta, which, new_mode, side = _first_contact_change(h, d, d1, modes, p, on_edge, on_side)
+            if theta <= 1.0:
+                # step exactly to the contact change, switch that slipper's mode, go on from there
+                t_hit = t1 if theta == 1.0 else t + theta * h
+                if t_hit > t:
+                    s, _, _ = _rk4(t, t_hit - t, s, d, modes, p, segs, rails)
+                modes = _with_mode(modes, which, new_mode)
+                on_edge, on_side = which, side
+                d = _lateral(t_hit, s[0], s[1], s[2], s[3], modes, p, segs, rails)
+                t = t_hit
+                counts[0] += 1
+                events += 1
+                continue
+        s, d, t = s1, d1, t1
+        on_edge, events = -1, 0
+        counts[1] += 1
+        for i in range(4):
+            ctl[1 + i] = max(ctl[1 + i], abs(s[i]))
+        if rtol > 0.0:
+            # the next step from this one's error (as h^4), growing at most fivefold over the
+            # one tried: a short piece that ends on t_end says little about a longer step
+            ctl[0] = GROWTH_MAX * max(h, h_try) if ratio == 0.0 else min(0.9 * h * ratio ** -0.25,
+                                                                          GROWTH_MAX * max(h, h_try))
+    lat[0], lat[1], lat[2], lat[3] = s[0], s[1], s[2], s[3]
+    return d, modes
 
 
 @njit(**HELPER)
@@ -521,12 +579,11 @@ def _record(t, lat, d, q, p, segs, rails, ss_a, ss_b, out, j):
 
 
 @njit(cache=True, nogil=True, error_model='numpy')
-def advance(lat, q, k0, n, rate_hz, n_sub, n_vsub, p, segs, rails, tr, ss_a, ss_b, out, counts):
+def advance(lat, q, k0, n, rate_hz, n_vsub, p, segs, rails, tr, ss_a, ss_b, out, counts, ctl):
     """Record samples k0 .. k0 + n - 1 (sample k at t = k / rate_hz) into out[0:n] (zeroed),
     integrating the lateral state `lat` and the vertical state `q` in place between them:
-    n_sub lateral steps per sample, n_vsub vertical steps per lateral step (tr is the
-    vertical transition over 1 / (rate_hz n_sub n_vsub)). counts[0] accumulates the located
-    contact changes of the slippers, counts[1] the lateral steps.
+    the lateral model by _lateral_to (counts and ctl are its), n_vsub exact vertical steps
+    per sample (tr is the vertical transition over 1 / (rate_hz n_vsub)).
 
     Stops early, before recording a sample whose state is diverged or not finite, and
     returns (samples recorded, status), so that no non-finite value is ever published.
@@ -550,27 +607,23 @@ def advance(lat, q, k0, n, rate_hz, n_sub, n_vsub, p, segs, rails, tr, ss_a, ss_
         t = k / rate_hz
         _record(t, lat, d, q, p, segs, rails, ss_a, ss_b, out, j)
         t_next = (k + 1) / rate_hz
-        h = (t_next - t) / n_sub
-        for m in range(n_sub):
-            ta = t + m * h
-            tb = t_next if m == n_sub - 1 else t + (m + 1) * h
-            if model & LATERAL:
-                # cut at profile breakpoints inside the step (the thrust jumps there)
-                i = _segment(ta, p, segs) + 1
-                if i < n_breaks - 1 and ta < segs[0, i] < tb - 1e-12:
-                    d, modes = _lateral_interval(ta, segs[0, i], lat, d, modes, p, segs, rails, counts)
-                    d, modes = _lateral_interval(segs[0, i], tb, lat, d, modes, p, segs, rails, counts)
-                    counts[1] += 1
-                else:
-                    d, modes = _lateral_interval(ta, tb, lat, d, modes, p, segs, rails, counts)
-                counts[1] += 1
-            if model & VERTICAL:
-                hv = (tb - ta) / n_vsub
-                for v in range(n_vsub):
-                    tvb = tb if v == n_vsub - 1 else ta + (v + 1) * hv
-                    zb = _rail_input(tvb, p, segs, rails)
-                    _vertical_step(q, za, zb, tr, tmp)
-                    za = zb
+        if model & LATERAL:
+            # cut at the profile's breakpoints inside the interval (the thrust jumps there)
+            ta = t
+            i = _segment(t, p, segs) + 1
+            while i < n_breaks - 1 and segs[0, i] < t_next - 1e-12:
+                if segs[0, i] > ta:
+                    d, modes = _lateral_to(ta, segs[0, i], lat, d, modes, p, segs, rails, counts, ctl)
+                    ta = segs[0, i]
+                i += 1
+            d, modes = _lateral_to(ta, t_next, lat, d, modes, p, segs, rails, counts, ctl)
+        if model & VERTICAL:
+            hv = (t_next - t) / n_vsub
+            for v in range(n_vsub):
+                tvb = t_next if v == n_vsub - 1 else t + (v + 1) * hv
+                zb = _rail_input(tvb, p, segs, rails)
+                _vertical_step(q, za, zb, tr, tmp)
+                za = zb
     return n, OK
 
 

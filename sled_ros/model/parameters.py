@@ -116,6 +116,8 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('rail.file', '', '', 'rail profile CSV (columns x [m], left, right, vertical [m]); overrides the generator', live=False),
     # integration and limits
     _p('integration.step', 1e-3, 's', 'largest RK4 step of the lateral model (a sample interval is split into equal steps)', 0.0, 0.01, True),
+    _p('integration.rtol', 1e-5, '', "the lateral model's error tolerance per step, relative to each state's size so far "
+       '(0: fixed steps of integration.step)', 0.0, 1e-2),
     _p('integration.vertical_step', 5e-4, 's', 'largest exact step of the vertical model (it samples the rail under the slippers)', 0.0, 0.01, True),
     _p('limits.small_angle', 0.0174, 'rad', 'yaw/pitch beyond which the small-angle regime of the paper is left (flagged)', 0.0, 1.0, True),
     _p('limits.max_angle', 0.1, 'rad', 'yaw/pitch beyond which the run is declared diverged and stops', 0.0, 1.5, True),

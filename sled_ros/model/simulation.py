@@ -70,7 +70,9 @@ class Simulation:
             self.cfg, float(self.rail.sample('vertical', x0 + self.p[dyn.P_VL1])),
             float(self.rail.sample('vertical', x0 - self.p[dyn.P_VL2])))
         self.k = 0  # index of the next sample
-        self.counts = np.zeros(2, dtype=np.int64)  # located contact changes, lateral steps
+        self.counts = np.zeros(3, dtype=np.int64)  # located contact changes, accepted and rejected lateral steps
+        # the lateral step controller: the next step to try, the peak |y|, |psi|, |ydot|, |psidot|
+        self.control = np.concatenate(([self.cfg['integration.step']], np.abs(self.lateral_state)))
         self.n_samples = int(math.floor(self.profile.duration * self.rate_hz + 1e-9)) + 1
         self.status = Status.RUNNING
         self.reason = ''
@@ -78,10 +80,9 @@ class Simulation:
     def _pack(self):
         """Derive what the kernels read from self.cfg (again after a live change)."""
         self.p = dyn.pack_parameters(self.cfg, MODELS[self.model], self.rails, self.rail.x0, self.rail.dx, self.segs)
-        self.n_sub = max(1, math.ceil(1.0 / (self.rate_hz * self.cfg['integration.step']) - 1e-9))
-        step = 1.0 / (self.rate_hz * self.n_sub)
-        self.n_vsub = max(1, math.ceil(step / self.cfg['integration.vertical_step'] - 1e-9))
-        self.transition = dyn.vertical_transition(self.cfg, step / self.n_vsub)
+        interval = 1.0 / self.rate_hz
+        self.n_vsub = max(1, math.ceil(interval / self.cfg['integration.vertical_step'] - 1e-9))
+        self.transition = dyn.vertical_transition(self.cfg, interval / self.n_vsub)
         self.state_space = dyn.vertical_state_space(self.cfg)
 
     @property
@@ -115,8 +116,8 @@ class Simulation:
         remaining = self.n_samples - self.k if self.status == Status.RUNNING else 0
         n = remaining if n is None else max(0, min(n, remaining))
         out = np.zeros((n, len(dyn.CHANNELS))) if out is None else out[:n]
-        done, code = dyn.advance(self.lateral_state, self.vertical_state, self.k, n, self.rate_hz, self.n_sub,
-                                 self.n_vsub, self.p, self.segs, self.rails, self.transition, *self.state_space, out, self.counts)
+        done, code = dyn.advance(self.lateral_state, self.vertical_state, self.k, n, self.rate_hz, self.n_vsub, self.p,
+                                 self.segs, self.rails, self.transition, *self.state_space, out, self.counts, self.control)
         block = Block(self.k, out[:done])
         self.k += done
         if code != dyn.OK:
@@ -157,11 +158,11 @@ class Simulation:
     def snapshot(self) -> tuple:
         """Everything that advance() changes, to return to later with restore()."""
         return (self.lateral_state.copy(), self.vertical_state.copy(), self.k, self.counts.copy(),
-                self.status, self.reason)
+                self.control.copy(), self.status, self.reason)
 
     def restore(self, snapshot: tuple) -> None:
-        lateral, vertical, self.k, counts, self.status, self.reason = snapshot
-        self.lateral_state[:], self.vertical_state[:], self.counts[:] = lateral, vertical, counts
+        lateral, vertical, self.k, counts, control, self.status, self.reason = snapshot
+        self.lateral_state[:], self.vertical_state[:], self.counts[:], self.control[:] = lateral, vertical, counts, control
 
     def set_parameters(self, changes: Mapping[str, Any]) -> list[str]:
         """Apply parameter changes at the next integration step, the state carrying on.
