@@ -29,5 +29,6 @@ setup(
     ],
     install_requires=['setuptools'],  # the pinned dependencies are in requirements.txt
     zip_safe=False,
-    entry_points={'console_scripts': ['sled = sled_ros.cli:main']},
+    entry_points={'console_scripts': ['sled = sled_ros.cli:main'],
+                  'pytest11': ['sled_ros = sled_ros.testing.plugin']},  # docs/testing.md
 )

@@ -17,11 +17,7 @@ def reference_cfg():
 
 
 @pytest.fixture
-def ros():
-    """Nodes in this process on a domain of the test's own; all ended at teardown."""
-    from ros_harness import RosHarness
-    harness = RosHarness()
-    try:
-        yield harness
-    finally:
-        harness.close()
+def ros(sled_context):
+    """Nodes in this process on a domain of the test's own; all ended at teardown (the
+    package's pytest plugin, sled_ros.testing: docs/testing.md)."""
+    return sled_context

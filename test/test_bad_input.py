@@ -115,7 +115,7 @@ def test_each_bound_is_where_a_sled_puts_it(name, label, value, allowed):
 @pytest.fixture(scope='module')
 def live(tmp_path_factory):
     """params, simulator (real time), analyzer and recorder, running through the whole module."""
-    from ros_harness import RosHarness
+    from sled_ros.testing.harness import RosHarness
     tmp = tmp_path_factory.mktemp('live')
     harness = RosHarness()
     try:
