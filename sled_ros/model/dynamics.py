@@ -26,7 +26,7 @@ B. Vertical/pitch monorail sled (docs/model.md part B), q = (z_b, theta_b, z_w1,
   (matrices in `vertical_matrices`.)
 
 Integration. The lateral model: classical RK4 with an error estimate that costs no
-evaluation (see _rk4), with event location. Steps end
+evaluation (see _rk4_error), with event location. Steps end
 exactly on every sample time (and on the profile's breakpoints, where the thrust jumps), are
 never longer than integration.step, and with integration.rtol > 0 are chosen so that each
 step's error estimate is within rtol of each state's size; a step that is not is rejected
@@ -318,13 +318,8 @@ def _modes_of(d, p):
 @njit(**HELPER)
 def _rk4(t, h, s, d1, modes, p, segs, rails):
     """One classical RK4 step of the lateral model in fixed contact modes from state
-    s = (y, psi, ydot, psidot), d1 = _lateral at (t, s). Returns (the state at t + h,
-    _lateral there, an estimate of the step's error for each component).
-
-    The estimate is free: the derivative at the step's end (the next step's first stage)
-    is a fifth stage, and the third-order solution that weighs it instead of the fourth
-    stage, y + h (k1 + 2 k2 + 2 k3 + k5) / 6, differs from RK4's by h (k4 - k5) / 6. It is the
-    error of that third-order solution, O(h^4): it bounds RK4's own, O(h^5), from above."""
+    s = (y, psi, ydot, psidot), d1 = _lateral at (t, s). Returns (the state at t + h, the
+    fourth stage k4 = (ydot, psidot, ydd, psidd) for _rk4_error)."""
     h2 = 0.5 * h
     y, psi, yd, psid = s[0], s[1], s[2], s[3]
     d2 = _lateral(t + h2, y + h2 * yd, psi + h2 * psid, yd + h2 * d1[0], psid + h2 * d1[1], modes, p, segs, rails)
@@ -338,9 +333,18 @@ def _rk4(t, h, s, d1, modes, p, segs, rails):
           psi + h6 * (psid + 2.0 * psid2 + 2.0 * psid3 + psid4),
           yd + h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0]),
           psid + h6 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1]))
-    d5 = _lateral(t + h, s1[0], s1[1], s1[2], s1[3], modes, p, segs, rails)
-    err = (h6 * (yd4 - s1[2]), h6 * (psid4 - s1[3]), h6 * (d4[0] - d5[0]), h6 * (d4[1] - d5[1]))
-    return s1, d5, err
+    return s1, (yd4, psid4, d4[0], d4[1])
+
+
+@njit(**HELPER, inline='always')
+def _rk4_error(h, s1, k4, d5):
+    """An estimate of an RK4 step's error for each component, free of evaluations: the
+    derivative at the step's end, d5 (= _lateral at s1, needed anyway as the next step's
+    first stage), is a fifth stage; the third-order solution that weighs it instead of the
+    fourth stage, y + h (k1 + 2 k2 + 2 k3 + k5) / 6, differs from RK4's by h (k4 - k5) / 6.
+    That is the error of the third-order solution, O(h^4): it bounds RK4's own, O(h^5)."""
+    h6 = h / 6.0
+    return (h6 * (k4[0] - s1[2]), h6 * (k4[1] - s1[3]), h6 * (k4[2] - d5[0]), h6 * (k4[3] - d5[1]))
 
 
 @njit(**HELPER)
@@ -462,10 +466,11 @@ def _lateral_to(t, t_end, lat, d, modes, p, segs, rails, counts, ctl):
         pieces = max(1.0, np.ceil((t_end - t) / h_max - 1e-9), np.ceil((t_end - t) / (1.1 * h_try) - 1e-9))
         t1 = t_end if pieces == 1.0 else t + (t_end - t) / pieces
         h = t1 - t
-        s1, d1, err = _rk4(t, h, s, d, modes, p, segs, rails)
+        s1, k4 = _rk4(t, h, s, d, modes, p, segs, rails)
+        d1 = _lateral(t1, s1[0], s1[1], s1[2], s1[3], modes, p, segs, rails)
         ratio = 0.0
         if rtol > 0.0:
-            ratio = _error_ratio(s, s1, err, ctl, rtol)
+            ratio = _error_ratio(s, s1, _rk4_error(h, s1, k4, d1), ctl, rtol)
             if ratio > 1.0 and h > H_MIN:
                 ctl[0] = h * max(0.2, 0.9 * ratio ** -0.25)
                 counts[2] += 1
@@ -476,7 +481,7 @@ def _lateral_to(t, t_end, lat, d, modes, p, segs, rails, counts, ctl):
                 # step exactly to the contact change, switch that slipper's mode, go on from there
                 t_hit = t1 if theta == 1.0 else t + theta * h
                 if t_hit > t:
-                    s, _, _ = _rk4(t, t_hit - t, s, d, modes, p, segs, rails)
+                    s, _ = _rk4(t, t_hit - t, s, d, modes, p, segs, rails)
                 modes = _with_mode(modes, which, new_mode)
                 on_edge, on_side = which, side
                 d = _lateral(t_hit, s[0], s[1], s[2], s[3], modes, p, segs, rails)

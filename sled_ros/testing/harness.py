@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import rclpy
 from rcl_interfaces.srv import SetParameters
@@ -37,23 +37,21 @@ class Probe(Node):
     def __init__(self, topic_names, context, name='probe', cli_args=None):
         super().__init__(name, context=context, cli_args=cli_args)
         self.received: dict[str, list[bytes]] = {}
-        self._types: dict[str, type] = {}
-        self._foreign: set[str] = set()
+        self._decode: dict[str, Callable[[bytes], Any]] = {}  # per topic
         for topic in topic_names:
-            sled_topic = isinstance(topic, str)
-            name_, msg_type = (topic, wiring.message_type(topic)) if sled_topic else topic
-            self.received[name_], self._types[name_] = [], msg_type
-            if not sled_topic:
-                self._foreign.add(name_)
-            self.create_subscription(msg_type, name_, self.received[name_].append,
-                                     wiring.subscriber_qos(name_) if sled_topic else QoSProfile(depth=1000), raw=True)
+            if isinstance(topic, str):  # a sled topic
+                name_, msg_type, qos = topic, wiring.message_type(topic), wiring.subscriber_qos(topic)
+                self._decode[name_] = lambda raw, name_=name_: cdr.deserialize(raw, name_)
+            else:
+                (name_, msg_type), qos = topic, QoSProfile(depth=1000)
+                self._decode[name_] = lambda raw, msg_type=msg_type: deserialize_message(raw, msg_type)
+            self.received[name_] = []
+            self.create_subscription(msg_type, name_, self.received[name_].append, qos, raw=True)
 
     def decoded(self, topic):
         """The messages of `topic` received so far, as message objects (a sled topic's as
         sled_ros.telemetry.cdr decodes them)."""
-        if topic in self._foreign:
-            return [deserialize_message(raw, self._types[topic]) for raw in self.received[topic]]
-        return [cdr.deserialize(raw, topic) for raw in self.received[topic]]
+        return [self._decode[topic](raw) for raw in self.received[topic]]
 
     def wait_for_messages(self, topic: str, count: int, timeout: float = 30.0) -> list:
         """Wait until `count` messages of `topic` have arrived; returns them decoded."""
@@ -64,14 +62,17 @@ class Probe(Node):
 
 class RosHarness:
     """A fresh rclpy Context on a domain of its own, an executor thread, the nodes started
-    through it, and close(), which ends them all. domain_id: a leased one (the fixture's);
-    None: lease one here and release it on close."""
+    through it, and close(), which ends them all. domain_id: one the sled_domain_id fixture
+    leased (it has set up DDS); None: set up DDS and lease one here, released on close."""
 
     def __init__(self, domain_id: int | None = None):
-        ros_env.keep_dds_local()
-        ros_env.use_project_dds_profile()
-        self.lease = ros_env.DomainLease() if domain_id is None else None
-        self.domain_id = self.lease.acquire() if self.lease else domain_id
+        self.lease = None
+        if domain_id is None:
+            ros_env.keep_dds_local()
+            ros_env.use_project_dds_profile()
+            self.lease = ros_env.DomainLease()
+            domain_id = self.lease.acquire()
+        self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.spinner = spinner.Spinner(self.context).start()
