@@ -159,6 +159,34 @@ def test_a_run_is_one_bag_even_when_the_simulator_is_slow_to_start_and_its_statu
     assert list(stamps) == [k * 1_000_000 for k in range(len(chunk))]
 
 
+def test_the_bag_of_a_run_configured_by_sled_params_waits_for_its_late_configuration(ros, tmp_path):
+    """A recorder on another host may hear sled_params only after a short run is over (the
+    across-hosts test met it). The run's status says sled_params configured it, so its bag
+    waits for /sled/config, beyond the second it gives late samples, and takes it, logged no
+    later than the run's end. Fed straight into the recorder's inbox."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    from sled_ros.model.simulation import Simulation
+    from sled_ros.nodes.recorder import END_GRACE_S
+    from sled_ros.telemetry.stream import TelemetryStream
+    recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    stream = TelemetryStream(Simulation(resolve(SHORT), model='lateral'), 'run_remote',
+                             extra_values=lambda: {'config_source': topics.PARAMS})
+    chunk = stream.next()
+    for i in range(len(chunk)):
+        for topic, rows in chunk.messages.items():
+            recorder.inject(topic, time.time_ns(), rows[i].tobytes())
+    for topic, _, raw in chunk.events:
+        recorder.inject(topic, time.time_ns(), raw)
+    ended = time.time_ns()
+    time.sleep(END_GRACE_S + 1.0)
+    assert recorder.closed == []  # still waiting for the configuration
+    recorder.inject(topics.CONFIG, time.time_ns(), serialize_message(String(data='{}')))
+    ros.wait_for(lambda: recorder.closed, 10, 'the bag')
+    (logged,) = [t for _, t, _ in Bag(recorder.closed[0]).messages([topics.CONFIG])]
+    assert logged <= ended
+
+
 @pytest.mark.parametrize('storage', STORAGE_NAMES)
 def test_sigkill_of_the_recorder_loses_at_most_a_second_and_repair_completes_the_bag(ros, tmp_path, storage):
     path, killed_at = _kill_recorder_mid_run(ros, tmp_path, storage)

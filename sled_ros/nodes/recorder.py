@@ -32,6 +32,9 @@ from . import config_follower, spinner, wiring
 MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
 PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
 END_GRACE_S = 1.0  # after a run's end, its last samples are waited for this long (and 0.5 s of quiet) at most [s]
+# and its /sled/config this long, when the simulator says sled_params configured the run: a
+# recorder on another host may discover sled_params seconds after the simulator [s]
+CONFIG_GRACE_S = 10.0
 SAFE_NAME = re.compile(r'[^A-Za-z0-9._-]')
 
 
@@ -85,6 +88,7 @@ class RecorderNode(wiring.SledNode):
         self._ended_at: float | None = None  # monotonic time its end was announced
         self._end_stamp: int | None = None  # the stamp of its last sample [ns], once announced
         self._end_logged = 0  # the log time of the status that announced it [ns]
+        self._config_due = False  # the simulator said sled_params configured the run: /sled/config will come
         self._next_run: tuple[str, int] | None = None  # a run that began while the last one's bag ends
         self._last_stamp: dict[str, int] = {}  # per topic, the newest sample stamp of the run being recorded
         self._last_message = time.monotonic()
@@ -212,6 +216,7 @@ class RecorderNode(wiring.SledNode):
                 return  # the run is over: its bag ends with it (no repeated statuses after it)
             if ending and topic == topics.CONFIG:  # the configuration it ran with, come late (from another host):
                 self._bag.write(topic, min(t, self._end_logged), raw)  # in its bag, which still ends with the run
+                self._close_if_whole()
                 return
             if going_back and not ending:
                 self._close_bag('its stamps went back: another run')  # the new run's first samples
@@ -249,24 +254,34 @@ class RecorderNode(wiring.SledNode):
             elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
                 self._end_stamp = round(float(values.get('last_t_s', -1.0)) * 1e9)  # the run's last sample
                 self._ended_at, self._end_logged = time.monotonic(), t
+                self._config_due = values.get('config_source') == topics.PARAMS
         return named
 
     def _close_if_whole(self) -> None:
         """Close the bag of a run that has ended once every reliable sample topic in it has the
-        run's last sample (a topic's messages may come after the status that ends the run)."""
-        if self._end_stamp is None or self._bag is None:
+        run's last sample (a topic's messages may come after the status that ends the run),
+        and the bag has the /sled/config that configured the run (which may come later still:
+        a short run at time_scale 0 can be over before this recorder has discovered sled_params
+        on another host)."""
+        if self._end_stamp is None or self._bag is None or self._awaiting_config():
             return
         waited = [t for t in tuple(self._subscribed)  # a copy: the executor thread adds to it
                   if topics.is_sample_topic(t) and TOPIC_QOS.get(t, TopicQos(True, 1)).reliable]
         if all(self._last_stamp.get(topic, -1) >= self._end_stamp - 1000 for topic in waited):
             self._close_bag('the run ended')
 
+    def _awaiting_config(self) -> bool:
+        """The ended run's /sled/config is due and has not come (once it has, its bag has it)."""
+        return self._config_due and self._config is None and topics.CONFIG in self._subscribed
+
     def _housekeeping(self) -> None:
         now = time.monotonic()
         if self._bag is not None:
             self._bag.maybe_flush()
-            if self._ended_at is not None and now - self._ended_at > END_GRACE_S and now - self._last_message > 0.5:
-                self._close_bag('the run ended (some of its last samples never came)')
+            grace = CONFIG_GRACE_S if self._awaiting_config() else END_GRACE_S
+            if self._ended_at is not None and now - self._ended_at > grace and now - self._last_message > 0.5:
+                self._close_bag('the run ended (some of its last samples never came)' if grace == END_GRACE_S
+                                else 'the run ended (its /sled/config never came)')
         elif self._pending_since is None:
             # no samples yet: statuses and parameter events from before a run are not kept for
             # long (the bag starts with the latest /sled/config, which sums them up)
