@@ -11,7 +11,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = 'sled_ros'
-NODES = ['simulator', 'params', 'analyzer', 'recorder', 'foxglove', 'bringup']
+NODES = ['simulator', 'params', 'analyzer', 'recorder', 'foxglove', 'bringup', 'player']
 
 setup(
     name=PACKAGE,

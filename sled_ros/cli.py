@@ -222,6 +222,24 @@ def cmd_bag(args) -> int:
     return 0
 
 
+# ---- sled play -------------------------------------------------------------------------
+def cmd_play(args) -> int:
+    from .bag import BagError
+    from .bag.playback import ALL, MAX_RATE, Playback
+    if not (args.rate == args.rate and 0 <= args.rate <= MAX_RATE):
+        raise UsageError(f'sled play: --rate {args.rate:g}: must be 0 (as fast as the subscribers take it) to '
+                         f'{MAX_RATE:g}')
+    if args.min_subscribers < 0:
+        raise UsageError(f'sled play: --min-subscribers {args.min_subscribers}: must be 0 or more')
+    topics = args.topics or list(ALL)
+    try:
+        Playback(args.bag, topics, args.start)  # a bad bag, topic or start: one line, before ROS starts
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    from .play import run_play
+    return run_play(args.bag, args.rate, args.start, topics, args.loop, not args.no_clock, args.min_subscribers)
+
+
 # ---- sled demo -------------------------------------------------------------------------
 def cmd_demo(args) -> int:
     from . import ros_env
@@ -311,6 +329,22 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument('action', choices=('info', 'repair'))
     bag.add_argument('bag')
     bag.set_defaults(func=cmd_bag)
+
+    play = sub.add_parser('play', help='play a bag back onto its topics (the player node, in this process)')
+    play.add_argument('bag', help='a rosbag2 bag (mcap or sqlite3; a cut-short one plays to where it is whole)')
+    play.add_argument('--rate', type=float, default=1.0,
+                      help='bag seconds per wall second: 1 (default) the recorded pace, 0.125 the analog computer, '
+                           '0 as fast as every reliable subscriber takes it')
+    play.add_argument('--start', type=float, default=0.0, help="begin this long after the bag's first message [s]")
+    play.add_argument('--topics', nargs='+', metavar='T', help='play only these (a trailing * takes in every topic '
+                      'below it; default: all)')
+    play.add_argument('--loop', action='store_true', help='at the end, play again from --start (Ctrl-C ends it)')
+    play.add_argument('--no-clock', action='store_true', help="no /clock (default: the bag's own, else made from "
+                      'the recorded time)')
+    play.add_argument('--clock', action='store_false', dest='no_clock', help='/clock (the default)')
+    play.add_argument('--min-subscribers', type=int, default=0, metavar='N',
+                      help='begin once N nodes subscribe to the played topics, so that they miss nothing')
+    play.set_defaults(func=cmd_play)
 
     demo = sub.add_parser('demo', help='the main job: every node in one process, the reference run recorded, '
                           'analysed and plotted')

@@ -306,6 +306,11 @@ BAD_ARGUMENTS = {  # what the one line must say
                                    '--out', 'sweeps/play'], '.csv'),
     'a plot in no folder': (['analyze', str(REPO / 'bags' / 'reference'), '--plot', 'nowhere/x.png'], 'nowhere'),
     'a dangling link as the bag': (['run', '--config', REFERENCE_FILE, '--out', 'dangling'], 'exists already'),
+    'a parameter file played as a bag': (['play', REFERENCE_FILE], 'not an mcap file'),
+    'a bag that is not there played': (['play', 'dangling'], 'no such bag'),
+    'a play rate below 0': (['play', str(REPO / 'bags' / 'reference'), '--rate', '-1'], '--rate'),
+    'a topic the bag lacks played': (['play', str(REPO / 'bags' / 'reference'), '--topics', '/sled/nope'], '/sled/nope'),
+    'a start past the bag': (['play', str(REPO / 'bags' / 'reference'), '--start', '99'], 'outside the bag'),
 }
 
 

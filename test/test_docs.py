@@ -67,11 +67,15 @@ def test_the_interface_names_the_station_topics():
     assert f'`{topics.IMU_PREFIX}<station>`' in INTERFACE or f'{topics.IMU_PREFIX}&lt;station&gt;' in INTERFACE
 
 
-@pytest.mark.parametrize('command', ['run', 'modes', 'analyze', 'sweep', 'srs', 'bag', 'demo'])
-def test_the_interface_gives_every_option_of_every_command(command):
+def commands() -> dict:
+    """Every `sled` command's parser (argparse keeps them only here)."""
     from sled_ros.cli import build_parser
-    parser = build_parser()
-    sub = parser._subparsers._group_actions[0].choices[command]  # argparse keeps them only here
+    return build_parser()._subparsers._group_actions[0].choices
+
+
+@pytest.mark.parametrize('command', sorted(commands()))
+def test_the_interface_gives_every_option_of_every_command(command):
+    sub = commands()[command]
     assert f'### sled {command}' in INTERFACE
     section = INTERFACE.split(f'### sled {command}', 1)[1].split('\n### ', 1)[0]
     for action in sub._actions:
@@ -80,10 +84,14 @@ def test_the_interface_gives_every_option_of_every_command(command):
                 assert option in section, f'sled {command} {option}'
 
 
-@pytest.mark.parametrize('node', ['simulator', 'analyzer', 'recorder', 'foxglove', 'params'])
-def test_the_interface_gives_every_parameter_each_node_declares(node):
-    source = (REPO / 'sled_ros' / 'nodes' / f'{node}.py').read_text()
-    declared = re.findall(r"declare_parameter\(\s*'([a-z_]+)'", source)
-    assert declared
+DECLARED = re.compile(r"declare_parameter\(\s*'([a-z_]+)'")
+NODE_MODULES = sorted(p for p in (REPO / 'sled_ros' / 'nodes').glob('*.py') if DECLARED.search(p.read_text()))
+
+
+@pytest.mark.parametrize('module', NODE_MODULES, ids=lambda p: p.stem)
+def test_the_interface_gives_every_parameter_each_node_declares_in_its_section(module):
+    declared = DECLARED.findall(module.read_text())
+    assert f'### sled_{module.stem}\n' in INTERFACE
+    section = INTERFACE.split(f'### sled_{module.stem}\n', 1)[1].split('\n### ', 1)[0]
     for name in declared:
-        assert f'`{name}`' in INTERFACE, f'{node}: {name}'
+        assert f'`{name}`' in section, f'{module.stem}: {name}'

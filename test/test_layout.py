@@ -9,7 +9,7 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['model', 'telemetry', 'bag', 'analysis', 'sweep', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo',
+ROOMS = ['model', 'telemetry', 'bag', 'analysis', 'sweep', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
 NO_ROS = {'model', 'telemetry', 'bag', 'analysis', 'sweep', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)

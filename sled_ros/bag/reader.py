@@ -34,6 +34,8 @@ class Bag:
         bag = Bag('bags/run1')
         bag.topics                      # {name: Topic(name, msgtype, count, offered_qos)}
         for topic, log_time_ns, raw in bag.messages(['/sled/slippers']): ...
+        bag.start_ns, bag.end_ns        # the first and last log time (after bag.topics)
+        bag.cut_at                      # where a file of the bag ends inside a record (None if whole)
     """
 
     def __init__(self, path: str | Path):
@@ -59,13 +61,18 @@ class Bag:
             raise BagError(f'{self.path}: not a bag (no .mcap or .db3 file)')
         self._channels: dict[str, tuple[str, str]] = {}  # topic -> (msgtype, offered QoS)
         self._topics: dict[str, Topic] | None = None
+        self.start_ns = self.end_ns = 0  # the first and the last log time, once scanned
+        self.cut_at: str | None = None  # the file that ends inside a record, and where, once read so far
 
     @property
     def topics(self) -> dict[str, Topic]:
         if self._topics is None:
             counts: dict[str, int] = {}
-            for topic, _, _ in self._scan(None, with_data=False):
+            first = last = None
+            for topic, t, _ in self._scan(None, with_data=False):
                 counts[topic] = counts.get(topic, 0) + 1
+                first, last = (t, t) if first is None else (min(first, t), max(last, t))
+            self.start_ns, self.end_ns = first or 0, last or 0
             self._topics = {name: Topic(name, msgtype, counts.get(name, 0), qos)
                             for name, (msgtype, qos) in self._channels.items()}
         return self._topics
@@ -109,9 +116,9 @@ class Bag:
             except InvalidMagic:
                 if f.tell() <= 8:
                     raise BagError(f'{file}: not an mcap file') from None
-                return  # the closing magic cut off: everything before it was read
+                self.cut_at = f'{file}: no closing record'  # everything before it was read
             except EndOfFile:
-                return  # cut short inside a record: what came before it is whole
+                self.cut_at = f'{file}: cut short inside a record at byte {f.tell()}'  # what came before is whole
             except McapError as exc:
                 raise BagError(f'{file}: unreadable mcap file: {exc}') from None
 
@@ -130,6 +137,8 @@ class Bag:
             for tid, stamp, raw in conn.execute(f'SELECT topic_id, timestamp, {data} FROM messages ORDER BY id'):
                 if wanted is None or names[tid] in wanted:
                     yield names[tid], stamp, raw
+        except sqlite3.DatabaseError as exc:  # a damaged file: what came before the damage
+            self.cut_at = f'{file}: unreadable from there on ({exc})'
         finally:
             conn.close()
 

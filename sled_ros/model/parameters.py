@@ -145,7 +145,7 @@ MAX_STATIONS = 16
 SPEC: dict[str, ParamSpec] = {s.name: s for s in SPECS}
 NODE_NAME = 'sled_params'
 # the nodes a parameter file may configure (its top-level sections; '/**' is every node)
-NODE_NAMES = (NODE_NAME, 'sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove')
+NODE_NAMES = (NODE_NAME, 'sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove', 'sled_player')
 
 
 def station_spec(name: str) -> ParamSpec | None:

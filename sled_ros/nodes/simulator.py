@@ -27,8 +27,6 @@ import time
 from typing import Any, NamedTuple
 
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
-from rclpy.qos import ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from ..telemetry import diagnostics as diag, topics
@@ -39,7 +37,7 @@ from ..model.simulation import MODELS, Simulation
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
-from .config_follower import qualified
+from .flow_control import FlowControl
 
 # Paced runs publish each sample at its time: past this many samples per wall second this
 # machine's simulator no longer keeps up (bench/stream.py: 20 % of a core at 1000 /s), and
@@ -49,8 +47,6 @@ LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
 CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
 LATE_WARNING_S = 0.1  # a paced sample published this late is reported
 STATUS_PERIOD_S = 1.0  # /diagnostics at least this often during a run [s of wall time]
-ACK_POLL_S = 0.0005
-NO_WAIT = Duration(nanoseconds=0)
 
 
 class RunProgress(NamedTuple):
@@ -156,7 +152,7 @@ class SimulatorNode(wiring.SledNode):
         self._stream: TelemetryStream | None = None
         self._ahead: Lookahead | None = None
         self.progress = IDLE  # for every other thread (the concurrency model of spinner.py)
-        self.stall = ''  # why the run makes no progress (empty while it does)
+        self._flow = FlowControl(self, lambda: self.get_parameter('stall_s').value)
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
         self._autostart = bool(self.get_parameter('autostart').value)
@@ -439,38 +435,22 @@ class SimulatorNode(wiring.SledNode):
             self._wait_for_acknowledgements(stream, chunk)
 
     def _wait_for_acknowledgements(self, stream: TelemetryStream, chunk: Chunk) -> None:
-        """Until every reliable subscriber has acknowledged the chunk, or the run is stopped.
-        A subscriber that goes away is no longer waited for (DDS unmatches it). Waiting
-        longer than stall_s is a stall: reported once in the log and, at least once a wall
-        second, as an ERROR on /diagnostics naming the topic and its subscriptions, until
-        the run moves again."""
-        start = time.monotonic()
-        for pub in self._reliable:
-            # poll: rclpy holds the GIL while it waits, which would starve the executor
-            # (and with it an in-process subscriber that has to take the data)
-            while not pub.wait_for_all_acked(NO_WAIT):
-                if self._closing or not self._running or not self.context.ok():
-                    return
-                now = time.monotonic()
-                if now - start > self.get_parameter('stall_s').value:
-                    if not self.stall:
-                        self.stall = self._stall_reason(pub.topic_name, now - start)
-                        self.get_logger().error(f'{stream.run_id}: {self.stall}')
-                    if now - self._status_wall >= STATUS_PERIOD_S:
-                        self._diag.publish(self._chunk_status(stream, chunk, problem=self.stall))
-                        self._status_wall = now
-                time.sleep(ACK_POLL_S)
-        if self.stall:
-            self.get_logger().info(f'{stream.run_id}: moving again after {time.monotonic() - start:.1f} s')
-            self.stall = ''
+        """Until every reliable subscriber has acknowledged the chunk, or the run is stopped;
+        a stall is reported (flow_control.py) and, at least once a wall second, published as an
+        ERROR on /diagnostics, until the run moves again."""
+        def while_stalled(reason: str) -> None:
+            now = time.monotonic()
+            if now - self._status_wall >= STATUS_PERIOD_S:
+                self._diag.publish(self._chunk_status(stream, chunk, problem=reason))
+                self._status_wall = now
 
-    def _stall_reason(self, topic: str, waited_s: float) -> str:
-        """The ERROR text of a stall: the topic and the reliable subscriptions it waits for
-        (DDS tells only that not all have acknowledged, not which one has not)."""
-        names = sorted({qualified(i.node_name, i.node_namespace) for i in self.get_subscriptions_info_by_topic(topic)
-                        if i.qos_profile.reliability == ReliabilityPolicy.RELIABLE})
-        return (f'stalled: no progress for {waited_s:.1f} s; {topic} waits for an acknowledgement from its reliable '
-                f'subscriptions ({", ".join(names) or "none listed"}): one of them does not take the data')
+        self._flow.wait(self._reliable, lambda: not self._closing and self._running and self.context.ok(),
+                        while_stalled, prefix=f'{stream.run_id}: ')
+
+    @property
+    def stall(self) -> str:
+        """Why the run makes no progress (empty while it does)."""
+        return self._flow.stall
 
     # ---- status --------------------------------------------------------------------------
     @staticmethod

@@ -172,8 +172,10 @@ class Spinner:
         self.executor.shutdown()
 
 
-def run(node_factories: Sequence[Callable[[], Node]], args=None) -> int:
-    """The body of every executable: create the nodes and spin until SIGINT or SIGTERM, then
+def run(node_factories: Sequence[Callable[[], Node]], args=None,
+        done: Callable[[Sequence[Node]], bool] = lambda nodes: False) -> int:
+    """The body of every executable: create the nodes and spin until SIGINT, SIGTERM or
+    done(nodes) (the player at the end of its bag), then
     shut down in the order of the module's model while the context is still valid (so that
     the nodes' last log lines still reach /rosout): close every node (a recorder closes its
     bag), stop the executor, destroy the nodes, end the context. A second signal while that
@@ -197,7 +199,7 @@ def run(node_factories: Sequence[Callable[[], Node]], args=None) -> int:
         nodes = [factory() for factory in node_factories]
         gc.freeze()  # the start-up's objects are never collected: fewer, shorter pauses while streaming
         spinner = Spinner(context, nodes).start()
-        while context.ok() and not quit_.wait(0.1):
+        while context.ok() and not quit_.wait(0.1) and not done(nodes):
             pass
     except (ValueError, RuntimeError, ParameterException) as exc:  # refused start-up parameters
         print(f'error: {exc}', flush=True)

@@ -13,7 +13,7 @@ from typing import Sequence
 from ..model.parameters import NODE_NAMES
 from ..model.parameters import STATION_NAME
 
-PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE = NODE_NAMES  # the nodes' names
+PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE, PLAYER = NODE_NAMES  # the nodes' names
 
 CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
 CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'

@@ -1,8 +1,9 @@
 """Nodes in a test's process: a Context on a leased domain, one executor thread, helpers to
 drive and watch them, and a teardown that ends every node (docs/testing.md).
 
-RosHarness is what the sled_context fixture yields; SledSuite, what sled_suite makes: the
-simulator, the parameter node, the analyzer and the recorder on the harness's executor.
+RosHarness is what the sled_context fixture yields (and plays bags: `play`); SledSuite, what
+sled_suite makes: the simulator, the parameter node, the analyzer and the recorder on the
+harness's executor.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from .. import ros_env
 from ..nodes import spinner, wiring
 from ..nodes.analyzer import AnalyzerNode
 from ..nodes.params import ParamsNode
+from ..nodes.player import PlayerNode
 from ..nodes.recorder import RecorderNode
 from ..nodes.simulator import SimulatorNode
 from ..telemetry import cdr, topics
@@ -93,6 +95,21 @@ class RosHarness:
     def probe(self, *topic_names, name='probe', cli_args=None) -> Probe:
         """A node that collects every message of the topics."""
         return self.add(Probe(topic_names, self.context, name, cli_args))
+
+    def play(self, bag: str | Path, **parameters) -> PlayerNode:
+        """The player on this executor, playing `bag` once every node of the harness that
+        subscribes to one of its topics is matched, so that none misses a message (parameters
+        as the node's: rate 0 unless given; start_paused=True waits for player.resume()).
+        `player.finished` is set at the end of the bag."""
+        paused = parameters.pop('start_paused', False)
+        player = self.start(PlayerNode, bag=str(bag), start_paused=True, **{'rate': 0.0, **parameters})
+        wanted = {topic: sum(1 for node in self.nodes for sub in node.subscriptions if sub.topic_name == topic)
+                  for topic in player.played}
+        self.wait_for(lambda: all(player.subscription_count(t) >= n for t, n in wanted.items()), 10.0,
+                      'the subscribers of the played topics to match')
+        if not paused:
+            player.resume()
+        return player
 
     def stop(self, node) -> None:
         """End one node now (as a kill would, but cleanly)."""
@@ -179,6 +196,10 @@ class SledSuite:
     def probe(self, *topic_names, name='probe') -> Probe:
         """A node that collects every message of the topics (see Probe)."""
         return self.harness.probe(*topic_names, name=name)
+
+    def play(self, bag: str | Path, **parameters) -> PlayerNode:
+        """A recorded run played to the suite's nodes and the test's (RosHarness.play)."""
+        return self.harness.play(bag, **parameters)
 
     def _subscribers(self, topic: str) -> int:
         return sum(1 for node in self.harness.nodes for sub in node.subscriptions if sub.topic_name == topic)

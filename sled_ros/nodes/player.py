@@ -1,0 +1,327 @@
+"""sled_player: plays a bag back onto its topics, paced by its recorded time.
+
+Each topic goes out with its recorded QoS (a latched topic latched again) and its recorded
+bytes (stamps included), in recording order (sled_ros.bag.playback). `rate` 1 keeps the
+recorded pace (every deadline from one anchor, so no drift accumulates), 0.125 the 1961
+analog computer's, 0 as fast as every reliable subscriber acknowledges (the simulator's flow
+control and stall detector: flow_control.py). /clock: the bag's own if it has one, else made
+from the recorded time every CLOCK_PERIOD_NS; none with `clock` false.
+
+Services: ~/pause, ~/resume (std_srvs/Trigger), ~/seek (rcl_interfaces/SetParameters with one
+parameter `time`: the offset from the bag's first message [s]). At the end of the bag (every
+reliable subscriber given up to END_ACK_S to acknowledge) the node logs what it played and
+`finished` is set; `ros2 run sled_ros player` then exits. With `loop` it starts again.
+Threads and locks follow the model at the top of sled_ros/nodes/spinner.py.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import NamedTuple
+
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from ..bag import BagError
+from ..bag.playback import ALL, MAX_RATE, Playback, ReadAhead
+from ..telemetry import diagnostics as diag, topics
+from ..telemetry.qos import CLOCK_QOS
+from . import spinner, wiring
+from .config_follower import qualified
+from .flow_control import FlowControl
+
+BLOCK_MESSAGES = 250  # at rate 0, messages of one topic published before waiting for acknowledgements
+# (the simulator's block: 250 samples of each topic; a topic's history keeps 1000)
+CLOCK_PERIOD_NS = 10_000_000  # /clock made from the recorded time: every 10 ms of it
+LATE_WARNING_S = 0.1  # a paced message published this late is reported
+END_ACK_S = 5.0  # at the end, how long reliable subscribers are given to acknowledge [s]
+SETTLE_S = 1.0  # min_subscribers met: how long to wait for their subscriptions to match [s]
+STATUS_PERIOD_S = 1.0
+
+
+class PlayProgress(NamedTuple):
+    """Where the playback stands, for other threads: replaced whole, never changed."""
+    offset_s: float = 0.0  # bag time of the last message published, from the bag's first [s]
+    messages: int = 0  # published since the node started (every loop)
+    state: str = 'waiting'  # waiting (for subscribers), playing, paused, finished
+
+
+class PlayerNode(wiring.SledNode):
+    def __init__(self, **kwargs):
+        super().__init__(topics.PLAYER, **kwargs)
+        d, fixed = wiring.simple_descriptor, {'read_only': True}
+        self.declare_parameter('bag', '', d(str, 'the bag folder (or storage file) to play', **fixed))
+        self.declare_parameter('rate', 1.0, d(float, 'bag seconds per wall second: 1 the recorded pace, 0.125 the '
+                                              'analog computer, 0 as fast as subscribers take it', 0.0, MAX_RATE))
+        self.declare_parameter('start', 0.0, d(float, 'begin this long after the bag\'s first message [s]', 0.0, 1e9, **fixed))
+        self.declare_parameter('topics', list(ALL), d(list, 'topics to play (a trailing * takes in every topic '
+                                                      'below it)', **fixed))
+        self.declare_parameter('loop', False, d(bool, 'at the end, play again from start'))
+        self.declare_parameter('clock', True, d(bool, 'publish /clock: the bag\'s own, else made from the recorded '
+                                                'time', **fixed))
+        self.declare_parameter('start_paused', False, d(bool, 'wait for ~/resume before the first message', **fixed))
+        self.declare_parameter('min_subscribers', 0, d(int, 'begin once this many nodes subscribe to the played '
+                                                       'topics (so that they miss nothing)', 0, 100, **fixed))
+        self.declare_parameter('stall_s', 10.0, d(float, 'at rate 0, a playback that waits this long for an '
+                                                  'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
+        value = lambda name: self.get_parameter(name).value  # noqa: E731
+        if not value('bag'):
+            raise ValueError(f'{topics.PLAYER}: give the bag to play: --ros-args -p bag:=PATH')
+        wanted = [t for t in value('topics') if value('clock') or t != topics.CLOCK]
+        try:
+            self.playback = Playback(value('bag'), wanted, value('start'))
+        except BagError as exc:
+            raise ValueError(f'{topics.PLAYER}: {exc}') from None
+        self._pubs, skipped = {}, []
+        for name, topic in self.playback.topics.items():
+            if name == topics.CLOCK and not value('clock'):
+                continue
+            try:
+                cls = wiring.message_class(topic.msgtype)
+            except (ImportError, AttributeError, ValueError):
+                skipped.append(f'{name} ({topic.msgtype})')
+                continue
+            self._pubs[name] = self.create_publisher(cls, name, wiring.qos_profile(topic.qos))
+        if skipped:
+            self.get_logger().warning(f'not played, their message types are not installed: {", ".join(skipped)}')
+        self.played = sorted(self._pubs)  # the topics it publishes
+        if not self._pubs:
+            raise ValueError(f'{topics.PLAYER}: {value("bag")}: nothing to play (no topic whose message type is installed)')
+        self._clock = None
+        if value('clock') and topics.CLOCK not in self._pubs:
+            self._clock = self.create_publisher(Clock, topics.CLOCK, wiring.qos_profile(CLOCK_QOS))
+        self._reliable = [pub for name, pub in self._pubs.items() if self.playback.topics[name].qos.reliable]
+        self._latched = {name for name in self._pubs if self.playback.topics[name].qos.transient_local}
+        self._diag = self._pubs.get(topics.DIAGNOSTICS)  # made at a first stall if the bag has none
+        self._flow = FlowControl(self, lambda: value('stall_s'))
+        self._cond = threading.Condition()  # guards the control state below
+        self._paused = bool(value('start_paused'))
+        self._seek_to: float | None = None
+        self._rate = float(value('rate'))
+        self._reanchor = True
+        self._changed = True  # the control state changed: the playback looks at it before the next message
+        self._closing = False
+        self.progress = PlayProgress(offset_s=value('start'))
+        self.finished = threading.Event()
+        self.summary = ''  # what was played, once finished
+        self.play_seconds = 0.0  # wall time spent publishing (each pass's first read of the bag not counted)
+        self.late_s = 0.0  # how long after its due time the last paced message was published
+        self._met_at: float | None = None  # when min_subscribers was first met
+        self._status_wall = 0.0  # monotonic time of the last stall status
+        self.add_on_set_parameters_callback(self._on_set)
+        self.create_service(Trigger, '~/pause', self._srv_pause)
+        self.create_service(Trigger, '~/resume', self._srv_resume)
+        self.create_service(SetParameters, '~/seek', self._srv_seek)
+        self._thread = threading.Thread(target=self._loop, name='sled_player', daemon=True)
+        self._thread.start()
+
+    # ---- control -----------------------------------------------------------------------
+    def _on_set(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name == 'rate':
+                if not p.value == p.value:
+                    return SetParametersResult(successful=False, reason='rate must be a number, not NaN')
+                with self._cond:
+                    self._rate, self._reanchor = float(p.value), True
+                    self._changed = True
+                    self._cond.notify_all()
+        return SetParametersResult(successful=True)
+
+    def pause(self) -> str:
+        with self._cond:
+            self._paused = self._changed = True
+            self._cond.notify_all()
+        return f'paused at {self.progress.offset_s:.3f} s'
+
+    def resume(self) -> str:
+        with self._cond:
+            self._paused, self._reanchor, self._changed = False, True, True
+            self._cond.notify_all()
+        return f'playing from {self.progress.offset_s:.3f} s'
+
+    def seek(self, offset_s: float) -> str:
+        """Go on from `offset_s` after the bag's first message; BagError outside the bag."""
+        self.playback.check_offset(offset_s)
+        with self._cond:
+            self._seek_to, self._changed = offset_s, True
+            self._cond.notify_all()
+        return f'seeking to {offset_s:.3f} s'
+
+    def _srv_pause(self, request, response):
+        response.success, response.message = True, self.pause()
+        return response
+
+    def _srv_resume(self, request, response):
+        response.success, response.message = True, self.resume()
+        return response
+
+    def _srv_seek(self, request, response):
+        times = [p for p in request.parameters if p.name == 'time']
+        value = Parameter.from_parameter_msg(times[0]).value if len(times) == 1 else None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            result = SetParametersResult(successful=False, reason='give one parameter `time`: the offset from '
+                                         'the bag\'s first message [s], a number')
+        else:
+            try:
+                result = SetParametersResult(successful=True, reason=self.seek(float(value)))
+            except BagError as exc:
+                result = SetParametersResult(successful=False, reason=str(exc))
+        response.results = [result]
+        return response
+
+    def _subscribed(self) -> bool:
+        """min_subscribers nodes subscribe to the played topics (every subscription of theirs
+        matched, or SETTLE_S given for it: one whose QoS cannot match is not waited for)."""
+        wanted = self.get_parameter('min_subscribers').value
+        if not wanted:
+            return True
+        nodes, matched = set(), True
+        for name, pub in self._pubs.items():
+            infos = self.get_subscriptions_info_by_topic(name)
+            nodes.update(qualified(i.node_name, i.node_namespace) for i in infos)
+            matched = matched and pub.get_subscription_count() >= len(infos)
+        if len(nodes) < wanted:
+            self._met_at = None
+            return False
+        self._met_at = self._met_at or time.monotonic()
+        return matched or time.monotonic() - self._met_at > SETTLE_S
+
+    def subscription_count(self, topic: str) -> int:
+        """The subscriptions matched to a played topic's publisher."""
+        return self._pubs[topic].get_subscription_count()
+
+    def close(self) -> None:
+        """Stop playing; called before the node is destroyed."""
+        with self._cond:
+            self._closing = self._changed = True
+            self._cond.notify_all()
+        self._thread.join(timeout=5.0)
+
+    # ---- the playback, on its own thread ---------------------------------------------------
+    def _loop(self) -> None:
+        with self._cond:
+            while not self._closing and not self._subscribed():
+                self._cond.wait(0.05)
+        offset = self.get_parameter('start').value
+        while True:
+            ended = self._play(offset)
+            with self._cond:
+                if self._closing:
+                    return
+                if self._seek_to is not None:
+                    offset, self._seek_to = self._seek_to, None
+                    continue
+            if not (ended and self.get_parameter('loop').value):
+                break
+            offset = self.get_parameter('start').value
+        self._finish()
+
+    def _play(self, offset_s: float) -> bool:
+        """Publish from `offset_s`: True at the end of the bag, False on a seek or close."""
+        with ReadAhead(self.playback.messages(offset_s)) as messages:
+            began = time.monotonic()
+            try:
+                return self._publish_all(messages)
+            finally:
+                self.play_seconds += time.monotonic() - began
+
+    def _publish_all(self, messages) -> bool:
+        anchor = (0.0, 0)  # (monotonic wall time [s], bag time [ns]) where pacing is anchored
+        self._reanchor = self._changed = True
+        unacked = dict.fromkeys(self._pubs, 0)  # per topic, published since the last acknowledgement
+        next_clock, rate, due, count = None, self._rate, 0.0, self.progress.messages
+        pubs, latched, to_offset = self._pubs, self._latched, self.playback.offset_s
+        interrupted = lambda: self._closing or self._seek_to is not None  # noqa: E731
+        for topic, t, raw in messages:
+            if self._changed or rate > 0:  # (read without the lock: a change sets it under the lock)
+                with self._cond:
+                    self._changed = False
+                    while True:  # until the message is due: a pause, a seek, a new rate wake this wait
+                        if self._paused and not interrupted():
+                            self.progress = self.progress._replace(state='paused')
+                            self._cond.wait_for(lambda: not self._paused or interrupted())
+                            self._reanchor = True
+                        if interrupted():
+                            return False
+                        if self._reanchor:
+                            anchor, self._reanchor = (time.monotonic(), t), False
+                        rate = self._rate
+                        due = anchor[0] + (t - anchor[1]) / 1e9 / rate if rate > 0 else 0.0
+                        if rate <= 0 or due <= time.monotonic():
+                            break
+                        self._cond.wait(due - time.monotonic())
+            if self._clock is not None and (next_clock is None or t >= next_clock):
+                self._clock.publish(Clock(clock=_time(t)))
+                next_clock = t + CLOCK_PERIOD_NS
+            pubs[topic].publish(raw)
+            count += 1
+            self.progress = PlayProgress(to_offset(t), count, 'playing')
+            if rate > 0:
+                self.late_s = time.monotonic() - due
+                if self.late_s > LATE_WARNING_S:
+                    self.get_logger().warning(f'{1e3 * self.late_s:.0f} ms behind the pace (a busy machine?); it '
+                                              'catches up when it can; lower the rate if this persists',
+                                              throttle_duration_sec=5.0)
+            else:
+                unacked[topic] += 1  # a latched topic keeps one message: each is acknowledged before the next
+                if unacked[topic] >= BLOCK_MESSAGES or topic in latched:
+                    unacked = dict.fromkeys(unacked, 0)
+                    if not self._acknowledged(lambda: not interrupted()):
+                        return False
+        return rate > 0 or self._acknowledged(lambda: not interrupted())
+
+    def _acknowledged(self, go_on) -> bool:
+        def while_stalled(reason: str) -> None:
+            now = time.monotonic()
+            if now - self._status_wall >= STATUS_PERIOD_S:
+                if self._diag is None:
+                    self._diag = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
+                                                       wiring.publisher_qos(topics.DIAGNOSTICS))
+                self._diag.publish(diag.diagnostic_array(time.time_ns(), [diag.status(
+                    topics.PLAYER, diag.ERROR, reason, {'bag': str(self.playback.bag.path),
+                                                        'offset_s': round(self.progress.offset_s, 6)})]))
+                self._status_wall = now
+
+        return self._flow.wait(self._reliable, go_on, while_stalled)
+
+    @property
+    def stall(self) -> str:
+        """Why the playback makes no progress (empty while it does)."""
+        return self._flow.stall
+
+    def _finish(self) -> None:
+        deadline = time.monotonic() + END_ACK_S  # at rate 0 everything is acknowledged already
+        self._acknowledged(lambda: not self._closing and time.monotonic() < deadline)
+        progress = self.progress
+        self.summary = (f'{self.playback.bag.path}: played {_count(progress.messages, "message")} of '
+                        f'{_count(len(self.played), "topic")}, to {progress.offset_s:.3f} s of '
+                        f'{self.playback.duration_s:.3f} s')
+        if self.playback.cut_at:
+            self.summary += f'; the bag is cut short ({self.playback.cut_at}): played to where it is whole'
+        if self.playback.out_of_order:
+            self.summary += (f'; {self.playback.out_of_order} messages played out of log-time order (the bag is '
+                             'more out of order than the player\'s reorder window)')
+        self.progress = progress._replace(state='finished')
+        self.get_logger().info(self.summary)
+        self.finished.set()
+
+
+def _count(n: int, noun: str) -> str:
+    return f'{n} {noun}' + ('' if n == 1 else 's')
+
+
+def _time(t_ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+def main(args=None):
+    return spinner.run([PlayerNode], args, done=lambda nodes: all(node.finished.is_set() for node in nodes))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
