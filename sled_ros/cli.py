@@ -237,7 +237,10 @@ def cmd_play(args) -> int:
     except BagError as exc:
         raise UsageError(str(exc)) from None
     from .play import run_play
-    return run_play(args.bag, args.rate, args.start, topics, args.loop, not args.no_clock, args.min_subscribers)
+    try:
+        return run_play(args.bag, args.rate, args.start, topics, args.loop, not args.no_clock, args.min_subscribers)
+    except ValueError as exc:  # what only the node finds: nothing it can publish
+        raise UsageError(str(exc)) from None
 
 
 # ---- sled demo -------------------------------------------------------------------------

@@ -310,6 +310,8 @@ BAD_ARGUMENTS = {  # what the one line must say
     'a bag that is not there played': (['play', 'dangling'], 'no such bag'),
     'a play rate below 0': (['play', str(REPO / 'bags' / 'reference'), '--rate', '-1'], '--rate'),
     'a topic the bag lacks played': (['play', str(REPO / 'bags' / 'reference'), '--topics', '/sled/nope'], '/sled/nope'),
+    'only /clock played without a clock': (['play', str(REPO / 'bags' / 'reference'), '--topics', '/clock',
+                                            '--no-clock'], 'nothing to play'),
     'a start past the bag': (['play', str(REPO / 'bags' / 'reference'), '--start', '99'], 'outside the bag'),
 }
 

@@ -22,6 +22,7 @@ from sled_ros.analysis.recorded import read_run
 from sled_ros.analysis.report import analyze
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes import wiring
+from sled_ros.nodes.player import PlayerNode
 from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.telemetry import cdr, topics
 from sled_ros.telemetry.qos import TOPIC_QOS
@@ -238,3 +239,61 @@ def test_the_player_executable_refuses_what_is_not_a_bag_in_one_line(tmp_path, d
                             env=domain_env)
     assert result.returncode == 2
     assert result.stdout.strip().splitlines() == [f'error: sled_player: {tmp_path / "notes.txt"}: not an mcap file']
+
+
+# ---- a bag that sled_ros did not write ------------------------------------------------------
+@pytest.fixture(params=STORAGE_NAMES)
+def foreign_bag(request, tmp_path):
+    """A bag written by rosbags' own Writer: /chatter (std_msgs/String, installed here, written
+    out of time order) and /tf (tf2_msgs/TFMessage, a type rosbags knows and rclpy here has not)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_KILTED)
+    string, tf = store.types['std_msgs/msg/String'], store.types['tf2_msgs/msg/TFMessage']
+    path = tmp_path / 'foreign'
+    plugin = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}[request.param]
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        chatter = writer.add_connection('/chatter', string.__msgtype__, typestore=store)
+        frames = writer.add_connection('/tf', tf.__msgtype__, typestore=store)
+        for k in (2, 0, 1):
+            writer.write(chatter, k * 10_000_000, store.serialize_cdr(string(data=f'hello {k}'), string.__msgtype__))
+        writer.write(frames, 5_000_000, store.serialize_cdr(tf(transforms=[]), tf.__msgtype__))
+    return path
+
+
+def test_a_bag_of_another_writer_plays_its_installed_types_in_log_time_order(ros, foreign_bag):
+    from std_msgs.msg import String
+    probe = ros.probe(('/chatter', String))
+    player = ros.play(foreign_bag)
+    ros.wait_for(player.finished.is_set, 30, 'the end of the bag')
+    assert [m.data for m in probe.wait_for_messages('/chatter', 3)] == ['hello 0', 'hello 1', 'hello 2']
+
+
+def test_a_topic_whose_type_is_not_installed_is_left_out_and_named(ros, foreign_bag):
+    player = ros.play(foreign_bag)
+    assert player.played == ['/chatter']
+
+
+# ---- flow control, loop ---------------------------------------------------------------------
+def test_at_rate_0_a_subscriber_that_never_takes_is_reported_as_a_stall(ros):
+    """The simulator's stall detector: after stall_s the player names the topic and the
+    subscription it waits for."""
+    stuck = Node('stuck_listener', context=ros.context)  # never spun: it acknowledges nothing once full
+    stuck.create_subscription(wiring.message_type(topics.SLIPPERS), topics.SLIPPERS, lambda raw: None,
+                              wiring.subscriber_qos(topics.SLIPPERS), raw=True)
+    try:
+        player = ros.start(PlayerNode, bag=str(REFERENCE_BAG), rate=0.0, topics=[topics.SLIPPERS], stall_s=0.5,
+                           min_subscribers=1)
+        ros.wait_for(lambda: player.stall, 30, 'the stall to be reported')
+        assert '/stuck_listener' in player.stall
+    finally:
+        stuck.destroy_node()
+
+
+def test_with_loop_it_plays_the_bag_again(ros):
+    probe = ros.probe(topics.SLIPPERS)
+    player = ros.play(REFERENCE_BAG, start=27.0, topics=[topics.SLIPPERS], loop=True)
+    messages = probe.wait_for_messages(topics.SLIPPERS, 2 * 87, timeout=30)
+    ros.stop(player)
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in messages]
+    assert stamps[87] == stamps[0]

@@ -64,6 +64,11 @@ class Playback:
         self.start_s = start_s
         self.out_of_order = 0  # messages played before one logged later: the bag's disorder exceeds the window
 
+    def leave_out(self, names) -> None:
+        """Play these topics no more (a type the player cannot publish, /clock when not wanted)."""
+        for name in names:
+            self.topics.pop(name, None)
+
     @property
     def duration_s(self) -> float:
         return (self.end_ns - self.start_ns) / 1e9

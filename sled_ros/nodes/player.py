@@ -71,26 +71,28 @@ class PlayerNode(wiring.SledNode):
         value = lambda name: self.get_parameter(name).value  # noqa: E731
         if not value('bag'):
             raise ValueError(f'{topics.PLAYER}: give the bag to play: --ros-args -p bag:=PATH')
-        wanted = [t for t in value('topics') if value('clock') or t != topics.CLOCK]
         try:
-            self.playback = Playback(value('bag'), wanted, value('start'))
+            self.playback = Playback(value('bag'), value('topics'), value('start'))
         except BagError as exc:
             raise ValueError(f'{topics.PLAYER}: {exc}') from None
+        if not value('clock'):
+            self.playback.leave_out([topics.CLOCK])
         self._pubs, skipped = {}, []
         for name, topic in self.playback.topics.items():
-            if name == topics.CLOCK and not value('clock'):
-                continue
             try:
                 cls = wiring.message_class(topic.msgtype)
             except (ImportError, AttributeError, ValueError):
-                skipped.append(f'{name} ({topic.msgtype})')
+                skipped.append(name)
                 continue
             self._pubs[name] = self.create_publisher(cls, name, wiring.qos_profile(topic.qos))
         if skipped:
-            self.get_logger().warning(f'not played, their message types are not installed: {", ".join(skipped)}')
+            self.get_logger().warning('not played, their message types are not installed here: ' + ', '.join(
+                f'{name} ({self.playback.topics[name].msgtype})' for name in skipped))
+            self.playback.leave_out(skipped)
         self.played = sorted(self._pubs)  # the topics it publishes
         if not self._pubs:
-            raise ValueError(f'{topics.PLAYER}: {value("bag")}: nothing to play (no topic whose message type is installed)')
+            raise ValueError(f'{topics.PLAYER}: {value("bag")}: nothing to play of {", ".join(value("topics"))}'
+                             + (f' (message types not installed here: {", ".join(skipped)})' if skipped else ''))
         self._clock = None
         if value('clock') and topics.CLOCK not in self._pubs:
             self._clock = self.create_publisher(Clock, topics.CLOCK, wiring.qos_profile(CLOCK_QOS))
