@@ -17,6 +17,7 @@ of the pool's cases per second. Both CSVs must be the same, byte for byte. No RO
 """
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -43,11 +44,14 @@ def sweep(config: Path, out: Path, plays, *extra) -> float:
     return time.perf_counter() - start
 
 
-def on_cluster(config: Path, out: Path, plays, tmp: Path, cores: int) -> float:
+@contextlib.contextmanager
+def local_cluster(tmp: Path, cores: int, name: str = 'cluster'):
+    """A Dask cluster of this machine's cores (`dask scheduler` and `dask worker`, processes of
+    one thread each, on 127.0.0.1), ended on exit; yields the scheduler's address."""
     from distributed import Client
 
     from sled_ros.ros_env import end_processes
-    info = tmp / f'{out.stem}_scheduler.json'
+    info = tmp / f'{name}_scheduler.json'
     scheduler = subprocess.Popen([BIN / 'dask', 'scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
                                   '--scheduler-file', info], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers = None
@@ -62,9 +66,14 @@ def on_cluster(config: Path, out: Path, plays, tmp: Path, cores: int) -> float:
                                     '--no-dashboard'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         with Client(address, timeout='30s', set_as_default=False) as client:
             client.wait_for_workers(cores, timeout=60)
-        return sweep(config, out, plays, '--scheduler', address)
+        yield address
     finally:
         end_processes(*[p for p in (workers, scheduler) if p])
+
+
+def on_cluster(config: Path, out: Path, plays, tmp: Path, cores: int) -> float:
+    with local_cluster(tmp, cores, out.stem) as address:
+        return sweep(config, out, plays, '--scheduler', address)
 
 
 def main(argv=None) -> int:

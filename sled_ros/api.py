@@ -1,4 +1,4 @@
-"""The library behind every `sled` command (no ROS): run, modes, analyze, srs, sweep.
+"""The library behind every `sled` command (no ROS): run, modes, analyze, srs, sweep, identify.
 
     import sled_ros
     result = sled_ros.run('config/holloman_1961.yaml', out='bags/ref')
@@ -325,6 +325,17 @@ def rails_ignore_seed(cfg: Mapping[str, Any]) -> bool:
     return bool((cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0) or cfg['rail.file'])
 
 
+def check_engine(workers: int | None, scheduler: str | None) -> None:
+    """ConfigError unless `workers` (processes here) and `scheduler` (a Dask address) can be used."""
+    if workers is not None and (workers < 1 or scheduler):
+        raise ConfigError(f'workers {workers}: ' + ('the cluster has its own workers (scheduler)' if scheduler
+                                                     else 'must be at least 1'))
+    scheme, _, where = (scheduler or '').partition('://')
+    if scheduler is not None and (scheme not in SCHEDULER_SCHEMES or not where):
+        raise ConfigError(f'scheduler {scheduler!r}: expected a Dask address such as tcp://HOST:8786 '
+                          f'({", ".join(s + "://" for s in SCHEDULER_SCHEMES)})')
+
+
 def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLike | None = None, *,
           fix: Mapping[str, Any] | None = None, seeds: int | None = None, model: str | None = None,
           rate_hz: float | None = None, workers: int | None = None, scheduler: str | None = None,
@@ -379,13 +390,7 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
     model, rate_hz = simulator_settings(config, model, rate_hz)
     if resume and not out:
         raise ConfigError('resume needs out: the CSV of the interrupted sweep')
-    if workers is not None and (workers < 1 or scheduler):
-        raise ConfigError(f'workers {workers}: ' + ('the cluster has its own workers (scheduler)' if scheduler
-                                                     else 'must be at least 1'))
-    scheme, _, where = (scheduler or '').partition('://')
-    if scheduler is not None and (scheme not in SCHEDULER_SCHEMES or not where):
-        raise ConfigError(f'scheduler {scheduler!r}: expected a Dask address such as tcp://HOST:8786 '
-                          f'({", ".join(s + "://" for s in SCHEDULER_SCHEMES)})')
+    check_engine(workers, scheduler)
     stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
     from .telemetry.topics import timestamp
     out = Path(out) if out else Path('sweeps') / f'{stem}_{timestamp()}.csv'
@@ -409,3 +414,59 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
     return {'csv': str(out), 'cases': len(cases), 'first': first, 'rows': len(rows),
             'failed': sum(r['status'] != 'finished' for r in rows), 'seconds': time.monotonic() - start,
             'plots': plots}
+
+
+def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequence[str] | None = None,
+             stations: Sequence[str] | None = None, workers: int | None = None, scheduler: str | None = None,
+             plot: PathLike | None = None, progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Slipper play and beam stiffness (or other `fit` parameters) from a run's accelerometers.
+
+    Parameters
+    ----------
+    bag : path
+        A bag with /sled/imu/<station> messages; nothing else in it is read (a track's run has
+        nothing else).
+    config : path or mapping
+        The nominal parameter file: speed profile, geometry, rails, wind, station positions,
+        sensor filter, and the fitted parameters' starting values.
+    fit : sequence of str, optional
+        Parameters to fit (default slipper.play_inner, slipper.play_outer,
+        slipper.front.stiffness, slipper.rear.stiffness).
+    stations : sequence of str, optional
+        The stations to fit to (default: every station in the bag).
+    workers, scheduler
+        As for `sweep`: the fit's starts run on this machine's processes or a Dask cluster.
+    plot : path, optional
+        A PNG: measured and identified accelerations, the residual's spectrum, the cost around
+        the estimate.
+    progress : callable, optional
+        ``progress(done, total)`` as the fit's starts finish.
+
+    Returns
+    -------
+    dict
+        ``{"parameters": {NAME: {"value", "ci95": [LO, HI], "nominal", "unit"}}, "fit":
+        {"nrmse", "seconds", "evaluations", "windows_s"}, "warnings": [...]}``, SI units.
+    """
+    from .analysis.recorded import read_station
+    from .bag import Bag
+    from .identify import FIT_DEFAULT, identify as fit_records
+    from .telemetry.topics import is_imu_topic, station_of
+    cfg = configuration(config)
+    check_engine(workers, scheduler)
+    in_bag = sorted(station_of(t) for t, info in Bag(bag).topics.items() if is_imu_topic(t) and info.count)
+    if not in_bag:
+        raise ConfigError(f'{bag}: no /sled/imu/<station> messages: nothing to identify the sled from')
+    chosen = list(stations) if stations else in_bag
+    missing = [s for s in chosen if s not in in_bag]
+    if missing:
+        raise ConfigError(f'{bag}: no station {", ".join(missing)} (it has {", ".join(in_bag)})')
+    records = {name: read_station(bag, name) for name in chosen}
+    result = fit_records(records, cfg, list(fit or FIT_DEFAULT), workers=workers, scheduler=scheduler,
+                         progress=progress)
+    out = result.as_dict()
+    if plot:
+        from .analysis.plot import plot_identification
+        from .identify import plot_data
+        out['plot'] = str(plot_identification(plot_data(result), plot, f'{Path(bag).name}: identified'))
+    return out

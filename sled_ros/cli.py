@@ -222,6 +222,47 @@ def cmd_bag(args) -> int:
     return 0
 
 
+# ---- sled identify -----------------------------------------------------------------------
+def cmd_identify(args) -> int:
+    from .progress import Progress
+    from .sweep import SweepError
+    line = Progress()
+    began = time.monotonic()
+
+    def show(done: int, total: int) -> None:
+        line.show(f'  {done}/{total} fits done, {time.monotonic() - began:.1f} s', final=done == total)
+
+    names = [n.strip() for n in args.fit.split(',') if n.strip()] if args.fit else None
+    stations = [s.strip() for s in args.stations.split(',') if s.strip()] if args.stations else None
+    where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
+    if not args.json:
+        print(f'sled identify: {args.bag} against {args.config}, {where}', file=sys.stderr)
+    try:
+        with _bad_input():
+            result = api.identify(args.bag, args.config, fit=names, stations=stations, workers=args.workers,
+                                  scheduler=args.scheduler, plot=args.plot, progress=show)
+    except SweepError as exc:
+        line.end()
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
+    line.end()
+    if args.json:
+        _emit_json(result)
+        return 0
+    print(f'{"parameter":<26} {"estimate":>12} {"95 % interval":>27} {"nominal":>12}')
+    for name, p in result['parameters'].items():
+        unit = f' {p["unit"]}' if p['unit'] else ''
+        print(f'{name:<26} {p["value"]:>12.5g} [{p["ci95"][0]:>11.5g}, {p["ci95"][1]:>11.5g}] {p["nominal"]:>12.5g}{unit}')
+    fit = result['fit']
+    print(f'fit: NRMSE {fit["nrmse"]:.3f} over {len(fit["windows_s"])} windows from {fit["windows_s"][0]:.2f} s, '
+          f'{fit["evaluations"]} window runs, {fit["seconds"]:.1f} s')
+    for warning in result['warnings']:
+        print(f'warning: {warning}')
+    if result.get('plot'):
+        print(f'plot: {result["plot"]}')
+    return 0
+
+
 # ---- sled play -------------------------------------------------------------------------
 def cmd_play(args) -> int:
     from .bag import BagError
@@ -260,7 +301,8 @@ def cmd_demo(args) -> int:
     if args.port is not None and not 0 <= args.port <= 65535:
         raise UsageError(f'sled demo: --port {args.port}: must be 0 to 65535 (0: a free port)')
     port = (8765 if args.port is None else args.port) if args.foxglove else None
-    return run_demo(str(config), real_time=args.real_time, root=args.out_dir, json_out=args.json, foxglove_port=port)
+    return run_demo(str(config), real_time=args.real_time, root=args.out_dir, json_out=args.json, foxglove_port=port,
+                    identify=args.identify)
 
 
 # ---- entry point -----------------------------------------------------------------------
@@ -333,6 +375,20 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument('bag')
     bag.set_defaults(func=cmd_bag)
 
+    identify = sub.add_parser('identify', help="slipper play and beam stiffness from a run's accelerometers")
+    identify.add_argument('bag', help='a bag with /sled/imu/<station> messages (nothing else in it is read)')
+    identify.add_argument('--config', required=True, help='the nominal parameter file: profile, geometry, rails, '
+                          'wind, stations, sensor filter, and the starting values')
+    identify.add_argument('--fit', metavar='NAME,...', help='parameters to fit (default: slipper.play_inner, '
+                          'slipper.play_outer, slipper.front.stiffness, slipper.rear.stiffness)')
+    identify.add_argument('--stations', metavar='S,...', help='stations to fit to (default: every one in the bag)')
+    identify.add_argument('--json', action='store_true', help='print one JSON object')
+    identify.add_argument('--plot', metavar='PNG', help='measured and identified accelerations, the residual '
+                          'spectrum, the cost around the estimate')
+    identify.add_argument('--workers', type=int, help='processes (default: every core)')
+    identify.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='run the fit on this Dask cluster instead')
+    identify.set_defaults(func=cmd_identify)
+
     play = sub.add_parser('play', help='play a bag back onto its topics (the player node, in this process)')
     play.add_argument('bag', help='a rosbag2 bag (mcap or sqlite3; a cut-short one plays to where it is whole)')
     play.add_argument('--rate', type=float, default=1.0,
@@ -359,6 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help='watch it in the Foxglove app: a Foxglove WebSocket server on 127.0.0.1; the run '
                            'in real time, from when a client subscribes')
     demo.add_argument('--port', type=int, help='the Foxglove server\'s port (default 8765; 0: a free one)')
+    demo.add_argument('--identify', action='store_true', help="at the end, the analyzer identifies the run's plays "
+                      'and stiffnesses from its stations (/sled/identification) and the demo shows them')
     demo.set_defaults(func=cmd_demo)
     return parser
 

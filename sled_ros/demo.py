@@ -15,6 +15,7 @@ from .progress import Progress
 START_GRACE_S = 20.0  # beyond config_wait_s, for the nodes to find each other and start [s]
 CLOSE_WAIT_S = 30.0  # after the run, for the recorder to close its bag [s]
 FOXGLOVE_WAIT_S = 30.0  # with --foxglove, for a client to connect before the run starts [s]
+IDENTIFY_WAIT_S = 600.0  # with --identify, for the analyzer's identification of the run [s]
 
 
 def watch(sim, recorder, start_wait_s: float) -> str:
@@ -48,10 +49,39 @@ def watch(sim, recorder, start_wait_s: float) -> str:
         line.end()
 
 
+def wait_identification(analyzer) -> str:
+    """Wait for the analyzer's identification of the run; '' then, else why not."""
+    line = Progress()
+    began = time.monotonic()
+    try:
+        while analyzer.identification is None:
+            if not analyzer.context.ok():
+                return 'interrupted'
+            if time.monotonic() - began > IDENTIFY_WAIT_S:
+                return f'the analyzer did not identify the run within {IDENTIFY_WAIT_S:g} s'
+            line.show(f'  identifying the run from its stations, {time.monotonic() - began:.0f} s')
+            time.sleep(0.5)
+        return ''
+    finally:
+        line.end()
+
+
+def format_identification(result: dict) -> str:
+    """The identification as `sled identify` prints it, shorter."""
+    lines = [f'identification of the run from its stations (/sled/identification, {result["fit"].get("seconds", 0):.1f} s):']
+    for name, p in result['parameters'].items():
+        lines.append(f'  {name:<26} {p["value"]:.5g} {p["unit"]} (95 % {p["ci95"][0]:.5g} to {p["ci95"][1]:.5g}; '
+                     f'nominal {p["nominal"]:.5g})')
+    lines += [f'  warning: {w}' for w in result['warnings']]
+    return '\n'.join(lines)
+
+
 def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out: bool = False,
-             foxglove_port: int | None = None) -> int:
+             foxglove_port: int | None = None, identify: bool = False) -> int:
     """foxglove_port: also serve the run to the Foxglove app (0: a free port); the run then goes
-    in real time, and starts once a client subscribes (or after FOXGLOVE_WAIT_S)."""
+    in real time, and starts once a client subscribes (or after FOXGLOVE_WAIT_S). identify: the
+    analyzer identifies the run's plays and stiffnesses from its stations (/sled/identification),
+    shown at the end."""
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
     import rclpy
@@ -100,7 +130,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
                 return node
             start(ParamsNode, config_file=config)
             recorder = start(RecorderNode, root=root)
-            start(AnalyzerNode)
+            analyzer = start(AnalyzerNode, identify=identify)
             spinner = Spinner(context, nodes).start()
             if viewer_wanted:
                 try:
@@ -118,6 +148,8 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
             spinner.add(sim)
             failure = watch(sim, recorder, start_wait_s=simulator['config_wait_s'] + START_GRACE_S)
+            if identify and not failure:
+                failure = wait_identification(analyzer)
         finally:
             for node in reversed(nodes):
                 if hasattr(node, 'close'):
@@ -137,10 +169,14 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     run = read_run(bag)
     report = analyze(run)
     report['plot'] = str(plot_run(run, report, bag.with_suffix('.png')))
+    if identify:
+        report['identification'] = analyzer.identification
     if json_out:
         print(json.dumps(report, default=float))
     else:
         print(format_report(report))
+        if identify:
+            print(format_identification(analyzer.identification))
         print(f'bag:  {bag}')
         print(f'plot: {report["plot"]}')
     return 0 if sim.run_status == 'finished' else 1

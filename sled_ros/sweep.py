@@ -190,8 +190,8 @@ class _LocalPool:
         self.slots = workers or os.cpu_count() or 1
         self._pool = ProcessPoolExecutor(max_workers=self.slots, mp_context=multiprocessing.get_context('spawn'))
 
-    def submit(self, *args):
-        return self._pool.submit(run_batch, *args)
+    def submit(self, fn, *args):
+        return self._pool.submit(fn, *args)
 
     def wait(self, futures) -> set:
         return wait(futures, timeout=1.0, return_when=FIRST_COMPLETED).done
@@ -260,8 +260,8 @@ class _DaskCluster:
             self._slots, self._slots_at = max(1, sum(self.client.nthreads().values())), now
         return self._slots
 
-    def submit(self, *args):
-        return self.client.submit(run_batch, *args, pure=False)
+    def submit(self, fn, *args):
+        return self.client.submit(fn, *args, pure=False)
 
     def wait(self, futures) -> set:
         from distributed import wait as dask_wait
@@ -341,7 +341,7 @@ def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[d
             start = next(starts, None)
             if start is None:
                 break
-            running[engine.submit(base, list(cases[start:start + size]), model, rate_hz)] = start
+            running[engine.submit(run_batch, base, list(cases[start:start + size]), model, rate_hz)] = start
         if not running and not finished:
             return
         for future in engine.wait(list(running)):
@@ -354,6 +354,33 @@ def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[d
             rows = finished.pop(next_row)
             next_row += len(rows)
             yield from rows
+
+
+def run_tasks(fn: Callable, tasks: Sequence[tuple], workers: int | None = None, scheduler: str | None = None,
+              base: Mapping[str, Any] | None = None, progress: Callable[[int, int], None] | None = None) -> list:
+    """[fn(*task) for task in tasks], on the engine of run_grid: this machine's `workers`
+    processes (in this one for a single task or worker) or the Dask cluster at `scheduler`,
+    whose workers are checked against `base` (sled_ros's version, its profile and rail files).
+    `progress(done, total)` as tasks finish."""
+    if scheduler is None and ((workers or os.cpu_count() or 1) == 1 or len(tasks) == 1):
+        results = []
+        for task in tasks:
+            results.append(fn(*task))
+            if progress:
+                progress(len(results), len(tasks))
+        return results
+    engine = _DaskCluster(scheduler, resolve(base or {})) if scheduler else _LocalPool(min(len(tasks), workers or os.cpu_count() or 1))
+    try:
+        running = {engine.submit(fn, *task): i for i, task in enumerate(tasks)}
+        results: dict[int, Any] = {}
+        while running:
+            for future in engine.wait(list(running)):
+                results[running.pop(future)] = engine.result(future)
+                if progress:
+                    progress(len(results), len(tasks))
+        return [results[i] for i in range(len(tasks))]
+    finally:
+        engine.close()
 
 
 class SweepFile:

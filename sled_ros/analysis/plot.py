@@ -1,4 +1,5 @@
-"""Report plots of a run (as the 1961 paper's Fig. 11) and of a sweep (its Figs. 15, 16, 20, 21)."""
+"""Report plots of a run (as the 1961 paper's Fig. 11), of a sweep (its Figs. 15, 16, 20, 21), of
+a shock response spectrum and of an identification."""
 
 from __future__ import annotations
 
@@ -255,3 +256,38 @@ def plot_tripartite(spectra: Mapping[str, object], path: str | Path, title: str)
     fig.tight_layout()
     return save(fig, path)
 
+
+
+def plot_identification(data: Mapping, path: str | Path, title: str = 'identification') -> Path:
+    """Each station's measured and identified lateral acceleration over the fitted stretch, the
+    residual's spectrum, and the cost over play against stiffness around the estimate (the
+    data of sled_ros.identify.plot_data)."""
+    stations = data['stations']
+    fig, axes = plt.subplots(len(stations) + 2, 1, figsize=(10, 3 + 2.4 * (len(stations) + 2)))
+    t = data['t']
+    for i, name in enumerate(stations):
+        ax = axes[i]
+        ax.plot(t, data['measured'][:, i], '.', ms=2, color='0.4', label='measured')
+        ax.plot(t, data['predicted'][:, i], '-', lw=0.8, color='C3', label='identified model')
+        ax.set_ylabel(f'{name}\nlateral [m/s$^2$]')
+        ax.legend(loc='upper right', fontsize=8)
+    axes[len(stations) - 1].set_xlabel('t [s] (the fitted windows)')
+    residual = data['measured'] - data['predicted']
+    f, psd = signal.welch(residual, fs=data['rate_hz'], nperseg=min(256, len(residual)), axis=0)
+    ax = axes[len(stations)]
+    for i, name in enumerate(stations):
+        ax.semilogy(f, psd[:, i], label=name)
+    ax.set_xlabel('frequency [Hz]')
+    ax.set_ylabel('residual PSD\n[(m/s$^2$)$^2$/Hz]')
+    ax.legend(fontsize=8)
+    ax = axes[-1]
+    cost = np.asarray(data['cost'])
+    if np.isfinite(cost).any():
+        shown = ax.contourf(data['stiffness_factors'], data['play_factors'], np.log10(cost), levels=20, cmap='viridis')
+        fig.colorbar(shown, ax=ax, label='log10 cost')
+        ax.plot([1.0], [1.0], 'r+', ms=12)
+    ax.set_xlabel('stiffnesses / estimate')
+    ax.set_ylabel('plays / estimate')
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)

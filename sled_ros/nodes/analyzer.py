@@ -7,6 +7,12 @@ rms, peak, window_s and stamp; one named lateral_linear with n1_hz, n2_hz, nu1_p
 nu2_per_s and stable at the current speed and thrust surplus; one named vertical_modes with
 f1_hz .. f4_hz; one per accelerometer station, imu_<station>, with peak_ and rms_ along,
 lateral and vertical [m/s^2]. It follows sled_params like the simulator does.
+
+With `identify`, each run's station records are kept whole, and when the simulator's status
+says the run finished, sled_ros.identify fits the slipper plays and stiffnesses to them (the
+run's configuration as the nominal one), on a thread of its own; the result goes out on
+/sled/identification (latched), one status per parameter (value, ci95_low, ci95_high,
+nominal, unit) and one named `identification` (run_id, nrmse, seconds, evaluations, warnings).
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ class AnalyzerNode(wiring.SledNode):
         self.declare_parameter('hop_s', 0.5, d(float, 'interval between analyses [s of simulation time]', 0.01, 60.0))
         self.declare_parameter('params_node', topics.PARAMS, d(str, 'the node whose parameters configure the sled '
                                                             '(at start-up)', read_only=True))
+        self.declare_parameter('identify', False, d(bool, 'identify the play and stiffness of each finished run '
+                                                    'from its station topics, on /sled/identification', read_only=True))
         self.add_on_set_parameters_callback(self._check_own)
         self._lock = threading.Lock()  # the analysis state, between the worker and the config callbacks
         self._inbox: dict[str, collections.deque] = {}  # topic -> serialized messages, appended by the executor
@@ -51,6 +59,14 @@ class AnalyzerNode(wiring.SledNode):
             self._take(topic)
         self._stations: dict[str, str] = {}  # /sled/imu topic -> station name
         self._follow_stations()
+        self.identification: dict | None = None  # the last run's, as `sled identify --json` prints it
+        self._records: dict[str, list] = {}  # station -> the run's decoded samples, kept whole with `identify`
+        self._identified: set[str] = set()  # run ids whose identification has begun
+        if self.get_parameter('identify').value:
+            self._id_pub = self.create_publisher(wiring.message_type(topics.IDENTIFICATION), topics.IDENTIFICATION,
+                                                 wiring.publisher_qos(topics.IDENTIFICATION))
+            self.create_subscription(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS, self._on_status,
+                                     wiring.subscriber_qos(topics.DIAGNOSTICS))
         # The analysis runs on a thread of its own: the executor only keeps the bytes, so
         # the stream is taken at full speed while windows are analysed (in one process with
         # the simulator at time_scale 0, a slow callback would throttle the whole run).
@@ -103,8 +119,11 @@ class AnalyzerNode(wiring.SledNode):
             for topic, inbox in list(self._inbox.items()):
                 raws = [inbox.popleft() for _ in range(len(inbox))]
                 if raws:
-                    self._append(topic, cdr.decode_imu(raws, self._stations[topic]) if topic in self._stations
-                                 else self._decoder.decode(topic, raws))
+                    fields = (cdr.decode_imu(raws, self._stations[topic]) if topic in self._stations
+                              else self._decoder.decode(topic, raws))
+                    self._append(topic, fields)
+                    if topic in self._stations and self.get_parameter('identify').value:
+                        self._keep(self._stations[topic], fields)
             window = int(self.get_parameter('window_s').value * 1e9)
             hop = int(self.get_parameter('hop_s').value * 1e9)
             slippers = self._data.get(topics.SLIPPERS)
@@ -168,6 +187,44 @@ class AnalyzerNode(wiring.SledNode):
         self._pub.publish(diag.diagnostic_array(end, statuses))
         self.published += 1
 
+    # ---- identification of each finished run -------------------------------------------------
+    def _keep(self, station: str, fields: dict) -> None:
+        """A station's samples, kept whole for the run's identification (the lock is held)."""
+        parts = self._records.setdefault(station, [])
+        if parts and len(fields['stamp']) and fields['stamp'][0] < parts[-1]['stamp'][-1]:
+            parts.clear()  # the stamps went back: a new run
+        parts.append(fields)
+
+    def _on_status(self, msg) -> None:
+        """The simulator's status: a finished run is identified (once), on a thread of its own."""
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            run_id = values.get('run_id', '')
+            if status.name != topics.SIMULATOR or values.get('state') != 'finished' or run_id in self._identified:
+                continue
+            self._identified.add(run_id)
+            threading.Thread(target=self._identify_run, args=(run_id,), name='sled_identify', daemon=True).start()
+
+    def _identify_run(self, run_id: str) -> None:
+        from ..identify import identify
+        self._closing.wait(1.0)  # the run's last samples, still on their way
+        self._process()
+        with self._lock:
+            records = {station: (np.concatenate([p['stamp'] for p in parts]) / 1e9,
+                                 np.column_stack([np.concatenate([p[k] for p in parts]) for k in ('ax', 'ay', 'az')]))
+                       for station, parts in self._records.items() if parts}
+            cfg = dict(self.config)
+        try:
+            result = identify(records, cfg).as_dict()
+        except Exception as exc:  # noqa: BLE001 - ConfigError (too little of the run), a pool that died
+            self.get_logger().error(f'{run_id}: cannot identify the run: {exc}')
+            result = {'parameters': {}, 'fit': {}, 'warnings': [f'cannot identify the run: {exc}']}
+        result['run_id'] = run_id
+        self.identification = result
+        if self.context.ok():
+            self._id_pub.publish(identification_array(result))
+            self.get_logger().info(f'{run_id}: identified ({len(result["parameters"])} parameters)')
+
     @staticmethod
     def _station_status(name: str, part: dict, end: int, window: int):
         values = {'window_s': window / 1e9, 'stamp': end / 1e9}
@@ -197,6 +254,22 @@ class AnalyzerNode(wiring.SledNode):
         modes = vertical_modes(self.config)
         return diag.status('vertical_modes', diag.OK, 'natural frequencies',
                            {f'f{i}_hz': m.frequency_hz for i, m in enumerate(modes, 1)})
+
+
+def identification_array(result: dict) -> bytes:
+    """/sled/identification: one status per parameter and one for the fit, as /sled/analysis."""
+    warned = ' '.join(result['warnings'])
+    statuses = [diag.status(name, diag.WARN if name in warned else diag.OK,
+                            'identified' + (' (see the warnings)' if name in warned else ''),
+                            {'value': p['value'], 'ci95_low': p['ci95'][0], 'ci95_high': p['ci95'][1],
+                             'nominal': p['nominal'], 'unit': p['unit']})
+                for name, p in result['parameters'].items()]
+    fit = result['fit']
+    statuses.append(diag.status('identification', diag.WARN if result['warnings'] else diag.OK,
+                                '; '.join(result['warnings']) or 'fitted',
+                                {'run_id': result['run_id'], 'nrmse': fit.get('nrmse', float('nan')),
+                                 'seconds': fit.get('seconds', float('nan')), 'evaluations': fit.get('evaluations', 0)}))
+    return diag.diagnostic_array(0, statuses)
 
 
 def main(args=None):

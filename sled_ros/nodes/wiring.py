@@ -45,6 +45,7 @@ def message_type(topic: str):
         return Imu
     return {topics.ODOM: Odometry, topics.ACCEL: AccelStamped, topics.SLIPPERS: JointState, topics.CLOCK: Clock,
             topics.DIAGNOSTICS: DiagnosticArray, topics.ANALYSIS: DiagnosticArray, topics.CONFIG: String,
+            topics.IDENTIFICATION: DiagnosticArray,
             topics.PARAMETER_EVENTS: ParameterEvent}[topic]
 
 

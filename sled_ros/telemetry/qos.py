@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .topics import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, PARAMETER_EVENTS, SAMPLE_TOPICS, TopicTable
+from .topics import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, IDENTIFICATION, PARAMETER_EVENTS, SAMPLE_TOPICS, TopicTable
 
 
 @dataclass(frozen=True)
@@ -28,5 +28,5 @@ STATUS = TopicQos(reliable=True, depth=100)
 PARAMETER_EVENTS_QOS = TopicQos(reliable=True, depth=1000)
 
 TOPIC_QOS = TopicTable({topic: TELEMETRY for topic in SAMPLE_TOPICS}, imu=TELEMETRY)  # /sled/imu/* too
-TOPIC_QOS.update({CLOCK: CLOCK_QOS, CONFIG: CONFIG_QOS, DIAGNOSTICS: STATUS, ANALYSIS: STATUS,
+TOPIC_QOS.update({CLOCK: CLOCK_QOS, CONFIG: CONFIG_QOS, IDENTIFICATION: CONFIG_QOS, DIAGNOSTICS: STATUS, ANALYSIS: STATUS,
                   PARAMETER_EVENTS: PARAMETER_EVENTS_QOS})

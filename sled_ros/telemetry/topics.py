@@ -17,6 +17,7 @@ PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE, PLAYER = NODE_NAMES  # the node
 
 CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
 CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
+IDENTIFICATION = '/sled/identification'
 IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
 
@@ -75,6 +76,7 @@ TOPIC_TYPES = TopicTable({
     SLIPPERS: 'sensor_msgs/msg/JointState',
     CONFIG: 'std_msgs/msg/String',
     ANALYSIS: 'diagnostic_msgs/msg/DiagnosticArray',
+    IDENTIFICATION: 'diagnostic_msgs/msg/DiagnosticArray',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
 }, IMU_TYPE)

@@ -1,0 +1,455 @@
+"""Identifying a sled from its payload accelerometers: slipper play and beam stiffness fitted to
+a run's station records (no ROS; docs/identification.md says how and how well).
+
+    records = {'nose': (t, accel), 'payload': (t, accel)}      # what read_station gives
+    result = identify(records, nominal_cfg)                     # play and stiffness by default
+    result.parameters['slipper.front.stiffness'].value, .ci95
+
+The method: windows with the state estimated. The record is cut into WINDOW_S windows; the
+MAX_WINDOWS consecutive ones with the most motion are fitted, each from an initial lateral state
+(y, psi and their rates) of its own (a window at t = 0 from the run's known initial state), all
+with one set of parameters, to the stations' lateral specific force through the nominal file's
+sensor filter. A whole run is too sensitive to be fitted in one piece (on a rough rail it is
+chaotic); a tenth of a second from a fitted state is not. Window states start from the previous
+window's end, and the joint fit (scipy's least_squares, a sparse Jacobian: each window's
+residuals depend on its own state and the parameters) starts from several parameter guesses,
+run on the sweep engine (every core, or a Dask cluster); the lowest cost wins. The 95 %
+intervals come from the cost's curvature at the optimum, with the residual variance and its
+correlation (the filter's) measured from the residuals, and span every optimum the data cannot
+tell from the best.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .model.parameters import ConfigError, resolve, spec_of
+from .model.simulation import Simulation
+
+FIT_DEFAULT = ('slipper.play_inner', 'slipper.play_outer', 'slipper.front.stiffness', 'slipper.rear.stiffness')
+WINDOW_S = 0.1  # length of a fitted window [s]
+SETTLE_S = 0.01  # the start of each window left out of the residual: the sensor filter settling [s]
+MAX_WINDOWS = 24  # consecutive windows fitted: the 2.4 s of the run with the most motion
+MOTION_FACTOR = 2.0  # a window is fitted if its RMS exceeds the noise's by this factor
+MIN_WINDOWS = 2
+JOINT_NFEV = 100  # evaluations of a joint fit's pass at most: a start that has not settled by then wanders
+LOW, HIGH = 0.75, 1.3  # the joint fit starts from the nominal values and from these times them (start_points)
+CHI2_95 = {1: 3.841, 2: 5.991, 3: 7.815, 4: 9.488, 5: 11.07, 6: 12.59, 7: 14.07, 8: 15.51}  # chi-square 95 % points
+NOISE_EXCESS = 4.0  # a fit whose residual variance passes the noise's by this factor is suspect
+STATE_SCALE = np.array([1e-3, 1e-3, 1e-2, 1e-2])
+Z95 = 1.959964
+LOOSE = 0.5  # a 95 % interval wider than this fraction of the estimate: not constrained
+MAX_LOG_REACH = math.log(1e3)  # intervals reach at most a thousandfold either side
+
+
+@dataclass
+class Estimate:
+    name: str
+    value: float
+    ci95: tuple[float, float]
+    nominal: float
+    unit: str
+
+
+@dataclass
+class Identification:
+    parameters: dict[str, Estimate]
+    nrmse: float  # RMS residual / RMS measured signal, over the fitted windows
+    seconds: float
+    evaluations: int  # model evaluations (every window once), all starts together
+    warnings: list[str] = field(default_factory=list)
+    windows: list[float] = field(default_factory=list)  # the fitted windows' start times [s]
+    fitted: dict = field(default_factory=dict, repr=False)  # the problem and the best fit, for plot_data
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON of `sled identify --json`."""
+        return {'parameters': {name: {'value': e.value, 'ci95': list(e.ci95), 'nominal': e.nominal, 'unit': e.unit}
+                               for name, e in self.parameters.items()},
+                'fit': {'nrmse': self.nrmse, 'seconds': self.seconds, 'evaluations': self.evaluations,
+                        'windows_s': self.windows},
+                'warnings': list(self.warnings)}
+
+
+class WindowModel:
+    """The fitted windows of a record and the lateral model that predicts them.
+
+    `measured`: (n, stations) lateral specific force [m/s^2] sampled at `rate_hz` from t = 0;
+    `positions`: each station's (x, y) in body axes [m]; `cfg`: the nominal configuration.
+    """
+
+    def __init__(self, cfg: Mapping[str, Any], measured: np.ndarray, positions: np.ndarray, rate_hz: float,
+                 fit: Sequence[str], starts: Sequence[int] | None = None):
+        self.cfg, self.fit = resolve(cfg), list(fit)
+        self.measured, self.positions, self.rate_hz = measured, positions, rate_hz
+        self.length, self.settle = int(round(WINDOW_S * rate_hz)), int(round(SETTLE_S * rate_hz))
+        self.starts = list(starts) if starts is not None else choose_windows(measured, self.length)
+        self.sim = Simulation(self.cfg, model='lateral', rate_hz=rate_hz)
+        self._rest = self.sim.snapshot()
+        # a window at t = 0 starts from the run's initial state, known: the one absolute position
+        # of a run on straight rails (there a common shift of y and both plays changes nothing else)
+        self.anchored = bool(self.starts) and self.starts[0] == 0
+        self.nominal = np.array([self.cfg[name] for name in self.fit])
+        self.evaluations = 0
+        bandwidth = self.cfg['instruments.bandwidth_hz']
+        self._sos = self._zi = None
+        if bandwidth > 0:
+            from scipy.signal import butter, sosfilt_zi
+            from .model.instruments import FILTER_ORDER
+            self._sos = butter(FILTER_ORDER, bandwidth, fs=rate_hz, output='sos')
+            self._zi = sosfilt_zi(self._sos)[:, :, None]
+
+    def set_parameters(self, theta: np.ndarray) -> None:
+        """theta: log of each fitted parameter over its nominal value."""
+        self.sim.set_parameters({name: float(v) for name, v in zip(self.fit, self.nominal * np.exp(theta))})
+
+    def block(self, k0: int, state: np.ndarray):
+        """The model's samples over the window from sample k0, from `state` (y, psi, rates)."""
+        _, vertical, _, counts, control, _, _ = self._rest
+        control = control.copy()
+        control[0] = self.cfg['integration.step']  # the step controller starts afresh, as at a run's start
+        self.sim.restore((np.array(state, dtype=float), vertical, k0, counts, control, 'running', ''))
+        self.evaluations += 1
+        return self.sim.advance(self.length)
+
+    def simulate(self, k0: int, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(the stations' predicted lateral specific force over the window from sample k0,
+        the lateral state at its end) for the current parameters, from `state`."""
+        block = self.block(k0, state)
+        psi, rate, accel = block['psi'], block['psi_rate'], block['psi_accel']
+        # the lateral axis of the station's specific force (instruments.specific_force with no pitch)
+        lateral_cg = -np.sin(psi) * block['accel'] + np.cos(psi) * block['y_accel']
+        out = lateral_cg[:, None] + accel[:, None] * self.positions[:, 0] - rate[:, None] ** 2 * self.positions[:, 1]
+        if self._sos is not None and len(out):
+            from scipy.signal import sosfilt
+            out = sosfilt(self._sos, out, axis=0, zi=self._zi * out[0][None, None, :])[0]
+        return out, self.sim.lateral_state.copy()
+
+    def window_residual(self, j: int, state: np.ndarray) -> np.ndarray:
+        """Predicted less measured over window j (its settling samples left out)."""
+        k0 = self.starts[j]
+        predicted, _ = self.simulate(k0, state)
+        n = len(predicted)
+        if n < self.length:  # the run diverged inside the window: a large, finite residual
+            predicted = np.vstack([predicted, np.full((self.length - n, predicted.shape[1]), 1e3)])
+        return (predicted[self.settle:] - self.measured[k0 + self.settle:k0 + self.length]).ravel()
+
+    def states(self, x: np.ndarray) -> np.ndarray:
+        """Every window's initial state [SI] from the unknowns x (the parameters' theta, then
+        each free window's state over STATE_SCALE; an anchored first window's is the run's)."""
+        free = x[len(self.fit):].reshape(-1, 4) * STATE_SCALE
+        return np.vstack([self._rest[0][None, :], free]) if self.anchored else free
+
+    def unknowns(self, theta: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """x of `theta` and every window's state (the inverse of states())."""
+        return np.concatenate([theta, (states[int(self.anchored):] / STATE_SCALE).ravel()])
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """Every window's residual at unknowns x. (Windows are not joined: continuity
+        residuals, tried, brought back the chaos of a whole run.)"""
+        self.set_parameters(x[:len(self.fit)])
+        return np.concatenate([self.window_residual(j, s) for j, s in enumerate(self.states(x))])
+
+    def initial_states(self, theta: np.ndarray) -> np.ndarray:
+        """Each window's state fitted alone at `theta`: the first from the run's initial state
+        (at t = 0) or from rest, each next one from where its predecessor ended."""
+        from scipy.optimize import least_squares
+        self.set_parameters(theta)
+        states: list[np.ndarray] = []
+        for j, k0 in enumerate(self.starts):
+            if j == 0 and self.anchored:
+                states.append(self._rest[0].copy())
+                continue
+            if j and k0 == self.starts[j - 1] + self.length:
+                guess = self.simulate(self.starts[j - 1], states[-1])[1]
+            else:
+                guess = np.zeros(4)
+            found = least_squares(lambda s: self.window_residual(j, s * STATE_SCALE), guess / STATE_SCALE,
+                                  method='lm', max_nfev=200)
+            states.append(found.x * STATE_SCALE)
+        return np.array(states)
+
+    def sparsity(self):
+        """Which unknowns each residual depends on: a window's on the parameters and its own state."""
+        from scipy.sparse import lil_matrix
+        rows = (self.length - self.settle) * self.measured.shape[1]
+        p, w, a = len(self.fit), len(self.starts), int(self.anchored)
+        pattern = lil_matrix((rows * w, p + 4 * (w - a)), dtype=np.int8)
+        pattern[:, :p] = 1
+        for j in range(a, w):
+            pattern[j * rows:(j + 1) * rows, p + 4 * (j - a):p + 4 * (j - a) + 4] = 1
+        return pattern
+
+
+def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = None) -> list[int]:
+    """The start samples of the windows to fit: the MAX_WINDOWS consecutive windows with the
+    most motion (consecutive, so that each starts from where its predecessor's fit ended),
+    less those whose RMS does not pass MOTION_FACTOR times the noise (`noise_rms`, else the
+    quietest tenth's RMS)."""
+    n = len(measured) // length
+    if n == 0:
+        return []
+    rms = np.array([np.sqrt(np.mean(measured[i * length:(i + 1) * length] ** 2)) for i in range(n)])
+    floor = noise_rms if noise_rms else np.percentile(rms, 10)
+    span = min(MAX_WINDOWS, n)
+    first = int(np.argmax(np.convolve(rms, np.ones(span), mode='valid')))
+    return [i * length for i in range(first, first + span) if rms[i] > MOTION_FACTOR * floor]
+
+
+def fit_from(problem: Mapping[str, Any], theta0: Sequence[float]) -> dict[str, Any]:
+    """One joint fit from `theta0` (run by a worker): the optimum's x, cost, Jacobian and residuals."""
+    from scipy.optimize import least_squares
+    model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
+                        problem['fit'], problem['starts'])
+    theta0 = np.asarray(theta0, dtype=float)
+    states = model.initial_states(theta0)
+    x = model.unknowns(theta0, states)
+    for _ in range(2):  # the second pass starts the windows again from the first pass's parameters
+        found = least_squares(model.residual, x, jac_sparsity=model.sparsity(), method='trf', x_scale='jac',
+                              max_nfev=JOINT_NFEV)
+        theta = found.x[:len(model.fit)]
+        states = model.initial_states(theta)
+        x2 = model.unknowns(theta, states)
+        if 0.5 * np.sum(model.residual(x2) ** 2) >= found.cost:
+            break
+        x = x2
+    return {'x': found.x, 'cost': float(found.cost), 'jac': found.jac.toarray(), 'residual': found.fun,
+            'evaluations': model.evaluations, 'contacts': contact_sides(model, found.x)}
+
+
+def contact_sides(model: WindowModel, x: np.ndarray) -> dict[str, int]:
+    """Samples of the fitted windows in which each fitted slipper parameter acts: a gap of the
+    inner or the outer play closed, a front or rear slipper pushing."""
+    p = len(model.fit)
+    model.set_parameters(x[:p])
+    cfg = {**model.cfg, **dict(zip(model.fit, model.nominal * np.exp(x[:p])))}
+    p_in, p_out = cfg['slipper.play_inner'], cfg['slipper.play_outer']
+    counts = dict.fromkeys(FIT_DEFAULT, 0)
+    for j, state in enumerate(model.states(x)):
+        block = model.block(model.starts[j], state)
+        e = {i: block[f'e{i}'] for i in (1, 2, 3, 4)}  # slippers 1, 3 on the left rail, 2, 4 on the right
+        counts['slipper.play_outer'] += int(sum(np.sum(e[i] > p_out) for i in (1, 3)) + sum(np.sum(e[i] < -p_out) for i in (2, 4)))
+        counts['slipper.play_inner'] += int(sum(np.sum(e[i] < -p_in) for i in (1, 3)) + sum(np.sum(e[i] > p_in) for i in (2, 4)))
+        counts['slipper.front.stiffness'] += int(np.sum(block['s1'] != 0) + np.sum(block['s2'] != 0))
+        counts['slipper.rear.stiffness'] += int(np.sum(block['s3'] != 0) + np.sum(block['s4'] != 0))
+    return counts
+
+
+def correlation_factor(residual: np.ndarray, columns: int, max_lag: int = 50) -> float:
+    """How many times fewer independent samples the residuals hold than their count (1 + twice
+    the sum of their autocorrelation up to its first zero crossing): filtered noise is
+    correlated over a few samples, and the curvature's variance has to say so."""
+    r = residual.reshape(-1, columns)
+    r = r - r.mean(axis=0)
+    var = float(np.mean(r**2))
+    if var <= 0:
+        return 1.0
+    total = 1.0
+    for lag in range(1, max_lag):
+        rho = float(np.mean(r[lag:] * r[:-lag])) / var
+        if rho <= 0:
+            break
+        total += 2.0 * rho
+    return total
+
+
+def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[str, Any],
+             fit: Sequence[str] = FIT_DEFAULT, workers: int | None = None, scheduler: str | None = None,
+             progress: Callable[[int, int], None] | None = None) -> Identification:
+    """Fit `fit` of the nominal configuration `cfg` to the stations' records.
+
+    Parameters
+    ----------
+    records : {station: (t [s], acceleration (n, 3) [m/s^2], body axes along, lateral, vertical)}
+        Each station's accelerometer record (sled_ros.analysis.recorded.read_station), placed
+        by `cfg` (instruments.<station>.x, .y).
+    cfg : mapping
+        The nominal configuration: speed profile, geometry, rails, wind, sensor filter, and the
+        starting values of the fitted parameters.
+    fit : parameter names
+        Positive parameters of the lateral model to fit (default: both plays, both stiffnesses).
+    workers, scheduler
+        Where the starts run: this machine's `workers` processes (default every core) or the
+        Dask cluster at `scheduler` (tcp://HOST:PORT).
+
+    Returns
+    -------
+    Identification
+        Per parameter its estimate, 95 % interval and nominal value [SI]; the fit's NRMSE,
+        wall time and model evaluations; warnings where the data do not constrain a parameter.
+        ConfigError for records it cannot use (no station, a station `cfg` does not place, too
+        little of the run, an unknown or non-positive parameter).
+    """
+    began = time.monotonic()
+    cfg = resolve(cfg)
+    problem = problem_of(records, cfg, fit)
+    starts = [np.log(point) for point in start_points(len(problem['fit']))]
+    from .sweep import run_tasks
+    fits = run_tasks(fit_from, [(problem, s) for s in starts], workers=workers, scheduler=scheduler, base=cfg,
+                     progress=progress)
+    best = min(fits, key=lambda f: f['cost'])
+    return _result(problem, best, fits, time.monotonic() - began)
+
+
+def start_points(p: int) -> list[np.ndarray]:
+    """Where the joint fit starts, as factors on the nominal values: the nominal itself, all
+    LOW, all HIGH, the first half LOW and the rest HIGH and the reverse (for the default fit:
+    plays against stiffnesses), alternating LOW and HIGH and the reverse (inner play against
+    outer, front beam against rear)."""
+    half = np.arange(p) < p / 2
+    odd = np.arange(p) % 2 == 1
+    points = [np.ones(p), np.full(p, LOW), np.full(p, HIGH), np.where(half, LOW, HIGH), np.where(half, HIGH, LOW),
+              np.where(odd, HIGH, LOW), np.where(odd, LOW, HIGH)]
+    unique = []
+    for point in points:
+        if not any(np.array_equal(point, u) for u in unique):
+            unique.append(point)
+    return unique
+
+
+def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[str, Any],
+               fit: Sequence[str]) -> dict[str, Any]:
+    """What every start of the fit needs, checked: the stations' lateral series on one grid
+    from t = 0, their positions, the windows."""
+    if not records:
+        raise ConfigError('no station records: the bag has no /sled/imu/<station> topic')
+    for name in fit:
+        spec = spec_of(name)
+        if spec is None or spec.kind is not float:
+            raise ConfigError(f'--fit {name}: not a numeric sled parameter')
+        if not cfg[name] > 0:
+            raise ConfigError(f'--fit {name}: its nominal value must be positive to be fitted (it is {cfg[name]:g})')
+    stations = list(records)
+    placed = cfg['instruments.stations']
+    unplaced = [s for s in stations if s not in placed]
+    if unplaced:
+        raise ConfigError(f'station {", ".join(unplaced)}: the nominal file does not place it '
+                          f'(instruments.stations: {", ".join(placed) or "none"})')
+    t0, _ = records[stations[0]]
+    if len(t0) < 4:
+        raise ConfigError(f'station {stations[0]}: {len(t0)} samples: too little of the run to fit')
+    rate_hz = round(1.0 / float(np.median(np.diff(t0))), 6)
+    n = min(len(records[s][0]) for s in stations)
+    measured = np.empty((n, len(stations)))
+    for i, s in enumerate(stations):
+        t, accel = records[s]
+        k = np.rint(np.asarray(t[:n]) * rate_hz).astype(np.int64)
+        if k[0] != 0 or np.any(np.diff(k) != 1):
+            raise ConfigError(f'station {s}: its samples are not a run from t = 0 at one rate (a gap, or a record '
+                              'that does not start with the run)')
+        measured[:, i] = accel[:n, 1]
+    positions = np.array([[cfg[f'instruments.{s}.x'], cfg[f'instruments.{s}.y']] for s in stations])
+    length = int(round(WINDOW_S * rate_hz))
+    every = np.array([np.mean(measured[i * length:(i + 1) * length] ** 2) for i in range(n // length)])
+    noise_variance = sensor_noise_variance(cfg, rate_hz) or float(np.percentile(every, 10))
+    windows = choose_windows(measured, length, math.sqrt(noise_variance))
+    if len(windows) < MIN_WINDOWS:
+        raise ConfigError(f'{n / rate_hz:.2f} s of record with {len(windows)} window(s) of motion: too little of '
+                          f'the run to fit (at least {MIN_WINDOWS} windows of {WINDOW_S:g} s in which the sled moves '
+                          'beyond twice the noise: does a slipper touch the rail?)')
+    return {'cfg': dict(cfg), 'fit': list(fit), 'measured': measured, 'positions': positions, 'rate_hz': rate_hz,
+            'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance}
+
+
+def sensor_noise_variance(cfg: Mapping[str, Any], rate_hz: float) -> float:
+    """The variance of the stations' noise as the nominal file states it (white noise through
+    the anti-alias filter) [(m/s^2)^2]; 0 if it states none (then the record's quietest tenth
+    stands for the noise)."""
+    if not cfg['instruments.noise_density'] > 0:
+        return 0.0
+    from .model.instruments import SensorModel
+    return SensorModel(rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz']).covariance
+
+
+def _intervals(fit: Mapping[str, Any], variance: float) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, the standard deviation of each parameter's theta) at one optimum, from the
+    curvature of the cost (J^T J) and the residual variance."""
+    jtj = fit['jac'].T @ fit['jac']
+    try:
+        cov = variance * np.linalg.inv(jtj)
+    except np.linalg.LinAlgError:
+        cov = variance * np.linalg.pinv(jtj)
+    return fit['x'], np.sqrt(np.clip(np.diag(cov), 0.0, None))
+
+
+def _result(problem, best, fits, seconds) -> Identification:
+    """Estimates from the best fit; each 95 % interval spans the curvature interval of every
+    optimum the data cannot tell from the best (its cost within the chi-square 95 % point of
+    the best's, in units of the residual variance), so that two explanations of the data
+    equally good (the two plays on straight rails) both lie inside it."""
+    fit, cfg = problem['fit'], problem['cfg']
+    p = len(fit)
+    residual = best['residual']
+    dof = max(1, len(residual) - len(best['x']))
+    correlation = correlation_factor(residual, len(problem['stations']))
+    variance = float(residual @ residual) / dof * correlation  # per independent sample
+    threshold = 0.5 * CHI2_95.get(p, p + 2 * math.sqrt(2 * p)) * variance  # in cost (half the sum of squares)
+    plausible = [f for f in fits if f['cost'] <= best['cost'] + threshold]
+    nominal = np.array([cfg[name] for name in fit])
+    value = nominal * np.exp(best['x'][:p])
+    low, high = np.full(p, np.inf), np.full(p, -np.inf)
+    for f in plausible:
+        theta, sd = _intervals(f, variance)
+        reach = np.minimum(Z95 * sd[:p], MAX_LOG_REACH)  # an unconstrained parameter: a finite, very wide interval
+        low = np.minimum(low, nominal * np.exp(theta[:p] - reach))
+        high = np.maximum(high, nominal * np.exp(theta[:p] + reach))
+    warnings = []
+    estimates = {}
+    for i, name in enumerate(fit):
+        estimates[name] = Estimate(name, float(value[i]), (float(low[i]), float(high[i])), float(nominal[i]),
+                                   spec_of(name).unit)
+        if best['contacts'].get(name, 1) == 0:
+            warnings.append(f'{name}: no slipper closes this gap in the fitted windows: the data do not constrain it')
+        elif not high[i] - low[i] < LOOSE * value[i]:
+            warnings.append(f'{name}: the data constrain it poorly (95 % interval {low[i]:.4g} to {high[i]:.4g})')
+    if len(plausible) > 1 and any(not np.allclose(f['x'][:p], best['x'][:p], rtol=0, atol=0.01) for f in plausible):
+        warnings.append(f'{len(plausible)} fits, from different starts, explain the data equally well: each '
+                        'interval spans them' + (' (on straight rails a beam\'s two slippers move together, so '
+                                                 'the inner and the outer play trade places)' if _straight(cfg) else ''))
+    excess = float(np.mean(residual**2)) / problem['noise_variance']
+    if excess > NOISE_EXCESS:
+        warnings.append(f'the fit leaves {excess:.1f} times the noise\'s variance: a '
+                        'local optimum, or a model that does not match this run (another rail?); the estimates may '
+                        'be off by more than their intervals')
+    signal = problem['measured'][np.concatenate([np.arange(k, k + problem['length']) for k in problem['starts']])]
+    nrmse = float(np.sqrt(np.mean(residual**2)) / np.sqrt(np.mean(signal**2)))
+    return Identification(estimates, nrmse, seconds, sum(f['evaluations'] for f in fits), warnings,
+                          [k / problem['rate_hz'] for k in problem['starts']], {'problem': problem, 'best': best})
+
+
+def plot_data(result: Identification, span: float = 0.2, points: int = 9) -> dict[str, Any]:
+    """What the identification plot shows: the fitted stretch's time, each station's measured
+    and identified lateral specific force [m/s^2], the residual; and the cost (half the sum of
+    squares) over a grid of the plays (both together) against the stiffnesses (both together)
+    within +-`span` of the estimate, each window's state held at its fitted value."""
+    problem, best = result.fitted['problem'], result.fitted['best']
+    model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
+                        problem['fit'], problem['starts'])
+    p = len(model.fit)
+    x = best['x'].copy()
+    model.set_parameters(x[:p])
+    states = model.states(x)
+    predicted = np.vstack([model.simulate(k, state)[0] for k, state in zip(model.starts, states)])
+    samples = np.concatenate([np.arange(k, k + model.length) for k in model.starts])
+    plays = [i for i, name in enumerate(model.fit) if 'play' in name]
+    stiff = [i for i, name in enumerate(model.fit) if 'stiffness' in name]
+    factors = np.linspace(1 - span, 1 + span, points)
+    cost = np.full((points, points), np.nan)
+    if plays and stiff:
+        for a, fa in enumerate(factors):
+            for b, fb in enumerate(factors):
+                trial = x.copy()
+                trial[plays] += math.log(fa)
+                trial[stiff] += math.log(fb)
+                cost[a, b] = 0.5 * float(np.sum(model.residual(trial) ** 2))
+    return {'t': samples / problem['rate_hz'], 'stations': problem['stations'],
+            'measured': problem['measured'][samples], 'predicted': predicted, 'rate_hz': problem['rate_hz'],
+            'play_factors': factors, 'stiffness_factors': factors, 'cost': cost}
+
+
+def _straight(cfg: Mapping[str, Any]) -> bool:
+    return cfg['rail.amplitude'] == 0 and not cfg['rail.file']

@@ -1,0 +1,171 @@
+"""Identification: a sled's play and stiffness back from two accelerometers' records, on runs
+made here with known parameters (bench/identify.py measures many more cases)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from helpers import config_file, sled
+from sled_ros import api
+from sled_ros.model.parameters import resolve
+
+FIT = ('slipper.play_inner', 'slipper.play_outer', 'slipper.front.stiffness', 'slipper.rear.stiffness')
+SENSORS = {'instruments.noise_density': 0.02, 'instruments.bandwidth_hz': 200.0}  # two stations, as by default
+STRAIGHT_WINDY = {**SENSORS, 'rail.amplitude': 0.0, 'wind.force': 1500.0, 'profile.hold_s': 0.0}
+FACTORS = (1.3, 0.75, 0.7, 1.25)  # the run's parameters over the nominal file's
+
+
+def truth(tmp_path, nominal: dict, factors=FACTORS):
+    """(the nominal file, the true configuration, the bag of its run)."""
+    base = resolve(nominal)
+    true = {**nominal, **{name: base[name] * f for name, f in zip(FIT, factors)}}
+    bag = tmp_path / 'run'
+    api.run(true, bag)
+    return config_file(tmp_path, nominal, 'nominal.yaml'), resolve(true), bag
+
+
+@pytest.fixture(scope='module')
+def straight(tmp_path_factory):
+    """A run on straight rails with a steady side wind, identified from its stations."""
+    tmp = tmp_path_factory.mktemp('straight')
+    nominal, true, bag = truth(tmp, STRAIGHT_WINDY)
+    return api.identify(bag, nominal), true
+
+
+@pytest.mark.parametrize('name', FIT[2:])
+def test_on_straight_rails_each_beams_stiffness_comes_back_within_5_percent(straight, name):
+    result, true = straight
+    assert result['parameters'][name]['value'] == pytest.approx(true[name], rel=0.05)
+
+
+def test_on_straight_rails_the_two_plays_come_back_as_a_pair_within_3_percent(straight):
+    """Which is which the data cannot tell (a beam's two slippers move together)."""
+    result, true = straight
+    found = sorted(result['parameters'][name]['value'] for name in FIT[:2])
+    assert found == pytest.approx(sorted(true[name] for name in FIT[:2]), rel=0.03)
+
+
+@pytest.mark.parametrize('name', FIT)
+def test_each_95_percent_interval_contains_the_true_value(straight, name):
+    result, true = straight
+    low, high = result['parameters'][name]['ci95']
+    assert low <= true[name] <= high
+
+
+def test_the_ambiguity_of_the_plays_is_a_warning(straight):
+    result, _ = straight
+    assert any('trade places' in w for w in result['warnings'])
+
+
+def test_the_fit_reaches_the_noise(straight):
+    """NRMSE: the noise (0.28 m/s^2 RMS at 200 Hz) over a signal of a few m/s^2."""
+    result, _ = straight
+    assert result['fit']['nrmse'] < 0.2
+
+
+@pytest.fixture(scope='module')
+def surveyed(tmp_path_factory):
+    """A run on a rough rail the identifier is given as a surveyed rail file (the run's own)."""
+    from sled_ros.model.simulation import Simulation
+    tmp = tmp_path_factory.mktemp('surveyed')
+    rail = Simulation(resolve(SENSORS), model='lateral').rail
+    survey = tmp / 'rail.csv'
+    np.savetxt(survey, np.column_stack([rail.x, rail.left, rail.right, rail.vertical]), delimiter=',',
+               header='x,left,right,vertical', comments='')
+    nominal, true, bag = truth(tmp, {**SENSORS, 'rail.file': str(survey), 'profile.hold_s': 0.0},
+                               factors=(0.7, 1.2, 1.35, 0.8))
+    return api.identify(bag, nominal), true
+
+
+@pytest.mark.parametrize('name, within', [(FIT[0], 0.05), (FIT[1], 0.05), (FIT[2], 0.10), (FIT[3], 0.10)])
+def test_on_a_surveyed_rough_rail_each_parameter_comes_back(surveyed, name, within):
+    result, true = surveyed
+    assert result['parameters'][name]['value'] == pytest.approx(true[name], rel=within)
+
+
+@pytest.mark.parametrize('name', FIT)
+def test_on_a_surveyed_rough_rail_each_interval_contains_the_true_value(surveyed, name):
+    result, true = surveyed
+    low, high = result['parameters'][name]['ci95']
+    assert low <= true[name] <= high
+
+
+# ---- the command ---------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def windy_bag(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('windy')
+    return truth(tmp, STRAIGHT_WINDY)
+
+
+def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy_bag):
+    nominal, true, bag = windy_bag
+    result = sled('identify', bag, '--config', nominal, '--fit', 'slipper.front.stiffness', '--json', '--workers', '1')
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert set(out) == {'parameters', 'fit', 'warnings'}
+    assert set(out['parameters']['slipper.front.stiffness']) == {'value', 'ci95', 'nominal', 'unit'}
+    assert {'nrmse', 'seconds', 'evaluations'} <= set(out['fit'])
+
+
+@pytest.mark.parametrize('args, fragment', [
+    (['--fit', 'slipper.play_innr'], 'slipper.play_innr'),
+    (['--fit', 'instruments.stations'], 'instruments.stations'),
+    (['--stations', 'tail'], 'no station tail'),
+    (['--workers', '0'], 'workers'),
+], ids=['an unknown parameter', 'a parameter that is not a number', 'a station the bag lacks', 'no workers'])
+def test_bad_arguments_get_one_line_and_status_2(windy_bag, args, fragment):
+    nominal, _, bag = windy_bag
+    result = sled('identify', bag, '--config', nominal, *args)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.strip().splitlines()[-1].startswith('error:')
+    assert fragment in result.stderr
+
+
+def test_a_station_the_nominal_file_does_not_place_is_refused(windy_bag, tmp_path):
+    _, _, bag = windy_bag
+    nominal = config_file(tmp_path, {**STRAIGHT_WINDY, 'instruments.stations': ['nose']}, 'nose_only.yaml')
+    result = sled('identify', bag, '--config', nominal)
+    assert result.returncode == 2
+    assert 'payload' in result.stderr
+
+
+def test_a_bag_without_stations_is_refused(tmp_path):
+    cfg = {**STRAIGHT_WINDY, 'instruments.stations': []}
+    api.run(cfg, tmp_path / 'bare')
+    result = sled('identify', tmp_path / 'bare', '--config', config_file(tmp_path, cfg))
+    assert result.returncode == 2
+    assert '/sled/imu' in result.stderr
+
+
+def test_a_run_in_which_the_sled_does_not_move_is_too_little_to_fit(tmp_path):
+    still = {**SENSORS, 'rail.amplitude': 0.0, 'profile.hold_s': 0.0}  # straight rails, no wind: nothing moves
+    api.run(still, tmp_path / 'still')
+    result = sled('identify', tmp_path / 'still', '--config', config_file(tmp_path, still))
+    assert result.returncode == 2
+    assert 'too little of the run' in result.stderr
+
+
+def test_the_windows_are_consecutive_and_inside_the_record():
+    from sled_ros.identify import choose_windows
+    rng = np.random.default_rng(1)
+    measured = rng.normal(0, 0.3, (5000, 2))
+    measured[2000:2600] += 5 * np.sin(np.arange(600) / 5)[:, None]  # motion from 2 s to 2.6 s at 1 kHz
+    starts = choose_windows(measured, 100)
+    assert starts == list(range(2000, 2600, 100))
+
+
+# ---- in the node suite ----------------------------------------------------------------------
+def test_the_analyzer_identifies_a_finished_run_on_sled_identification(ros):
+    from sled_ros.nodes.analyzer import AnalyzerNode
+    from sled_ros.nodes.params import ParamsNode
+    from sled_ros.nodes.simulator import SimulatorNode
+    from sled_ros.telemetry import topics
+    ros.start(ParamsNode, **{k: v for k, v in STRAIGHT_WINDY.items()})
+    analyzer = ros.start(AnalyzerNode, identify=True)
+    ros.start(SimulatorNode, time_scale=0.0, min_station_subscribers=1)
+    ros.wait_for(lambda: analyzer.identification is not None, 300, 'the identification')
+    late = ros.probe(topics.IDENTIFICATION)
+    (array,) = late.wait_for_messages(topics.IDENTIFICATION, 1)
+    names = {status.name for status in array.status}
+    assert names == {*FIT, 'identification'}
