@@ -144,6 +144,7 @@ def main():
         identify(records, reference)
         pool = time.monotonic() - start
         rows.append(('the reference run identified on the local pool', f'{pool:.1f} s', '<= 60 s', pool <= 60.0))
+        sys.path.insert(0, str(Path(__file__).resolve().parent))  # run with -P: this folder is not on the path
         from dask_sweep import local_cluster
         cores = os.cpu_count() or 1
         with local_cluster(tmp, cores) as address:
