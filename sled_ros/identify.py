@@ -185,11 +185,13 @@ class WindowModel:
         return pattern
 
 
-def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = None) -> list[int]:
+def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = None,
+                   from_start: bool = False) -> list[int]:
     """The start samples of the windows to fit: the MAX_WINDOWS consecutive windows with the
     most motion (consecutive, so that each starts from where its predecessor's fit ended),
     less those whose RMS does not pass MOTION_FACTOR times the noise (`noise_rms`, else the
-    quietest tenth's RMS)."""
+    quietest tenth's RMS). `from_start`: the first MAX_WINDOWS if the sled moves in the first
+    (on straight rails the run's start, from a known state, is the only absolute position)."""
     n = len(measured) // length
     if n == 0:
         return []
@@ -197,6 +199,8 @@ def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = 
     floor = noise_rms if noise_rms else np.percentile(rms, 10)
     span = min(MAX_WINDOWS, n)
     first = int(np.argmax(np.convolve(rms, np.ones(span), mode='valid')))
+    if from_start and rms[0] > MOTION_FACTOR * floor:
+        first = 0
     return [i * length for i in range(first, first + span) if rms[i] > MOTION_FACTOR * floor]
 
 
@@ -346,7 +350,7 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
     length = int(round(WINDOW_S * rate_hz))
     every = np.array([np.mean(measured[i * length:(i + 1) * length] ** 2) for i in range(n // length)])
     noise_variance = sensor_noise_variance(cfg, rate_hz) or float(np.percentile(every, 10))
-    windows = choose_windows(measured, length, math.sqrt(noise_variance))
+    windows = choose_windows(measured, length, math.sqrt(noise_variance), from_start=_straight(cfg))
     if len(windows) < MIN_WINDOWS:
         raise ConfigError(f'{n / rate_hz:.2f} s of record with {len(windows)} window(s) of motion: too little of '
                           f'the run to fit (at least {MIN_WINDOWS} windows of {WINDOW_S:g} s in which the sled moves '
