@@ -103,13 +103,16 @@ class RosHarness:
         `player.finished` is set at the end of the bag."""
         paused = parameters.pop('start_paused', False)
         player = self.start(PlayerNode, bag=str(bag), start_paused=True, **{'rate': 0.0, **parameters})
-        wanted = {topic: sum(1 for node in self.nodes for sub in node.subscriptions if sub.topic_name == topic)
-                  for topic in player.played}
+        wanted = {topic: self.subscribers(topic) for topic in player.played}
         self.wait_for(lambda: all(player.subscription_count(t) >= n for t, n in wanted.items()), 10.0,
                       'the subscribers of the played topics to match')
         if not paused:
             player.resume()
         return player
+
+    def subscribers(self, topic: str) -> int:
+        """The subscriptions to `topic` of the harness's nodes."""
+        return sum(1 for node in self.nodes for sub in node.subscriptions if sub.topic_name == topic)
 
     def stop(self, node) -> None:
         """End one node now (as a kill would, but cleanly)."""
@@ -201,9 +204,6 @@ class SledSuite:
         """A recorded run played to the suite's nodes and the test's (RosHarness.play)."""
         return self.harness.play(bag, **parameters)
 
-    def _subscribers(self, topic: str) -> int:
-        return sum(1 for node in self.harness.nodes for sub in node.subscriptions if sub.topic_name == topic)
-
     def start_run(self) -> SimulatorNode:
         """Start the simulator; its run waits until every node of this process that subscribes
         to /sled/slippers and to the stations' topics is matched (plus the recorder's and
@@ -211,8 +211,8 @@ class SledSuite:
         if self.simulator is None:
             stations = topics.station_topics(self.params.config)
             self.simulator = self.harness.start(SimulatorNode, **{
-                'min_subscribers': self._subscribers(topics.SLIPPERS),
-                'min_station_subscribers': min((self._subscribers(t) for t in stations), default=0),
+                'min_subscribers': self.harness.subscribers(topics.SLIPPERS),
+                'min_station_subscribers': min((self.harness.subscribers(t) for t in stations), default=0),
                 **self.simulator_parameters})
         return self.simulator
 
