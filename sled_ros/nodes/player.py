@@ -23,6 +23,7 @@ from typing import NamedTuple
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -257,7 +258,7 @@ class PlayerNode(wiring.SledNode):
                             break
                         self._cond.wait(due - time.monotonic())
             if self._clock is not None and (next_clock is None or t >= next_clock):
-                self._clock.publish(Clock(clock=_time(t)))
+                self._clock.publish(Clock(clock=Time(nanoseconds=t).to_msg()))
                 next_clock = t + CLOCK_PERIOD_NS
             pubs[topic].publish(raw)
             count += 1
@@ -314,11 +315,6 @@ class PlayerNode(wiring.SledNode):
 
 def _count(n: int, noun: str) -> str:
     return f'{n} {noun}' + ('' if n == 1 else 's')
-
-
-def _time(t_ns: int):
-    from builtin_interfaces.msg import Time
-    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
 def main(args=None):
