@@ -11,7 +11,8 @@ stations' records and the nominal file alone. Three kinds:
       within 3 % (as a pair: on straight rails the two plays can trade places, docs/identification.md),
       stiffness within 5 %;
   (b) a rough rail the identifier is given as a surveyed rail file: play 5 %, stiffness 10 %;
-  (c) a rough rail it does not know (the nominal file has another rail.seed): 15 %, 20 %;
+  (c) a rough rail it does not know (the nominal file has another rail.seed): 15 %, 20 %; the
+      plays as a pair, as in (a): without the rails, nothing tells the inner play from the outer;
 and in each, the share of 95 % intervals that contain the true value (target >= 90 %). Then
 the time of one identification of the reference run itself (target <= 60 s on 2 cores), on
 the local pool and on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
@@ -67,10 +68,10 @@ def make_case(kind: str, index: int, tmp: Path):
 
 
 def errors(kind: str, result, true) -> dict[str, float]:
-    """Each parameter's error [%]; on straight rails the plays as a pair (the smaller to the smaller)."""
+    """Each parameter's error [%]; on straight or unknown rails the plays as a pair (the smaller to the smaller)."""
     value = {name: result.parameters[name].value for name in FIT}
     truth = {name: true[name] for name in FIT}
-    if kind == 'a':
+    if kind in 'ac':
         inner, outer = sorted((value[FIT[0]], value[FIT[1]])), sorted((truth[FIT[0]], truth[FIT[1]]))
         value[FIT[0]], value[FIT[1]] = inner
         truth[FIT[0]], truth[FIT[1]] = outer

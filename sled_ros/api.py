@@ -418,7 +418,8 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
 
 def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequence[str] | None = None,
              stations: Sequence[str] | None = None, workers: int | None = None, scheduler: str | None = None,
-             plot: PathLike | None = None, progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+             plot: PathLike | None = None, progress: Callable[[int, int], None] | None = None,
+             rail_from_seed: bool = False) -> dict[str, Any]:
     """Slipper play and beam stiffness (or other `fit` parameters) from a run's accelerometers.
 
     Parameters
@@ -441,6 +442,10 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         the estimate.
     progress : callable, optional
         ``progress(done, total)`` as the fit's starts finish.
+    rail_from_seed : bool
+        The run's rails are the nominal file's generated ones (`rail.seed`): a run of this
+        emulator from the same file. Otherwise a generated rail is not taken for the track's
+        and the fit is on straight rails (a surveyed `rail.file` is always used).
 
     Returns
     -------
@@ -463,7 +468,7 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         raise ConfigError(f'{bag}: no station {", ".join(missing)} (it has {", ".join(in_bag)})')
     records = {name: read_station(bag, name) for name in chosen}
     result = fit_records(records, cfg, list(fit or FIT_DEFAULT), workers=workers, scheduler=scheduler,
-                         progress=progress)
+                         progress=progress, rail_known=rail_from_seed)
     out = result.as_dict()
     if plot:
         from .analysis.plot import plot_identification

@@ -240,7 +240,8 @@ def cmd_identify(args) -> int:
     try:
         with _bad_input():
             result = api.identify(args.bag, args.config, fit=names, stations=stations, workers=args.workers,
-                                  scheduler=args.scheduler, plot=args.plot, progress=show)
+                                  scheduler=args.scheduler, plot=args.plot, progress=show,
+                                  rail_from_seed=args.rail_from_seed)
     except SweepError as exc:
         line.end()
         print(f'error: {exc}', file=sys.stderr)
@@ -385,6 +386,9 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_argument('--json', action='store_true', help='print one JSON object')
     identify.add_argument('--plot', metavar='PNG', help='measured and identified accelerations, the residual '
                           'spectrum, the cost around the estimate')
+    identify.add_argument('--rail-from-seed', action='store_true', help="the run's rails are the nominal file's "
+                          'generated ones (a run of this emulator from the same file); otherwise a generated rail is '
+                          'not taken for the track\'s and the fit is on straight rails')
     identify.add_argument('--workers', type=int, help='processes (default: every core)')
     identify.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='run the fit on this Dask cluster instead')
     identify.set_defaults(func=cmd_identify)

@@ -17,6 +17,12 @@ run on the sweep engine (every core, or a Dask cluster); the lowest cost wins. T
 intervals come from the cost's curvature at the optimum, with the residual variance and its
 correlation (the filter's) measured from the residuals, and span every optimum the data cannot
 tell from the best.
+
+The rails: a surveyed rail (`rail.file`) is the run's; a generated one (`rail.seed`) is one
+realisation of the nominal file's statistics, not the track's, so by default the fit is on
+straight rails with the roughness left as a disturbance (`rail_known` says the generated rail
+is the run's: a run of this emulator from the same file). Fitting another realisation adds a
+wrong forcing as large as the true one.
 """
 
 from __future__ import annotations
@@ -263,7 +269,7 @@ def correlation_factor(residual: np.ndarray, columns: int, max_lag: int = 50) ->
 
 def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[str, Any],
              fit: Sequence[str] = FIT_DEFAULT, workers: int | None = None, scheduler: str | None = None,
-             progress: Callable[[int, int], None] | None = None) -> Identification:
+             progress: Callable[[int, int], None] | None = None, rail_known: bool = False) -> Identification:
     """Fit `fit` of the nominal configuration `cfg` to the stations' records.
 
     Parameters
@@ -279,6 +285,10 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     workers, scheduler
         Where the starts run: this machine's `workers` processes (default every core) or the
         Dask cluster at `scheduler` (tcp://HOST:PORT).
+    rail_known : bool
+        The nominal file's generated rail (`rail.seed`) is the run's (a run of this emulator from
+        the same file). Otherwise a generated rail is not taken for the track's: the fit is on
+        straight rails. A surveyed rail (`rail.file`) is always used.
 
     Returns
     -------
@@ -290,7 +300,7 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     """
     began = time.monotonic()
     cfg = resolve(cfg)
-    problem = problem_of(records, cfg, fit)
+    problem = problem_of(records, cfg, fit, rail_known)
     starts = [np.log(point) for point in start_points(len(problem['fit']))]
     from .sweep import run_tasks
     fits = run_tasks(fit_from, [(problem, s) for s in starts], workers=workers, scheduler=scheduler, base=cfg,
@@ -316,9 +326,10 @@ def start_points(p: int) -> list[np.ndarray]:
 
 
 def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[str, Any],
-               fit: Sequence[str]) -> dict[str, Any]:
+               fit: Sequence[str], rail_known: bool = False) -> dict[str, Any]:
     """What every start of the fit needs, checked: the stations' lateral series on one grid
-    from t = 0, their positions, the windows."""
+    from t = 0, their positions, the windows, and the configuration the model runs with (on
+    straight rails if the nominal file's rail is generated and not `rail_known`)."""
     if not records:
         raise ConfigError('no station records: the bag has no /sled/imu/<station> topic')
     for name in fit:
@@ -355,7 +366,10 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
         raise ConfigError(f'{n / rate_hz:.2f} s of record with {len(windows)} window(s) of motion: too little of '
                           f'the run to fit (at least {MIN_WINDOWS} windows of {WINDOW_S:g} s in which the sled moves '
                           'beyond twice the noise: does a slipper touch the rail?)')
-    return {'cfg': dict(cfg), 'fit': list(fit), 'measured': measured, 'positions': positions, 'rate_hz': rate_hz,
+    unknown_rail = rail_unknown(cfg, rail_known)
+    model_cfg = resolve({**cfg, 'rail.amplitude': 0.0}) if unknown_rail else dict(cfg)
+    return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'fit': list(fit), 'measured': measured,
+            'positions': positions, 'rate_hz': rate_hz,
             'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance}
 
 
@@ -412,8 +426,13 @@ def _result(problem, best, fits, seconds) -> Identification:
             warnings.append(f'{name}: the data constrain it poorly (95 % interval {low[i]:.4g} to {high[i]:.4g})')
     if len(plausible) > 1 and any(not np.allclose(f['x'][:p], best['x'][:p], rtol=0, atol=0.01) for f in plausible):
         warnings.append(f'{len(plausible)} fits, from different starts, explain the data equally well: each '
-                        'interval spans them' + (' (on straight rails a beam\'s two slippers move together, so '
-                                                 'the inner and the outer play trade places)' if _straight(cfg) else ''))
+                        'interval spans them' + (' (on straight rails, or rails not known, a beam\'s two slippers '
+                                                 'move together, so the inner and the outer play trade places)'
+                                                 if _straight(cfg) else ''))
+    if problem['unknown_rail']:
+        warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
+                        'rails, the roughness left as a disturbance; which play is the inner one is not told apart, '
+                        'and a survey of the rails (rail.file) would pin the plays down')
     excess = float(np.mean(residual**2)) / problem['noise_variance']
     if excess > NOISE_EXCESS:
         warnings.append(f'the fit leaves {excess:.1f} times the noise\'s variance: a '
@@ -457,3 +476,8 @@ def plot_data(result: Identification, span: float = 0.2, points: int = 9) -> dic
 
 def _straight(cfg: Mapping[str, Any]) -> bool:
     return cfg['rail.amplitude'] == 0 and not cfg['rail.file']
+
+
+def rail_unknown(cfg: Mapping[str, Any], rail_known: bool = False) -> bool:
+    """Whether the nominal file's rails are a generated realisation that is not the run's."""
+    return not rail_known and not cfg['rail.file'] and cfg['rail.amplitude'] > 0

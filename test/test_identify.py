@@ -91,6 +91,47 @@ def test_on_a_surveyed_rough_rail_each_interval_contains_the_true_value(surveyed
     assert low <= true[name] <= high
 
 
+@pytest.fixture(scope='module')
+def unknown_rail(tmp_path_factory):
+    """A run on a rough rail the nominal file does not have: its rail.seed is another."""
+    tmp = tmp_path_factory.mktemp('unknown')
+    _, true, bag = truth(tmp, {**SENSORS, 'rail.seed': 1962, 'profile.hold_s': 0.0}, factors=(0.7, 1.2, 1.35, 0.8))
+    nominal = config_file(tmp, {**SENSORS, 'rail.seed': 7, 'profile.hold_s': 0.0}, 'unknown.yaml')
+    return api.identify(bag, nominal), true
+
+
+@pytest.mark.parametrize('name', FIT[2:])
+def test_on_an_unknown_rough_rail_each_beams_stiffness_comes_back_within_20_percent(unknown_rail, name):
+    result, true = unknown_rail
+    assert result['parameters'][name]['value'] == pytest.approx(true[name], rel=0.20)
+
+
+def test_on_an_unknown_rough_rail_the_two_plays_come_back_as_a_pair_within_15_percent(unknown_rail):
+    """Without the rails nothing tells the inner play from the outer (docs/identification.md)."""
+    result, true = unknown_rail
+    estimated = sorted(result['parameters'][name]['value'] for name in FIT[:2])
+    assert estimated == pytest.approx(sorted(true[name] for name in FIT[:2]), rel=0.15)
+
+
+@pytest.mark.parametrize('name', FIT)
+def test_on_an_unknown_rough_rail_each_interval_contains_the_true_value(unknown_rail, name):
+    result, true = unknown_rail
+    low, high = result['parameters'][name]['ci95']
+    assert low <= true[name] <= high
+
+
+def test_a_generated_rail_is_not_taken_for_the_tracks_and_the_warning_says_so(unknown_rail):
+    result, _ = unknown_rail
+    assert any('rail.seed' in w and 'straight rails' in w for w in result['warnings'])
+
+
+@pytest.mark.parametrize('rails, told, unknown', [({'rail.seed': 7}, False, True), ({'rail.seed': 7}, True, False),
+                                                  ({'rail.amplitude': 0.0}, False, False)])
+def test_a_generated_rail_is_unknown_unless_told_straight_rails_are_known(rails, told, unknown):
+    from sled_ros.identify import rail_unknown
+    assert rail_unknown(resolve(rails), rail_known=told) is unknown
+
+
 # ---- the command ---------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def windy_bag(tmp_path_factory):

@@ -215,7 +215,8 @@ class AnalyzerNode(wiring.SledNode):
                        for station, parts in self._records.items() if parts}
             cfg = dict(self.config)
         try:
-            result = identify(records, cfg).as_dict()
+            # the simulator's rails are the ones its configuration generates: known, as a survey
+            result = identify(records, cfg, rail_known=True).as_dict()
         except Exception as exc:  # noqa: BLE001 - ConfigError (too little of the run), a pool that died
             self.get_logger().error(f'{run_id}: cannot identify the run: {exc}')
             result = {'parameters': {}, 'fit': {}, 'warnings': [f'cannot identify the run: {exc}']}
