@@ -7,8 +7,8 @@ every core.
 Each run is `sled demo --json` in a process of its own with a deadline (--timeout, 60 s);
 it completes when it exits 0 within the deadline with a complete bag of every sample of the
 reference run (27 433). Prints, for each condition, completed/N, the median and the worst
-wall time. Targets: every run completes, both ways (issue 9: 50 of 50), and the median alone
-is no slower than the 9 to 11 s the demo took before. DDS stays on loopback; each demo leases
+wall time. Targets: every run completes, both ways (issue 9: 50 of 50), and a median of 7 s
+alone and 12 s beside the loops (issue 21). DDS stays on loopback; each demo leases
 a domain id of its own.
 """
 
@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 SAMPLES = 27433
-MEDIAN_TARGET_S = 11.0
+MEDIAN_TARGET_S = {'alone': 7.0, 'busy': 12.0}  # issue 21: the demo's median, alone and beside the loops
 
 
 def busy_loops(count: int) -> list[subprocess.Popen]:
@@ -62,11 +62,11 @@ def soak(label: str, runs: int, sled: str, root: Path, timeout_s: float, env: di
         elif (i + 1) % 10 == 0 or i + 1 == runs:
             print(f'  {label}: {i + 1} of {runs} runs, {len(failures)} failed', file=sys.stderr, flush=True)
     done = runs - len(failures)
+    target = MEDIAN_TARGET_S['alone' if label == 'alone' else 'busy']
     median, worst = statistics.median(walls), max(walls)
     rows = [(f'{label}: demo runs completed', f'{done} of {runs}', f'{runs} of {runs}', done == runs),
             (f'{label}: wall time a run', f'median {median:.1f} s, worst {worst:.1f} s',
-             f'median <= {MEDIAN_TARGET_S:g} s' if label == 'alone' else '(info)',
-             median <= MEDIAN_TARGET_S if label == 'alone' else None)]
+             f'median <= {target:g} s', median <= target)]
     return rows
 
 

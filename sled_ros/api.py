@@ -226,13 +226,13 @@ def analyze(bag: PathLike, plot: PathLike | None = None) -> dict[str, Any]:
     dict
         The report of `sled_ros.analysis.report.analyze` (and ``plot``, the PNG's path).
     """
-    from .analysis.plot import plot_run
     from .analysis.recorded import read_run
     from .analysis.report import analyze as analyze_run
 
     recorded = read_run(bag)
     report = analyze_run(recorded)
     if plot:
+        from .analysis.plot import plot_run
         report['plot'] = str(plot_run(recorded, report, plot))
     return report
 

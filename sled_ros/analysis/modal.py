@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
-import scipy.linalg
 
 from ..model.dynamics import vertical_matrices, vertical_state_space
 
@@ -27,7 +26,11 @@ def vertical_modes(cfg: Mapping) -> list[VerticalMode]:
     damped complex eigenvalue of the same rank in |lambda|. Shapes are normalized to unit
     length with the largest component positive (the paper's normalization, up to sign)."""
     mass, _, stiffness = vertical_matrices(cfg)
-    w2, shapes = scipy.linalg.eigh(stiffness, mass)  # ascending
+    # K phi = w^2 M phi as a symmetric standard problem through M = L L^T (numpy's eigh: scipy's
+    # generalized one would cost `sled modes` scipy.linalg's import, more than the command)
+    inv_l = np.linalg.inv(np.linalg.cholesky(mass))
+    w2, standard = np.linalg.eigh(inv_l @ stiffness @ inv_l.T)  # ascending
+    shapes = inv_l.T @ standard
     a, _ = vertical_state_space(cfg)
     # the upper halves of the conjugate pairs; with heavy damping some modes turn real (NaN here)
     damped = sorted((z for z in np.linalg.eigvals(a) if z.imag > 1e-9 * abs(z)), key=abs)

@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 
 @dataclass(frozen=True)
@@ -50,6 +49,8 @@ class Spectrum:
 
 
 RESIDUAL_PERIODS = 1.5  # the free response after the record, in periods of the lowest frequency
+BLOCK = 64  # samples of the bank's block recursion (extremes below)
+SEGMENT_BLOCKS = 2048  # blocks filtered at a time: bounds the memory to about F x 131072 values
 
 
 def octave_frequencies(fmin: float, fmax: float, per_octave: int = 12) -> np.ndarray:
@@ -109,9 +110,48 @@ def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0, k
     residual = int(np.ceil(RESIDUAL_PERIODS * fs / f.min()))
     dynamic = np.concatenate([x - static, np.full(residual, x[-1] - static)])  # from rest; the base held after
     offset = static if keep_static else 0.0
-    positive, negative = np.empty(len(f)), np.empty(len(f))
-    for i, fn in enumerate(f):  # each oscillator is one C-speed pass over the record
-        b, a = smallwood_coefficients(fn, fs, q)
-        y = lfilter(b, a, dynamic) + offset
-        positive[i], negative[i] = max(y.max(), 0.0), max(-y.min(), 0.0)
-    return Spectrum(f, positive, negative, float(q))
+    b, a = np.array([smallwood_coefficients(fn, fs, q) for fn in f]).transpose(1, 0, 2)
+    highest, lowest = extremes(b, a, dynamic)
+    return Spectrum(f, np.maximum(highest + offset, 0.0), np.maximum(-(lowest + offset), 0.0), float(q))
+
+
+def extremes(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the largest, the smallest) output of each second-order filter (b[i], a[i], a[i][0] = 1,
+    as lfilter takes them) over the signal x, from rest.
+
+    In blocks of BLOCK samples, so that numpy does the work (scipy.signal.lfilter would cost a
+    command 0.7 s of scipy.signal's import): within a block the output is its input through
+    the impulse response g (a lower-triangular Toeplitz product, all blocks and filters in one
+    matmul) plus the free response to the two outputs before the block, which is carried from
+    block to block as a 2 x 2 map.
+    """
+    f, n, m = len(b), len(x), BLOCK
+    u = b[:, :1] * x  # the filters' numerators applied: y[n] = u[n] - a1 y[n-1] - a2 y[n-2]
+    u[:, 1:] += b[:, 1:2] * x[:-1]
+    u[:, 2:] += b[:, 2:3] * x[:-2]
+    a1, a2 = -a[:, 1], -a[:, 2]
+    g = np.zeros((f, m + 1))  # the impulse response, g[0] = 1
+    g[:, 0], g[:, 1] = 1.0, a1
+    for j in range(2, m + 1):
+        g[:, j] = a1 * g[:, j - 1] + a2 * g[:, j - 2]
+    lag = np.arange(m)[:, None] - np.arange(m)[None, :]
+    toeplitz = np.where(lag >= 0, g[:, np.clip(lag, 0, m)], 0.0)  # (f, m, m)
+    free1, free2 = g[:, 1:], a2[:, None] * g[:, :m]  # a block's response to y[-1] = 1 and to y[-2] = 1
+    highest, lowest = np.full(f, -np.inf), np.full(f, np.inf)
+    last1, last2 = np.zeros(f), np.zeros(f)  # the two outputs before the current block
+    for start in range(0, n, m * SEGMENT_BLOCKS):
+        seg = u[:, start:start + m * SEGMENT_BLOCKS]
+        length = seg.shape[1]
+        blocks = -(-length // m)
+        padded = np.zeros((f, blocks * m))
+        padded[:, :length] = seg
+        forced = np.matmul(toeplitz, padded.reshape(f, blocks, m).transpose(0, 2, 1))  # (f, m, blocks)
+        before1, before2 = np.empty((f, blocks)), np.empty((f, blocks))
+        for k in range(blocks):  # the carry: each block's two outputs before it
+            before1[:, k], before2[:, k] = last1, last2
+            last1, last2 = (forced[:, m - 1, k] + free1[:, m - 1] * last1 + free2[:, m - 1] * last2,
+                            forced[:, m - 2, k] + free1[:, m - 2] * last1 + free2[:, m - 2] * last2)
+        y = forced + free1[:, :, None] * before1[:, None, :] + free2[:, :, None] * before2[:, None, :]
+        y = y.transpose(0, 2, 1).reshape(f, blocks * m)[:, :length]
+        highest, lowest = np.maximum(highest, y.max(axis=1)), np.minimum(lowest, y.min(axis=1))
+    return highest, lowest

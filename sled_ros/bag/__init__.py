@@ -1,15 +1,24 @@
-"""rosbag2 bags: the project's only bag code (rosbags and the mcap library; no analysis).
+"""rosbag2 bags: the project's only bag code (rosbags for writing; no analysis).
 
     from sled_ros.bag import Bag, BagWriter, BagError, repair
 
 `writer.py` writes (split files, flush, QoS metadata) through `fast_storage.py`, the one
 module that relies on rosbags' internals; `reader.py` reads complete and cut-short bags;
-`repair.py` completes a cut-short one.
+`repair.py` completes a cut-short one. The writer's names load with their first use: reading
+a bag does not import rosbags' writer.
 """
 
 from .errors import BagError
 from .reader import Bag, Topic
 from .repair import repair
-from .writer import STORAGES, BagWriter
+
+_LATER = {'BagWriter': 'writer', 'STORAGES': 'writer'}
+
+
+def __getattr__(name: str):
+    if name in _LATER:
+        import importlib
+        return getattr(importlib.import_module(f'.{_LATER[name]}', __name__), name)
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
 __all__ = ['Bag', 'BagError', 'BagWriter', 'STORAGES', 'Topic', 'repair']

@@ -1,23 +1,33 @@
-"""Reading rosbag2 bags, complete or cut short by a crash: `Bag`, on the `mcap` library's stream
-reader (which reads a killed file as far as it is whole) and on sqlite3.
+"""Reading rosbag2 bags, complete or cut short by a crash: `Bag`, on an mcap record walker of its
+own (it reads a killed file as far as it is whole, and a complete file's topics from its
+summary) and on sqlite3.
+
+The walker reads the MCAP records it needs (https://mcap.dev/spec: Schema, Channel, Message,
+Chunk, Statistics, Footer) with struct and skips the rest; the `mcap` library's stream reader,
+a Python object per record, took about 2 s for the 1.6-MB reference bag, most of
+`sled analyze` (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import re
 import sqlite3
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
 import yaml
-from mcap.exceptions import EndOfFile, InvalidMagic, McapError
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
 
-from ..telemetry.cdr import TYPESTORE
 from ..telemetry.qos import TopicQos
 from .errors import BagError
+
+MAGIC = b'\x89MCAP0\r\n'
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_STATISTICS = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0B
+RECORD = struct.Struct('<BQ')  # opcode, content length
+MESSAGE = struct.Struct('<HIQ')  # channel id, sequence, log time (then publish time and the data)
+MESSAGE_DATA = 22  # where a message's data starts in its content
+U16, U32, U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
 
 
 @dataclass
@@ -67,12 +77,15 @@ class Bag:
     @property
     def topics(self) -> dict[str, Topic]:
         if self._topics is None:
-            counts: dict[str, int] = {}
-            first = last = None
-            for topic, t, _ in self._scan(None, with_data=False):
-                counts[topic] = counts.get(topic, 0) + 1
-                first, last = (t, t) if first is None else (min(first, t), max(last, t))
-            self.start_ns, self.end_ns = first or 0, last or 0
+            summary = self._mcap_summary() if all(f.suffix == '.mcap' for f in self.files) else None
+            if summary is None:
+                counts: dict[str, int] = {}
+                first = last = None
+                for topic, t, _ in self._scan(None, with_data=False):
+                    counts[topic] = counts.get(topic, 0) + 1
+                    first, last = (t, t) if first is None else (min(first, t), max(last, t))
+                summary = counts, first or 0, last or 0
+            counts, self.start_ns, self.end_ns = summary
             self._topics = {name: Topic(name, msgtype, counts.get(name, 0), qos)
                             for name, (msgtype, qos) in self._channels.items()}
         return self._topics
@@ -83,6 +96,7 @@ class Bag:
 
     def deserialized(self, topic: str) -> list[tuple[int, object]]:
         """(log time, message) of every message on `topic`, deserialized by rosbags."""
+        from ..telemetry.cdr import TYPESTORE
         info = self.topics.get(topic)
         if info is None:
             return []
@@ -97,30 +111,129 @@ class Bag:
 
     def _mcap_messages(self, file: Path, wanted, with_data: bool):
         """The messages of an mcap file up to its first incomplete record (a killed writer)."""
-        schemas: dict[int, str] = {}
         channels: dict[int, str] = {}
+        schemas: dict[int, str] = {}
         with file.open('rb') as f:
-            records = StreamReader(f, validate_crcs=False).records
+            size = f.seek(0, 2)
+            f.seek(0)
+            start = f.read(len(MAGIC))
+            if start != MAGIC[:len(start)]:
+                raise BagError(f'{file}: not an mcap file')
+            at = len(start)
             try:
-                for record in records:
-                    if isinstance(record, Message):
-                        topic = channels[record.channel_id]
-                        if wanted is None or topic in wanted:
-                            yield topic, record.log_time, (record.data if with_data else None)
-                    elif isinstance(record, Channel):
-                        channels[record.id] = record.topic
-                        self._channels[record.topic] = (schemas.get(record.schema_id, ''),
-                                                        record.metadata.get('offered_qos_profiles', ''))
-                    elif isinstance(record, Schema):
-                        schemas[record.id] = record.name
-            except InvalidMagic:
-                if f.tell() <= 8:
-                    raise BagError(f'{file}: not an mcap file') from None
-                self.cut_at = f'{file}: no closing record'  # everything before it was read
-            except EndOfFile:
-                self.cut_at = f'{file}: cut short inside a record at byte {f.tell()}'  # what came before is whole
-            except McapError as exc:
-                raise BagError(f'{file}: unreadable mcap file: {exc}') from None
+                while True:
+                    head = f.read(RECORD.size)
+                    op, length = RECORD.unpack(head) if len(head) == RECORD.size else (None, 0)
+                    if op is None or length > size - at - RECORD.size:
+                        self.cut_at = f'{file}: cut short inside a record at byte {at}'  # what came before is whole
+                        return
+                    content = f.read(length)
+                    at += RECORD.size + length
+                    if op == OP_CHUNK:
+                        yield from self._records(self._chunk_records(file, content), channels, schemas, wanted,
+                                                 with_data)
+                    elif op == OP_FOOTER:
+                        if f.read(len(MAGIC)) != MAGIC:
+                            self.cut_at = f'{file}: no closing record'  # everything before it was read
+                        return
+                    else:
+                        yield from self._records(head + content, channels, schemas, wanted, with_data)
+            except (struct.error, KeyError, UnicodeDecodeError) as exc:
+                raise BagError(f'{file}: unreadable mcap file near byte {at}: {exc!r}') from None
+
+    def _records(self, buf: bytes, channels: dict, schemas: dict, wanted, with_data: bool):
+        """(topic, log time, data or None) of the messages among the records in `buf`, noting
+        schemas and channels on the way."""
+        off, end = 0, len(buf)
+        while off + RECORD.size <= end:
+            op, length = RECORD.unpack_from(buf, off)
+            body, off = off + RECORD.size, off + RECORD.size + length
+            if op == OP_MESSAGE:
+                channel, _, log_time = MESSAGE.unpack_from(buf, body)
+                topic = channels[channel]
+                if wanted is None or topic in wanted:
+                    yield topic, log_time, (buf[body + MESSAGE_DATA:off] if with_data else None)
+            elif op == OP_CHANNEL:
+                self._channel(buf, body, channels, schemas)
+            elif op == OP_SCHEMA:
+                schema_id, = U16.unpack_from(buf, body)
+                schemas[schema_id], _ = _string(buf, body + 2)
+
+    def _channel(self, buf: bytes, at: int, channels: dict, schemas: dict) -> None:
+        channel, schema_id = struct.unpack_from('<HH', buf, at)
+        topic, at = _string(buf, at + 4)
+        _, at = _string(buf, at)  # message encoding
+        size, = U32.unpack_from(buf, at)
+        metadata, at, end = {}, at + 4, at + 4 + size
+        while at < end:
+            key, at = _string(buf, at)
+            metadata[key], at = _string(buf, at)
+        channels[channel] = topic
+        self._channels[topic] = (schemas.get(schema_id, ''), metadata.get('offered_qos_profiles', ''))
+
+    @staticmethod
+    def _chunk_records(file: Path, content: bytes) -> bytes:
+        """A chunk's records, decompressed."""
+        compression, at = _string(content, 28)  # after start and end time, uncompressed size and crc
+        size, = U64.unpack_from(content, at)
+        data = content[at + 8:at + 8 + size]
+        if compression == 'zstd':
+            import zstandard
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=U64.unpack_from(content, 16)[0])
+        if compression == 'lz4':
+            import lz4.frame
+            return lz4.frame.decompress(data)
+        if compression:
+            raise BagError(f'{file}: unreadable mcap file: chunk compression {compression!r}')
+        return data
+
+    def _mcap_summary(self) -> tuple[dict[str, int], int, int] | None:
+        """(messages per topic, first and last log time) from the summary sections of complete
+        mcap files (their Statistics, Schema and Channel records); None if one has none."""
+        counts: dict[str, int] = {}
+        first = last = None
+        for file in self.files:
+            with file.open('rb') as f:
+                size = f.seek(0, 2)
+                if size < 2 * len(MAGIC) + RECORD.size + 20:
+                    return None
+                f.seek(size - len(MAGIC) - 20 - RECORD.size)
+                tail = f.read()
+                if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
+                    return None
+                summary_start, = U64.unpack_from(tail, RECORD.size)
+                if not summary_start:
+                    return None
+                f.seek(summary_start)
+                buf = f.read(size - len(MAGIC) - 20 - RECORD.size - summary_start)
+            channels: dict[int, str] = {}
+            schemas: dict[int, str] = {}
+            statistics = None
+            off = 0
+            while off + RECORD.size <= len(buf):
+                op, length = RECORD.unpack_from(buf, off)
+                body, off = off + RECORD.size, off + RECORD.size + length
+                if op == OP_SCHEMA:
+                    schema_id, = U16.unpack_from(buf, body)
+                    schemas[schema_id], _ = _string(buf, body + 2)
+                elif op == OP_CHANNEL:
+                    self._channel(buf, body, channels, schemas)
+                elif op == OP_STATISTICS:
+                    statistics = body
+            if statistics is None:
+                return None
+            message_count, = U64.unpack_from(buf, statistics)
+            start, end = struct.unpack_from('<QQ', buf, statistics + 26)
+            per_channel, = U32.unpack_from(buf, statistics + 42)
+            for at in range(statistics + 46, statistics + 46 + per_channel, 10):
+                channel, count = struct.unpack_from('<HQ', buf, at)
+                topic = channels.get(channel)
+                if topic is not None:
+                    counts[topic] = counts.get(topic, 0) + count
+            if message_count:
+                first = start if first is None else min(first, start)
+                last = end if last is None else max(last, end)
+        return counts, first or 0, last or 0
 
     def _sqlite_messages(self, file: Path, wanted, with_data: bool):
         try:
@@ -141,6 +254,12 @@ class Bag:
             self.cut_at = f'{file}: unreadable from there on ({exc})'
         finally:
             conn.close()
+
+def _string(buf: bytes, at: int) -> tuple[str, int]:
+    """An MCAP string (uint32 length, UTF-8) at `at`, and where it ends."""
+    size, = U32.unpack_from(buf, at)
+    return buf[at + 4:at + 4 + size].decode(), at + 4 + size
+
 
 def _file_order(path: Path):
     """Files of a split bag in the order written: run_0, run_1, ..., run_10, then an open .part_N."""

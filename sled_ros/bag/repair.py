@@ -8,12 +8,12 @@ from pathlib import Path
 from ..telemetry.qos import TOPIC_QOS
 from .errors import BagError
 from .reader import Bag, parse_qos
-from .writer import BagWriter
 
 
 def repair(path: str | Path) -> Path:
     """Make a cut-short bag complete: its readable messages are rewritten by rosbags into a
     new bag at `path`; the original is kept beside it as `<path>.orig`. Returns that path."""
+    from .writer import BagWriter  # rosbags' writer: not loaded by commands that only read
     path = Path(path)
     bag = Bag(path)
     storage = 'sqlite3' if bag.files[0].suffix == '.db3' else 'mcap'

@@ -39,7 +39,9 @@ anew. The derivative at the end of a step is the next step's first stage and the
 record, so neither costs an extra evaluation. The vertical model is linear and time-invariant:
 it is advanced by its exact transition matrix, with the rail input linear in time over its
 step (integration.vertical_step, short enough to sample the rail under the slippers).
-Compiled with numba (docs/performance.md: why numba).
+Compiled with numba (docs/performance.md: why numba) when a kernel is first called: the
+matrices, constants and packing here serve `sled modes` and `sled analyze`, which do not load
+numba (0.2 s) or scipy (see `njit`).
 """
 
 from __future__ import annotations
@@ -47,10 +49,34 @@ from __future__ import annotations
 from typing import Mapping
 
 import numpy as np
-import scipy.linalg
-from numba import njit
 
 from .profile import thrust_surplus
+
+
+class _Kernel:
+    """A function to be compiled by numba.njit(**options) when any kernel is first called."""
+
+    def __init__(self, fn, options):
+        self.fn, self.options = fn, options
+
+    def __call__(self, *args):
+        return _compiled()[self.fn.__name__](*args)
+
+
+def njit(**options):
+    """numba.njit, deferred: numba is imported, and every kernel of this module made a numba
+    function in its place, at the first call of one (a kernel's callees are globals that numba
+    resolves when it compiles the caller, so all are replaced at once)."""
+    return lambda fn: _Kernel(fn, options)
+
+
+def _compiled() -> dict:
+    import numba
+    names = globals()
+    for name, value in list(names.items()):
+        if isinstance(value, _Kernel):
+            names[name] = numba.njit(**value.options)(value.fn)
+    return names
 
 # ---- packed parameter vector (built by pack_parameters) -------------------------------
 (P_INV_M, P_INV_IZ, P_M, P_L1, P_L2, P_L3, P_HALF_D, P_YB, P_NB, P_NR, P_DRAG, P_KF, P_KR,
@@ -131,6 +157,7 @@ def vertical_state_space(cfg: Mapping) -> tuple[np.ndarray, np.ndarray]:
 def vertical_transition(cfg: Mapping, h: float) -> np.ndarray:
     """Exact discretization over a step h with the input linear in time (first-order hold):
     x(t + h) = Phi x(t) + G0 u(t) + G1 u(t + h). Returned stacked as [Phi | G0 | G1] (8 x 12)."""
+    import scipy.linalg  # here: numba's kernels load it too, but `sled modes` needs neither
     a, b = vertical_state_space(cfg)
     # expm of [[A h, B h, 0], [0, 0, I], [0, 0, 0]] gives Phi, Gamma1 and Gamma2 (Van Loan)
     big = np.zeros((12, 12))

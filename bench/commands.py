@@ -1,0 +1,148 @@
+#!/usr/bin/env python3
+"""Whole commands as a user times them: each `sled` command from process start to exit, and
+the simulator's time to its first sample.
+
+    .venv/bin/python -P bench/commands.py [--runs N] [--quick]
+
+Each command runs N times (default 7; --quick 3) as a process of its own, after one run
+that is not counted (the page cache, numba's cache); prints the median and the spread
+(fastest to slowest) beside the target of issue 21. The floors say what bounds a command:
+Python with numpy, and the first call of the integrator in a fresh process (numba's import
+and the loading of its cached kernel), which `sled run` cannot go below. Time to first
+sample: `ros2 run sled_ros simulator` (its executable, as ros2 run starts it) with
+sled_params up, from the process's start to the first /sled/odom message at a subscriber
+in this process. `sled demo` is timed by bench/soak.py. DDS on loopback, a leased domain.
+"""
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = str(REPO / 'config' / 'holloman_1961.yaml')
+KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model.parameters import load_config; '
+          f'Simulation(load_config({CONFIG!r})).advance(1)')
+FIRST_SAMPLE_TARGET_S = 1.5  # set after measuring (docs/performance.md)
+
+
+def timed(argv, env, runs: int, before=None) -> list[float]:
+    """Wall times [s] of `runs` runs of argv (one more first, not counted)."""
+    times = []
+    for i in range(runs + 1):
+        if before:
+            before()
+        start = time.monotonic()
+        done = subprocess.run(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        elapsed = time.monotonic() - start
+        if done.returncode != 0:
+            raise SystemExit(f'{" ".join(argv)}: exit {done.returncode}: {done.stderr.strip()[-300:]}')
+        if i:
+            times.append(elapsed)
+    return times
+
+
+def row(name: str, times: list[float], target: float | None):
+    median = statistics.median(times)
+    figure = f'median {median:.2f} s ({min(times):.2f} to {max(times):.2f} s, {len(times)} runs)'
+    return (name, figure, f'<= {target:g} s' if target else '(info)', median <= target if target else None)
+
+
+def first_sample(env, runs: int) -> list[float]:
+    """Seconds from starting the simulator's executable to the first /sled/odom at a subscriber."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from sled_ros.nodes.params import ParamsNode
+    from sled_ros.nodes.wiring import subscriber_qos
+    from sled_ros.telemetry import topics
+    simulator = Path(sys.prefix) / 'lib' / 'sled_ros' / 'simulator'
+    context = Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    params = ParamsNode(context=context)
+    probe = rclpy.create_node('first_sample_probe', context=context)
+    got = []
+    probe.create_subscription(Odometry, topics.ODOM, lambda msg: got.append(time.monotonic()),
+                              subscriber_qos(topics.ODOM))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(params)
+    executor.add_node(probe)
+    times = []
+    try:
+        for _ in range(runs + 1):
+            got.clear()
+            start = time.monotonic()
+            proc = subprocess.Popen([str(simulator), '--ros-args', '-p', 'time_scale:=1.0'], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                while not got and time.monotonic() - start < 30:
+                    executor.spin_once(timeout_sec=0.01)
+            finally:
+                proc.terminate()  # our own process, by its handle
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            if not got:
+                raise SystemExit('the simulator sent no /sled/odom within 30 s')
+            times.append(got[0] - start)
+            for _ in range(50):  # let the old simulator's endpoints go before the next one
+                executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        params.destroy_node()
+        context.try_shutdown()
+    return times[1:]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--runs', type=int, default=7)
+    parser.add_argument('--quick', action='store_true', help='3 runs each')
+    args = parser.parse_args()
+    runs = 3 if args.quick else args.runs
+    from sled_ros import ros_env
+    from sled_ros.bench_lines import print_figures
+    ros_env.keep_dds_local()
+    ros_env.use_project_dds_profile()
+    sled = str(Path(sys.executable).with_name('sled'))
+    rows = []
+    print(f'sled_ros whole commands (bench/commands.py): {runs} runs each, on {os.cpu_count()} cores')
+    with ros_env.DomainLease() as domain, tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+        out = Path(tmp) / 'run'
+
+        def fresh_out():
+            if out.exists():
+                for path in out.iterdir():
+                    path.unlink()
+                out.rmdir()
+
+        run_times = timed([sled, 'run', '--config', CONFIG, '--out', str(out)], env, runs, before=fresh_out)
+        kernel = timed([sys.executable, '-c', KERNEL], env, runs)
+        rows.append(row('sled run of the reference configuration (bag and report)', run_times, 0.5))
+        rows.append(row('  floor: the integrator\'s first call in a fresh process', kernel, None))
+        rows.append(row('sled analyze of that bag', timed([sled, 'analyze', str(out)], env, runs), 0.5))
+        png = Path(tmp) / 'run.png'
+        rows.append(row('sled analyze --plot', timed([sled, 'analyze', str(out), '--plot', str(png)], env, runs), 1.0))
+        rows.append(row('sled modes', timed([sled, 'modes', '--config', CONFIG], env, runs), 0.3))
+        rows.append(row('sled srs (one station, one axis)', timed([sled, 'srs', str(out), '--station', 'payload'], env,
+                                                                    runs), 0.5))
+        rows.append(row('sled --help', timed([sled, '--help'], env, runs), None))
+        rows.append(row('  floor: python with numpy', timed([sys.executable, '-c', 'import numpy'], env, runs), None))
+        ttfs = first_sample(env, runs)
+        rows.append(row('simulator executable: start to the first /sled/odom at a subscriber', ttfs,
+                        FIRST_SAMPLE_TARGET_S))
+    print_figures(rows)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
