@@ -99,3 +99,63 @@ def test_a_writer_killed_mid_bag_loses_at_most_what_it_wrote_since_its_last_flus
             except EndOfFile:
                 pass
         assert count >= 1501
+
+
+@pytest.fixture(scope='module')
+def short_bag(tmp_path_factory):
+    """The short run's bag (mcap, split into chunks of one or two topics, with message indexes)."""
+    from helpers import SHORT
+    from sled_ros import api
+    out = tmp_path_factory.mktemp('short') / 'run'
+    api.run(SHORT, out)
+    return out
+
+
+def _mcap_library_messages(file, cut: int | None = None):
+    """(topic, log time, data) of every whole message, in file order, by the mcap library."""
+    import io
+
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+    channels, out = {}, []
+    data = file.read_bytes()[:cut]
+    try:
+        for record in StreamReader(io.BytesIO(data)).records:
+            if isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Message):
+                out.append((channels[record.channel_id], record.log_time, bytes(record.data)))
+    except EndOfFile:
+        pass
+    return out
+
+
+def test_a_complete_bag_read_through_its_indexes_is_what_the_mcap_library_reads(short_bag):
+    from sled_ros.bag import Bag
+    (file,) = short_bag.glob('*.mcap')
+    assert list(Bag(short_bag).messages()) == _mcap_library_messages(file)
+
+
+def test_one_topic_of_a_complete_bag_is_that_topics_messages_of_the_whole(short_bag):
+    from sled_ros.bag import Bag
+    (file,) = short_bag.glob('*.mcap')
+    expected = [m for m in _mcap_library_messages(file) if m[0] == topics.imu_topic('payload')]
+    assert list(Bag(short_bag).messages([topics.imu_topic('payload')])) == expected
+
+
+def test_a_file_cut_short_is_walked_to_its_last_whole_record_as_the_mcap_library_reads_it(short_bag, tmp_path):
+    from sled_ros.bag import Bag
+    (file,) = short_bag.glob('*.mcap')
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(file.read_bytes()[:file.stat().st_size * 2 // 3])
+    assert list(Bag(cut).messages()) == _mcap_library_messages(file, file.stat().st_size * 2 // 3)
+
+
+def test_the_topic_counts_of_a_complete_bag_come_from_its_summary_as_a_walk_counts_them(short_bag):
+    from sled_ros.bag import Bag
+    counts = {}
+    (file,) = short_bag.glob('*.mcap')
+    for topic, _, _ in _mcap_library_messages(file):
+        counts[topic] = counts.get(topic, 0) + 1
+    assert {name: t.count for name, t in Bag(short_bag).topics.items()} == counts

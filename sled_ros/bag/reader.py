@@ -23,10 +23,10 @@ from ..telemetry.qos import TopicQos
 from .errors import BagError
 
 MAGIC = b'\x89MCAP0\r\n'
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_STATISTICS = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0B
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_STATISTICS = 2, 3, 4, 5, 6, 7, 11
 RECORD = struct.Struct('<BQ')  # opcode, content length
-MESSAGE = struct.Struct('<HIQ')  # channel id, sequence, log time (then publish time and the data)
-MESSAGE_DATA = 22  # where a message's data starts in its content
+HEAD = struct.Struct('<BQHIQ')  # a message record's opcode, length, channel id, sequence, log time
+MESSAGE_DATA = 22  # where a message's data starts in its content (after the publish time)
 U16, U32, U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
 
 
@@ -110,9 +110,16 @@ class Bag:
                 yield from self._mcap_messages(file, wanted, with_data)
 
     def _mcap_messages(self, file: Path, wanted, with_data: bool):
-        """The messages of an mcap file up to its first incomplete record (a killed writer)."""
-        channels: dict[int, str] = {}
+        """The messages of an mcap file up to its first incomplete record (a killed writer).
+
+        In a complete file (its summary read first) each chunk is read through the message
+        indexes that follow it: a chunk without a wanted channel is not even decompressed, and
+        the wanted messages are cut out by their offsets. A file cut short is walked record by
+        record: its last indexes may be missing."""
+        summary = self._file_summary(file)
+        channels: dict[int, str] = summary[0] if summary else {}
         schemas: dict[int, str] = {}
+        pending: tuple[bytes, list] | None = None  # a chunk of a complete file and its indexes so far
         with file.open('rb') as f:
             size = f.seek(0, 2)
             f.seek(0)
@@ -129,7 +136,15 @@ class Bag:
                         return
                     content = f.read(length)
                     at += RECORD.size + length
-                    if op == OP_CHUNK:
+                    if op == OP_MESSAGE_INDEX and pending is not None:
+                        pending[1].append(content)
+                        continue
+                    if pending is not None:
+                        yield from self._indexed(file, *pending, channels, wanted, with_data)
+                        pending = None
+                    if op == OP_CHUNK and summary:
+                        pending = (content, [])
+                    elif op == OP_CHUNK:
                         yield from self._records(self._chunk_records(file, content), channels, schemas, wanted,
                                                  with_data)
                     elif op == OP_FOOTER:
@@ -138,18 +153,47 @@ class Bag:
                         return
                     else:
                         yield from self._records(head + content, channels, schemas, wanted, with_data)
-            except (struct.error, KeyError, UnicodeDecodeError) as exc:
+            except (struct.error, KeyError, UnicodeDecodeError, ValueError) as exc:
                 raise BagError(f'{file}: unreadable mcap file near byte {at}: {exc!r}') from None
+
+    def _indexed(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
+        """A chunk's wanted messages, in the chunk's order, through its message indexes."""
+        import numpy as np
+        picked = []  # (channel, the index's (log time, offset) pairs)
+        for index in indexes:
+            channel, = U16.unpack_from(index, 0)
+            count = U32.unpack_from(index, 2)[0] // 16
+            if count and (wanted is None or channels[channel] in wanted):
+                picked.append((channel, np.frombuffer(index, dtype='<u8', count=2 * count, offset=6).reshape(-1, 2)))
+        if not picked:
+            return
+        entries = np.concatenate([e for _, e in picked])
+        ids = np.concatenate([np.full(len(e), c) for c, e in picked])
+        order = np.argsort(entries[:, 1], kind='stable')
+        log_times, offsets, ids = entries[order, 0].tolist(), entries[order, 1].astype(np.int64), ids[order].tolist()
+        topics = [channels[c] for c in ids]
+        if not with_data:
+            yield from zip(topics, log_times, [None] * len(topics))
+            return
+        buf = self._chunk_records(file, chunk)
+        raw = np.frombuffer(buf, dtype=np.uint8)
+        lengths = raw[offsets[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel().astype(np.int64)
+        starts = (offsets + RECORD.size + MESSAGE_DATA).tolist()
+        ends = (offsets + RECORD.size + lengths).tolist()
+        yield from zip(topics, log_times, [buf[b:e] for b, e in zip(starts, ends)])
 
     def _records(self, buf: bytes, channels: dict, schemas: dict, wanted, with_data: bool):
         """(topic, log time, data or None) of the messages among the records in `buf`, noting
         schemas and channels on the way."""
         off, end = 0, len(buf)
+        head, record = HEAD.unpack_from, RECORD.unpack_from
         while off + RECORD.size <= end:
-            op, length = RECORD.unpack_from(buf, off)
+            if off + HEAD.size <= end:  # most records are messages: one unpack reads what they need
+                op, length, channel, _, log_time = head(buf, off)
+            else:
+                op, length = record(buf, off)
             body, off = off + RECORD.size, off + RECORD.size + length
             if op == OP_MESSAGE:
-                channel, _, log_time = MESSAGE.unpack_from(buf, body)
                 topic = channels[channel]
                 if wanted is None or topic in wanted:
                     yield topic, log_time, (buf[body + MESSAGE_DATA:off] if with_data else None)
@@ -188,52 +232,61 @@ class Bag:
         return data
 
     def _mcap_summary(self) -> tuple[dict[str, int], int, int] | None:
-        """(messages per topic, first and last log time) from the summary sections of complete
-        mcap files (their Statistics, Schema and Channel records); None if one has none."""
+        """(messages per topic, first and last log time) of complete mcap files, from their
+        summaries; None if one has none."""
         counts: dict[str, int] = {}
         first = last = None
         for file in self.files:
-            with file.open('rb') as f:
-                size = f.seek(0, 2)
-                if size < 2 * len(MAGIC) + RECORD.size + 20:
-                    return None
-                f.seek(size - len(MAGIC) - 20 - RECORD.size)
-                tail = f.read()
-                if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
-                    return None
-                summary_start, = U64.unpack_from(tail, RECORD.size)
-                if not summary_start:
-                    return None
-                f.seek(summary_start)
-                buf = f.read(size - len(MAGIC) - 20 - RECORD.size - summary_start)
-            channels: dict[int, str] = {}
-            schemas: dict[int, str] = {}
-            statistics = None
-            off = 0
-            while off + RECORD.size <= len(buf):
-                op, length = RECORD.unpack_from(buf, off)
-                body, off = off + RECORD.size, off + RECORD.size + length
-                if op == OP_SCHEMA:
-                    schema_id, = U16.unpack_from(buf, body)
-                    schemas[schema_id], _ = _string(buf, body + 2)
-                elif op == OP_CHANNEL:
-                    self._channel(buf, body, channels, schemas)
-                elif op == OP_STATISTICS:
-                    statistics = body
-            if statistics is None:
+            summary = self._file_summary(file)
+            if summary is None:
                 return None
-            message_count, = U64.unpack_from(buf, statistics)
-            start, end = struct.unpack_from('<QQ', buf, statistics + 26)
-            per_channel, = U32.unpack_from(buf, statistics + 42)
-            for at in range(statistics + 46, statistics + 46 + per_channel, 10):
-                channel, count = struct.unpack_from('<HQ', buf, at)
-                topic = channels.get(channel)
-                if topic is not None:
-                    counts[topic] = counts.get(topic, 0) + count
-            if message_count:
+            channels, per_channel, start, end = summary
+            for channel, count in per_channel.items():
+                if channel in channels:
+                    counts[channels[channel]] = counts.get(channels[channel], 0) + count
+            if per_channel:
                 first = start if first is None else min(first, start)
                 last = end if last is None else max(last, end)
         return counts, first or 0, last or 0
+
+    def _file_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int] | None:
+        """(channel id -> topic, channel id -> messages, first and last log time) from the
+        summary section of a complete mcap file (its Schema, Channel and Statistics records);
+        None for a file without one (cut short, or written without statistics)."""
+        tail_size = len(MAGIC) + 20 + RECORD.size  # the footer: summary start, summary offset start, crc
+        with file.open('rb') as f:
+            size = f.seek(0, 2)
+            if size < len(MAGIC) + tail_size:
+                return None
+            f.seek(size - tail_size)
+            tail = f.read()
+            if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
+                return None
+            summary_start, = U64.unpack_from(tail, RECORD.size)
+            if not len(MAGIC) <= summary_start < size - tail_size:
+                return None
+            f.seek(summary_start)
+            buf = f.read(size - tail_size - summary_start)
+        channels: dict[int, str] = {}
+        schemas: dict[int, str] = {}
+        statistics = None
+        off = 0
+        while off + RECORD.size <= len(buf):
+            op, length = RECORD.unpack_from(buf, off)
+            body, off = off + RECORD.size, off + RECORD.size + length
+            if op == OP_SCHEMA:
+                schema_id, = U16.unpack_from(buf, body)
+                schemas[schema_id], _ = _string(buf, body + 2)
+            elif op == OP_CHANNEL:
+                self._channel(buf, body, channels, schemas)
+            elif op == OP_STATISTICS:
+                statistics = body
+        if statistics is None:
+            return None
+        start, end = struct.unpack_from('<QQ', buf, statistics + 26)  # after the counts of everything
+        size, = U32.unpack_from(buf, statistics + 42)
+        per_channel = dict(struct.unpack_from('<HQ', buf, at) for at in range(statistics + 46, statistics + 46 + size, 10))
+        return channels, per_channel, start, end
 
     def _sqlite_messages(self, file: Path, wanted, with_data: bool):
         try:

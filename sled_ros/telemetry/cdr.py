@@ -184,7 +184,7 @@ def decode_imu(raws: Sequence[bytes], station: str) -> dict[str, np.ndarray]:
     if station not in _imu_layouts:
         _imu_layouts[station] = ImuEncoder(station, 0.0).template
     template = _imu_layouts[station]
-    if raws and all(len(r) == template.size for r in raws):
+    if raws and set(map(len, raws)) == {template.size}:
         f = template.decode(raws)  # the covariance may differ: only the layout matters here
         return {'stamp': f['sec'].astype(np.int64) * 1_000_000_000 + f['nanosec'], 'ax': f['ax'], 'ay': f['ay'],
                 'az': f['az']}
@@ -285,7 +285,7 @@ class TelemetryDecoder:
             self.joints = list(deserialize(raws[0], SLIPPERS).name)
             self.templates[SLIPPERS] = Template(TOPIC_TYPES[SLIPPERS], _joint_state(self.joints))
         template = self.templates[topic]
-        if all(len(r) == template.size for r in raws) and template.matches(raws[0]) and template.matches(raws[-1]):
+        if set(map(len, raws)) == {template.size} and template.matches(raws[0]) and template.matches(raws[-1]):
             fields = template.decode(raws)
         else:
             fields = self._slow(topic, raws)
