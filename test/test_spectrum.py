@@ -41,3 +41,11 @@ def test_rms_and_peak():
     assert rms(signal) == pytest.approx(2.0 / np.sqrt(2), rel=1e-3)
     assert peak(-signal) == pytest.approx(2.0, rel=1e-6)
     assert set(channel_stats(signal, 1000.0)) == {'dominant_hz', 'peak', 'rms'}
+
+
+def test_the_spectrogram_puts_a_sinusoids_power_at_its_frequency():
+    """A 40-Hz sinusoid of amplitude 3: its bin holds 3^2 / 2 in every segment (Hann window)."""
+    from sled_ros.analysis.spectrum import spectrogram
+    t = np.arange(5000) / 1000.0
+    freqs, _, power = spectrogram(3.0 * np.sin(2 * np.pi * 40.0 * t), 1000.0, 1000, 250)
+    assert power[np.argmin(np.abs(freqs - 40.0))] == pytest.approx(np.full(power.shape[1], 4.5), rel=1e-3)

@@ -11,19 +11,26 @@ import matplotlib
 matplotlib.use('Agg')  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy import signal  # noqa: E402
+from matplotlib.ticker import LogFormatter  # noqa: E402
 
 from ..model.profile import PHASE_NAMES  # noqa: E402
 from ..model.units import ConfigError  # noqa: E402
 from .report import phases_from_accel  # noqa: E402
+from .spectrum import spectrogram  # noqa: E402
 
 PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
 
 
 def save(fig, path: str | Path) -> Path:
     """Write the figure to `path` (PNG) and close it. Only the file asked for is made: its folder
-    must exist (ConfigError, as for any write that fails)."""
+    must exist (ConfigError, as for any write that fails). Log axes are labelled 10, 100, ...
+    without mathtext: its first use costs a plot 0.4 s (the labels are Unicode for the same
+    reason)."""
     path = Path(path)
+    for ax in fig.axes:
+        for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
+            if scale == 'log':
+                axis.set_major_formatter(LogFormatter())
     try:
         if not path.parent.is_dir():
             raise ConfigError(f'{path}: no folder {path.parent} to write the plot into')
@@ -36,18 +43,18 @@ def save(fig, path: str | Path) -> Path:
 
 # Fig. 11, top to bottom: (telemetry key, label, unit, scale from SI)
 LATERAL_TRACES = [
-    ('front_beam.position', 'front beam end $y_F$', 'mm', 1e3),
-    ('rear_beam.position', 'rear beam end $y_R$', 'mm', 1e3),
-    ('y', 'c.g. $y$', 'mm', 1e3),
-    ('psi', r'yaw $\psi$', 'mrad', 1e3),
-    ('y_rate', r'lateral velocity $\dot y$', 'mm/s', 1e3),
-    ('psi_rate', r'yaw rate $\dot\psi$', 'mrad/s', 1e3),
-    ('rear_beam.effort', 'rear beam force $S_R$', 'kN', 1e-3),
-    ('front_beam.effort', 'front beam force $S_F$', 'kN', 1e-3),
+    ('front_beam.position', 'front beam end y (front)', 'mm', 1e3),
+    ('rear_beam.position', 'rear beam end y (rear)', 'mm', 1e3),
+    ('y', 'c.g. y', 'mm', 1e3),
+    ('psi', 'yaw ψ', 'mrad', 1e3),
+    ('y_rate', 'lateral velocity dy/dt', 'mm/s', 1e3),
+    ('psi_rate', 'yaw rate dψ/dt', 'mrad/s', 1e3),
+    ('rear_beam.effort', 'rear beam force S (rear)', 'kN', 1e-3),
+    ('front_beam.effort', 'front beam force S (front)', 'kN', 1e-3),
 ]
 VERTICAL_TRACES = [
-    ('z', 'body $z_b$', 'mm', 1e3),
-    ('theta', r'pitch $\theta_b$', 'mrad', 1e3),
+    ('z', 'body z', 'mm', 1e3),
+    ('theta', 'pitch θ', 'mrad', 1e3),
     ('front_vertical.position', 'front slipper to rail', 'um', 1e6),
     ('rear_vertical.position', 'rear slipper to rail', 'um', 1e6),
     ('front_vertical.effort', 'front contact force', 'N', 1.0),
@@ -93,8 +100,7 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
         ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3, lw=0.5)
     _shade_phases(axes[:-1], t, phase, axes[0])
-    freqs, times, power = signal.spectrogram(tel[spectrogram_key], fs=run.rate_hz, nperseg=int(run.rate_hz),
-                                             noverlap=int(0.75 * run.rate_hz), scaling='spectrum')
+    freqs, times, power = spectrogram(tel[spectrogram_key], run.rate_hz, int(run.rate_hz), int(0.25 * run.rate_hz))
     band = freqs <= 60.0
     level = 10 * np.log10(power[band] + 1e-12)
     top = float(level.max())
@@ -103,7 +109,7 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     axes[-1].set_ylabel(f'{spectrogram_key.split(".")[0].replace("_", " ")} force\nspectrogram [Hz]', fontsize=8,
                         rotation=0, ha='right', va='center')
     # the colour bar in an inset, so that every time axis keeps the same width
-    fig.colorbar(mesh, cax=axes[-1].inset_axes([1.01, 0.0, 0.015, 1.0]), label='power [dB N$^2$]')
+    fig.colorbar(mesh, cax=axes[-1].inset_axes([1.01, 0.0, 0.015, 1.0]), label='power [dB N²]')
     axes[-1].set_xlabel('time [s]')
     axes[-1].set_xlim(t[0], t[-1])
     front = report['channels'].get('front_beam') or report['channels'].get('front_vertical') or {}
@@ -121,7 +127,7 @@ def _plot_station_spectra(ax, stations: Mapping[str, Mapping]) -> None:
             ax.loglog(srs[axis]['frequencies_hz'], srs[axis]['maximax'], style, color=f'C{i}', lw=1.2,
                       label=f'{name}, {axis}')
     ax.set_xlabel('natural frequency [Hz]')
-    ax.set_ylabel(f'maximax SRS, Q {next(iter(stations.values()))["q"]:g}\n[m/s$^2$]', fontsize=8, rotation=0,
+    ax.set_ylabel(f'maximax SRS, Q {next(iter(stations.values()))["q"]:g}\n[m/s²]', fontsize=8, rotation=0,
                   ha='right', va='center')
     ax.grid(True, which='both', alpha=0.3, lw=0.5)
     ax.legend(fontsize=7, ncol=2)
@@ -269,16 +275,17 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
         ax = axes[i]
         ax.plot(t, data['measured'][:, i], '.', ms=2, color='0.4', label='measured')
         ax.plot(t, data['predicted'][:, i], '-', lw=0.8, color='C3', label='identified model')
-        ax.set_ylabel(f'{name}\nlateral [m/s$^2$]')
+        ax.set_ylabel(f'{name}\nlateral [m/s²]')
         ax.legend(loc='upper right', fontsize=8)
     axes[len(stations) - 1].set_xlabel('t [s] (the fitted windows)')
     residual = data['measured'] - data['predicted']
+    from scipy import signal
     f, psd = signal.welch(residual, fs=data['rate_hz'], nperseg=min(256, len(residual)), axis=0)
     ax = axes[len(stations)]
     for i, name in enumerate(stations):
         ax.semilogy(f, psd[:, i], label=name)
     ax.set_xlabel('frequency [Hz]')
-    ax.set_ylabel('residual PSD\n[(m/s$^2$)$^2$/Hz]')
+    ax.set_ylabel('residual PSD\n[(m/s²)²/Hz]')
     ax.legend(fontsize=8)
     ax = axes[-1]
     cost = np.asarray(data['cost'])

@@ -1,4 +1,4 @@
-"""Frequency content of sampled signals: dominant frequency, RMS and peak."""
+"""Frequency content of sampled signals: dominant frequency, RMS and peak, spectrogram."""
 
 from __future__ import annotations
 
@@ -65,3 +65,20 @@ def channel_stats(signal: np.ndarray, rate_hz: float, settled: np.ndarray | None
     of it if None); peak and RMS over the whole signal."""
     steady = signal if settled is None else signal[settled]
     return {'dominant_hz': dominant_frequency(steady, rate_hz), 'peak': peak(signal), 'rms': rms(signal)}
+
+
+def spectrogram(signal: np.ndarray, rate_hz: float, segment: int, step: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frequencies [Hz], segment centre times [s] from the first sample, power (frequencies x
+    segments) [signal units^2]) of Hann-windowed, mean-removed segments of `segment` samples
+    every `step`: each bin the power of a sinusoid at its frequency (amplitude^2 / 2), for a plot
+    (numpy's FFT: scipy.signal's import costs more than the plot)."""
+    x = np.asarray(signal, dtype=float)
+    starts = np.arange(0, max(len(x) - segment, 0) + 1, step)
+    frames = np.stack([x[s:s + segment] for s in starts]) if len(x) >= segment else x[None, :]
+    frames = frames - frames.mean(axis=1, keepdims=True)
+    window = np.hanning(frames.shape[1])
+    spectra = np.abs(np.fft.rfft(frames * window, axis=1)) ** 2 * (2.0 / window.sum() ** 2)
+    spectra[:, 0] /= 2.0
+    return (np.fft.rfftfreq(frames.shape[1], 1.0 / rate_hz), (starts + frames.shape[1] / 2) / rate_hz,
+            spectra.T)
