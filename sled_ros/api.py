@@ -468,7 +468,7 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         raise ConfigError(f'{bag}: no station {", ".join(missing)} (it has {", ".join(in_bag)})')
     records = {name: read_station(bag, name) for name in chosen}
     result = fit_records(records, cfg, list(fit or FIT_DEFAULT), workers=workers, scheduler=scheduler,
-                         progress=progress, rail_known=rail_from_seed)
+                         progress=progress, rail_from_seed=rail_from_seed)
     out = result.as_dict()
     if plot:
         from .analysis.plot import plot_identification

@@ -20,8 +20,8 @@ tell from the best.
 
 The rails: a surveyed rail (`rail.file`) is the run's; a generated one (`rail.seed`) is one
 realisation of the nominal file's statistics, not the track's, so by default the fit is on
-straight rails with the roughness left as a disturbance (`rail_known` says the generated rail
-is the run's: a run of this emulator from the same file). Fitting another realisation adds a
+straight rails with the roughness left as a disturbance (`rail_from_seed` says the generated
+rail is the run's: a run of this emulator from the same file). Fitting another realisation adds a
 wrong forcing as large as the true one.
 """
 
@@ -269,7 +269,8 @@ def correlation_factor(residual: np.ndarray, columns: int, max_lag: int = 50) ->
 
 def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[str, Any],
              fit: Sequence[str] = FIT_DEFAULT, workers: int | None = None, scheduler: str | None = None,
-             progress: Callable[[int, int], None] | None = None, rail_known: bool = False) -> Identification:
+             progress: Callable[[int, int], None] | None = None,
+             rail_from_seed: bool = False) -> Identification:
     """Fit `fit` of the nominal configuration `cfg` to the stations' records.
 
     Parameters
@@ -285,7 +286,7 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     workers, scheduler
         Where the starts run: this machine's `workers` processes (default every core) or the
         Dask cluster at `scheduler` (tcp://HOST:PORT).
-    rail_known : bool
+    rail_from_seed : bool
         The nominal file's generated rail (`rail.seed`) is the run's (a run of this emulator from
         the same file). Otherwise a generated rail is not taken for the track's: the fit is on
         straight rails. A surveyed rail (`rail.file`) is always used.
@@ -300,7 +301,7 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     """
     began = time.monotonic()
     cfg = resolve(cfg)
-    problem = problem_of(records, cfg, fit, rail_known)
+    problem = problem_of(records, cfg, fit, rail_from_seed)
     starts = [np.log(point) for point in start_points(len(problem['fit']))]
     from .sweep import run_tasks
     fits = run_tasks(fit_from, [(problem, s) for s in starts], workers=workers, scheduler=scheduler, base=cfg,
@@ -326,10 +327,10 @@ def start_points(p: int) -> list[np.ndarray]:
 
 
 def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[str, Any],
-               fit: Sequence[str], rail_known: bool = False) -> dict[str, Any]:
+               fit: Sequence[str], rail_from_seed: bool = False) -> dict[str, Any]:
     """What every start of the fit needs, checked: the stations' lateral series on one grid
     from t = 0, their positions, the windows, and the configuration the model runs with (on
-    straight rails if the nominal file's rail is generated and not `rail_known`)."""
+    straight rails if the nominal file's rail is generated and not `rail_from_seed`)."""
     if not records:
         raise ConfigError('no station records: the bag has no /sled/imu/<station> topic')
     for name in fit:
@@ -366,7 +367,7 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
         raise ConfigError(f'{n / rate_hz:.2f} s of record with {len(windows)} window(s) of motion: too little of '
                           f'the run to fit (at least {MIN_WINDOWS} windows of {WINDOW_S:g} s in which the sled moves '
                           'beyond twice the noise: does a slipper touch the rail?)')
-    unknown_rail = rail_unknown(cfg, rail_known)
+    unknown_rail = rail_unknown(cfg, rail_from_seed)
     model_cfg = resolve({**cfg, 'rail.amplitude': 0.0}) if unknown_rail else dict(cfg)
     return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'fit': list(fit), 'measured': measured,
             'positions': positions, 'rate_hz': rate_hz,
@@ -478,6 +479,6 @@ def _straight(cfg: Mapping[str, Any]) -> bool:
     return cfg['rail.amplitude'] == 0 and not cfg['rail.file']
 
 
-def rail_unknown(cfg: Mapping[str, Any], rail_known: bool = False) -> bool:
+def rail_unknown(cfg: Mapping[str, Any], rail_from_seed: bool = False) -> bool:
     """Whether the nominal file's rails are a generated realisation that is not the run's."""
-    return not rail_known and not cfg['rail.file'] and cfg['rail.amplitude'] > 0
+    return not rail_from_seed and not cfg['rail.file'] and cfg['rail.amplitude'] > 0

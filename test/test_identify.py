@@ -129,7 +129,7 @@ def test_a_generated_rail_is_not_taken_for_the_tracks_and_the_warning_says_so(un
                                                   ({'rail.amplitude': 0.0}, False, False)])
 def test_a_generated_rail_is_unknown_unless_told_straight_rails_are_known(rails, told, unknown):
     from sled_ros.identify import rail_unknown
-    assert rail_unknown(resolve(rails), rail_known=told) is unknown
+    assert rail_unknown(resolve(rails), rail_from_seed=told) is unknown
 
 
 # ---- the command ---------------------------------------------------------------------------

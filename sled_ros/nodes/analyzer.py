@@ -216,7 +216,7 @@ class AnalyzerNode(wiring.SledNode):
             cfg = dict(self.config)
         try:
             # the simulator's rails are the ones its configuration generates: known, as a survey
-            result = identify(records, cfg, rail_known=True).as_dict()
+            result = identify(records, cfg, rail_from_seed=True).as_dict()
         except Exception as exc:  # noqa: BLE001 - ConfigError (too little of the run), a pool that died
             self.get_logger().error(f'{run_id}: cannot identify the run: {exc}')
             result = {'parameters': {}, 'fit': {}, 'warnings': [f'cannot identify the run: {exc}']}
