@@ -159,3 +159,13 @@ def test_the_topic_counts_of_a_complete_bag_come_from_its_summary_as_a_walk_coun
     for topic, _, _ in _mcap_library_messages(file):
         counts[topic] = counts.get(topic, 0) + 1
     assert {name: t.count for name, t in Bag(short_bag).topics.items()} == counts
+
+
+def test_a_topic_as_an_array_is_its_messages_byte_for_byte(short_bag):
+    """Bag.arrays, the analysis's fast path, against the mcap library's messages of one topic."""
+    from sled_ros.bag import Bag
+    (file,) = short_bag.glob('*.mcap')
+    topic = topics.SLIPPERS
+    expected = [m for m in _mcap_library_messages(file) if m[0] == topic]
+    times, rows = Bag(short_bag).arrays([topic])[topic]
+    assert [(topic, int(t), bytes(r)) for t, r in zip(times, rows)] == expected

@@ -43,7 +43,7 @@ def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray
         have = sorted(station_of(t) for t in bag.topics if is_imu_topic(t))
         raise BagError(f'{path}: no station {station!r} (/sled/imu/{station}); it has '
                        f'{", ".join(have) if have else "no stations"}')
-    return _station_series([raw for _, _, raw in bag.messages([topic])], station)
+    return _station_series(bag.arrays([topic]).get(topic, ((), []))[1], station)
 
 
 def _station_series(raws, station: str) -> tuple[np.ndarray, np.ndarray]:
@@ -58,17 +58,15 @@ def read_run(path: str | Path) -> RecordedRun:
 
     bag = Bag(path)
     imu = [t for t in bag.topics if is_imu_topic(t)]
-    raws: dict[str, list[bytes]] = {SLIPPERS: [], ODOM: [], ACCEL: [], **{t: [] for t in imu}}
+    found = bag.arrays([SLIPPERS, ODOM, ACCEL, CONFIG, *imu])
+    raws = {topic: found[topic][1] if topic in found else [] for topic in (SLIPPERS, ODOM, ACCEL, *imu)}
     configs = []
-    for topic, stamp, raw in bag.messages([SLIPPERS, ODOM, ACCEL, CONFIG, *imu]):
-        if topic == CONFIG:
-            try:
-                configs.append((stamp, resolve(parse_parameters(deserialize(raw, CONFIG).data, 'sled_params'))))
-            except ConfigError:
-                pass
-        else:
-            raws[topic].append(raw)
-    if not raws[SLIPPERS]:
+    for stamp, raw in zip(*found.get(CONFIG, ([], []))):
+        try:
+            configs.append((int(stamp), resolve(parse_parameters(deserialize(bytes(raw), CONFIG).data, 'sled_params'))))
+        except ConfigError:
+            pass
+    if not len(raws[SLIPPERS]):
         raise BagError(f'{bag.path}: no /sled/slippers messages: not a sled_ros run')
     decoder = TelemetryDecoder()
     slippers = decoder.decode(SLIPPERS, raws[SLIPPERS])
@@ -76,7 +74,7 @@ def read_run(path: str | Path) -> RecordedRun:
     stamps = slippers['stamp'][order]
     tel = {key: value[order] for key, value in slippers.items() if key != 'stamp'}
     for topic in (ODOM, ACCEL):
-        if raws[topic]:
+        if len(raws[topic]):
             fields = decoder.decode(topic, raws[topic])
             index = np.searchsorted(fields['stamp'], stamps)
             index = np.clip(index, 0, len(fields['stamp']) - 1)

@@ -28,6 +28,7 @@ RECORD = struct.Struct('<BQ')  # opcode, content length
 HEAD = struct.Struct('<BQHIQ')  # a message record's opcode, length, channel id, sequence, log time
 MESSAGE_DATA = 22  # where a message's data starts in its content (after the publish time)
 U16, U32, U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
+SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's, where PyYAML has it
 
 
 @dataclass
@@ -62,7 +63,7 @@ class Bag:
             self.complete = meta.exists()
             if self.complete:
                 try:
-                    info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+                    info = yaml.load(meta.read_text(), Loader=SAFE_LOADER)['rosbag2_bagfile_information']
                     listed = [self.path / name for name in info.get('relative_file_paths') or []]
                 except (yaml.YAMLError, KeyError, TypeError):
                     raise BagError(f'{meta}: not rosbag2 metadata') from None
@@ -94,6 +95,34 @@ class Bag:
         """(topic, log time [ns], serialized message) in recording order."""
         return self._scan(None if topics is None else set(topics), with_data=True)
 
+    def arrays(self, topics: Iterable[str]) -> dict[str, tuple['np.ndarray', 'np.ndarray | list[bytes]']]:
+        """{topic: (log times [ns], messages)} of each topic that has messages, in recording
+        order: the messages an (n, size) uint8 array where all have one size (the telemetry's),
+        else a list of bytes. Faster than messages() for whole topics of a complete mcap bag (no
+        Python object a message)."""
+        import numpy as np
+        wanted = set(topics)
+        parts: dict[str, list] = {}
+        if all(f.suffix == '.mcap' and self._file_summary(f) for f in self.files):
+            for file in self.files:
+                for topic, times, rows in self._mcap_messages(file, wanted, True, blocks=True):
+                    parts.setdefault(topic, []).append((times, rows))
+        else:
+            collected: dict[str, tuple[list, list]] = {}
+            for topic, t, raw in self.messages(wanted):
+                times, raws = collected.setdefault(topic, ([], []))
+                times.append(t)
+                raws.append(raw)
+            parts = {topic: [(np.array(times, dtype=np.int64), raws)] for topic, (times, raws) in collected.items()}
+        out = {}
+        for topic, blocks in parts.items():
+            times = np.concatenate([t for t, _ in blocks])
+            if all(isinstance(rows, np.ndarray) for _, rows in blocks) and len({rows.shape[1] for _, rows in blocks}) == 1:
+                out[topic] = (times, np.concatenate([rows for _, rows in blocks]))
+            else:
+                out[topic] = (times, [bytes(r) for _, rows in blocks for r in rows])
+        return out
+
     def deserialized(self, topic: str) -> list[tuple[int, object]]:
         """(log time, message) of every message on `topic`, deserialized by rosbags."""
         from ..telemetry.cdr import TYPESTORE
@@ -109,8 +138,9 @@ class Bag:
             else:
                 yield from self._mcap_messages(file, wanted, with_data)
 
-    def _mcap_messages(self, file: Path, wanted, with_data: bool):
-        """The messages of an mcap file up to its first incomplete record (a killed writer).
+    def _mcap_messages(self, file: Path, wanted, with_data: bool, blocks: bool = False):
+        """The messages of an mcap file up to its first incomplete record (a killed writer);
+        with `blocks` (a complete file only), (topic, log times, messages) a chunk and topic.
 
         In a complete file (its summary read first) each chunk is read through the message
         indexes that follow it: a chunk without a wanted channel is not even decompressed, and
@@ -140,7 +170,8 @@ class Bag:
                         pending[1].append(content)
                         continue
                     if pending is not None:
-                        yield from self._indexed(file, *pending, channels, wanted, with_data)
+                        take = self._indexed_blocks if blocks else self._indexed
+                        yield from take(file, *pending, channels, wanted, with_data)
                         pending = None
                     if op == OP_CHUNK and summary:
                         pending = (content, [])
@@ -156,15 +187,46 @@ class Bag:
             except (struct.error, KeyError, UnicodeDecodeError, ValueError) as exc:
                 raise BagError(f'{file}: unreadable mcap file near byte {at}: {exc!r}') from None
 
-    def _indexed(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
-        """A chunk's wanted messages, in the chunk's order, through its message indexes."""
+    @staticmethod
+    def _picked(indexes: list, channels: dict, wanted) -> list:
+        """(channel, its (log time, offset) pairs) of each wanted channel in a chunk's message indexes."""
         import numpy as np
-        picked = []  # (channel, the index's (log time, offset) pairs)
+        picked = []
         for index in indexes:
             channel, = U16.unpack_from(index, 0)
             count = U32.unpack_from(index, 2)[0] // 16
             if count and (wanted is None or channels[channel] in wanted):
                 picked.append((channel, np.frombuffer(index, dtype='<u8', count=2 * count, offset=6).reshape(-1, 2)))
+        return picked
+
+    def _indexed_blocks(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
+        """(topic, log times, messages) of each wanted channel of a chunk, through its message
+        indexes: the messages an (n, size) uint8 array if they have one size, else bytes."""
+        import numpy as np
+        picked = self._picked(indexes, channels, wanted)
+        if not picked:
+            return
+        raw = np.frombuffer(self._chunk_records(file, chunk), dtype=np.uint8)
+        for channel, entries in picked:
+            entries = entries[np.argsort(entries[:, 1], kind='stable')]
+            offsets = entries[:, 1].astype(np.int64)
+            lengths = raw[offsets[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel().astype(np.int64)
+            starts = offsets + RECORD.size + MESSAGE_DATA
+            size = int(lengths[0]) - MESSAGE_DATA
+            if np.all(lengths == lengths[0]) and np.all(np.diff(offsets) == RECORD.size + lengths[0]):
+                # back to back, one size (a chunk of one topic): a strided view of the chunk
+                rows = np.lib.stride_tricks.as_strided(raw[starts[0]:], (len(starts), size),
+                                                       (RECORD.size + int(lengths[0]), 1)).copy()
+            elif np.all(lengths == lengths[0]):
+                rows = raw[starts[:, None] + np.arange(size)]
+            else:
+                rows = [raw[b:b + n - MESSAGE_DATA].tobytes() for b, n in zip(starts.tolist(), lengths.tolist())]
+            yield channels[channel], entries[:, 0].astype(np.int64), rows
+
+    def _indexed(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
+        """A chunk's wanted messages, in the chunk's order, through its message indexes."""
+        import numpy as np
+        picked = self._picked(indexes, channels, wanted)
         if not picked:
             return
         entries = np.concatenate([e for _, e in picked])
@@ -323,7 +385,7 @@ def _file_order(path: Path):
 def parse_qos(text: str) -> TopicQos | None:
     """The first offered QoS profile recorded in a bag, as a TopicQos (None if unknown)."""
     try:
-        profiles = yaml.safe_load(text) if text else None
+        profiles = yaml.load(text, Loader=SAFE_LOADER) if text else None
         first = profiles[0]
         reliable = first['reliability'] in (1, 'reliable')
         transient = first['durability'] in (1, 'transient_local')

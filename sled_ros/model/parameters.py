@@ -335,10 +335,11 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     return parse_parameters(text, node, str(path))
 
 
-class NumberLoader(yaml.SafeLoader):
+class NumberLoader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
     """YAML that reads numbers as ROS's parameter parser does: 5e-05, 1E3 and 1.5e3 are
     floats (YAML 1.1, PyYAML's default, keeps an exponent without a dot or without a sign
-    as a string); strings stay strings."""
+    as a string); strings stay strings. On libyaml's parser where PyYAML has it (ten times
+    the pure-Python one's speed)."""
 
 
 NumberLoader.add_implicit_resolver(

@@ -112,9 +112,13 @@ class Template:
             self._mask = mask
         return self._mask
 
-    def decode(self, messages: Sequence[bytes]) -> dict[str, np.ndarray]:
-        """Field arrays from messages of this layout (check with `matches` first)."""
-        buf = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(messages), self.size)
+    def decode(self, messages: Sequence[bytes] | np.ndarray) -> dict[str, np.ndarray]:
+        """Field arrays from messages of this layout (check with `matches` first): bytes, or an
+        (n, size) uint8 array (Bag.arrays)."""
+        if isinstance(messages, np.ndarray):
+            buf = messages
+        else:
+            buf = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(messages), self.size)
         return {name: buf[:, offset:offset + np.dtype(dtype).itemsize].copy().view(dtype).ravel()
                 for name, (offset, dtype) in self.fields.items()}
 
@@ -184,11 +188,11 @@ def decode_imu(raws: Sequence[bytes], station: str) -> dict[str, np.ndarray]:
     if station not in _imu_layouts:
         _imu_layouts[station] = ImuEncoder(station, 0.0).template
     template = _imu_layouts[station]
-    if raws and set(map(len, raws)) == {template.size}:
+    if len(raws) and one_size(raws, template.size):
         f = template.decode(raws)  # the covariance may differ: only the layout matters here
         return {'stamp': f['sec'].astype(np.int64) * 1_000_000_000 + f['nanosec'], 'ax': f['ax'], 'ay': f['ay'],
                 'az': f['az']}
-    decoded = [deserialize(r, IMU_TYPE) for r in raws]
+    decoded = [deserialize(bytes(r), IMU_TYPE) for r in raws]
     return {'stamp': np.array([d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec for d in decoded],
                               dtype=np.int64),
             **{key: np.array([getattr(d.linear_acceleration, key[1]) for d in decoded], dtype=float)
@@ -279,13 +283,13 @@ class TelemetryDecoder:
         self.joints: list[str] | None = None
 
     def decode(self, topic: str, raws: Sequence[bytes]) -> dict[str, np.ndarray]:
-        if not raws:
+        if not len(raws):
             return {'stamp': np.zeros(0, np.int64)}
         if topic == SLIPPERS and SLIPPERS not in self.templates:
-            self.joints = list(deserialize(raws[0], SLIPPERS).name)
+            self.joints = list(deserialize(bytes(raws[0]), SLIPPERS).name)
             self.templates[SLIPPERS] = Template(TOPIC_TYPES[SLIPPERS], _joint_state(self.joints))
         template = self.templates[topic]
-        if set(map(len, raws)) == {template.size} and template.matches(raws[0]) and template.matches(raws[-1]):
+        if one_size(raws, template.size) and template.matches(raws[0]) and template.matches(raws[-1]):
             fields = template.decode(raws)
         else:
             fields = self._slow(topic, raws)
@@ -303,7 +307,7 @@ class TelemetryDecoder:
         names = [name for name, _ in self.templates[topic].fields.items()]
         rows = {name: [] for name in names}
         for raw in raws:
-            msg = deserialize(raw, topic)
+            msg = deserialize(bytes(raw), topic)
             stamp = msg.clock if topic == CLOCK else msg.header.stamp
             values = {'sec': stamp.sec, 'nanosec': stamp.nanosec}
             if topic == ODOM:
@@ -321,6 +325,11 @@ class TelemetryDecoder:
             for name in names:
                 rows[name].append(values[name])
         return {name: np.array(v) for name, v in rows.items()}
+
+
+def one_size(raws: Sequence[bytes] | np.ndarray, size: int) -> bool:
+    """Whether every message of `raws` (bytes, or rows of an array) is `size` bytes long."""
+    return raws.shape[1] == size if isinstance(raws, np.ndarray) else set(map(len, raws)) == {size}
 
 
 def stamp_ns(stamp) -> int:
