@@ -41,10 +41,14 @@ def telemetry_from_block(block, model: str) -> dict[str, np.ndarray]:
 
 
 def sample_rate(t: np.ndarray) -> float:
-    """Sample rate [Hz] from the stamps (median spacing)."""
+    """Sample rate [Hz] from the stamps (median spacing; by np.partition, since np.median loads
+    numpy.ma, a command's 10 ms)."""
     if len(t) < 2:
         return float('nan')
-    return float(1.0 / np.median(np.diff(t)))
+    spacing = np.diff(t)
+    half = len(spacing) // 2
+    middle = np.partition(spacing, [half - 1, half] if len(spacing) % 2 == 0 else [half])
+    return float(1.0 / (middle[half] if len(spacing) % 2 else 0.5 * (middle[half - 1] + middle[half])))
 
 
 def summarize(tel: Mapping[str, np.ndarray], rate_hz: float | None = None,

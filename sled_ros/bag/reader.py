@@ -216,7 +216,7 @@ class Bag:
             if np.all(lengths == lengths[0]) and np.all(np.diff(offsets) == RECORD.size + lengths[0]):
                 # back to back, one size (a chunk of one topic): a strided view of the chunk
                 rows = np.lib.stride_tricks.as_strided(raw[starts[0]:], (len(starts), size),
-                                                       (RECORD.size + int(lengths[0]), 1)).copy()
+                                                       (RECORD.size + int(lengths[0]), 1), writeable=False)
             elif np.all(lengths == lengths[0]):
                 rows = raw[starts[:, None] + np.arange(size)]
             else:
