@@ -169,3 +169,28 @@ def test_a_topic_as_an_array_is_its_messages_byte_for_byte(short_bag):
     expected = [m for m in _mcap_library_messages(file) if m[0] == topic]
     times, rows = Bag(short_bag).arrays([topic])[topic]
     assert [(topic, int(t), bytes(r)) for t, r in zip(times, rows)] == expected
+
+
+@pytest.mark.parametrize('storage', STORAGE_NAMES)
+def test_a_bag_of_another_writer_reads_the_same_as_arrays_and_as_messages(tmp_path, storage):
+    """rosbags' own Writer (chunks of its own making, messages of several sizes): Bag.arrays
+    gives each topic's messages as rosbags' AnyReader reads them, in order."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from sled_ros.bag import Bag
+    store = get_typestore(Stores.ROS2_KILTED)
+    string = store.types['std_msgs/msg/String']
+    plugin = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}[storage]
+    with Writer(tmp_path / 'foreign', version=9, storage_plugin=plugin) as writer:
+        connections = [writer.add_connection(f'/chatter{i}', string.__msgtype__, typestore=store) for i in range(2)]
+        for k in range(300):
+            writer.write(connections[k % 2], k * 1_000_000, store.serialize_cdr(string(data='x' * (k % 7)),
+                                                                                 string.__msgtype__))
+    expected = {}
+    with AnyReader([tmp_path / 'foreign']) as reader:  # an independent reader
+        for connection, t, raw in reader.messages():
+            expected.setdefault(connection.topic, []).append((t, bytes(raw)))
+    got = {topic: [(int(t), bytes(r)) for t, r in zip(times, rows)]
+           for topic, (times, rows) in Bag(tmp_path / 'foreign').arrays(['/chatter0', '/chatter1']).items()}
+    assert got == expected

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
+import numpy as np
 import yaml
 
 from ..telemetry.qos import TopicQos
@@ -95,12 +96,11 @@ class Bag:
         """(topic, log time [ns], serialized message) in recording order."""
         return self._scan(None if topics is None else set(topics), with_data=True)
 
-    def arrays(self, topics: Iterable[str]) -> dict[str, tuple['np.ndarray', 'np.ndarray | list[bytes]']]:
+    def arrays(self, topics: Iterable[str]) -> dict[str, tuple[np.ndarray, np.ndarray | list[bytes]]]:
         """{topic: (log times [ns], messages)} of each topic that has messages, in recording
         order: the messages an (n, size) uint8 array where all have one size (the telemetry's),
         else a list of bytes. Faster than messages() for whole topics of a complete mcap bag (no
         Python object a message)."""
-        import numpy as np
         wanted = set(topics)
         parts: dict[str, list] = {}
         if all(f.suffix == '.mcap' and self._file_summary(f) for f in self.files):
@@ -117,8 +117,9 @@ class Bag:
         out = {}
         for topic, blocks in parts.items():
             times = np.concatenate([t for t, _ in blocks])
-            if all(isinstance(rows, np.ndarray) for _, rows in blocks) and len({rows.shape[1] for _, rows in blocks}) == 1:
-                out[topic] = (times, np.concatenate([rows for _, rows in blocks]))
+            arrays = [rows for _, rows in blocks if isinstance(rows, np.ndarray)]
+            if len(arrays) == len(blocks) and len({rows.shape[1] for rows in arrays}) == 1:
+                out[topic] = (times, np.concatenate(arrays))
             else:
                 out[topic] = (times, [bytes(r) for _, rows in blocks for r in rows])
         return out
@@ -182,6 +183,9 @@ class Bag:
                         if f.read(len(MAGIC)) != MAGIC:
                             self.cut_at = f'{file}: no closing record'  # everything before it was read
                         return
+                    elif blocks:  # a message outside any chunk: a block of one
+                        for topic, t, raw in self._records(head + content, channels, schemas, wanted, with_data):
+                            yield topic, np.array([t], dtype=np.int64), [raw]
                     else:
                         yield from self._records(head + content, channels, schemas, wanted, with_data)
             except (struct.error, KeyError, UnicodeDecodeError, ValueError) as exc:
@@ -190,7 +194,6 @@ class Bag:
     @staticmethod
     def _picked(indexes: list, channels: dict, wanted) -> list:
         """(channel, its (log time, offset) pairs) of each wanted channel in a chunk's message indexes."""
-        import numpy as np
         picked = []
         for index in indexes:
             channel, = U16.unpack_from(index, 0)
@@ -202,7 +205,6 @@ class Bag:
     def _indexed_blocks(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
         """(topic, log times, messages) of each wanted channel of a chunk, through its message
         indexes: the messages an (n, size) uint8 array if they have one size, else bytes."""
-        import numpy as np
         picked = self._picked(indexes, channels, wanted)
         if not picked:
             return
@@ -225,7 +227,6 @@ class Bag:
 
     def _indexed(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
         """A chunk's wanted messages, in the chunk's order, through its message indexes."""
-        import numpy as np
         picked = self._picked(indexes, channels, wanted)
         if not picked:
             return
