@@ -8,7 +8,8 @@ Each command runs N times (default 7; --quick 3) as a process of its own, after 
 that is not counted (the page cache, numba's cache); prints the median and the spread
 (fastest to slowest) beside the target of issue 21. The floors say what bounds a command:
 Python with numpy, and the first call of the integrator in a fresh process (numba's import
-and the loading of its cached kernel), which `sled run` cannot go below. Time to first
+and the loading of its cached kernel), which `sled run` cannot go below; numpy with rosbags'
+type store, under `sled analyze`; matplotlib's pyplot, under `--plot`. Time to first
 sample: `ros2 run sled_ros simulator` (its executable, as ros2 run starts it) with
 sled_params up, from the process's start to the first /sled/odom message at a subscriber
 in this process. `sled demo` is timed by bench/soak.py. DDS on loopback, a leased domain.
@@ -27,6 +28,8 @@ REPO = Path(__file__).resolve().parent.parent
 CONFIG = str(REPO / 'config' / 'holloman_1961.yaml')
 KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model.parameters import load_config; '
           f'Simulation(load_config({CONFIG!r})).advance(1)')
+TYPESTORE = 'import numpy; from rosbags.typesys import Stores, get_typestore; get_typestore(Stores.ROS2_KILTED)'
+PYPLOT = "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
 FIRST_SAMPLE_TARGET_S = 1.5  # set after measuring (docs/performance.md)
 
 
@@ -131,8 +134,11 @@ def main():
         rows.append(row('sled run of the reference configuration (bag and report)', run_times, 0.5))
         rows.append(row('  floor: the integrator\'s first call in a fresh process', kernel, None))
         rows.append(row('sled analyze of that bag', timed([sled, 'analyze', str(out)], env, runs), 0.5))
+        rows.append(row('  floor: numpy and rosbags\' type store (the codecs\' layouts)',
+                        timed([sys.executable, '-c', TYPESTORE], env, runs), None))
         png = Path(tmp) / 'run.png'
         rows.append(row('sled analyze --plot', timed([sled, 'analyze', str(out), '--plot', str(png)], env, runs), 1.0))
+        rows.append(row('  floor: matplotlib\'s pyplot imported', timed([sys.executable, '-c', PYPLOT], env, runs), None))
         rows.append(row('sled modes', timed([sled, 'modes', '--config', CONFIG], env, runs), 0.3))
         rows.append(row('sled srs (one station, one axis)', timed([sled, 'srs', str(out), '--station', 'payload'], env,
                                                                     runs), 0.5))
