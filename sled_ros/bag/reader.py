@@ -75,6 +75,7 @@ class Bag:
         self._topics: dict[str, Topic] | None = None
         self.start_ns = self.end_ns = 0  # the first and the last log time, once scanned
         self.cut_at: str | None = None  # the file that ends inside a record, and where, once read so far
+        self._summaries: dict[Path, tuple | None] = {}  # an mcap file's summary, read once
 
     @property
     def topics(self) -> dict[str, Topic]:
@@ -263,8 +264,7 @@ class Bag:
             elif op == OP_CHANNEL:
                 self._channel(buf, body, channels, schemas)
             elif op == OP_SCHEMA:
-                schema_id, = U16.unpack_from(buf, body)
-                schemas[schema_id], _ = _string(buf, body + 2)
+                _schema(buf, body, schemas)
 
     def _channel(self, buf: bytes, at: int, channels: dict, schemas: dict) -> None:
         channel, schema_id = struct.unpack_from('<HH', buf, at)
@@ -316,6 +316,11 @@ class Bag:
         """(channel id -> topic, channel id -> messages, first and last log time) from the
         summary section of a complete mcap file (its Schema, Channel and Statistics records);
         None for a file without one (cut short, or written without statistics)."""
+        if file not in self._summaries:
+            self._summaries[file] = self._read_summary(file)
+        return self._summaries[file]
+
+    def _read_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int] | None:
         tail_size = len(MAGIC) + 20 + RECORD.size  # the footer: summary start, summary offset start, crc
         with file.open('rb') as f:
             size = f.seek(0, 2)
@@ -338,8 +343,7 @@ class Bag:
             op, length = RECORD.unpack_from(buf, off)
             body, off = off + RECORD.size, off + RECORD.size + length
             if op == OP_SCHEMA:
-                schema_id, = U16.unpack_from(buf, body)
-                schemas[schema_id], _ = _string(buf, body + 2)
+                _schema(buf, body, schemas)
             elif op == OP_CHANNEL:
                 self._channel(buf, body, channels, schemas)
             elif op == OP_STATISTICS:
@@ -370,6 +374,12 @@ class Bag:
             self.cut_at = f'{file}: unreadable from there on ({exc})'
         finally:
             conn.close()
+
+def _schema(buf: bytes, at: int, schemas: dict) -> None:
+    """Note a Schema record's id and name (its encoding and data are not needed)."""
+    schema_id, = U16.unpack_from(buf, at)
+    schemas[schema_id], _ = _string(buf, at + 2)
+
 
 def _string(buf: bytes, at: int) -> tuple[str, int]:
     """An MCAP string (uint32 length, UTF-8) at `at`, and where it ends."""
