@@ -213,7 +213,7 @@ class Bag:
         for channel, entries in picked:
             entries = entries[np.argsort(entries[:, 1], kind='stable')]
             offsets = entries[:, 1].astype(np.int64)
-            lengths = raw[offsets[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel().astype(np.int64)
+            lengths = _record_lengths(raw, offsets)
             starts = offsets + RECORD.size + MESSAGE_DATA
             size = int(lengths[0]) - MESSAGE_DATA
             if np.all(lengths == lengths[0]) and np.all(np.diff(offsets) == RECORD.size + lengths[0]):
@@ -241,7 +241,7 @@ class Bag:
             return
         buf = self._chunk_records(file, chunk)
         raw = np.frombuffer(buf, dtype=np.uint8)
-        lengths = raw[offsets[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel().astype(np.int64)
+        lengths = _record_lengths(raw, offsets)
         starts = (offsets + RECORD.size + MESSAGE_DATA).tolist()
         ends = (offsets + RECORD.size + lengths).tolist()
         yield from zip(topics, log_times, [buf[b:e] for b, e in zip(starts, ends)])
@@ -374,6 +374,12 @@ class Bag:
             self.cut_at = f'{file}: unreadable from there on ({exc})'
         finally:
             conn.close()
+
+def _record_lengths(raw: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """The content length of the record at each offset of a chunk's records (its uint64 after
+    the opcode)."""
+    return raw[offsets[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel().astype(np.int64)
+
 
 def _schema(buf: bytes, at: int, schemas: dict) -> None:
     """Note a Schema record's id and name (its encoding and data are not needed)."""
