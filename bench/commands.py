@@ -7,9 +7,10 @@ the simulator's time to its first sample.
 Each command runs N times (default 7; --quick 3) as a process of its own, after one run
 that is not counted (the page cache, numba's cache); prints the median and the spread
 (fastest to slowest) beside the target of issue 21. The floors say what bounds a command:
-Python with numpy, and the first call of the integrator in a fresh process (numba's import
-and the loading of its cached kernel), which `sled run` cannot go below; numpy with rosbags'
-type store, under `sled analyze`; matplotlib's pyplot, under `--plot`. Time to first
+Python with numpy; the first call of the integrator in a fresh process (its ahead-of-time
+build, and for comparison numba's import and the loading of its cached kernel, as a process
+without the build gets it); numpy with the project's type store, under `sled analyze`;
+matplotlib's pyplot, under `--plot`. Time to first
 sample: `ros2 run sled_ros simulator` (its executable, as ros2 run starts it) with
 sled_params up, from the process's start to the first /sled/odom message at a subscriber
 in this process. `sled demo` is timed by bench/soak.py. DDS on loopback, a leased domain.
@@ -28,7 +29,7 @@ REPO = Path(__file__).resolve().parent.parent
 CONFIG = str(REPO / 'config' / 'holloman_1961.yaml')
 KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model.parameters import load_config; '
           f'Simulation(load_config({CONFIG!r})).advance(1)')
-TYPESTORE = 'import numpy; from rosbags.typesys import Stores, get_typestore; get_typestore(Stores.ROS2_KILTED)'
+TYPESTORE = 'import numpy; import sled_ros.telemetry.typestore'
 PYPLOT = "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
 FIRST_SAMPLE_TARGET_S = 1.5  # set after measuring (docs/performance.md)
 
@@ -114,6 +115,7 @@ def main():
     runs = 3 if args.quick else args.runs
     from sled_ros import ros_env
     from sled_ros.bench_lines import print_figures
+    from sled_ros.model.dynamics import JIT_ONLY
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
     sled = str(Path(sys.executable).with_name('sled'))
@@ -130,11 +132,13 @@ def main():
                 out.rmdir()
 
         run_times = timed([sled, 'run', '--config', CONFIG, '--out', str(out)], env, runs, before=fresh_out)
-        kernel = timed([sys.executable, '-c', KERNEL], env, runs)
         rows.append(row('sled run of the reference configuration (bag and report)', run_times, 0.5))
-        rows.append(row('  floor: the integrator\'s first call in a fresh process', kernel, None))
+        rows.append(row('  floor: the integrator\'s first call in a fresh process',
+                        timed([sys.executable, '-c', KERNEL], env, runs), None))
+        rows.append(row('  the same with numba\'s compiler (no ahead-of-time build)',
+                        timed([sys.executable, '-c', KERNEL], dict(env, **{JIT_ONLY: '1'}), runs), None))
         rows.append(row('sled analyze of that bag', timed([sled, 'analyze', str(out)], env, runs), 0.5))
-        rows.append(row('  floor: numpy and rosbags\' type store (the codecs\' layouts)',
+        rows.append(row('  floor: numpy and the project\'s type store (the codecs\' layouts)',
                         timed([sys.executable, '-c', TYPESTORE], env, runs), None))
         png = Path(tmp) / 'run.png'
         rows.append(row('sled analyze --plot', timed([sled, 'analyze', str(out), '--plot', str(png)], env, runs), 1.0))

@@ -33,7 +33,7 @@ def loaded(tmp_path_factory):
     out = {}
     for name, args in commands.items():  # in this order: analyze and srs read run's bag
         listing = tmp / f'{name}.json'
-        done = subprocess.run([sys.executable, '-c', DRIVER, str(listing), *args], capture_output=True, text=True,
+        done = subprocess.run([sys.executable, '-P', '-c', DRIVER, str(listing), *args], capture_output=True, text=True,
                               timeout=300)
         assert done.returncode == 0, done.stderr
         out[name] = set(json.loads(listing.read_text()))
@@ -43,8 +43,9 @@ def loaded(tmp_path_factory):
 NOT_NEEDED = [('modes', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy', 'rosbags')] + \
              [('analyze', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy')] + \
              [('srs', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy')] + \
-             [('run', m) for m in ('rclpy', 'matplotlib', 'scipy.signal', 'scipy.stats')] + \
-             [('help', m) for m in ('numpy', 'rclpy', 'yaml')]
+             [('run', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy')] + \
+             [('help', m) for m in ('numpy', 'rclpy', 'yaml')] + \
+             [(c, 'rosbags.typesys.stores.ros2_kilted') for c in ('run', 'analyze', 'srs')]
 
 
 @pytest.mark.parametrize('command, module', NOT_NEEDED)
@@ -52,7 +53,7 @@ def test_a_command_does_not_import_what_its_path_does_not_need(loaded, command, 
     assert module not in loaded[command]
 
 
-@pytest.mark.parametrize('command, module', [('run', 'numba'), ('analyze', 'numpy')])
+@pytest.mark.parametrize('command, module', [('run', 'rosbags.rosbag2'), ('analyze', 'numpy')])
 def test_the_listing_sees_what_a_command_does_import(loaded, command, module):
     """The check above could pass by seeing nothing: it sees the modules each path needs."""
     assert module in loaded[command]

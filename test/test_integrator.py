@@ -9,15 +9,20 @@ trajectories then agree only until rounding-level differences have grown, so tho
 are compared over short windows.
 """
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from sled_ros.analysis.linear import lateral_analysis
 from sled_ros.analysis.spectrum import dominant_frequency
-from sled_ros.model import Simulation
+from sled_ros.model import Simulation, dynamics
 from sled_ros.model.dynamics import (P_VL1, P_VL2, reference_lateral_rhs, vertical_matrices,
                                      vertical_state_space)
 from sled_ros.model.parameters import defaults
@@ -347,3 +352,42 @@ def test_samples_stay_on_their_grid_when_steps_are_rejected():
     sim, block = run({}, model='lateral')
     assert sim.counts[2] > 0  # rejected steps
     assert np.array_equal(block['t'], np.arange(len(block)) / 1000.0)
+
+
+# ---- the ahead-of-time build (sled_ros.model.warmup, run by scripts/bootstrap) ----------
+SAME_RUN = dict(STRAIGHT, **{'wind.force': 2000.0, 'initial.y': 2e-4, 'initial.z': 1e-3, 'profile.hold_s': 0.5})
+NUMBA_RUN = '''
+import sys
+import numpy as np
+from sled_ros.model import Simulation
+np.save(sys.argv[1], Simulation({overrides!r}, model='both').run().data)
+'''
+
+
+def test_the_set_up_built_the_integrator_ahead_of_time():
+    assert dynamics.ahead_of_time_module()[1].is_file()
+
+
+def test_a_run_uses_the_ahead_of_time_build():
+    Simulation(SAME_RUN).advance(1)
+    assert dynamics.advance.__module__ == dynamics.ahead_of_time_module()[0]
+
+
+def test_the_build_and_numbas_compiler_give_the_same_samples(tmp_path):
+    """Bit for bit, with contacts located and both models: one source, two compilers."""
+    built = Simulation(SAME_RUN, model='both').run().data
+    env = dict(os.environ, **{dynamics.JIT_ONLY: '1'})
+    subprocess.run([sys.executable, '-P', '-c', NUMBA_RUN.format(overrides=SAME_RUN), str(tmp_path / 'numba.npy')],
+                   env=env, check=True, timeout=300)
+    assert np.array_equal(np.load(tmp_path / 'numba.npy'), built)
+
+
+@pytest.mark.parametrize('step', [1e-4, 5e-4, 2e-3])
+def test_the_vertical_transition_is_scipys_matrix_exponential(step):
+    """dynamics.expm (numpy, so that `sled run` need not import scipy) against scipy.linalg.expm
+    on the Van Loan matrix the vertical transition exponentiates."""
+    a, b = vertical_state_space(defaults())
+    big = np.zeros((12, 12))
+    big[:8, :8], big[:8, 8:10], big[8:10, 10:12] = a * step, b * step, np.eye(2)
+    reference = scipy.linalg.expm(big)
+    assert np.abs(dynamics.expm(big) - reference).max() < 1e-12 * np.abs(reference).max()

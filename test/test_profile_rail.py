@@ -160,8 +160,10 @@ def test_a_rail_that_is_only_offset_sets_nothing_moving(tmp_path):
     block = Simulation({'rail.file': str(path), 'profile.u0': 100.0, 'profile.u_max': 100.0, 'profile.hold_s': 1.0},
                        model='vertical').run()
     assert np.abs(block['z'] - 1e-3).max() < 1e-15
-    for channel in ('theta', 'z_rate', 'theta_rate', 'gap1', 'gap2', 'contact1', 'contact2'):
+    for channel in ('theta', 'z_rate', 'theta_rate', 'gap1', 'gap2'):
         assert np.abs(block[channel]).max() < 1e-12, channel
+    for channel in ('contact1', 'contact2'):  # [N]: 1e-11 N is 5e-17 m of gap, rounding of the 1-mm offset
+        assert np.abs(block[channel]).max() < 1e-11, channel
 
 
 def test_initial_z_and_theta_add_to_the_equilibrium_on_the_rail(tmp_path):

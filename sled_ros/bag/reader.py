@@ -127,11 +127,12 @@ class Bag:
 
     def deserialized(self, topic: str) -> list[tuple[int, object]]:
         """(log time, message) of every message on `topic`, deserialized by rosbags."""
-        from ..telemetry.cdr import TYPESTORE
+        from ..telemetry.typestore import for_type
         info = self.topics.get(topic)
         if info is None:
             return []
-        return [(stamp, TYPESTORE.deserialize_cdr(raw, info.msgtype)) for _, stamp, raw in self.messages([topic])]
+        store = for_type(info.msgtype)
+        return [(stamp, store.deserialize_cdr(raw, info.msgtype)) for _, stamp, raw in self.messages([topic])]
 
     def _scan(self, wanted, with_data: bool):
         for file in self.files:

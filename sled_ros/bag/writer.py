@@ -19,7 +19,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
-from ..telemetry.cdr import TYPESTORE
+from ..telemetry.typestore import for_type
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from ..telemetry.topics import TOPIC_TYPES
 from .errors import BagError
@@ -101,7 +101,7 @@ class BagWriter:
 
     def _connect(self, topic: str, msgtype: str, qos: TopicQos):
         self._connections[topic] = self._writer.add_connection(
-            topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=rosbag_qos(qos))
+            topic, msgtype, typestore=for_type(msgtype), offered_qos_profiles=rosbag_qos(qos))
         return self._connections[topic]
 
     def add_topic(self, topic: str, msgtype: str | None = None, qos: TopicQos | None = None):

@@ -39,13 +39,21 @@ anew. The derivative at the end of a step is the next step's first stage and the
 record, so neither costs an extra evaluation. The vertical model is linear and time-invariant:
 it is advanced by its exact transition matrix, with the rail input linear in time over its
 step (integration.vertical_step, short enough to sample the rail under the slippers).
-Compiled with numba (docs/performance.md: why numba) when a kernel is first called: the
-matrices, constants and packing here serve `sled modes` and `sled analyze`, which do not load
-numba (0.2 s) or scipy (see `njit`).
+Compiled with numba (docs/performance.md: why numba). `advance` is built ahead of time by
+sled_ros.model.warmup into an extension module that a process loads without numba; where
+that build is missing or older than this source, numba compiles the kernels when one is first
+called. The matrices, constants and packing here serve `sled modes` and `sled analyze`, which
+load neither numba nor scipy (see `njit`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import sys
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
@@ -60,7 +68,8 @@ class _Kernel:
         self.fn, self.options = fn, options
 
     def __call__(self, *args):
-        return _compiled()[self.fn.__name__](*args)
+        built = _ahead_of_time() if self.fn.__name__ == 'advance' else None
+        return (built or _compiled()[self.fn.__name__])(*args)
 
 
 def njit(**options):
@@ -77,6 +86,38 @@ def _compiled() -> dict:
         if isinstance(value, _Kernel):
             names[name] = numba.njit(**value.options)(value.fn)
     return names
+
+
+# `advance` as the ahead-of-time build exports it: C-contiguous float64 arrays, except counts
+ADVANCE_SIGNATURE = ('UniTuple(i8, 2)(f8[::1], f8[::1], i8, i8, f8, i8, f8[::1], f8[:, ::1], f8[:, ::1], '
+                     'f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], i8[::1], f8[::1])')
+JIT_ONLY = 'SLED_ROS_JIT'  # set (to 1) in the environment: always numba's compiler, never the build
+
+
+def ahead_of_time_module() -> tuple[str, Path]:
+    """(module name, file) of the ahead-of-time build of this source: named by a hash of the
+    source, numpy's version and the interpreter's (a build of other code is never loaded), in
+    numba's cache directory (NUMBA_CACHE_DIR, else __pycache__ beside this file)."""
+    key = hashlib.sha256(Path(__file__).read_bytes())
+    key.update(f'{np.__version__} {sys.version} {ADVANCE_SIGNATURE}'.encode())
+    name = f'sled_kernel_{key.hexdigest()[:16]}'
+    folder = Path(os.environ.get('NUMBA_CACHE_DIR') or Path(__file__).parent / '__pycache__')
+    return name, folder / (name + importlib.machinery.EXTENSION_SUFFIXES[0])
+
+
+def _ahead_of_time():
+    """The built `advance`, put in place of the kernel, or None (no build of this source, or
+    SLED_ROS_JIT set)."""
+    if os.environ.get(JIT_ONLY):
+        return None
+    name, path = ahead_of_time_module()
+    if not path.is_file():
+        return None
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    module = importlib.util.module_from_spec(importlib.util.spec_from_file_location(name, path, loader=loader))
+    loader.exec_module(module)
+    globals()['advance'] = module.advance
+    return module.advance
 
 # ---- packed parameter vector (built by pack_parameters) -------------------------------
 (P_INV_M, P_INV_IZ, P_M, P_L1, P_L2, P_L3, P_HALF_D, P_YB, P_NB, P_NR, P_DRAG, P_KF, P_KR,
@@ -154,17 +195,49 @@ def vertical_state_space(cfg: Mapping) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+def expm(a: np.ndarray) -> np.ndarray:
+    """The matrix exponential, by scaling and squaring a Taylor series (numpy only: importing
+    scipy.linalg costs `sled run` 0.13 s). The matrix is first balanced, B = D^-1 A D with D
+    diagonal powers of two (exact), so that a row and its column weigh the same (the vertical
+    model's positions and rates differ in scale by its frequencies); B is halved until its
+    1-norm is at most 1/4, where 18 terms leave an error below 1e-26 of it, the series is
+    squared back, and exp(A) = D exp(B) D^-1."""
+    b, d = np.array(a, dtype=float), np.ones(len(a))
+    for _ in range(20):
+        changed = False
+        for i in range(len(b)):
+            column, row = np.abs(b[:, i]).sum() - abs(b[i, i]), np.abs(b[i, :]).sum() - abs(b[i, i])
+            if column > 0 and row > 0:
+                f = 2.0 ** round(0.5 * np.log2(row / column))
+                if f != 1.0:
+                    b[:, i] *= f
+                    b[i, :] /= f
+                    d[i] *= f
+                    changed = True
+        if not changed:
+            break
+    norm = np.abs(b).sum(axis=0).max()
+    squarings = int(np.ceil(np.log2(norm / 0.25))) if norm > 0.25 else 0
+    scaled = b / 2.0**squarings
+    term = out = np.eye(len(b))
+    for k in range(1, 19):
+        term = term @ scaled / k
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out * d[:, None] / d[None, :]
+
+
 def vertical_transition(cfg: Mapping, h: float) -> np.ndarray:
     """Exact discretization over a step h with the input linear in time (first-order hold):
     x(t + h) = Phi x(t) + G0 u(t) + G1 u(t + h). Returned stacked as [Phi | G0 | G1] (8 x 12)."""
-    import scipy.linalg  # here: numba's kernels load it too, but `sled modes` needs neither
     a, b = vertical_state_space(cfg)
     # expm of [[A h, B h, 0], [0, 0, I], [0, 0, 0]] gives Phi, Gamma1 and Gamma2 (Van Loan)
     big = np.zeros((12, 12))
     big[:8, :8] = a * h
     big[:8, 8:10] = b * h
     big[8:10, 10:12] = np.eye(2)
-    e = scipy.linalg.expm(big)
+    e = expm(big)
     phi, gamma1, gamma2 = e[:8, :8], e[:8, 8:10], e[:8, 10:12]
     return np.hstack([phi, gamma1 - gamma2, gamma2])
 

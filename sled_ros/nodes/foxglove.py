@@ -22,7 +22,7 @@ import threading
 import foxglove
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from ..telemetry import cdr, topics
+from ..telemetry import topics, typestore
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
@@ -32,7 +32,7 @@ VIEW_DEPTH = 1000  # history of each subscription (1 s of samples at 1 kHz)
 
 def schema(msgtype: str) -> foxglove.Schema:
     """The message definition of msgtype with every type it uses, as rosbag2 writes it."""
-    text, _ = cdr.TYPESTORE.generate_msgdef(msgtype, ros_version=2)
+    text, _ = typestore.for_type(msgtype).generate_msgdef(msgtype, ros_version=2)
     return foxglove.Schema(name=msgtype, encoding='ros2msg', data=text.encode())
 
 

@@ -14,13 +14,12 @@ from __future__ import annotations
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
 
 from ..model.channels import JOINT_FIELDS, joints_for
 from ..model.dynamics import CH
 from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TOPIC_TYPES, TRACK_FRAME, imu_topic
+from .typestore import TYPESTORE, for_type
 
-TYPESTORE = get_typestore(Stores.ROS2_KILTED)
 T = TYPESTORE.types
 
 
@@ -339,4 +338,5 @@ def stamp_ns(stamp) -> int:
 
 def deserialize(raw: bytes, topic_or_type: str):
     """A message of a project topic (or of a 'pkg/msg/Type'), deserialized by rosbags."""
-    return TYPESTORE.deserialize_cdr(raw, TOPIC_TYPES.get(topic_or_type, topic_or_type))
+    msgtype = TOPIC_TYPES.get(topic_or_type, topic_or_type)
+    return for_type(msgtype).deserialize_cdr(raw, msgtype)
