@@ -31,7 +31,7 @@ KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model
           f'Simulation(load_config({CONFIG!r})).advance(1)')
 TYPESTORE = 'import numpy; import sled_ros.telemetry.typestore'
 PYPLOT = "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
-FIRST_SAMPLE_TARGET_S = 1.5  # set after measuring (docs/performance.md)
+FIRST_SAMPLE_TARGET_S = 1.0  # set after measuring (docs/performance.md)
 
 
 def timed(argv, env, runs: int, before=None) -> list[float]:
@@ -134,12 +134,12 @@ def main():
         run_times = timed([sled, 'run', '--config', CONFIG, '--out', str(out)], env, runs, before=fresh_out)
         rows.append(row('sled run of the reference configuration (bag and report)', run_times, 0.5))
         rows.append(row('  floor: the integrator\'s first call in a fresh process',
-                        timed([sys.executable, '-c', KERNEL], env, runs), None))
+                        timed([sys.executable, '-P', '-c', KERNEL], env, runs), None))
         rows.append(row('  the same with numba\'s compiler (no ahead-of-time build)',
-                        timed([sys.executable, '-c', KERNEL], dict(env, **{JIT_ONLY: '1'}), runs), None))
+                        timed([sys.executable, '-P', '-c', KERNEL], dict(env, **{JIT_ONLY: '1'}), runs), None))
         rows.append(row('sled analyze of that bag', timed([sled, 'analyze', str(out)], env, runs), 0.5))
         rows.append(row('  floor: numpy and the project\'s type store (the codecs\' layouts)',
-                        timed([sys.executable, '-c', TYPESTORE], env, runs), None))
+                        timed([sys.executable, '-P', '-c', TYPESTORE], env, runs), None))
         png = Path(tmp) / 'run.png'
         rows.append(row('sled analyze --plot', timed([sled, 'analyze', str(out), '--plot', str(png)], env, runs), 1.0))
         rows.append(row('  floor: matplotlib\'s pyplot imported', timed([sys.executable, '-c', PYPLOT], env, runs), None))
