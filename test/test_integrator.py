@@ -359,9 +359,21 @@ SAME_RUN = dict(STRAIGHT, **{'wind.force': 2000.0, 'initial.y': 2e-4, 'initial.z
 NUMBA_RUN = '''
 import sys
 import numpy as np
-from sled_ros.model import Simulation
+from sled_ros.model import Simulation, dynamics
 np.save(sys.argv[1], Simulation({overrides!r}, model='both').run().data)
+print(type(dynamics.advance).__module__)
 '''
+
+
+@pytest.fixture(scope='module')
+def numbas_run(tmp_path_factory):
+    """(samples, the module of the kernel that made them) of SAME_RUN in a process told to use
+    numba's compiler (SLED_ROS_JIT)."""
+    out = tmp_path_factory.mktemp('jit') / 'numba.npy'
+    env = dict(os.environ, **{dynamics.JIT_ONLY: '1'})
+    done = subprocess.run([sys.executable, '-P', '-c', NUMBA_RUN.format(overrides=SAME_RUN), str(out)],
+                          env=env, check=True, timeout=300, capture_output=True, text=True)
+    return np.load(out), done.stdout.strip()
 
 
 def test_the_set_up_built_the_integrator_ahead_of_time():
@@ -373,13 +385,13 @@ def test_a_run_uses_the_ahead_of_time_build():
     assert dynamics.advance.__module__ == dynamics.ahead_of_time_module()[0]
 
 
-def test_the_build_and_numbas_compiler_give_the_same_samples(tmp_path):
+def test_sled_ros_jit_asks_for_numbas_compiler(numbas_run):
+    assert numbas_run[1].startswith('numba')
+
+
+def test_the_build_and_numbas_compiler_give_the_same_samples(numbas_run):
     """Bit for bit, with contacts located and both models: one source, two compilers."""
-    built = Simulation(SAME_RUN, model='both').run().data
-    env = dict(os.environ, **{dynamics.JIT_ONLY: '1'})
-    subprocess.run([sys.executable, '-P', '-c', NUMBA_RUN.format(overrides=SAME_RUN), str(tmp_path / 'numba.npy')],
-                   env=env, check=True, timeout=300)
-    assert np.array_equal(np.load(tmp_path / 'numba.npy'), built)
+    assert np.array_equal(numbas_run[0], Simulation(SAME_RUN, model='both').run().data)
 
 
 @pytest.mark.parametrize('step', [1e-4, 5e-4, 2e-3])

@@ -106,16 +106,19 @@ def ahead_of_time_module() -> tuple[str, Path]:
 
 
 def _ahead_of_time():
-    """The built `advance`, put in place of the kernel, or None (no build of this source, or
-    SLED_ROS_JIT set)."""
+    """The built `advance`, put in place of the kernel, or None (no build of this source, one
+    that does not load, or SLED_ROS_JIT set)."""
     if os.environ.get(JIT_ONLY):
         return None
     name, path = ahead_of_time_module()
     if not path.is_file():
         return None
     loader = importlib.machinery.ExtensionFileLoader(name, str(path))
-    module = importlib.util.module_from_spec(importlib.util.spec_from_file_location(name, path, loader=loader))
-    loader.exec_module(module)
+    try:
+        module = importlib.util.module_from_spec(importlib.util.spec_from_file_location(name, path, loader=loader))
+        loader.exec_module(module)
+    except ImportError:  # a file cut short, say: numba's compiler is as good, only slower to load
+        return None
     globals()['advance'] = module.advance
     return module.advance
 
