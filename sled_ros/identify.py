@@ -20,9 +20,10 @@ tell from the best.
 
 The rails: a surveyed rail (`rail.file`) is the run's; a generated one (`rail.seed`) is one
 realisation of the nominal file's statistics, not the track's, so by default the fit is on
-straight rails with the roughness left as a disturbance (`rail_from_seed` says the generated
-rail is the run's: a run of this emulator from the same file). Fitting another realisation adds a
-wrong forcing as large as the true one.
+straight rails with each slipper's force the one expected over its rail's offsets (the dead
+zone blurred by the rail's RMS, `rail_blur`), the rest of the roughness left as a disturbance
+(`rail_from_seed` says the generated rail is the run's: a run of this emulator from the same
+file). Fitting another realisation adds a wrong forcing as large as the true one.
 """
 
 from __future__ import annotations
@@ -89,12 +90,12 @@ class WindowModel:
     """
 
     def __init__(self, cfg: Mapping[str, Any], measured: np.ndarray, positions: np.ndarray, rate_hz: float,
-                 fit: Sequence[str], starts: Sequence[int] | None = None):
+                 fit: Sequence[str], starts: Sequence[int] | None = None, blur: tuple[float, float] = (0.0, 0.0)):
         self.cfg, self.fit = resolve(cfg), list(fit)
         self.measured, self.positions, self.rate_hz = measured, positions, rate_hz
         self.length, self.settle = int(round(WINDOW_S * rate_hz)), int(round(SETTLE_S * rate_hz))
         self.starts = list(starts) if starts is not None else choose_windows(measured, self.length)
-        self.sim = Simulation(self.cfg, model='lateral', rate_hz=rate_hz)
+        self.sim = Simulation(self.cfg, model='lateral', rate_hz=rate_hz, contact_blur=blur)
         self._rest = self.sim.snapshot()
         # a window at t = 0 starts from the run's initial state, known: the one absolute position
         # of a run on straight rails (there a common shift of y and both plays changes nothing else)
@@ -214,7 +215,7 @@ def fit_from(problem: Mapping[str, Any], theta0: Sequence[float]) -> dict[str, A
     """One joint fit from `theta0` (run by a worker): the optimum's x, cost, Jacobian and residuals."""
     from scipy.optimize import least_squares
     model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
-                        problem['fit'], problem['starts'])
+                        problem['fit'], problem['starts'], problem.get('blur', (0.0, 0.0)))
     theta0 = np.asarray(theta0, dtype=float)
     states = model.initial_states(theta0)
     x = model.unknowns(theta0, states)
@@ -244,8 +245,9 @@ def contact_sides(model: WindowModel, x: np.ndarray) -> dict[str, int]:
         e = {i: block[f'e{i}'] for i in (1, 2, 3, 4)}  # slippers 1, 3 on the left rail, 2, 4 on the right
         counts['slipper.play_outer'] += int(sum(np.sum(e[i] > p_out) for i in (1, 3)) + sum(np.sum(e[i] < -p_out) for i in (2, 4)))
         counts['slipper.play_inner'] += int(sum(np.sum(e[i] < -p_in) for i in (1, 3)) + sum(np.sum(e[i] > p_in) for i in (2, 4)))
-        counts['slipper.front.stiffness'] += int(np.sum(block['s1'] != 0) + np.sum(block['s2'] != 0))
-        counts['slipper.rear.stiffness'] += int(np.sum(block['s3'] != 0) + np.sum(block['s4'] != 0))
+        beyond = {i: (e[i] > p_out) | (e[i] < -p_in) if i in (1, 3) else (e[i] > p_in) | (e[i] < -p_out) for i in e}
+        counts['slipper.front.stiffness'] += int(np.sum(beyond[1]) + np.sum(beyond[2]))
+        counts['slipper.rear.stiffness'] += int(np.sum(beyond[3]) + np.sum(beyond[4]))
     return counts
 
 
@@ -289,7 +291,8 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     rail_from_seed : bool
         The nominal file's generated rail (`rail.seed`) is the run's (a run of this emulator from
         the same file). Otherwise a generated rail is not taken for the track's: the fit is on
-        straight rails. A surveyed rail (`rail.file`) is always used.
+        straight rails, each slipper's force averaged over its rail's RMS offset (`rail_blur`).
+        A surveyed rail (`rail.file`) is always used.
 
     Returns
     -------
@@ -369,7 +372,8 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
                           'beyond twice the noise: does a slipper touch the rail?)')
     unknown_rail = rail_unknown(cfg, rail_from_seed)
     model_cfg = resolve({**cfg, 'rail.amplitude': 0.0}) if unknown_rail else dict(cfg)
-    return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'fit': list(fit), 'measured': measured,
+    return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'blur': rail_blur(cfg) if unknown_rail else (0.0, 0.0),
+            'fit': list(fit), 'measured': measured,
             'positions': positions, 'rate_hz': rate_hz,
             'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance}
 
@@ -416,6 +420,13 @@ def _result(problem, best, fits, seconds) -> Identification:
         reach = np.minimum(Z95 * sd[:p], MAX_LOG_REACH)  # an unconstrained parameter: a finite, very wide interval
         low = np.minimum(low, nominal * np.exp(theta[:p] - reach))
         high = np.maximum(high, nominal * np.exp(theta[:p] + reach))
+    if problem['unknown_rail'] and {'slipper.play_inner', 'slipper.play_outer'} <= set(fit):
+        # which gap is the inner one only the rails' spread tells (the blurred model), and the
+        # run's own rails, one realisation, may tell it the other way: each play's interval
+        # spans both plays'
+        i, o = fit.index('slipper.play_inner'), fit.index('slipper.play_outer')
+        low[i] = low[o] = min(low[i], low[o])
+        high[i] = high[o] = max(high[i], high[o])
     warnings = []
     estimates = {}
     for i, name in enumerate(fit):
@@ -432,7 +443,8 @@ def _result(problem, best, fits, seconds) -> Identification:
                                                  if _straight(cfg) else ''))
     if problem['unknown_rail']:
         warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
-                        'rails, the roughness left as a disturbance; which play is the inner one is not told apart, '
+                        'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
+                        'as a disturbance; which play is the inner one is not told apart, '
                         'and a survey of the rails (rail.file) would pin the plays down')
     excess = float(np.mean(residual**2)) / problem['noise_variance']
     if excess > NOISE_EXCESS:
@@ -482,3 +494,11 @@ def _straight(cfg: Mapping[str, Any]) -> bool:
 def rail_unknown(cfg: Mapping[str, Any], rail_from_seed: bool = False) -> bool:
     """Whether the nominal file's rails are a generated realisation that is not the run's."""
     return not rail_from_seed and not cfg['rail.file'] and cfg['rail.amplitude'] > 0
+
+
+def rail_blur(cfg: Mapping[str, Any]) -> tuple[float, float]:
+    """The standard deviations of the left and right rails' offsets under a slipper, from the
+    nominal file's statistics (each generated rail is scaled to its RMS: rail.amplitude, and
+    right_ratio times it on the right) [m]: on rails it does not know, the model's slipper
+    forces are those expected over that distribution (Simulation's contact_blur)."""
+    return cfg['rail.amplitude'], cfg['rail.amplitude'] * cfg['rail.right_ratio']

@@ -125,6 +125,13 @@ def test_a_generated_rail_is_not_taken_for_the_tracks_and_the_warning_says_so(un
     assert any('rail.seed' in w and 'straight rails' in w for w in result['warnings'])
 
 
+@pytest.mark.parametrize('side, sigma', [(0, 2e-4), (1, 3e-4)])
+def test_on_unknown_rails_each_slipper_is_blurred_by_its_rails_rms(side, sigma):
+    """Left: rail.amplitude; right: right_ratio times it (the generated rails' RMS)."""
+    from sled_ros.identify import rail_blur
+    assert rail_blur(resolve({'rail.amplitude': 2e-4, 'rail.right_ratio': 1.5}))[side] == pytest.approx(sigma)
+
+
 @pytest.mark.parametrize('rails, told, unknown', [({'rail.seed': 7}, False, True), ({'rail.seed': 7}, True, False),
                                                   ({'rail.amplitude': 0.0}, False, False)])
 def test_a_generated_rail_is_unknown_unless_told_straight_rails_are_known(rails, told, unknown):

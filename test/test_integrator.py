@@ -403,3 +403,33 @@ def test_the_vertical_transition_is_scipys_matrix_exponential(step):
     big[:8, :8], big[:8, 8:10], big[8:10, 10:12] = a * step, b * step, np.eye(2)
     reference = scipy.linalg.expm(big)
     assert np.abs(dynamics.expm(big) - reference).max() < 1e-12 * np.abs(reference).max()
+
+
+# ---- the identifier's model of rails it does not know (Simulation's contact_blur) ------
+BLUR_LEFT, BLUR_RIGHT = 1e-4, 2.5e-4  # [m]
+UNEVEN = dict(STRAIGHT, **{'slipper.play_inner': 5e-4, 'slipper.play_outer': 9e-4})
+
+
+def averaged_dead_zone(e, lower, upper, sigma):
+    """E[dz(e - r)], r ~ N(0, sigma^2), by quadrature over +-10 sigma."""
+    r = np.linspace(-10 * sigma, 10 * sigma, 200_001)
+    x = e - r
+    dz = np.where(x > upper, x - upper, np.where(x < -lower, x + lower, 0.0))
+    density = np.exp(-0.5 * (r / sigma) ** 2) / (sigma * np.sqrt(2 * np.pi))
+    return np.trapezoid(dz * density, r)
+
+
+@pytest.mark.parametrize('offset', [0.0, 4e-4, 8.5e-4, 1.2e-3, -6e-4, -1e-3])
+@pytest.mark.parametrize('slipper', [1, 2, 3, 4])
+def test_a_blurred_slipper_pushes_with_the_force_expected_over_its_rails_offsets(offset, slipper):
+    """At t = 0 (psi 0, straight rails) every slipper's displacement is initial.y; its force is
+    -k E[dz(y - r)] over a normal offset r of its rail's standard deviation, the dead zone's
+    edges mirrored left to right (docs/model.md A)."""
+    cfg = dict(UNEVEN, **{'initial.y': offset})
+    block = Simulation(cfg, model='lateral', contact_blur=(BLUR_LEFT, BLUR_RIGHT)).advance(1)
+    p_in, p_out = cfg['slipper.play_inner'], cfg['slipper.play_outer']
+    left = slipper in (1, 3)
+    k = defaults()['slipper.front.stiffness' if slipper < 3 else 'slipper.rear.stiffness']
+    expected = -k * averaged_dead_zone(offset, p_in if left else p_out, p_out if left else p_in,
+                                       BLUR_LEFT if left else BLUR_RIGHT)
+    assert block[f's{slipper}'][0] == pytest.approx(expected, rel=1e-6, abs=1e-9)

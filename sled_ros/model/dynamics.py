@@ -7,6 +7,8 @@ A. Lateral/yaw (Brauns & Melkus 1961, docs/model.md part A), state (y, psi, ydot
     e3 = y - l2 sin psi - (D/2)(1 - cos psi) - r1(x - l2)      left rear
     e4 = y - l2 sin psi + (D/2)(1 - cos psi) - r2(x - l2)      right rear
     S_i = -k_i dz(e_i),  dz = dead zone: e - upper above upper, e + lower below -lower, else 0
+          (or, for the identifier on rails it does not know, E[dz(e_i - r)] over a normal rail
+          offset r of each rail's RMS: `_blurred_spring`, P_BLUR_LEFT and _RIGHT)
           the gaps mirrored left to right: left slippers (1, 3) lower = p_in, upper = p_out,
           right slippers (2, 4) lower = p_out, upper = p_in (inner play toward the track centre)
     Y = q D^2 c_y_beta beta,  N = q D^3 (c_n_beta beta + c_n_r psidot D / U),  beta = psi - ydot / U
@@ -51,6 +53,7 @@ from __future__ import annotations
 import hashlib
 import importlib.machinery
 import importlib.util
+import math
 import os
 import sys
 from pathlib import Path
@@ -126,8 +129,8 @@ def _ahead_of_time():
 (P_INV_M, P_INV_IZ, P_M, P_L1, P_L2, P_L3, P_HALF_D, P_YB, P_NB, P_NR, P_DRAG, P_KF, P_KR,
  P_PIN, P_POUT, P_WIND, P_GUST_A, P_GUST_T0, P_GUST_T, P_SMALL, P_MAX_ANGLE, P_MAX_DISP,
  P_VL1, P_VL2, P_KT, P_RAIL_X0, P_RAIL_INV_DX, P_RAIL_N, P_N_BREAKS, P_MODEL, P_WIND_X,
- P_RTOL, P_H_MAX) = range(33)
-N_PARAMS = 33
+ P_RTOL, P_H_MAX, P_BLUR_LEFT, P_BLUR_RIGHT) = range(35)
+N_PARAMS = 35
 # Sizes of the rail and profile arrays live in p: a compiled helper that reads an array
 # argument's shape costs ~40 ns per call (numba reference counting), too much in the loop.
 LATERAL, VERTICAL = 1, 2  # bits of P_MODEL
@@ -246,9 +249,11 @@ def vertical_transition(cfg: Mapping, h: float) -> np.ndarray:
 
 
 def pack_parameters(cfg: Mapping, model_bits: int, rails: np.ndarray, rail_x0: float, rail_dx: float,
-                    segs: np.ndarray) -> np.ndarray:
+                    segs: np.ndarray, blur: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
     """The parameter vector the compiled kernels read, from a complete configuration
-    (rails: the rail profiles as rows, segs: the profile breakpoints as columns)."""
+    (rails: the rail profiles as rows, segs: the profile breakpoints as columns; blur: the
+    standard deviations [m] of the left and right rails' offsets that the slipper forces are
+    averaged over, both 0 for the sharp dead zone, Simulation.contact_blur)."""
     p = np.zeros(N_PARAMS)
     rho, d = cfg['aero.rho'], cfg['lateral.gauge']
     p[P_M] = cfg['lateral.mass']
@@ -273,6 +278,7 @@ def pack_parameters(cfg: Mapping, model_bits: int, rails: np.ndarray, rail_x0: f
     p[P_N_BREAKS] = segs.shape[1]
     p[P_MODEL] = model_bits
     p[P_RTOL], p[P_H_MAX] = cfg['integration.rtol'], cfg['integration.step']
+    p[P_BLUR_LEFT], p[P_BLUR_RIGHT] = blur
     return p
 
 
@@ -366,6 +372,42 @@ def _spring(e, mode, lower, upper):
     return 0.0
 
 
+# E[(X - c)+] for X ~ N(e, sigma^2) is sigma g((e - c) / sigma), g(a) = a Phi(a) + phi(a) (g' = Phi):
+# tabulated for the kernel on [-8, 8] (below, g < 1e-16; above, g = a within 1e-16), a cubic
+# Hermite between nodes 1/128 apart (error below 4e-12), because erfc and exp at every
+# evaluation made the blurred model three times slower
+G_MIN, G_STEP, G_INTERVALS = -8.0, 1.0 / 128.0, 2048
+_G_NODES = G_MIN + G_STEP * np.arange(G_INTERVALS + 1)
+G_SLOPE = np.array([0.5 * math.erfc(-a / math.sqrt(2.0)) for a in _G_NODES])
+G_VALUE = _G_NODES * G_SLOPE + np.exp(-0.5 * _G_NODES**2) / math.sqrt(2.0 * math.pi)
+
+
+@njit(**HELPER)
+def _g(a):
+    """a Phi(a) + phi(a), from the table."""
+    if a <= G_MIN:
+        return 0.0
+    s = (a - G_MIN) / G_STEP
+    i = int(s)
+    if i >= G_INTERVALS:
+        return a
+    t = s - i
+    u = 1.0 - t
+    return ((1.0 + 2.0 * t) * u * u * G_VALUE[i] + t * u * u * G_STEP * G_SLOPE[i]
+            + t * t * (3.0 - 2.0 * t) * G_VALUE[i + 1] - t * t * u * G_STEP * G_SLOPE[i + 1])
+
+
+@njit(**HELPER)
+def _blurred_spring(e, lower, upper, sigma):
+    """The dead zone's deflection expected when the rail under the slipper is offset by a
+    normal variable of standard deviation sigma [m] (the identifier's model of a rail it does
+    not know): E[dz(e - r)] = E[(X - upper)+] - E[(-lower - X)+], X ~ N(e, sigma^2), each
+    sigma g(.) (above). sigma 0: the sharp dead zone (a rail that is straight)."""
+    if sigma <= 0.0:
+        return e - upper if e > upper else (e + lower if e < -lower else 0.0)
+    return sigma * (_g((e - upper) / sigma) - _g((-lower - e) / sigma))
+
+
 @njit(**HELPER, inline='always')
 def _lateral(t, y, psi, yd, psid, modes, p, segs, rails):
     """The lateral equations of motion at (t, state), the slippers in contact modes `modes`.
@@ -388,10 +430,16 @@ def _lateral(t, y, psi, yd, psid, modes, p, segs, rails):
     e1, e2 = front - bow - r1f, front + bow - r2f
     e3, e4 = rear - bow - r1r, rear + bow - r2r
     p_in, p_out = p[P_PIN], p[P_POUT]  # left slippers (lower, upper) = (p_in, p_out); right mirrored
-    s1 = -p[P_KF] * _spring(e1, modes[0], p_in, p_out)
-    s2 = -p[P_KF] * _spring(e2, modes[1], p_out, p_in)
-    s3 = -p[P_KR] * _spring(e3, modes[2], p_in, p_out)
-    s4 = -p[P_KR] * _spring(e4, modes[3], p_out, p_in)
+    if p[P_BLUR_LEFT] > 0.0 or p[P_BLUR_RIGHT] > 0.0:  # the force expected over the rails' distribution
+        s1 = -p[P_KF] * _blurred_spring(e1, p_in, p_out, p[P_BLUR_LEFT])
+        s2 = -p[P_KF] * _blurred_spring(e2, p_out, p_in, p[P_BLUR_RIGHT])
+        s3 = -p[P_KR] * _blurred_spring(e3, p_in, p_out, p[P_BLUR_LEFT])
+        s4 = -p[P_KR] * _blurred_spring(e4, p_out, p_in, p[P_BLUR_RIGHT])
+    else:
+        s1 = -p[P_KF] * _spring(e1, modes[0], p_in, p_out)
+        s2 = -p[P_KF] * _spring(e2, modes[1], p_out, p_in)
+        s3 = -p[P_KR] * _spring(e3, modes[2], p_in, p_out)
+        s4 = -p[P_KR] * _spring(e4, modes[3], p_out, p_in)
     u2beta = u * u * psi - u * yd  # U^2 beta
     thrust = p[P_M] * a + p[P_DRAG] * u * u
     wind = p[P_WIND]
@@ -561,7 +609,8 @@ def _lateral_to(t, t_end, lat, d, modes, p, segs, rails, counts, ctl):
     """
     s = (lat[0], lat[1], lat[2], lat[3])
     rtol, h_max = p[P_RTOL], p[P_H_MAX]
-    locate = p[P_PIN] > 0.0 or p[P_POUT] > 0.0
+    # a blurred dead zone (P_BLUR_*) is smooth: no contact changes to locate
+    locate = (p[P_PIN] > 0.0 or p[P_POUT] > 0.0) and p[P_BLUR_LEFT] == 0.0 and p[P_BLUR_RIGHT] == 0.0
     on_edge, on_side, events = -1, 0, 0
     while t < t_end:
         h_try = h_max if rtol == 0.0 else min(ctl[0], h_max)

@@ -47,7 +47,7 @@ class Block:
 
 class Simulation:
     def __init__(self, cfg: Mapping[str, Any] | None = None, model: str = channels.DEFAULT_MODEL,
-                 rate_hz: float = channels.DEFAULT_RATE_HZ):
+                 rate_hz: float = channels.DEFAULT_RATE_HZ, contact_blur: tuple[float, float] = (0.0, 0.0)):
         if model not in MODELS:
             raise ValueError(f'model must be one of {", ".join(MODELS)}, not {model!r}')
         if not (math.isfinite(rate_hz) and 0 < rate_hz <= channels.MAX_RATE_HZ):
@@ -55,6 +55,9 @@ class Simulation:
         self.cfg = resolve(cfg)
         self.model = model
         self.rate_hz = float(rate_hz)
+        # the identifier's model of rails it does not know: each slipper's force averaged over its
+        # rail's offset, normal with these standard deviations (left, right) [m]; 0, 0: sharp
+        self.contact_blur = tuple(float(s) for s in contact_blur)
         self.profile = VelocityProfile.from_config(self.cfg)
         reach = max(self.cfg['lateral.l_front'], self.cfg['lateral.l_rear'],
                     abs(self.cfg['vertical.a1'] - self.cfg['vertical.e1']),
@@ -79,7 +82,8 @@ class Simulation:
 
     def _pack(self):
         """Derive what the kernels read from self.cfg (again after a live change)."""
-        self.p = dyn.pack_parameters(self.cfg, MODELS[self.model], self.rails, self.rail.x0, self.rail.dx, self.segs)
+        self.p = dyn.pack_parameters(self.cfg, MODELS[self.model], self.rails, self.rail.x0, self.rail.dx, self.segs,
+                                     self.contact_blur)
         interval = 1.0 / self.rate_hz
         self.n_vsub = max(1, math.ceil(interval / self.cfg['integration.vertical_step'] - 1e-9))
         self.transition = dyn.vertical_transition(self.cfg, interval / self.n_vsub)
