@@ -31,7 +31,7 @@ KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model
           f'Simulation(load_config({CONFIG!r})).advance(1)')
 TYPESTORE = 'import numpy; import sled_ros.telemetry.typestore'
 PYPLOT = "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
-FIRST_SAMPLE_TARGET_S = 1.0  # set after measuring (docs/performance.md)
+FIRST_SAMPLE_TARGET_S = 1.5  # set after measuring (docs/performance.md)
 
 
 def timed(argv, env, runs: int, before=None) -> list[float]:

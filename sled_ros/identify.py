@@ -215,7 +215,7 @@ def fit_from(problem: Mapping[str, Any], theta0: Sequence[float]) -> dict[str, A
     """One joint fit from `theta0` (run by a worker): the optimum's x, cost, Jacobian and residuals."""
     from scipy.optimize import least_squares
     model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
-                        problem['fit'], problem['starts'], problem.get('blur', (0.0, 0.0)))
+                        problem['fit'], problem['starts'], problem['blur'])
     theta0 = np.asarray(theta0, dtype=float)
     states = model.initial_states(theta0)
     x = model.unknowns(theta0, states)
@@ -243,11 +243,12 @@ def contact_sides(model: WindowModel, x: np.ndarray) -> dict[str, int]:
     for j, state in enumerate(model.states(x)):
         block = model.block(model.starts[j], state)
         e = {i: block[f'e{i}'] for i in (1, 2, 3, 4)}  # slippers 1, 3 on the left rail, 2, 4 on the right
-        counts['slipper.play_outer'] += int(sum(np.sum(e[i] > p_out) for i in (1, 3)) + sum(np.sum(e[i] < -p_out) for i in (2, 4)))
-        counts['slipper.play_inner'] += int(sum(np.sum(e[i] < -p_in) for i in (1, 3)) + sum(np.sum(e[i] > p_in) for i in (2, 4)))
-        beyond = {i: (e[i] > p_out) | (e[i] < -p_in) if i in (1, 3) else (e[i] > p_in) | (e[i] < -p_out) for i in e}
-        counts['slipper.front.stiffness'] += int(np.sum(beyond[1]) + np.sum(beyond[2]))
-        counts['slipper.rear.stiffness'] += int(np.sum(beyond[3]) + np.sum(beyond[4]))
+        outer = {i: e[i] > p_out if i in (1, 3) else e[i] < -p_out for i in e}  # that gap closed
+        inner = {i: e[i] < -p_in if i in (1, 3) else e[i] > p_in for i in e}
+        counts['slipper.play_outer'] += int(sum(np.sum(outer[i]) for i in e))
+        counts['slipper.play_inner'] += int(sum(np.sum(inner[i]) for i in e))
+        counts['slipper.front.stiffness'] += int(sum(np.sum(outer[i] | inner[i]) for i in (1, 2)))
+        counts['slipper.rear.stiffness'] += int(sum(np.sum(outer[i] | inner[i]) for i in (3, 4)))
     return counts
 
 

@@ -22,18 +22,15 @@
     </transport_descriptors>
     <!-- A participant that is gone without saying so (a SIGKILLed subscriber) is dropped when
          its lease runs out, and only then is its reader no longer waited for: 5 s instead of
-         the default 20 s, so that a killed subscriber holds a time_scale-0 run for at most
-         about 5 s, less than the simulator's stall_s (10 s). Announced every 0.25 s: on the
-         loopback transport a participant that starts is often found only at another's next
-         announcement (the simulator's first sample came at 1.3 s of 1-s announcements, at
-         0.5 to 0.9 s of these; docs/performance.md). -->
+         the default 20 s, announced every second, so that a killed subscriber holds a
+         time_scale-0 run for at most about 5 s, less than the simulator's stall_s (10 s). -->
     <participant profile_name="sled_ros_participant" is_default_profile="true">
       <rtps>
         <!-- sled_ros: loopback transports -->
         <builtin>
           <discovery_config>
             <leaseDuration><sec>5</sec><nanosec>0</nanosec></leaseDuration>
-            <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+            <leaseAnnouncement><sec>1</sec><nanosec>0</nanosec></leaseAnnouncement>
           </discovery_config>
         </builtin>
       </rtps>
