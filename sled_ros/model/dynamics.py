@@ -397,6 +397,12 @@ def _g(a):
             + t * t * (3.0 - 2.0 * t) * G_VALUE[i + 1] - t * t * u * G_STEP * G_SLOPE[i + 1])
 
 
+@njit(**HELPER, inline='always')
+def _blurred(p):
+    """Whether the slipper forces are the blurred dead zone's (Simulation.contact_blur)."""
+    return p[P_BLUR_LEFT] > 0.0 or p[P_BLUR_RIGHT] > 0.0
+
+
 @njit(**HELPER)
 def _blurred_spring(e, lower, upper, sigma):
     """The dead zone's deflection expected when the rail under the slipper is offset by a
@@ -430,7 +436,7 @@ def _lateral(t, y, psi, yd, psid, modes, p, segs, rails):
     e1, e2 = front - bow - r1f, front + bow - r2f
     e3, e4 = rear - bow - r1r, rear + bow - r2r
     p_in, p_out = p[P_PIN], p[P_POUT]  # left slippers (lower, upper) = (p_in, p_out); right mirrored
-    if p[P_BLUR_LEFT] > 0.0 or p[P_BLUR_RIGHT] > 0.0:  # the force expected over the rails' distribution
+    if _blurred(p):  # the force expected over the rails' distribution
         s1 = -p[P_KF] * _blurred_spring(e1, p_in, p_out, p[P_BLUR_LEFT])
         s2 = -p[P_KF] * _blurred_spring(e2, p_out, p_in, p[P_BLUR_RIGHT])
         s3 = -p[P_KR] * _blurred_spring(e3, p_in, p_out, p[P_BLUR_LEFT])
@@ -609,8 +615,7 @@ def _lateral_to(t, t_end, lat, d, modes, p, segs, rails, counts, ctl):
     """
     s = (lat[0], lat[1], lat[2], lat[3])
     rtol, h_max = p[P_RTOL], p[P_H_MAX]
-    # a blurred dead zone (P_BLUR_*) is smooth: no contact changes to locate
-    locate = (p[P_PIN] > 0.0 or p[P_POUT] > 0.0) and p[P_BLUR_LEFT] == 0.0 and p[P_BLUR_RIGHT] == 0.0
+    locate = (p[P_PIN] > 0.0 or p[P_POUT] > 0.0) and not _blurred(p)  # a blurred dead zone is smooth
     on_edge, on_side, events = -1, 0, 0
     while t < t_end:
         h_try = h_max if rtol == 0.0 else min(ctl[0], h_max)

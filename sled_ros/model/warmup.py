@@ -3,7 +3,6 @@ ahead of time (numba.pycc: an extension module a process loads without numba) an
 numba's on-disk cache, the fallback where that build is missing."""
 
 import os
-import shutil
 import tempfile
 import time
 import warnings
@@ -28,9 +27,9 @@ def build_ahead_of_time() -> None:
         cc.compile()
         built = os.path.join(scratch, path.name)
         os.replace(built, path)  # whole or not at all: another process may be loading it
-    for old in path.parent.glob('sled_kernel_*'):
+    for old in path.parent.glob('sled_kernel_*'):  # files only: the scratch folder is tmp*
         if old != path:
-            shutil.rmtree(old) if old.is_dir() else old.unlink()
+            old.unlink()
 
 
 def main() -> None:
