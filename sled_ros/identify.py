@@ -13,10 +13,12 @@ sensor filter. A whole run is too sensitive to be fitted in one piece (on a roug
 chaotic); a tenth of a second from a fitted state is not. Window states start from the previous
 window's end, and the joint fit (scipy's least_squares, a sparse Jacobian: each window's
 residuals depend on its own state and the parameters) starts from several parameter guesses,
-run on the sweep engine (every core, or a Dask cluster); the lowest cost wins. The 95 %
+run on the sweep engine (every core, or a Dask cluster); the starts that end near the best go
+on, each window's state fitted again before each pass, and the lowest cost wins. The 95 %
 intervals come from the cost's curvature at the optimum, with the residual variance and its
-correlation (the filter's) measured from the residuals, and span every optimum the data cannot
-tell from the best.
+correlation (the filter's) measured from the residuals, or from the windows' own spread (a
+sandwich) where that is wider; they span every optimum the data cannot tell from the best, and
+near equal plays, where the curvature says nothing, they are profiled.
 
 The rails: a surveyed rail (`rail.file`) is the run's; a generated one (`rail.seed`) is one
 realisation of the nominal file's statistics, not the track's, so by default the fit is on
@@ -45,6 +47,12 @@ MAX_WINDOWS = 24  # consecutive windows fitted: the 2.4 s of the run with the mo
 MOTION_FACTOR = 2.0  # a window is fitted if its RMS exceeds the noise's by this factor
 MIN_WINDOWS = 2
 JOINT_NFEV = 100  # evaluations of a joint fit's pass at most: a start that has not settled by then wanders
+FIRST_PASSES = 1  # joint fits of each start
+POLISH_PASSES = 4  # joint fits more, at most, for the starts that end near the best (POLISH_WITHIN times its cost)
+POLISH_WITHIN = 1.5
+SETTLED = 1e-4  # a pass that lowers the cost by less than this fraction ends a fit
+PROFILE_STEP = 0.02  # a profiled interval's first step from the optimum, in theta (2 %)
+PROFILE_HALVINGS = 3
 LOW, HIGH = 0.75, 1.3  # the joint fit starts from the nominal values and from these times them (start_points)
 CHI2_95 = {1: 3.841, 2: 5.991, 3: 7.815, 4: 9.488, 5: 11.07, 6: 12.59, 7: 14.07, 8: 15.51}  # chi-square 95 % points
 NOISE_EXCESS = 4.0  # a fit whose residual variance passes the noise's by this factor is suspect
@@ -161,24 +169,27 @@ class WindowModel:
         self.set_parameters(x[:len(self.fit)])
         return np.concatenate([self.window_residual(j, s) for j, s in enumerate(self.states(x))])
 
-    def initial_states(self, theta: np.ndarray) -> np.ndarray:
-        """Each window's state fitted alone at `theta`: the first from the run's initial state
-        (at t = 0) or from rest, each next one from where its predecessor ended."""
+    def fit_states(self, theta: np.ndarray, states: np.ndarray | None = None) -> np.ndarray:
+        """Each window's state fitted alone at `theta`, from each of its candidates, the best
+        kept: where its predecessor's (already chosen) state ends, or rest if the window does
+        not follow one, and its state in `states`. The first window at t = 0 keeps the run's
+        initial state. A joint fit's window can sit in a local optimum of its own state that
+        the predecessor's end does not (docs/identification.md, starting states)."""
         from scipy.optimize import least_squares
         self.set_parameters(theta)
-        states: list[np.ndarray] = []
+        chosen: list[np.ndarray] = []
         for j, k0 in enumerate(self.starts):
             if j == 0 and self.anchored:
-                states.append(self._rest[0].copy())
+                chosen.append(self._rest[0].copy())
                 continue
-            if j and k0 == self.starts[j - 1] + self.length:
-                guess = self.simulate(self.starts[j - 1], states[-1])[1]
-            else:
-                guess = np.zeros(4)
-            found = least_squares(lambda s: self.window_residual(j, s * STATE_SCALE), guess / STATE_SCALE,
-                                  method='lm', max_nfev=200)
-            states.append(found.x * STATE_SCALE)
-        return np.array(states)
+            follows = j and k0 == self.starts[j - 1] + self.length
+            candidates = [self.simulate(self.starts[j - 1], chosen[-1])[1] if follows else np.zeros(4)]
+            if states is not None:
+                candidates.append(states[j])
+            fits = [least_squares(lambda s: self.window_residual(j, s * STATE_SCALE), guess / STATE_SCALE,
+                                  method='lm', max_nfev=200) for guess in candidates]
+            chosen.append(min(fits, key=lambda f: f.cost).x * STATE_SCALE)
+        return np.array(chosen)
 
     def sparsity(self):
         """Which unknowns each residual depends on: a window's on the parameters and its own state."""
@@ -212,22 +223,39 @@ def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = 
 
 
 def fit_from(problem: Mapping[str, Any], theta0: Sequence[float]) -> dict[str, Any]:
-    """One joint fit from `theta0` (run by a worker): the optimum's x, cost, Jacobian and residuals."""
-    from scipy.optimize import least_squares
-    model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
-                        problem['fit'], problem['starts'], problem['blur'])
+    """One joint fit from the parameters `theta0` (run by a worker), its windows' states fitted
+    first: the optimum's x, cost, Jacobian and residuals."""
+    model = _model_of(problem)
     theta0 = np.asarray(theta0, dtype=float)
-    states = model.initial_states(theta0)
-    x = model.unknowns(theta0, states)
-    for _ in range(2):  # the second pass starts the windows again from the first pass's parameters
-        found = least_squares(model.residual, x, jac_sparsity=model.sparsity(), method='trf', x_scale='jac',
-                              max_nfev=JOINT_NFEV)
+    return _joint(model, model.unknowns(theta0, model.fit_states(theta0)), FIRST_PASSES)
+
+
+def polish(problem: Mapping[str, Any], x: np.ndarray) -> dict[str, Any]:
+    """A fit of fit_from taken on from its optimum `x` until its windows' states settle."""
+    return _joint(_model_of(problem), np.asarray(x, dtype=float), POLISH_PASSES)
+
+
+def _model_of(problem: Mapping[str, Any]) -> WindowModel:
+    return WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
+                       problem['fit'], problem['starts'], problem['blur'])
+
+
+def _joint(model: WindowModel, x: np.ndarray, passes: int) -> dict[str, Any]:
+    """Up to `passes` joint fits from x, each after the first from every window's state fitted
+    again from its candidates (WindowModel.fit_states); they stop when that no longer lowers
+    the cost."""
+    from scipy.optimize import least_squares
+
+    def joint(x):
+        return least_squares(model.residual, x, jac_sparsity=model.sparsity(), method='trf', x_scale='jac',
+                             max_nfev=JOINT_NFEV)
+    found = joint(x)
+    for _ in range(passes - 1):
         theta = found.x[:len(model.fit)]
-        states = model.initial_states(theta)
-        x2 = model.unknowns(theta, states)
-        if 0.5 * np.sum(model.residual(x2) ** 2) >= found.cost:
+        x = model.unknowns(theta, model.fit_states(theta, model.states(found.x)))
+        if 0.5 * np.sum(model.residual(x) ** 2) >= found.cost * (1 - SETTLED):
             break
-        x = x2
+        found = joint(x)
     return {'x': found.x, 'cost': float(found.cost), 'jac': found.jac.toarray(), 'residual': found.fun,
             'evaluations': model.evaluations, 'contacts': contact_sides(model, found.x)}
 
@@ -310,8 +338,25 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     from .sweep import run_tasks
     fits = run_tasks(fit_from, [(problem, s) for s in starts], workers=workers, scheduler=scheduler, base=cfg,
                      progress=progress)
+    # a window's state can stay in a local optimum of its own through a start's joint fit: the
+    # starts that end near the best go on, their windows' states fitted again between passes
+    near = [i for i, f in enumerate(fits) if f['cost'] <= POLISH_WITHIN * min(f['cost'] for f in fits)]
+    polished = run_tasks(polish, [(problem, fits[i]['x']) for i in near], workers=workers, scheduler=scheduler,
+                         base=cfg)
+    for i, f in zip(near, polished):
+        f['evaluations'] += fits[i]['evaluations']
+        fits[i] = f
     best = min(fits, key=lambda f: f['cost'])
-    return _result(problem, best, fits, time.monotonic() - began)
+    variance = residual_variance(problem, best)
+    profiled = {}
+    split = _even_split(problem, best, variance)
+    if split:
+        target = best['cost'] + 0.5 * CHI2_95[1] * variance
+        tasks = [(problem, best['x'], k, side, target) for k in split for side in (-1.0, 1.0)]
+        ends = run_tasks(profile_bound, tasks, workers=workers, scheduler=scheduler, base=cfg)
+        profiled = {k: (ends[2 * n][0], ends[2 * n + 1][0]) for n, k in enumerate(split)}
+        best['evaluations'] += sum(e[1] for e in ends)
+    return _result(problem, best, fits, variance, profiled, time.monotonic() - began)
 
 
 def start_points(p: int) -> list[np.ndarray]:
@@ -389,42 +434,127 @@ def sensor_noise_variance(cfg: Mapping[str, Any], rate_hz: float) -> float:
     return SensorModel(rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz']).covariance
 
 
-def _intervals(fit: Mapping[str, Any], variance: float) -> tuple[np.ndarray, np.ndarray]:
-    """(theta, the standard deviation of each parameter's theta) at one optimum, from the
-    curvature of the cost (J^T J) and the residual variance."""
-    jtj = fit['jac'].T @ fit['jac']
+def covariances(fit: Mapping[str, Any], variance: float, windows: int) -> tuple[np.ndarray, np.ndarray]:
+    """The unknowns' covariance at one optimum two ways: from the curvature of the cost and the
+    residual variance, variance (J^T J)^-1; and clustered by window (the sandwich
+    (J^T J)^-1 (sum over windows of g g^T) (J^T J)^-1 times w / (w - 1), g = J_w^T r_w, a
+    window's gradient), which holds where the residual is not the noise alone: on rails not
+    known the roughness the model leaves out moves the windows' gradients more than noise does."""
+    jac, residual = fit['jac'], fit['residual']
     try:
-        cov = variance * np.linalg.inv(jtj)
+        inverse = np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
-        cov = variance * np.linalg.pinv(jtj)
-    return fit['x'], np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        inverse = np.linalg.pinv(jac.T @ jac)
+    rows = len(residual) // windows
+    gradients = np.stack([jac[w * rows:(w + 1) * rows].T @ residual[w * rows:(w + 1) * rows] for w in range(windows)])
+    meat = gradients.T @ gradients * (windows / max(1, windows - 1))
+    return variance * inverse, inverse @ meat @ inverse
 
 
-def _result(problem, best, fits, seconds) -> Identification:
-    """Estimates from the best fit; each 95 % interval spans the curvature interval of every
+def _sd_along(fit: Mapping[str, Any], variance: float, windows: int, directions: np.ndarray) -> np.ndarray:
+    """The standard deviation of each row of `directions` (combinations of the unknowns): the
+    larger of the two covariances' (covariances)."""
+    spreads = [np.einsum('ij,jk,ik->i', directions, c, directions) for c in covariances(fit, variance, windows)]
+    return np.sqrt(np.clip(np.maximum(*spreads), 0.0, None))
+
+
+def _intervals(fit: Mapping[str, Any], variance: float, windows: int) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, the standard deviation of each unknown) at one optimum."""
+    return fit['x'], _sd_along(fit, variance, windows, np.eye(len(fit['x'])))
+
+
+def residual_variance(problem: Mapping[str, Any], best: Mapping[str, Any]) -> float:
+    """The residual variance per independent sample at the best fit [(m/s^2)^2]: measured from
+    the residuals, times their correlation time (correlation_factor)."""
+    residual = best['residual']
+    dof = max(1, len(residual) - len(best['x']))
+    return float(residual @ residual) / dof * correlation_factor(residual, len(problem['stations']))
+
+
+def _even_split(problem: Mapping[str, Any], best: Mapping[str, Any], variance: float) -> tuple[int, int] | None:
+    """The indices of the two plays if both are fitted and the curvature interval of their
+    split (half the difference of their logarithms) reaches across equal plays. Near equal
+    plays the model is even in the split (on straight rails exactly: exchanging the plays
+    changes nothing), so the cost is flat there to first order and the curvature interval
+    means nothing; the plays' intervals are then profiled (profile_bound)."""
+    fit = problem['fit']
+    if not {'slipper.play_inner', 'slipper.play_outer'} <= set(fit):
+        return None
+    i, o = fit.index('slipper.play_inner'), fit.index('slipper.play_outer')
+    direction = np.zeros(len(best['x']))
+    direction[i], direction[o] = 0.5, -0.5
+    split = float(direction @ best['x'])
+    sd = float(_sd_along(best, variance, len(problem['starts']), direction[None, :])[0])
+    return (i, o) if abs(split) < Z95 * sd else None
+
+
+def profile_bound(problem: Mapping[str, Any], x: np.ndarray, k: int, side: float, target: float
+                  ) -> tuple[float, int]:
+    """(the end of unknown k's profile-likelihood interval on `side` (-1 below, +1 above) of the
+    optimum x, in theta; the model evaluations it took). The end is where the cost, with
+    unknown k held and every other fitted again (from the previous point's), reaches `target`:
+    steps out from PROFILE_STEP, doubling, then PROFILE_HALVINGS bisections; the end reported
+    is the outer one, never inside the interval."""
+    from scipy.optimize import least_squares
+    model = _model_of(problem)
+    x = np.asarray(x, dtype=float)
+    free = np.arange(len(x)) != k
+    sparsity = model.sparsity().tocsc()[:, free]
+
+    def profiled(value, guess):
+        def residual(z):
+            full = x.copy()
+            full[k], full[free] = value, z
+            return model.residual(full)
+        found = least_squares(residual, guess, jac_sparsity=sparsity, method='trf', x_scale='jac',
+                              max_nfev=JOINT_NFEV)
+        return found.cost, found.x
+    inside, guess, step = x[k], x[free], PROFILE_STEP
+    while True:
+        outside = x[k] + side * step
+        cost, z = profiled(outside, guess)
+        if cost >= target:
+            break
+        if step >= MAX_LOG_REACH:
+            return outside, model.evaluations
+        inside, guess, step = outside, z, min(2 * step, MAX_LOG_REACH)
+    for _ in range(PROFILE_HALVINGS):
+        middle = 0.5 * (inside + outside)
+        cost, z = profiled(middle, guess)
+        if cost >= target:
+            outside = middle
+        else:
+            inside, guess = middle, z
+    return outside, model.evaluations
+
+
+def _result(problem, best, fits, variance, profiled, seconds) -> Identification:
+    """Estimates from the best fit; each 95 % interval spans the interval (_sd_along) of every
     optimum the data cannot tell from the best (its cost within the chi-square 95 % point of
     the best's, in units of the residual variance), so that two explanations of the data
-    equally good (the two plays on straight rails) both lie inside it."""
+    equally good (the two plays on straight rails) both lie inside it; or, for the unknowns in
+    `profiled` ({index: (low, high) theta}), is their profile-likelihood interval."""
     fit, cfg = problem['fit'], problem['cfg']
     p = len(fit)
     residual = best['residual']
-    dof = max(1, len(residual) - len(best['x']))
-    correlation = correlation_factor(residual, len(problem['stations']))
-    variance = float(residual @ residual) / dof * correlation  # per independent sample
     threshold = 0.5 * CHI2_95.get(p, p + 2 * math.sqrt(2 * p)) * variance  # in cost (half the sum of squares)
     plausible = [f for f in fits if f['cost'] <= best['cost'] + threshold]
     nominal = np.array([cfg[name] for name in fit])
     value = nominal * np.exp(best['x'][:p])
     low, high = np.full(p, np.inf), np.full(p, -np.inf)
     for f in plausible:
-        theta, sd = _intervals(f, variance)
+        theta, sd = _intervals(f, variance, len(problem['starts']))
         reach = np.minimum(Z95 * sd[:p], MAX_LOG_REACH)  # an unconstrained parameter: a finite, very wide interval
         low = np.minimum(low, nominal * np.exp(theta[:p] - reach))
         high = np.maximum(high, nominal * np.exp(theta[:p] + reach))
-    if problem['unknown_rail'] and {'slipper.play_inner', 'slipper.play_outer'} <= set(fit):
-        # which gap is the inner one only the rails' spread tells (the blurred model), and the
-        # run's own rails, one realisation, may tell it the other way: each play's interval
-        # spans both plays'
+    for k, (lo, hi) in profiled.items():
+        low[k], high[k] = nominal[k] * np.exp(lo), nominal[k] * np.exp(hi)
+    plays_trade = _straight(cfg) and {'slipper.play_inner', 'slipper.play_outer'} <= set(fit)
+    if plays_trade:
+        # on straight rails (the model's, so on rails not known too) a beam's two slippers see one
+        # displacement, and the plays exchanged explain the run as well: only the yaw's (D/2) sin psi
+        # terms tell them apart, far below the noise, or on unknown rails the rails' spread, which
+        # the run's own realisation may tell the other way. Each play's interval spans both plays'.
         i, o = fit.index('slipper.play_inner'), fit.index('slipper.play_outer')
         low[i] = low[o] = min(low[i], low[o])
         high[i] = high[o] = max(high[i], high[o])
@@ -437,16 +567,16 @@ def _result(problem, best, fits, seconds) -> Identification:
             warnings.append(f'{name}: no slipper closes this gap in the fitted windows: the data do not constrain it')
         elif not high[i] - low[i] < LOOSE * value[i]:
             warnings.append(f'{name}: the data constrain it poorly (95 % interval {low[i]:.4g} to {high[i]:.4g})')
-    if len(plausible) > 1 and any(not np.allclose(f['x'][:p], best['x'][:p], rtol=0, atol=0.01) for f in plausible):
+    if plays_trade:
+        warnings.append('on straight rails, or rails not known, a beam\'s two slippers move together, so the inner '
+                        'and the outer play may trade places: each play\'s interval spans both plays\'')
+    elif len(plausible) > 1 and any(not np.allclose(f['x'][:p], best['x'][:p], rtol=0, atol=0.01) for f in plausible):
         warnings.append(f'{len(plausible)} fits, from different starts, explain the data equally well: each '
-                        'interval spans them' + (' (on straight rails, or rails not known, a beam\'s two slippers '
-                                                 'move together, so the inner and the outer play trade places)'
-                                                 if _straight(cfg) else ''))
+                        'interval spans them')
     if problem['unknown_rail']:
         warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
                         'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
-                        'as a disturbance; which play is the inner one is not told apart, '
-                        'and a survey of the rails (rail.file) would pin the plays down')
+                        'as a disturbance; a survey of the rails (rail.file) would pin the plays down')
     excess = float(np.mean(residual**2)) / problem['noise_variance']
     if excess > NOISE_EXCESS:
         warnings.append(f'the fit leaves {excess:.1f} times the noise\'s variance: a '
@@ -464,8 +594,7 @@ def plot_data(result: Identification, span: float = 0.2, points: int = 9) -> dic
     squares) over a grid of the plays (both together) against the stiffnesses (both together)
     within +-`span` of the estimate, each window's state held at its fitted value."""
     problem, best = result.fitted['problem'], result.fitted['best']
-    model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
-                        problem['fit'], problem['starts'])
+    model = _model_of(problem)
     p = len(model.fit)
     x = best['x'].copy()
     model.set_parameters(x[:p])

@@ -58,6 +58,36 @@ def test_the_ambiguity_of_the_plays_is_a_warning(straight):
     assert any('trade places' in w for w in result['warnings'])
 
 
+@pytest.fixture(scope='module')
+def even_plays(tmp_path_factory):
+    """Straight rails, the two plays equal: where the model is even in their split."""
+    tmp = tmp_path_factory.mktemp('even')
+    nominal, true, bag = truth(tmp, STRAIGHT_WINDY, factors=(0.8, 0.8, 1.1, 0.9))
+    return api.identify(bag, nominal), true
+
+
+def test_equal_plays_come_back_within_3_percent(even_plays):
+    result, true = even_plays
+    found = sorted(result['parameters'][name]['value'] for name in FIT[:2])
+    assert found == pytest.approx(sorted(true[name] for name in FIT[:2]), rel=0.03)
+
+
+@pytest.mark.parametrize('name', FIT[:2])
+def test_equal_plays_intervals_contain_the_true_value(even_plays, name):
+    result, true = even_plays
+    low, high = result['parameters'][name]['ci95']
+    assert low <= true[name] <= high
+
+
+@pytest.mark.parametrize('name', FIT[:2])
+def test_equal_plays_intervals_are_profiled_not_the_flat_curvatures(even_plays, name):
+    """At equal plays the cost is flat in their split to first order: a curvature interval
+    there spans tens of percent, the profile of the cost some percent."""
+    result, _ = even_plays
+    low, high = result['parameters'][name]['ci95']
+    assert high - low < 0.25 * result['parameters'][name]['value']
+
+
 def test_the_fit_reaches_the_noise(straight):
     """NRMSE: the noise (0.28 m/s^2 RMS at 200 Hz) over a signal of a few m/s^2."""
     result, _ = straight
@@ -192,6 +222,61 @@ def test_a_run_in_which_the_sled_does_not_move_is_too_little_to_fit(tmp_path):
     result = sled('identify', tmp_path / 'still', '--config', config_file(tmp_path, still))
     assert result.returncode == 2
     assert 'too little of the run' in result.stderr
+
+
+@pytest.fixture(scope='module')
+def window_model(windy_bag):
+    """The fitted windows of the windy run, and its true parameters as theta."""
+    from sled_ros.analysis.recorded import read_station
+    from sled_ros.identify import WindowModel, problem_of
+    nominal_file, true, bag = windy_bag
+    nominal = api.configuration(nominal_file)
+    records = {s: read_station(bag, s) for s in true['instruments.stations']}
+    problem = problem_of(records, nominal, FIT)
+    model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'], FIT,
+                        problem['starts'], problem['blur'])
+    return model, np.log([true[name] / nominal[name] for name in FIT])
+
+
+def _cost(model, theta, states):
+    return float(np.sum(model.residual(model.unknowns(theta, states)) ** 2))
+
+
+def test_windows_states_fitted_again_are_never_worse_than_those_given(window_model):
+    model, theta = window_model
+    poor = model.fit_states(theta) + np.array([2e-3, 0.0, 0.0, 0.0])  # every window 2 mm aside
+    assert _cost(model, theta, model.fit_states(theta, poor)) <= _cost(model, theta, poor)
+
+
+def test_windows_states_fitted_again_from_poor_ones_are_as_good_as_from_the_runs_start(window_model):
+    model, theta = window_model
+    chained = model.fit_states(theta)
+    poor = chained + np.array([2e-3, 0.0, 0.0, 0.0])
+    assert _cost(model, theta, model.fit_states(theta, poor)) <= 1.001 * _cost(model, theta, chained)
+
+
+def _line_fit(rng, windows, rows, offset_sd):
+    """A least-squares fit's Jacobian and residual for a line through noise of sd 1 plus an
+    offset shared by each window's rows (sd offset_sd): the residuals are correlated within
+    windows when offset_sd > 0."""
+    t = np.linspace(-1, 1, windows * rows)
+    jac = np.column_stack([np.ones_like(t), t])
+    error = rng.normal(0, 1, t.size) + np.repeat(rng.normal(0, offset_sd, windows), rows)
+    residual = error - jac @ np.linalg.lstsq(jac, error, rcond=None)[0]  # what the fit leaves
+    return {'jac': jac, 'residual': residual}
+
+
+def test_the_window_clustered_covariance_agrees_with_the_curvatures_for_independent_noise():
+    from sled_ros.identify import covariances
+    curvature, clustered = covariances(_line_fit(np.random.default_rng(3), 400, 20, 0.0), 1.0, 400)
+    assert np.sqrt(clustered[0, 0] / curvature[0, 0]) == pytest.approx(1.0, abs=0.15)
+
+
+def test_the_window_clustered_covariance_is_wider_where_windows_share_an_error():
+    """The mean of 20 rows that share an offset of sd 1 varies sqrt(21) times as much."""
+    from sled_ros.identify import covariances
+    curvature, clustered = covariances(_line_fit(np.random.default_rng(3), 400, 20, 1.0), 1.0, 400)
+    assert np.sqrt(clustered[0, 0] / curvature[0, 0]) == pytest.approx(np.sqrt(21), rel=0.2)
 
 
 def test_the_windows_are_consecutive_and_inside_the_record():
