@@ -441,7 +441,8 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         A PNG: measured and identified accelerations, the residual's spectrum, the cost around
         the estimate.
     progress : callable, optional
-        ``progress(done, total)`` as the fit's starts finish.
+        ``progress(done, total)`` as fits finish: the starts, then those taken on and the
+        profiles' walks (the total grows with each round).
     rail_from_seed : bool
         The run's rails are the nominal file's generated ones (`rail.seed`): a run of this
         emulator from the same file. Otherwise a generated rail is not taken for the track's

@@ -317,6 +317,9 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     workers, scheduler
         Where the starts run: this machine's `workers` processes (default every core) or the
         Dask cluster at `scheduler` (tcp://HOST:PORT).
+    progress : callable, optional
+        ``progress(done, total)`` as fits finish: the starts, then those taken on and the
+        profiles' walks (the total grows with each round).
     rail_from_seed : bool
         The nominal file's generated rail (`rail.seed`) is the run's (a run of this emulator from
         the same file). Otherwise a generated rail is not taken for the track's: the fit is on
@@ -335,27 +338,32 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     cfg = resolve(cfg)
     problem = problem_of(records, cfg, fit, rail_from_seed)
     starts = [np.log(point) for point in start_points(len(problem['fit']))]
-    from .sweep import run_tasks
-    fits = run_tasks(fit_from, [(problem, s) for s in starts], workers=workers, scheduler=scheduler, base=cfg,
-                     progress=progress)
-    # a window's state can stay in a local optimum of its own through a start's joint fit: the
-    # starts that end near the best go on, their windows' states fitted again between passes
-    near = [i for i, f in enumerate(fits) if f['cost'] <= POLISH_WITHIN * min(f['cost'] for f in fits)]
-    polished = run_tasks(polish, [(problem, fits[i]['x']) for i in near], workers=workers, scheduler=scheduler,
-                         base=cfg)
-    for i, f in zip(near, polished):
-        f['evaluations'] += fits[i]['evaluations']
-        fits[i] = f
-    best = min(fits, key=lambda f: f['cost'])
-    variance = residual_variance(problem, best)
-    profiled = {}
-    split = _even_split(problem, best, variance)
-    if split:
-        target = best['cost'] + 0.5 * CHI2_95[1] * variance
-        tasks = [(problem, best['x'], k, side, target) for k in split for side in (-1.0, 1.0)]
-        ends = run_tasks(profile_bound, tasks, workers=workers, scheduler=scheduler, base=cfg)
-        profiled = {k: (ends[2 * n][0], ends[2 * n + 1][0]) for n, k in enumerate(split)}
-        best['evaluations'] += sum(e[1] for e in ends)
+    from .sweep import TaskRounds
+    done = 0  # fits finished in the rounds before: the starts, those taken on, the profiles' walks
+
+    def round_of(tasks: int):
+        nonlocal done
+        before, done = done, done + tasks
+        return (lambda d, t: progress(before + d, before + t)) if progress else None
+    with TaskRounds(workers, scheduler, cfg) as rounds:
+        fits = rounds.run(fit_from, [(problem, s) for s in starts], round_of(len(starts)))
+        # a window's state can stay in a local optimum of its own through a start's joint fit: the
+        # starts that end near the best go on, their windows' states fitted again between passes
+        near = [i for i, f in enumerate(fits) if f['cost'] <= POLISH_WITHIN * min(f['cost'] for f in fits)]
+        polished = rounds.run(polish, [(problem, fits[i]['x']) for i in near], round_of(len(near)))
+        for i, f in zip(near, polished):
+            f['evaluations'] += fits[i]['evaluations']
+            fits[i] = f
+        best = min(fits, key=lambda f: f['cost'])
+        variance = residual_variance(problem, best)
+        profiled = {}
+        split = _even_split(problem, best, variance)
+        if split:
+            target = best['cost'] + 0.5 * CHI2_95[1] * variance
+            tasks = [(problem, best['x'], k, side, target) for k in split for side in (-1.0, 1.0)]
+            ends = rounds.run(profile_bound, tasks, round_of(len(tasks)))
+            profiled = {k: (ends[2 * n][0], ends[2 * n + 1][0]) for n, k in enumerate(split)}
+            best['evaluations'] += sum(e[1] for e in ends)
     return _result(problem, best, fits, variance, profiled, time.monotonic() - began)
 
 

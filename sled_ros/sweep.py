@@ -356,31 +356,59 @@ def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[d
             yield from rows
 
 
-def run_tasks(fn: Callable, tasks: Sequence[tuple], workers: int | None = None, scheduler: str | None = None,
-              base: Mapping[str, Any] | None = None, progress: Callable[[int, int], None] | None = None) -> list:
-    """[fn(*task) for task in tasks], on the engine of run_grid: this machine's `workers`
-    processes (in this one for a single task or worker) or the Dask cluster at `scheduler`,
-    whose workers are checked against `base` (sled_ros's version, its profile and rail files).
-    `progress(done, total)` as tasks finish."""
-    if scheduler is None and ((workers or os.cpu_count() or 1) == 1 or len(tasks) == 1):
-        results = []
-        for task in tasks:
-            results.append(fn(*task))
-            if progress:
-                progress(len(results), len(tasks))
-        return results
-    engine = _DaskCluster(scheduler, resolve(base or {})) if scheduler else _LocalPool(min(len(tasks), workers or os.cpu_count() or 1))
-    try:
-        running = {engine.submit(fn, *task): i for i, task in enumerate(tasks)}
+class TaskRounds:
+    """Rounds of tasks on one engine of run_grid's kind, kept between rounds (one pool's
+    processes, one cluster connection and its worker check): this machine's `workers`
+    processes, or the Dask cluster at `scheduler`, whose workers are checked against `base`
+    (sled_ros's version, its profile and rail files). A round of one task, or with one worker,
+    runs in this process. Use as a context manager; the engine starts with the first round
+    that needs it."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None,
+                 base: Mapping[str, Any] | None = None):
+        self.workers = workers or os.cpu_count() or 1
+        self.scheduler, self.base = scheduler, base
+        self._engine = None
+
+    def run(self, fn: Callable, tasks: Sequence[tuple], progress: Callable[[int, int], None] | None = None) -> list:
+        """[fn(*task) for task in tasks]; `progress(done, total)` as tasks finish."""
+        if self.scheduler is None and (self.workers == 1 or len(tasks) == 1):
+            results = []
+            for task in tasks:
+                results.append(fn(*task))
+                if progress:
+                    progress(len(results), len(tasks))
+            return results
+        if self._engine is None:
+            self._engine = (_DaskCluster(self.scheduler, resolve(self.base or {})) if self.scheduler
+                            else _LocalPool(self.workers))
+        running = {self._engine.submit(fn, *task): i for i, task in enumerate(tasks)}
         results: dict[int, Any] = {}
         while running:
-            for future in engine.wait(list(running)):
-                results[running.pop(future)] = engine.result(future)
+            for future in self._engine.wait(list(running)):
+                results[running.pop(future)] = self._engine.result(future)
                 if progress:
                     progress(len(results), len(tasks))
         return [results[i] for i in range(len(tasks))]
-    finally:
-        engine.close()
+
+    def close(self) -> None:
+        if self._engine is not None:
+            self._engine.close()
+            self._engine = None
+
+    def __enter__(self) -> 'TaskRounds':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def run_tasks(fn: Callable, tasks: Sequence[tuple], workers: int | None = None, scheduler: str | None = None,
+              base: Mapping[str, Any] | None = None, progress: Callable[[int, int], None] | None = None) -> list:
+    """[fn(*task) for task in tasks]: one round of TaskRounds (a pool of at most as many
+    processes as tasks)."""
+    with TaskRounds(min(len(tasks), workers or os.cpu_count() or 1), scheduler, base) as rounds:
+        return rounds.run(fn, tasks, progress)
 
 
 class SweepFile:

@@ -186,6 +186,24 @@ def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy
     assert {'nrmse', 'seconds', 'evaluations'} <= set(out['fit'])
 
 
+@pytest.fixture(scope='module')
+def progress_calls(windy_bag):
+    """The progress(done, total) calls of an identification of one parameter (3 starts)."""
+    nominal, _, bag = windy_bag
+    calls = []
+    api.identify(bag, nominal, fit=['slipper.front.stiffness'], workers=1, progress=lambda d, t: calls.append((d, t)))
+    return calls
+
+
+def test_progress_ends_with_every_fit_done(progress_calls):
+    done, total = progress_calls[-1]
+    assert done == total
+
+
+def test_progress_counts_the_fits_taken_on_after_the_starts(progress_calls):
+    assert progress_calls[-1][1] > 3
+
+
 @pytest.mark.parametrize('args, fragment', [
     (['--fit', 'slipper.play_innr'], 'slipper.play_innr'),
     (['--fit', 'instruments.stations'], 'instruments.stations'),
