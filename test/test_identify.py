@@ -187,21 +187,28 @@ def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy
 
 
 @pytest.fixture(scope='module')
-def progress_calls(windy_bag):
-    """The progress(done, total) calls of an identification of one parameter (3 starts)."""
+def one_parameter(windy_bag, tmp_path_factory):
+    """An identification of one parameter (3 starts) with its plot: (result, progress calls)."""
     nominal, _, bag = windy_bag
     calls = []
-    api.identify(bag, nominal, fit=['slipper.front.stiffness'], workers=1, progress=lambda d, t: calls.append((d, t)))
-    return calls
+    result = api.identify(bag, nominal, fit=['slipper.front.stiffness'], workers=1,
+                          plot=tmp_path_factory.mktemp('plot') / 'identified.png',
+                          progress=lambda d, t: calls.append((d, t)))
+    return result, calls
 
 
-def test_progress_ends_with_every_fit_done(progress_calls):
-    done, total = progress_calls[-1]
+def test_progress_ends_with_every_fit_done(one_parameter):
+    done, total = one_parameter[1][-1]
     assert done == total
 
 
-def test_progress_counts_the_fits_taken_on_after_the_starts(progress_calls):
-    assert progress_calls[-1][1] > 3
+def test_progress_counts_the_fits_taken_on_after_the_starts(one_parameter):
+    assert one_parameter[1][-1][1] > 3
+
+
+def test_the_plot_is_a_png(one_parameter):
+    from pathlib import Path
+    assert Path(one_parameter[0]['plot']).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
 @pytest.mark.parametrize('args, fragment', [
