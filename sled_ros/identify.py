@@ -349,7 +349,8 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
         fits = rounds.run(fit_from, [(problem, s) for s in starts], round_of(len(starts)))
         # a window's state can stay in a local optimum of its own through a start's joint fit: the
         # starts that end near the best go on, their windows' states fitted again between passes
-        near = [i for i, f in enumerate(fits) if f['cost'] <= POLISH_WITHIN * min(f['cost'] for f in fits)]
+        lowest = min(f['cost'] for f in fits)
+        near = [i for i, f in enumerate(fits) if f['cost'] <= POLISH_WITHIN * lowest]
         polished = rounds.run(polish, [(problem, fits[i]['x']) for i in near], round_of(len(near)))
         for i, f in zip(near, polished):
             f['evaluations'] += fits[i]['evaluations']

@@ -403,14 +403,6 @@ class TaskRounds:
         self.close()
 
 
-def run_tasks(fn: Callable, tasks: Sequence[tuple], workers: int | None = None, scheduler: str | None = None,
-              base: Mapping[str, Any] | None = None, progress: Callable[[int, int], None] | None = None) -> list:
-    """[fn(*task) for task in tasks]: one round of TaskRounds (a pool of at most as many
-    processes as tasks)."""
-    with TaskRounds(min(len(tasks), workers or os.cpu_count() or 1), scheduler, base) as rounds:
-        return rounds.run(fn, tasks, progress)
-
-
 class SweepFile:
     """A sweep's CSV, written a row at a time in case order, and beside it <name>.sweep.json,
     what the sweep is (configuration, axes, model), so that --resume continues only the same
