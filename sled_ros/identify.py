@@ -225,17 +225,18 @@ def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = 
 def fit_from(problem: Mapping[str, Any], theta0: Sequence[float]) -> dict[str, Any]:
     """One joint fit from the parameters `theta0` (run by a worker), its windows' states fitted
     first: the optimum's x, cost, Jacobian and residuals."""
-    model = _model_of(problem)
+    model = model_of(problem)
     theta0 = np.asarray(theta0, dtype=float)
     return _joint(model, model.unknowns(theta0, model.fit_states(theta0)), FIRST_PASSES)
 
 
 def polish(problem: Mapping[str, Any], x: np.ndarray) -> dict[str, Any]:
     """A fit of fit_from taken on from its optimum `x` until its windows' states settle."""
-    return _joint(_model_of(problem), np.asarray(x, dtype=float), POLISH_PASSES)
+    return _joint(model_of(problem), np.asarray(x, dtype=float), POLISH_PASSES)
 
 
-def _model_of(problem: Mapping[str, Any]) -> WindowModel:
+def model_of(problem: Mapping[str, Any]) -> WindowModel:
+    """The WindowModel of a problem (problem_of)."""
     return WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'],
                        problem['fit'], problem['starts'], problem['blur'])
 
@@ -505,7 +506,7 @@ def profile_bound(problem: Mapping[str, Any], x: np.ndarray, k: int, side: float
     steps out from PROFILE_STEP, doubling, then PROFILE_HALVINGS bisections; the end reported
     is the outer one, never inside the interval."""
     from scipy.optimize import least_squares
-    model = _model_of(problem)
+    model = model_of(problem)
     x = np.asarray(x, dtype=float)
     free = np.arange(len(x)) != k
     sparsity = model.sparsity().tocsc()[:, free]
@@ -603,7 +604,7 @@ def plot_data(result: Identification, span: float = 0.2, points: int = 9) -> dic
     squares) over a grid of the plays (both together) against the stiffnesses (both together)
     within +-`span` of the estimate, each window's state held at its fitted value."""
     problem, best = result.fitted['problem'], result.fitted['best']
-    model = _model_of(problem)
+    model = model_of(problem)
     p = len(model.fit)
     x = best['x'].copy()
     model.set_parameters(x[:p])

@@ -253,13 +253,11 @@ def test_a_run_in_which_the_sled_does_not_move_is_too_little_to_fit(tmp_path):
 def window_model(windy_bag):
     """The fitted windows of the windy run, and its true parameters as theta."""
     from sled_ros.analysis.recorded import read_station
-    from sled_ros.identify import WindowModel, problem_of
+    from sled_ros.identify import model_of, problem_of
     nominal_file, true, bag = windy_bag
     nominal = api.configuration(nominal_file)
     records = {s: read_station(bag, s) for s in true['instruments.stations']}
-    problem = problem_of(records, nominal, FIT)
-    model = WindowModel(problem['cfg'], problem['measured'], problem['positions'], problem['rate_hz'], FIT,
-                        problem['starts'], problem['blur'])
+    model = model_of(problem_of(records, nominal, FIT))
     return model, np.log([true[name] / nominal[name] for name in FIT])
 
 
