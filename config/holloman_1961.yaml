@@ -84,6 +84,11 @@ sled_params:
       bandwidth_hz: 0.0             # anti-alias corner; 0: none
       range: 0.0                    # full scale [m/s^2]; 0: no clipping
       seed: 0
+    ensemble:                       # sled ensemble: each run perturbed in what is uncertain
+      seed: 0
+      offset: 1.0                   # initial.y uniform within +-1 x the play
+      play_tolerance: 0.03          # each play: normal, 3 % standard deviation
+      rails: 1                      # each run on rails of its own
 
 sled_simulator:
   ros__parameters:

@@ -13,7 +13,7 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 
 __version__ = '0.4.0'
-_API = ('run', 'modes', 'analyze', 'srs', 'sweep')
+_API = ('run', 'modes', 'analyze', 'srs', 'sweep', 'ensemble')
 __all__ = ['__version__', *_API]
 
 

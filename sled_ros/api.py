@@ -119,9 +119,12 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     """
     import numpy as np
 
+    import json
+
     from .analysis.summary import summarize, telemetry_from_block
     from .bag import BagWriter
     from .model.parameters import to_parameter_yaml
+    from .model.predictability import analysed_channels, predictability
     from .model.simulation import Block, Simulation
     from .telemetry import topics
     from .telemetry.diagnostics import string_message
@@ -153,14 +156,19 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
             for topic, stamp, raw in chunk.events:
                 writer.write(topic, stamp, raw)
             blocks.append(chunk.samples.data)
+        block = Block(0, np.concatenate(blocks))
+        tick = time.perf_counter()
+        chaos = predictability(sim.cfg, model, rate_hz, {name: block[name] for name in analysed_channels(model)})
+        predictability_s = time.perf_counter() - tick
+        writer.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
     wall = time.perf_counter() - start
-    block = Block(0, np.concatenate(blocks))
     channels = summarize(telemetry_from_block(block, model), rate_hz) if len(block) > 3 else {}
     sim_s = len(block) / rate_hz
     return {'bag': str(out), 'storage': storage, 'model': model, 'rate_hz': rate_hz,
             'samples': len(block), 'messages': writer.count, 'sim_s': sim_s, 'wall_s': wall,
             'realtime_factor': sim_s / wall if wall > 0 else float('inf'), 'integration_wall_s': integration,
-            'status': sim.status, 'reason': sim.reason, 'channels': channels}
+            'predictability_wall_s': predictability_s, 'status': sim.status, 'reason': sim.reason,
+            'channels': channels, 'predictability': chaos.as_dict()}
 
 
 def modes(config: PathLike | Mapping[str, Any], speed: float | None = None, thrust: float | None = None,
@@ -211,8 +219,10 @@ def modes(config: PathLike | Mapping[str, Any], speed: float | None = None, thru
     }
 
 
-def analyze(bag: PathLike, plot: PathLike | None = None) -> dict[str, Any]:
-    """Frequencies, peak and RMS forces and the stations' SRS of a recorded run.
+def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
+            workers: int | None = None) -> dict[str, Any]:
+    """Frequencies, peak and RMS forces and the stations' SRS of a recorded run, and how far it
+    can be trusted.
 
     Parameters
     ----------
@@ -220,17 +230,43 @@ def analyze(bag: PathLike, plot: PathLike | None = None) -> dict[str, Any]:
         A bag folder from `run` or the recorder; a cut-short one is read as far as it goes.
     plot : path, optional
         A PNG to draw the run into (as Fig. 11 of the 1961 paper).
+    ensemble : int
+        Runs of an ensemble of the bag's configuration (sled_ros.ensemble) to set its peaks
+        beside (0: only the one the bag holds, from `sled demo`, if any).
+    workers : int, optional
+        Processes for the ensemble (default: every core).
 
     Returns
     -------
     dict
-        The report of `sled_ros.analysis.report.analyze` (and ``plot``, the PNG's path).
+        The report of `sled_ros.analysis.report.analyze`, with ``predictability`` (the bag's,
+        else computed from its configuration: `method` says which), ``ensemble`` where there is
+        one (sled_ros.ensemble.summarize, and ``seed``) and ``plot`` (the PNG's path).
     """
+    import json
+
     from .analysis.recorded import read_run
     from .analysis.report import analyze as analyze_run
+    from .bag import Bag
+    from .telemetry.topics import ENSEMBLE_KEY, PREDICTABILITY_KEY
 
+    if not 0 <= ensemble:
+        raise ConfigError(f'ensemble {ensemble}: must be 0 or more runs')
     recorded = read_run(bag)
     report = analyze_run(recorded)
+    custom = Bag(bag).custom_data
+    if PREDICTABILITY_KEY in custom:
+        report['predictability'] = json.loads(custom[PREDICTABILITY_KEY])
+    else:  # an older bag, or one cut short: the twin pair of its configuration
+        from .model.predictability import predictability
+        found = predictability(recorded.config, recorded.model, recorded.rate_hz).as_dict()
+        found['method'] += ', from the bag\'s configuration'
+        report['predictability'] = found
+    if ensemble:
+        from .ensemble import distribution
+        report['ensemble'] = distribution(recorded.config, ensemble, recorded.model, recorded.rate_hz, workers=workers)
+    elif ENSEMBLE_KEY in custom:
+        report['ensemble'] = json.loads(custom[ENSEMBLE_KEY])
     if plot:
         from .analysis.plot import plot_run
         report['plot'] = str(plot_run(recorded, report, plot))
@@ -318,11 +354,6 @@ def seed_axis(cfg: Mapping[str, Any], axes: Sequence, seeds: int):
     if first + seeds - 1 > 2**31 - 1:
         raise ConfigError(f'seeds {seeds}: rail.seed {first} + {seeds} passes 2147483647')
     return Axis('rail.seed', tuple(range(first, first + seeds)))
-
-
-def rails_ignore_seed(cfg: Mapping[str, Any]) -> bool:
-    """The rails do not depend on rail.seed (straight rails, or a rail file)."""
-    return bool((cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0) or cfg['rail.file'])
 
 
 def check_engine(workers: int | None, scheduler: str | None) -> None:
@@ -476,3 +507,191 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         from .identify import plot_data
         out['plot'] = str(plot_identification(plot_data(result), plot, f'{Path(bag).name}: identified'))
     return out
+
+
+def check_reachable(scheduler: str, timeout_s: float = 5.0) -> None:
+    """ConfigError unless something listens at a tcp:// scheduler address (before anything is
+    written: an address that answers nothing is bad input)."""
+    import socket
+    scheme, _, where = scheduler.partition('://')
+    if scheme != 'tcp':
+        return  # the other transports are Dask's to try
+    host, _, port = where.rpartition(':')
+    try:
+        with socket.create_connection((host.strip('[]') or '127.0.0.1', int(port)), timeout=timeout_s):
+            pass
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f'scheduler {scheduler}: cannot connect ({getattr(exc, "strerror", None) or exc})') from None
+
+
+def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None = None, *, seed: int | None = None,
+             vary: Sequence[str] = (), model: str | None = None, rate_hz: float | None = None,
+             overrides: Mapping[str, Any] | None = None, workers: int | None = None, scheduler: str | None = None,
+             resume: bool = False, until_p95: float | None = None, plot: PathLike | None = None,
+             on_start: Callable[[int, int, Path], None] | None = None,
+             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """N runs of one configuration, each perturbed in what is uncertain (sled_ros.ensemble), and
+    their loads as distributions.
+
+    Parameters
+    ----------
+    config : path or mapping
+        As for `run`; its ``ensemble.*`` parameters set the default perturbation.
+    n : int
+        Runs, 1 to ensemble.MAX_RUNS (with `until_p95`, the most runs).
+    out : path, optional
+        The ensemble's folder, which must not exist (but with `resume`). Default
+        ``ensembles/<config>_<date-time>``.
+    seed : int, optional
+        The perturbations' seed. Default: ``ensemble.seed``.
+    vary : sequence of str
+        ``NAME=normal:MEAN:SD``, ``NAME=uniform:LO:HI``, ``NAME=lognormal:MEDIAN:SIGMA``: number
+        parameters drawn as well (replacing the default model's draw of the same name).
+    model, rate_hz, overrides
+        As for `run`.
+    workers, scheduler
+        As for `sweep`.
+    resume : bool
+        Continue the interrupted ensemble in `out`.
+    until_p95 : float, optional
+        Stop once every channel's peak p95 has its 95 % interval within +-until_p95 (a
+        fraction, 0.05 for 5 %) of it, or at `n` runs: rounds of runs, the first of
+        ensemble.FIRST_ROUND, each next as many as the widest interval still needs.
+    plot : path, optional
+        A PNG: exceedance curves of the peak forces and the envelope of each force over time.
+    on_start : callable, optional
+        ``on_start(first, total, folder)`` before the first run.
+    progress : callable, optional
+        ``progress(done, total)`` as runs finish (`total` the current round's end).
+
+    Returns
+    -------
+    dict
+        ``dir``, ``csv``, ``summary`` (paths), ``runs``, ``first`` (runs found already done),
+        ``finished``, ``failed``, ``seed``, ``model``, ``rate_hz``, ``perturbation`` (what was
+        drawn), ``seconds``, ``channels`` (sled_ros.ensemble.summarize), ``p95_within``,
+        ``plot``. KeyboardInterrupt and SweepError leave the folder resumable.
+    """
+    import json
+    import shutil
+
+    from . import __version__
+    from .ensemble import (ENVELOPE_S, FIRST_ROUND, case_names, check_runs, envelope_bins, force_channels, members,
+                           parse_varies, run_member, still_needed, summarize)
+    from .model.rail import ignores_seed
+    from .sweep import SweepFile, run_grid
+
+    cfg = configuration(config, overrides)
+    check_runs(n)
+    varies = parse_varies(vary)
+    model, rate_hz = simulator_settings(config, model, rate_hz)
+    check_engine(workers, scheduler)
+    seed = int(cfg['ensemble.seed']) if seed is None else seed
+    if not 0 <= seed <= 2**31 - 1:
+        raise ConfigError(f'seed {seed}: must be 0 to 2147483647')
+    if until_p95 is not None and not (math.isfinite(until_p95) and 0 < until_p95 < 1):
+        raise ConfigError(f'until_p95 {until_p95:g}: must be a fraction between 0 and 1 (0.05 for 5 %)')
+    if resume and not out:
+        raise ConfigError('resume needs out: the folder of the interrupted ensemble')
+    from .telemetry.topics import timestamp
+    stem = 'ensemble' if isinstance(config, Mapping) else Path(config).stem
+    folder = Path(out) if out else Path('ensembles') / f'{stem}_{timestamp()}'
+    if not resume and folder.exists():
+        raise ConfigError(f'{folder}: exists already; an ensemble is never overwritten (--resume continues it)')
+    if resume and not folder.is_dir():
+        raise ConfigError(f'--resume {folder}: no such ensemble folder')
+    if plot is not None and not Path(plot).parent.is_dir():
+        raise ConfigError(f'{plot}: no folder {Path(plot).parent} to write the plot into')
+    try:
+        from .model.simulation import Simulation
+        duration = Simulation(cfg, model=model, rate_hz=rate_hz).profile.duration
+    except ValueError as exc:
+        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
+    forces, bins = force_channels(model), envelope_bins(duration)
+    record_bytes = 4 * len(forces) * bins
+    if not resume:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        check_room(folder / 'runs.csv', n * (record_bytes + 1000))  # a CSV row is under 1 kB
+    if scheduler:
+        check_reachable(scheduler)
+    perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
+                    'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
+                                                              'standard deviation',
+                    'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed',
+                    **{v.name: v.text().partition('=')[2] for v in varies}}
+    record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
+                                              'seed': seed, 'vary': [v.text() for v in varies],
+                                              'configuration': dict(sorted(cfg.items()))},
+                       case_names(varies), model)
+    envelope_path = folder / 'runs.envelope.f4'
+    cases = members(cfg, n, seed, varies)
+    created = not resume
+    if created:
+        folder.mkdir()
+    try:
+        first = record.resume(cases) if resume else record.create()
+    except ConfigError:
+        if created:
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
+    start = time.monotonic()
+    done = first
+    try:
+        with envelope_path.open('ab') as envelopes:
+            envelopes.truncate(first * record_bytes)  # a record is written before its row: cut to the rows
+            target = n if until_p95 is None else min(n, max(first, FIRST_ROUND))
+            if on_start:
+                on_start(first, target, folder)
+            with record.appending() as append:
+                while True:
+                    for row in run_grid(cfg, cases[:target], model=model, rate_hz=rate_hz, workers=workers,
+                                        scheduler=scheduler, first=done, progress=progress, task=run_member):
+                        envelopes.write(row.pop('_envelope').tobytes())
+                        envelopes.flush()
+                        append(row)
+                    done = target
+                    if until_p95 is None or done >= n:
+                        break
+                    more = still_needed(summarize(_read_csv(record.path), model, seed, until_p95))
+                    if more == 0:
+                        break
+                    target = min(n, done + max(more, FIRST_ROUND // 4))
+    except BaseException:
+        if created and done == 0:
+            shutil.rmtree(folder, ignore_errors=True)  # nothing was run: nothing is left
+        raise
+    rows = _read_csv(record.path)
+    summary = {'config': str(config) if not isinstance(config, Mapping) else None, 'model': model, 'rate_hz': rate_hz,
+               'seed': seed, 'perturbation': perturbation,
+               **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
+    summary_path = folder / 'summary.json'
+    tmp = summary_path.with_suffix('.json.part')
+    tmp.write_text(json.dumps(json_safe(summary), indent=1) + '\n')
+    tmp.replace(summary_path)
+    result = {'dir': str(folder), 'csv': str(record.path), 'summary': str(summary_path), 'first': first,
+              'seconds': time.monotonic() - start, **summary}
+    if plot:
+        import numpy as np
+
+        from .analysis.plot import plot_ensemble
+        env = np.fromfile(envelope_path, dtype=np.float32).reshape(-1, len(forces), bins)
+        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot,
+                                           f'{stem}: {len(rows)} runs'))
+    return result
+
+
+def json_safe(value):
+    """`value` with every non-finite float as None: what JSON can hold."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def _read_csv(path: Path) -> list[dict[str, Any]]:
+    import csv
+    with path.open(newline='') as handle:
+        return list(csv.DictReader(handle))

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import os
 import sys
 import time
@@ -17,6 +16,7 @@ from typing import Any, Sequence
 
 from . import api
 from .model.channels import DEFAULT_MODEL, MODELS
+from .model.rail import ignores_seed
 
 EXIT_BAD_INPUT = 2
 
@@ -47,18 +47,8 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 def _emit_json(obj) -> None:
-    print(json.dumps(_json_safe(obj), indent=2))
+    print(json.dumps(api.json_safe(obj), indent=2))
 
 
 @contextlib.contextmanager
@@ -74,7 +64,7 @@ def _bad_input():
 
 # ---- sled run --------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from .analysis.report import format_channels
+    from .analysis.report import format_channels, format_predictability
     with _bad_input():
         result = api.run(args.config, args.out, model=args.model, rate_hz=args.rate_hz, overrides=_parse_set(args.set),
                          storage=args.storage, compress=args.compress)
@@ -90,6 +80,7 @@ def cmd_run(args) -> int:
         if result['reason']:
             print(f'  stopped  {result["reason"]}')
         print(format_channels(result['channels']))
+        print(format_predictability(result['predictability']))
     return 1 if result['status'] == 'diverged' else 0
 
 
@@ -118,7 +109,7 @@ def cmd_modes(args) -> int:
 def cmd_analyze(args) -> int:
     from .analysis.report import format_report
     with _bad_input():
-        report = api.analyze(args.bag, args.plot)
+        report = api.analyze(args.bag, args.plot, ensemble=args.ensemble)
     if args.json:
         _emit_json(report)
     else:
@@ -164,17 +155,11 @@ def cmd_sweep(args) -> int:
         else:
             print(f'sled sweep: {total} cases {where}')
 
-    def show(done: int, total: int) -> None:
-        state['done'] = done
-        elapsed = time.monotonic() - state['start']
-        left = elapsed / max(done - state['first'], 1) * (total - done)
-        bar = '#' * int(30 * done / total)
-        line.show(f'  [{bar:<30}] {done}/{total} runs, {elapsed:.1f} s, {left:.1f} s left', final=done == total)
-
+    show = _bar(line, state, 'runs')
     fix = _parse_set(args.fix)
     if args.seeds is not None:
         with _bad_input():
-            if api.rails_ignore_seed(api.configuration(args.config, fix)):
+            if ignores_seed(api.configuration(args.config, fix)):
                 print('sled sweep: note: the rails do not depend on rail.seed here (straight rails or rail.file); '
                       'every seed repeats the same run', file=sys.stderr)
     try:
@@ -197,6 +182,74 @@ def cmd_sweep(args) -> int:
     for plot in result['plots']:
         print(f'  plot  {plot}')
     return 0
+
+
+# ---- sled ensemble -----------------------------------------------------------------------
+def cmd_ensemble(args) -> int:
+    from .progress import Progress
+    from .sweep import SweepError
+    line = Progress()
+    state = {'first': 0, 'total': 0, 'dir': args.out, 'start': time.monotonic()}
+    where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
+    until = _fraction(args.until_p95, '--until-p95') if args.until_p95 is not None else None
+
+    def on_start(first: int, total: int, folder) -> None:
+        state.update(first=first, total=total, dir=folder, start=time.monotonic())
+        if args.json:
+            return
+        done = f'{first} runs already in {folder}; ' if first else ''
+        goal = f', until every peak p95 is within +-{until:.3g} (at most {args.n})' if until else ''
+        print(f'sled ensemble: {done}runs {first + 1} to {total}{goal} {where}', file=sys.stderr)
+
+    try:
+        with _bad_input():
+            result = api.ensemble(args.config, args.n, args.out, seed=args.seed, vary=args.vary or (),
+                                  model=args.model, rate_hz=args.rate_hz, overrides=_parse_set(args.set),
+                                  workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                                  until_p95=until, plot=args.plot, on_start=on_start,
+                                  progress=_bar(line, state, 'runs'))
+    except (KeyboardInterrupt, SweepError) as exc:
+        line.end()
+        written = state.get('done', state['first'])
+        why = 'interrupted' if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
+        kept = (f'{written} runs are in {state["dir"]}: the same command with --out {state["dir"]} --resume runs '
+                'the rest') if written else 'nothing was kept'
+        print(f'sled ensemble: {why}; {kept}', file=sys.stderr)
+        return 130 if isinstance(exc, KeyboardInterrupt) else 1
+    line.end()
+    if args.json:
+        _emit_json(result)
+        return 0
+    from .analysis.report import format_ensemble
+    print(f'sled ensemble: {result["runs"]} runs of {args.config} (seed {result["seed"]}, model {result["model"]}) '
+          f'in {result["seconds"]:.1f} s' + (f'; {result["failed"]} did not finish (status column)'
+                                              if result['failed'] else ''))
+    print(format_ensemble(result))
+    print(f'  csv      {result["csv"]}')
+    print(f'  summary  {result["summary"]}')
+    if result.get('plot'):
+        print(f'  plot     {result["plot"]}')
+    return 0
+
+
+def _fraction(text: str, option: str) -> float:
+    """'5%' or '0.05' as 0.05."""
+    try:
+        value = float(text[:-1]) / 100 if text.endswith('%') else float(text)
+    except ValueError:
+        raise UsageError(f'{option} {text!r}: expected a percentage (5%) or a fraction (0.05)') from None
+    return value
+
+
+def _bar(line, state: dict, what: str):
+    """progress(done, total) drawing a bar of runs on `line`, with the time left."""
+    def show(done: int, total: int) -> None:
+        state['done'] = done
+        elapsed = time.monotonic() - state['start']
+        left = elapsed / max(done - state['first'], 1) * (total - done)
+        bar = '#' * int(30 * done / total)
+        line.show(f'  [{bar:<30}] {done}/{total} {what}, {elapsed:.1f} s, {left:.1f} s left', final=done == total)
+    return show
 
 
 # ---- sled bag --------------------------------------------------------------------------
@@ -335,6 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument('bag', help='a bag folder (from sled run or the recorder; a cut-short one too)')
     analyze.add_argument('--json', action='store_true')
     analyze.add_argument('--plot', metavar='PNG', help='draw the run (as Fig. 11 of the 1961 paper) into PNG')
+    analyze.add_argument('--ensemble', type=int, default=0, metavar='N', help="set the run's peaks beside those of "
+                         'N perturbed runs of its configuration (sled ensemble; default: the one the bag holds, if any)')
     analyze.set_defaults(func=cmd_analyze)
 
     sweep = sub.add_parser('sweep', help='a grid of runs, on every core, to a CSV and plots')
@@ -354,6 +409,25 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--resume', action='store_true',
                        help='continue the interrupted sweep in --out CSV: its finished cases are not run again')
     sweep.set_defaults(func=cmd_sweep)
+
+    ens = sub.add_parser('ensemble', help='N runs of one configuration, each perturbed in what is uncertain: '
+                         'its loads as distributions')
+    ens.add_argument('--config', required=True)
+    ens.add_argument('-n', type=int, required=True, metavar='N', help='runs (with --until-p95: the most runs)')
+    ens.add_argument('--seed', type=int, help="the perturbations' seed (default: the file's ensemble.seed)")
+    ens.add_argument('--vary', action='append', metavar='NAME=DIST', help='draw a parameter too: normal:MEAN:SD, '
+                     'uniform:LO:HI or lognormal:MEDIAN:SIGMA (repeatable)')
+    ens.add_argument('--set', action='append', metavar='NAME=VALUE', help='override a parameter (repeatable)')
+    ens.add_argument('--until-p95', metavar='PCT', help="stop once every peak's p95 is known within +-PCT (5%%)")
+    ens.add_argument('--out', metavar='DIR', help='the folder to create (default: ensembles/<config>_<date-time>)')
+    ens.add_argument('--plot', metavar='PNG', help='exceedance curves of the peak forces, their envelope in time')
+    ens.add_argument('--json', action='store_true', help='print one JSON object')
+    ens.add_argument('--model', choices=MODELS, help=f"default: the file's sled_simulator.model, else {DEFAULT_MODEL}")
+    ens.add_argument('--rate-hz', type=float)
+    ens.add_argument('--workers', type=int, help='processes (default: every core)')
+    ens.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='run on this Dask cluster instead')
+    ens.add_argument('--resume', action='store_true', help='continue the interrupted ensemble in --out DIR')
+    ens.set_defaults(func=cmd_ensemble)
 
     srs = sub.add_parser('srs', help="a station's shock response spectrum from a bag (maximax, positive, negative)")
     srs.add_argument('bag')

@@ -16,6 +16,7 @@ START_GRACE_S = 20.0  # beyond config_wait_s, for the nodes to find each other a
 CLOSE_WAIT_S = 30.0  # after the run, for the recorder to close its bag [s]
 FOXGLOVE_WAIT_S = 30.0  # with --foxglove, for a client to connect before the run starts [s]
 IDENTIFY_WAIT_S = 600.0  # with --identify, for the analyzer's identification of the run [s]
+ENSEMBLE_RUNS = 64  # the small ensemble the run's peaks are set beside (in this process: about 2 s)
 
 
 def watch(sim, recorder, start_wait_s: float) -> str:
@@ -89,9 +90,9 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     from rclpy.logging import LoggingSeverity
     from rclpy.parameter import Parameter
 
-    from .analysis.plot import plot_run
-    from .analysis.report import analyze, format_report
-    from .analysis.recorded import read_run
+    from . import api
+    from .analysis.report import format_report
+    from .bag import add_custom_data
     from .model.parameters import ConfigError, read_parameter_file
 
     from .nodes.spinner import Spinner
@@ -166,13 +167,13 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         print('error: nothing was recorded', file=sys.stderr)
         return 1
     bag = recorder.bags[-1]
-    run = read_run(bag)
-    report = analyze(run)
-    report['plot'] = str(plot_run(run, report, bag.with_suffix('.png')))
+    say(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration beside it (sled ensemble)')
+    report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS, workers=1)
+    add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(api.json_safe(report['ensemble']))})
     if identify:
         report['identification'] = analyzer.identification
     if json_out:
-        print(json.dumps(report, default=float))
+        print(json.dumps(api.json_safe(report), default=float))
     else:
         print(format_report(report))
         if identify:

@@ -106,6 +106,13 @@ def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, 
     """One run, summarized: the overrides, status, per channel the whole-run peak and RMS,
     and the dominant frequency [Hz] of the beams, yaw and pitch in the coast phase (where
     the paper's periodic motion is established; the whole run if it has no 2-s coast)."""
+    return simulate_case(base, overrides, model, rate_hz)[0]
+
+
+def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str,
+                  rate_hz: float) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """run_case's row, and the run's analysed channels ({channel: samples}; empty for an
+    invalid case)."""
     from .analysis.spectrum import dominant_frequency, peak, rms
     from .model.profile import COAST
     from .model.simulation import Simulation
@@ -114,7 +121,7 @@ def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, 
     try:
         sim = Simulation({**base, **overrides}, model=model, rate_hz=rate_hz)
     except (ConfigError, ValueError) as exc:
-        return {**row, 'status': 'invalid', 'reason': str(exc)}
+        return {**row, 'status': 'invalid', 'reason': str(exc)}, {}
     wanted = {channel: simulation_channel(key) for channel, key in analysed_for(model).items()}
     data = sim.run_channels(('phase', *wanted.values()))
     row.update(status=sim.status, reason=sim.reason, samples=len(data['phase']), contact_changes=sim.contact_changes)
@@ -126,14 +133,14 @@ def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, 
         row[f'{channel}.rms'] = rms(signal)
         if channel in DOMINANT:
             row[f'{channel}.dominant_hz'] = dominant_frequency(signal[window], rate_hz)
-    return row
+    return row, {channel: data[source] for channel, source in wanted.items()}
 
 
 def run_batch(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str,
-              rate_hz: float) -> list[dict[str, Any]]:
-    """run_case for each of a batch of cases: one task of a pool or of a Dask cluster."""
+              rate_hz: float, task: Callable = run_case) -> list[dict[str, Any]]:
+    """task (run_case) for each of a batch of cases: one task of a pool or of a Dask cluster."""
     _keep_freed_memory()
-    return [run_case(base, case, model, rate_hz) for case in cases]
+    return [task(base, case, model, rate_hz) for case in cases]
 
 
 _allocator_tuned = False
@@ -305,8 +312,10 @@ def _worker_check(paths: Mapping[str, str]) -> tuple[str, dict[str, str]]:
 
 def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str = DEFAULT_MODEL,
              rate_hz: float = 1000.0, workers: int | None = None, scheduler: str | None = None,
-             first: int = 0, progress: Callable[[int, int], None] | None = None) -> Iterator[dict[str, Any]]:
-    """Rows of run_case for cases[first:], in case order, as they finish: on this machine's
+             first: int = 0, progress: Callable[[int, int], None] | None = None,
+             task: Callable = run_case) -> Iterator[dict[str, Any]]:
+    """Rows of `task` (run_case, or a module-level function of its signature) for cases[first:],
+    in case order, as they finish: on this machine's
     cores (`workers` processes, default every core) or, with `scheduler` (tcp://HOST:PORT), on
     that Dask cluster. Cases go out in batches, a bounded number of them at a time, so a grid
     of 10^5 cases holds a few hundred rows in memory. `progress(done, total)` follows the
@@ -317,19 +326,19 @@ def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model:
         return
     if scheduler is None and ((workers or os.cpu_count() or 1) == 1 or total - first == 1):
         for i in range(first, total):
-            row = run_case(base, cases[i], model, rate_hz)
+            row = task(base, cases[i], model, rate_hz)
             if progress:
                 progress(i + 1, total)
             yield row
         return
     engine = _DaskCluster(scheduler, base) if scheduler else _LocalPool(workers)
     try:
-        yield from _ordered(engine, base, cases, first, model, rate_hz, progress)
+        yield from _ordered(engine, base, cases, first, model, rate_hz, progress, task)
     finally:
         engine.close()
 
 
-def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[dict[str, Any]]:
+def _ordered(engine, base, cases, first, model, rate_hz, progress, task) -> Iterator[dict[str, Any]]:
     total = len(cases)
     size = batch_size(total - first, engine.slots)
     starts = iter(range(first, total, size))
@@ -341,7 +350,7 @@ def _ordered(engine, base, cases, first, model, rate_hz, progress) -> Iterator[d
             start = next(starts, None)
             if start is None:
                 break
-            running[engine.submit(run_batch, base, list(cases[start:start + size]), model, rate_hz)] = start
+            running[engine.submit(run_batch, base, list(cases[start:start + size]), model, rate_hz, task)] = start
         if not running and not finished:
             return
         for future in engine.wait(list(running)):

@@ -3,6 +3,7 @@ a shock response spectrum and of an identification."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -298,4 +299,56 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
     ax.set_ylabel('plays / estimate')
     fig.suptitle(title)
     fig.tight_layout()
+    return save(fig, path)
+
+
+def plot_ensemble(rows: Sequence[Mapping], envelopes: np.ndarray, forces: Sequence[str], bin_s: float,
+                  path: str | Path, title: str) -> Path:
+    """An ensemble's loads: above, for each force its peak's exceedance curve (the probability
+    that a run's peak exceeds a force, against the force) with the 95 % interval of the
+    quantile at each probability; below, one panel a force, its envelope over time (the median
+    and the largest over the runs of each bin's largest |force|, shaded from the 5th to the
+    95th percentile). `envelopes`: runs x forces x bins."""
+    from .distribution import exceedance, quantile_interval
+    finished = [i for i, r in enumerate(rows) if r['status'] == 'finished']
+    columns = 2 if len(forces) > 1 else 1
+    below = [[f'env{j}' if j < len(forces) else '.' for j in range(k, k + columns)]
+             for k in range(0, len(forces), columns)]
+    fig, axes = plt.subplot_mosaic([['exc'] * columns, ['exc'] * columns, *below], figsize=(9, 4 + 2.2 * len(below)),
+                                   layout='constrained')
+    ax_exc = axes['exc']
+    for j, channel in enumerate(forces):
+        colour, label = f'C{j}', channel.replace('_', ' ')
+        x, p = exceedance([float(rows[i][f'{channel}.peak']) for i in finished])
+        if len(x) == 0:
+            continue
+        ax_exc.step(x * 1e-3, p, where='post', color=colour, label=label)
+        if np.ptp(x) > 0:
+            probs = p[(p > 0) & (p < 1)]
+            band = np.array([quantile_interval(x, 1 - q)['ci95'] for q in probs])
+            ax_exc.fill_betweenx(probs, band[:, 0] * 1e-3, band[:, 1] * 1e-3, color=colour, alpha=0.15, lw=0,
+                                 step='post')
+        ax = axes[f'env{j}']
+        env = envelopes[finished, j, :]
+        t = (np.arange(env.shape[1]) + 0.5) * bin_s
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', RuntimeWarning)  # a bin past every run's end is NaN
+            lo, mid, hi = np.nanpercentile(env, [5, 50, 95], axis=0)
+            top = np.nanmax(env, axis=0)
+        ax.fill_between(t, lo * 1e-3, hi * 1e-3, color=colour, alpha=0.25, lw=0, label='5th to 95th percentile')
+        ax.plot(t, mid * 1e-3, color=colour, lw=1.2, label='median')
+        ax.plot(t, top * 1e-3, color='k', lw=0.6, ls=':', label='largest')
+        ax.set_title(f'{label}: largest |force| in each {bin_s:g} s', fontsize=9)
+        ax.set_xlabel('time [s]')
+        ax.set_ylabel('[kN]')
+        ax.grid(alpha=0.3)
+        if j == 0:
+            ax.legend(fontsize=7, loc='upper left')
+    ax_exc.set_yscale('log')
+    ax_exc.set_xlabel('peak force over the run [kN]')
+    ax_exc.set_ylabel('probability a run exceeds it')
+    ax_exc.set_title(f'{title}: exceedance of the peak forces (shaded: 95 % interval of the quantile)', fontsize=10)
+    ax_exc.grid(alpha=0.3, which='both')
+    if ax_exc.get_legend_handles_labels()[0]:
+        ax_exc.legend(fontsize=8, loc='upper right')
     return save(fig, path)

@@ -89,4 +89,62 @@ def format_report(report: Mapping[str, Any]) -> str:
         lines.append(f'station {name}: maximax SRS (Q {srs["q"]:g}) peaks, lateral {srs["lateral"]["peak"]:.4g} m/s^2 '
                      f'at {srs["lateral"]["peak_hz"]:.3g} Hz, vertical {srs["vertical"]["peak"]:.4g} m/s^2 at '
                      f'{srs["vertical"]["peak_hz"]:.3g} Hz')
+    if 'predictability' in report:
+        lines.append(format_predictability(report['predictability']))
+    if 'ensemble' in report:
+        lines.append(format_draw(report['channels'], report['ensemble']))
+    elif report.get('predictability', {}).get('beyond_horizon'):
+        lines.append('peaks: this run is one draw of a spread; their distribution: sled analyze --ensemble 64, '
+                     'or sled ensemble --config FILE')
+    return '\n'.join(lines)
+
+
+def _unit(channel: str) -> str:
+    return 'rad' if channel in ('yaw', 'pitch') else 'N'
+
+
+def _interval(entry: Mapping[str, Any], name: str) -> str:
+    lo, hi = entry[f'{name}_ci95']
+    return f' {entry[name]:.4g} [{lo:.4g}, {hi:.4g}{"+" if entry.get(f"{name}_ci95_open") else ""}]'
+
+
+def format_ensemble(result: Mapping[str, Any]) -> str:
+    """Per channel the peak's p50, p95 and p99 with their 95 % intervals, its mean and standard
+    deviation, the RMS's p50 and the dominant frequency's p50, and the runs its p95 still needs
+    ('+' after an interval: too few runs to bound it above, it reaches the largest run)."""
+    within = result.get('p95_within', 0.05)
+    lines = [f'  {"channel":<15}{"peak p50 [95 % interval]":>32}{"p95":>32}{"p99":>32}{"mean":>11}{"std":>11}'
+             f'{"rms p50":>11}{"f p50 [Hz]":>11}  p95 within +-{within:.0%}']
+    for channel, per in result['channels'].items():
+        peak = per['peak']
+        needs = peak['p95_runs_needed']
+        needs_text = 'yes' if needs == 0 else (f'{needs} more runs' if needs > 0 else 'p95 is 0')
+        freq = f'{per["dominant_hz"]["p50"]:>11.2f}' if 'dominant_hz' in per else f'{"":>11}'
+        lines.append(f'  {channel:<15}{_interval(peak, "p50"):>32}{_interval(peak, "p95"):>32}'
+                     f'{_interval(peak, "p99"):>32}{peak["mean"]:>11.4g}{peak["std"]:>11.4g}'
+                     f'{per["rms"]["p50"]:>11.4g}{freq}  {needs_text} ({_unit(channel)})')
+    return '\n'.join(lines)
+
+
+def format_predictability(p: Mapping[str, Any]) -> str:
+    """One line: the exponent, the horizon, and whether the run outlasts it."""
+    if p['beyond_horizon']:
+        verdict = (f'the run ({p["duration_s"]:.2f} s) is beyond it: after {p["horizon_s"]:.2f} s its peaks are one '
+                   'draw of a spread')
+    else:
+        verdict = 'the whole run is within it: its numbers are the sled\'s'
+    return (f'predictability: Lyapunov exponent {p["lyapunov_per_s"]:.2f} 1/s, horizon {p["horizon_s"]:.2f} s; '
+            f'{verdict} ({p["method"]})')
+
+
+def format_draw(channels: Mapping[str, Mapping[str, float]], ensemble: Mapping[str, Any]) -> str:
+    """This run's peaks as one draw, beside the ensemble's p50 and p95 with their intervals."""
+    lines = [f'peaks: this run is one draw; the ensemble of {ensemble["runs"]} perturbed runs '
+             f'(seed {ensemble["seed"]}) gives',
+             f'  {"channel":<15}{"this run":>12}{"ensemble p50 [95 % interval]":>32}{"p95":>32}']
+    for channel, per in ensemble['channels'].items():
+        if channel not in channels:
+            continue
+        lines.append(f'  {channel:<15}{channels[channel]["peak"]:>8.4g} {_unit(channel):<3}'
+                     f'{_interval(per["peak"], "p50"):>32}{_interval(per["peak"], "p95"):>32}')
     return '\n'.join(lines)

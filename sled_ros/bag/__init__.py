@@ -12,7 +12,7 @@ from .errors import BagError
 from .reader import Bag, Topic
 from .repair import repair
 
-_LATER = {'BagWriter': 'writer', 'STORAGES': 'writer'}
+_LATER = {'BagWriter': 'writer', 'STORAGES': 'writer', 'add_custom_data': 'writer'}
 
 
 def __getattr__(name: str):
@@ -21,4 +21,4 @@ def __getattr__(name: str):
         return getattr(importlib.import_module(f'.{_LATER[name]}', __name__), name)
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
-__all__ = ['Bag', 'BagError', 'BagWriter', 'STORAGES', 'Topic', 'repair']
+__all__ = ['Bag', 'BagError', 'BagWriter', 'STORAGES', 'Topic', 'add_custom_data', 'repair']

@@ -54,6 +54,7 @@ class Bag:
         self.path = Path(path)
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag')
+        self.custom_data: dict[str, str] = {}  # the metadata's custom_data (none in a cut-short bag)
         if self.path.is_file():  # a bare storage file
             self.files = [self.path]
             self.complete = False
@@ -66,6 +67,7 @@ class Bag:
                 try:
                     info = yaml.load(meta.read_text(), Loader=SAFE_LOADER)['rosbag2_bagfile_information']
                     listed = [self.path / name for name in info.get('relative_file_paths') or []]
+                    self.custom_data = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
                 except (yaml.YAMLError, KeyError, TypeError):
                     raise BagError(f'{meta}: not rosbag2 metadata') from None
                 self.files = [f for f in listed if f.exists()] or self.files

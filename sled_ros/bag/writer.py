@@ -65,6 +65,7 @@ class BagWriter:
         self.splitting = bool(self.split_duration_ns or self.split_size_bytes)
         self._topics: dict[str, tuple[str, TopicQos]] = {}
         self._parts: list[dict] = []  # metadata of the closed files
+        self.custom_data: dict[str, str] = {}  # the metadata's custom_data, written at close
         self.count = 0
         self.bytes = 0
         self.closed = False
@@ -170,7 +171,13 @@ class BagWriter:
         if not self.closed and time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """A key of the bag's custom_data (rosbag2 metadata): strings, written when it closes."""
+        self.custom_data[key] = str(value)
+
     def _close_part(self) -> None:
+        for key, value in self.custom_data.items():
+            self._writer.set_custom_data(key, value)
         try:
             self._writer.close()
         except (OSError, sqlite3.Error) as exc:
@@ -196,8 +203,9 @@ class BagWriter:
         self.closed = True
         self._close_part()
         if self.splitting:
-            (self.path / 'metadata.yaml').write_text(yaml.safe_dump(
-                {'rosbag2_bagfile_information': _merge_metadata(self._parts)}, sort_keys=False))
+            merged = {**_merge_metadata(self._parts), 'custom_data': self.custom_data or None}
+            (self.path / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': merged},
+                                                                    sort_keys=False))
 
     def __enter__(self):
         return self
@@ -227,3 +235,18 @@ def _merge_metadata(parts: list[dict]) -> dict:
                 topics[name] = {'message_count': entry['message_count'], 'topic_metadata': entry['topic_metadata']}
     merged['topics_with_message_count'] = list(topics.values())
     return merged
+
+
+def add_custom_data(path: str | Path, items: dict[str, str]) -> None:
+    """Add keys to the custom_data of a complete bag's metadata.yaml (written whole beside it,
+    then moved over it: a crash leaves the old one)."""
+    meta = Path(path) / 'metadata.yaml'
+    try:
+        doc = yaml.safe_load(meta.read_text())
+        info = doc['rosbag2_bagfile_information']
+        info['custom_data'] = {**(info.get('custom_data') or {}), **{k: str(v) for k, v in items.items()}}
+        part = meta.with_name('.metadata.yaml.part')
+        part.write_text(yaml.safe_dump(doc, sort_keys=False))
+        part.replace(meta)
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise BagError(f'{path}: cannot add to its metadata: {getattr(exc, "strerror", None) or exc}') from None

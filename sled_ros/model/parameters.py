@@ -134,6 +134,15 @@ SPECS: tuple[ParamSpec, ...] = (
        '(0: none)', 0.0, 1e5, live=False),
     _p('instruments.range', 0.0, 'm/s^2', 'full scale: the output is clipped at +-range (0: none)', 0.0, 1e7, live=False),
     _p('instruments.seed', 0, '', 'random seed of the accelerometer noise and bias', 0, 2**31 - 1, live=False),
+    # an ensemble's default perturbation (sled_ros.ensemble): what is uncertain from run to run
+    _p('ensemble.seed', 0, '', "random seed of an ensemble's perturbations (sled ensemble --seed)", 0, 2**31 - 1,
+       live=False),
+    _p('ensemble.offset', 1.0, '', 'initial.y uniform within +-offset times the smaller play (the sled anywhere '
+       'in its dead zone)', 0.0, 1.0, live=False),
+    _p('ensemble.play_tolerance', 0.03, '', 'relative standard deviation of each play, normal (manufacturing '
+       'tolerance; a play stays at least 0)', 0.0, 0.2, live=False),
+    _p('ensemble.rails', 1, '', '1: each run on rails of its own (rail.seed drawn); 0: every run on the same rails',
+       0, 1, live=False),
 )
 # Where the default stations sit (x forward of the c.g., y left, z up [m]): at the nose, ahead
 # of the front slipper beam (l_front 1.33 m), and the payload under test just ahead of the c.g.

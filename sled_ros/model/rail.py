@@ -21,6 +21,11 @@ from .units import ConfigError
 from .profile import read_csv_columns
 
 
+def ignores_seed(cfg: Mapping) -> bool:
+    """The rails do not depend on rail.seed (straight rails, or a rail file)."""
+    return bool((cfg['rail.amplitude'] == 0 and cfg['rail.vertical_amplitude'] == 0) or cfg['rail.file'])
+
+
 @dataclass(frozen=True)
 class RailProfile:
     x0: float  # position of the first sample [m]

@@ -6,7 +6,10 @@ rear_beam, front_left, ..., yaw, pitch, front_vertical, rear_vertical) with domi
 rms, peak, window_s and stamp; one named lateral_linear with n1_hz, n2_hz, nu1_per_s,
 nu2_per_s and stable at the current speed and thrust surplus; one named vertical_modes with
 f1_hz .. f4_hz; one per accelerometer station, imu_<station>, with peak_ and rms_ along,
-lateral and vertical [m/s^2]. It follows sled_params like the simulator does.
+lateral and vertical [m/s^2]; and, once the simulator's status has given it, one named
+predictability with lyapunov_per_s, horizon_s, run_duration_s and predictability_method
+(WARN past the horizon: from there the run is one draw of a spread). It follows sled_params
+like the simulator does.
 
 With `identify`, each run's station records are kept whole, and when the simulator's status
 says the run finished, sled_ros.identify fits the slipper plays and stiffnesses to them (the
@@ -28,6 +31,7 @@ from ..analysis.linear import lateral_analysis
 from ..analysis.modal import vertical_modes
 from ..analysis.spectrum import channel_stats
 from ..analysis.summary import ANALYSED, TRANSIENT_S, sample_rate
+from ..model import predictability
 from ..model.profile import thrust_surplus
 from . import config_follower, spinner, wiring
 
@@ -62,11 +66,12 @@ class AnalyzerNode(wiring.SledNode):
         self.identification: dict | None = None  # the last run's, as `sled identify --json` prints it
         self._records: dict[str, list] = {}  # station -> the run's decoded samples, kept whole with `identify`
         self._identified: set[str] = set()  # run ids whose identification has begun
+        self._predictability = None  # the current run's, from the simulator's status
         if self.get_parameter('identify').value:
             self._id_pub = self.create_publisher(wiring.message_type(topics.IDENTIFICATION), topics.IDENTIFICATION,
                                                  wiring.publisher_qos(topics.IDENTIFICATION))
-            self.create_subscription(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS, self._on_status,
-                                     wiring.subscriber_qos(topics.DIAGNOSTICS))
+        self.create_subscription(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS, self._on_status,
+                                 wiring.subscriber_qos(topics.DIAGNOSTICS))
         # The analysis runs on a thread of its own: the executor only keeps the bytes, so
         # the stream is taken at full speed while windows are analysed (in one process with
         # the simulator at time_scale 0, a slow callback would throttle the whole run).
@@ -184,6 +189,12 @@ class AnalyzerNode(wiring.SledNode):
                 statuses.append(self._station_status(name, part, end, window))
         statuses.append(self._lateral_status(sources, end))
         statuses.append(self._modes_msg)
+        chaos = self._predictability
+        if chaos is not None:
+            beyond = end / 1e9 > chaos.horizon_s
+            statuses.append(diag.status('predictability', diag.WARN if beyond else diag.OK,
+                                        'beyond the horizon: one draw of a spread' if beyond else 'within the horizon',
+                                        {**predictability.as_values(chaos), 'stamp': end / 1e9}))
         self._pub.publish(diag.diagnostic_array(end, statuses))
         self.published += 1
 
@@ -196,11 +207,16 @@ class AnalyzerNode(wiring.SledNode):
         parts.append(fields)
 
     def _on_status(self, msg) -> None:
-        """The simulator's status: a finished run is identified (once), on a thread of its own."""
+        """The simulator's status: its run's predictability; with `identify`, a finished run is
+        identified (once), on a thread of its own."""
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             run_id = values.get('run_id', '')
-            if status.name != topics.SIMULATOR or values.get('state') != 'finished' or run_id in self._identified:
+            if status.name != topics.SIMULATOR:
+                continue
+            self._predictability = predictability.from_values(values) or self._predictability
+            if (not self.get_parameter('identify').value or values.get('state') != 'finished'
+                    or run_id in self._identified):
                 continue
             self._identified.add(run_id)
             threading.Thread(target=self._identify_run, args=(run_id,), name='sled_identify', daemon=True).start()

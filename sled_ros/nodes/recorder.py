@@ -14,6 +14,7 @@ bag is never overwritten. Optional splitting by duration or size.
 from __future__ import annotations
 
 import collections
+import json
 import re
 import struct
 import threading
@@ -25,6 +26,7 @@ from std_srvs.srv import Trigger
 
 from ..bag import STORAGES, BagError, BagWriter
 from ..telemetry import cdr, diagnostics as diag, topics
+from ..model import predictability
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
@@ -246,11 +248,16 @@ class RecorderNode(wiring.SledNode):
             if not run_id:
                 continue
             named = run_id
+            chaos = predictability.from_values(values)
+            if chaos is not None and run_id == self._run_id and self._bag is not None:
+                self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
             if run_id != self._run_id and run_id != self._done_run and state == 'running':
                 if self._end_stamp is not None:  # the last run's bag takes its last samples first
                     self._next_run = (run_id, t)
                 else:
                     self._open_bag(run_id, t)
+                if chaos is not None and self._bag is not None and run_id == self._run_id:
+                    self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
             elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
                 self._end_stamp = round(float(values.get('last_t_s', -1.0)) * 1e9)  # the run's last sample
                 self._ended_at, self._end_logged = time.monotonic(), t

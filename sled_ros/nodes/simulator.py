@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger
 
 from ..telemetry import diagnostics as diag, topics
 from ..model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ
+from ..model import predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
 from ..model.simulation import MODELS, Simulation
@@ -277,7 +278,10 @@ class SimulatorNode(wiring.SledNode):
     def _new_run(self) -> None:
         run_id = topics.new_run_id()
         sim = Simulation(self._cfg, model=self.get_parameter('model').value, rate_hz=self.get_parameter('rate_hz').value)
-        stream = TelemetryStream(sim, run_id, extra_values=self._node_values)  # checks the sensors at this rate
+        # the run's predictability, as configured at its start (live changes are not in it):
+        # the run and its twin integrated here, before the first sample (bench/stream.py)
+        chaos = predictability.as_values(predictability.predictability(sim.cfg, sim.model, sim.rate_hz))
+        stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos})  # checks the sensors
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
         self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]

@@ -20,6 +20,8 @@ CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysi
 IDENTIFICATION = '/sled/identification'
 IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
+# keys of a bag's custom_data (rosbag2 metadata), each a JSON object
+PREDICTABILITY_KEY, ENSEMBLE_KEY = 'sled_ros.predictability', 'sled_ros.ensemble'
 
 
 def timestamp() -> str:

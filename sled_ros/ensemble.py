@@ -1,0 +1,238 @@
+"""Ensembles: N runs of one configuration, each perturbed in what is physically uncertain, and
+their loads as distributions (no ROS, no bags; runs on the sweep engine).
+
+    cases = members(cfg, 100, seed=0, vary=[parse_vary('wind.force=normal:0:500')])
+    for row in run_grid(cfg, cases, task=run_member): ...
+
+The default perturbation (the `ensemble.*` parameters, docs/model.md): the initial lateral
+offset uniform within +-ensemble.offset times the smaller play, each play normal around its
+value with ensemble.play_tolerance relative standard deviation, and with ensemble.rails each
+run on rails of its own (rail.seed drawn). `--vary NAME=DIST` draws any other number
+parameter. Run i's draws come from numpy's generator seeded with (seed, i) alone, so an
+ensemble of N runs is the first N of any larger one with its seed, and a resumed or extended
+ensemble repeats none and changes none.
+
+An ensemble's folder holds runs.csv (a row a run, in run order, as a sweep's), runs.sweep.json
+(what the ensemble is, for --resume), runs.envelope.f4 (each run's largest |force| in every
+ENVELOPE_S bin, float32, a record a run) and summary.json.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .analysis.distribution import STATISTICS, describe, runs_needed
+from .model.channels import analysed_for
+from .model.parameters import ConfigError, spec_of
+from .model.rail import ignores_seed
+from .sweep import DOMINANT, simulate_case
+
+DISTRIBUTIONS = ('normal', 'uniform', 'lognormal')  # NAME=normal:MEAN:SD, uniform:LO:HI, lognormal:MEDIAN:SIGMA
+SUPPORT_SIGMAS = 6.0  # a normal or lognormal must keep this many standard deviations inside the range
+MAX_RUNS = 100_000  # an ensemble's runs at most: an hour of this machine's reference runs
+FIRST_ROUND = 32  # --until-p95: the runs of the first round
+ENVELOPE_S = 0.2  # s: the envelope's bins
+DEFAULTS = ('initial.y', 'slipper.play_inner', 'slipper.play_outer', 'rail.seed')  # what the default model draws
+QUANTITIES = ('peak', 'rms', 'dominant_hz')
+
+
+@dataclass(frozen=True)
+class Vary:
+    name: str
+    kind: str  # one of DISTRIBUTIONS
+    a: float  # normal: mean; uniform: low; lognormal: median
+    b: float  # normal: standard deviation; uniform: high; lognormal: sigma of the log
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.kind == 'normal':
+            return self.a + self.b * rng.standard_normal()
+        if self.kind == 'uniform':
+            return self.a + (self.b - self.a) * rng.random()
+        return self.a * math.exp(self.b * rng.standard_normal())
+
+    def support(self) -> tuple[float, float]:
+        """The values it gives (SUPPORT_SIGMAS standard deviations for a normal or lognormal)."""
+        if self.kind == 'normal':
+            return self.a - SUPPORT_SIGMAS * self.b, self.a + SUPPORT_SIGMAS * self.b
+        if self.kind == 'uniform':
+            return self.a, self.b
+        return self.a * math.exp(-SUPPORT_SIGMAS * self.b), self.a * math.exp(SUPPORT_SIGMAS * self.b)
+
+    def text(self) -> str:
+        return f'{self.name}={self.kind}:{self.a!r}:{self.b!r}'
+
+
+def parse_vary(text: str) -> Vary:
+    """NAME=normal:MEAN:SD, NAME=uniform:LO:HI or NAME=lognormal:MEDIAN:SIGMA, for a number
+    parameter; ConfigError when its values could leave the parameter's range."""
+    name, sep, spec = text.partition('=')
+    name = name.strip()
+    where = f'--vary {text!r}'
+    if not sep or not name or not spec:
+        raise ConfigError(f'{where}: expected NAME=normal:MEAN:SD, NAME=uniform:LO:HI or NAME=lognormal:MEDIAN:SIGMA')
+    p = spec_of(name)
+    if p is None:
+        raise ConfigError(f'{where}: unknown parameter {name!r}')
+    if p.kind is not float:
+        raise ConfigError(f'{where}: {name} is not a number parameter (a {p.kind.__name__}); only those are drawn')
+    kind, *numbers = spec.split(':')
+    if kind not in DISTRIBUTIONS:
+        raise ConfigError(f'{where}: unknown distribution {kind!r} (one of {", ".join(DISTRIBUTIONS)})')
+    try:
+        a, b = (float(v) for v in numbers)
+    except ValueError:
+        raise ConfigError(f'{where}: expected two numbers after {kind}:') from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ConfigError(f'{where}: the numbers must be finite')
+    if kind == 'uniform' and b < a:
+        raise ConfigError(f'{where}: uniform:LO:HI needs LO <= HI')
+    if kind != 'uniform' and b < 0:
+        raise ConfigError(f'{where}: the {"standard deviation" if kind == "normal" else "sigma"} must be at least 0')
+    if kind == 'lognormal' and a <= 0:
+        raise ConfigError(f'{where}: lognormal:MEDIAN:SIGMA needs a median above 0')
+    vary = Vary(name, kind, a, b)
+    lo, hi = vary.support()
+    out = [(v, edge) for v, edge in ((lo, p.low), (hi, p.high)) if edge is not None and
+           (v < edge if edge == p.low else v > edge)]
+    if out or (p.low_open and lo <= p.low):
+        spread = '' if kind == 'uniform' else f' (within {SUPPORT_SIGMAS:g} standard deviations)'
+        raise ConfigError(f'{where}: gives {name} from {lo:g} to {hi:g}{spread}, outside its range '
+                          f'{p.range_text()} {p.unit}'.rstrip())
+    return vary
+
+
+def parse_varies(texts: Sequence[str]) -> list[Vary]:
+    varies = [parse_vary(t) for t in texts]
+    names = [v.name for v in varies]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ConfigError(f'--vary: {", ".join(twice)} given twice')
+    return varies
+
+
+def check_runs(n: int) -> None:
+    if not 1 <= n <= MAX_RUNS:
+        raise ConfigError(f'-n {n}: an ensemble has 1 to {MAX_RUNS} runs')
+
+
+def members(cfg: Mapping[str, Any], n: int, seed: int, vary: Sequence[Vary] = (), first: int = 0,
+            ) -> list[dict[str, Any]]:
+    """Runs first .. n - 1 of the ensemble: {'run': i, parameter: value, ...} for each.
+
+    The default model's draws are made for every run whatever `vary` replaces, so that the
+    other parameters' values do not depend on it."""
+    play = min(cfg['slipper.play_inner'], cfg['slipper.play_outer'])
+    tol, offset = cfg['ensemble.play_tolerance'], cfg['ensemble.offset']
+    fixed_rails = not cfg['ensemble.rails'] or ignores_seed(cfg)
+    out = []
+    for i in range(first, n):
+        rng = np.random.default_rng([seed, i])
+        u, z_inner, z_outer = rng.random(), rng.standard_normal(), rng.standard_normal()
+        rail_seed = int(rng.integers(0, 2**31 - 1))
+        case = {'run': i,
+                'initial.y': cfg['initial.y'] + offset * play * (2 * u - 1),
+                'slipper.play_inner': max(0.0, cfg['slipper.play_inner'] * (1 + tol * z_inner)),
+                'slipper.play_outer': max(0.0, cfg['slipper.play_outer'] * (1 + tol * z_outer)),
+                'rail.seed': cfg['rail.seed'] if fixed_rails else rail_seed}
+        for v in vary:
+            case[v.name] = v.draw(rng)
+        out.append(case)
+    return out
+
+
+def case_names(vary: Sequence[Vary]) -> list[str]:
+    return ['run', *DEFAULTS, *(v.name for v in vary if v.name not in DEFAULTS)]
+
+
+ENVELOPED = ('front_beam', 'rear_beam', 'front_vertical', 'rear_vertical')  # the forces whose envelope is kept
+
+
+def force_channels(model: str) -> list[str]:
+    """The forces of a model whose envelope over time is kept: the beams' and the vertical slippers'."""
+    return [ch for ch in analysed_for(model) if ch in ENVELOPED]
+
+
+def envelope_bins(duration_s: float) -> int:
+    return int(math.floor(duration_s / ENVELOPE_S + 1e-9)) + 1
+
+
+def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rate_hz: float) -> dict[str, Any]:
+    """One run of the ensemble: the sweep's row with 'run' first, and under '_envelope' its
+    largest |force| per ENVELOPE_S bin (force_channels x bins, float32; NaN past its end)."""
+    from .model.profile import VelocityProfile
+    overrides = {k: v for k, v in case.items() if k != 'run'}
+    row, data = simulate_case(base, overrides, model, rate_hz)
+    bins = envelope_bins(VelocityProfile.from_config({**base, **overrides}).duration
+                         if row['status'] != 'invalid' else 0.0)
+    forces = force_channels(model)
+    env = np.full((len(forces), bins), np.nan, dtype=np.float32)
+    per_bin = max(1, int(round(ENVELOPE_S * rate_hz)))
+    for j, ch in enumerate(forces):
+        signal = np.abs(data.get(ch, np.zeros(0)))
+        n = min(bins, math.ceil(len(signal) / per_bin))
+        if n:
+            padded = np.full(n * per_bin, np.nan)
+            padded[:len(signal[:n * per_bin])] = signal[:n * per_bin]
+            env[j, :n] = np.nanmax(padded.reshape(n, per_bin), axis=1)
+    return {'run': case['run'], **row, '_envelope': env}
+
+
+def summarize(rows: Sequence[Mapping[str, Any]], model: str, seed: int, within: float = 0.05,
+              ) -> dict[str, Any]:
+    """The ensemble's statistics over its finished runs.
+
+    Returns
+    -------
+    dict
+        ``runs``, ``finished``, ``failed`` (rows whose status is not 'finished'), and
+        ``channels``: {channel: {quantity: {statistic: value, statistic_ci95: [lo, hi], ...}}}
+        for the quantities peak, rms and (beams, yaw, pitch) dominant_hz, STATISTICS each;
+        the peak's also ``p95_runs_needed``, the runs still needed for its p95's interval to
+        come within +-`within` of it (0: it is; -1: it cannot, the p95 being 0).
+    """
+    finished = [r for r in rows if r['status'] == 'finished']
+    out: dict[str, Any] = {'runs': len(rows), 'finished': len(finished), 'failed': len(rows) - len(finished),
+                           'channels': {}}
+    for k, channel in enumerate(analysed_for(model)):
+        per = {}
+        for q in QUANTITIES:
+            if q == 'dominant_hz' and channel not in DOMINANT:
+                continue
+            values = np.array([float(r[f'{channel}.{q}']) for r in finished], dtype=float)
+            stats = describe(values, seed=seed + 7919 * k + len(per))  # a stream of its own each
+            entry: dict[str, Any] = {}
+            for name in STATISTICS:
+                entry[name] = stats[name]['value']
+                entry[f'{name}_ci95'] = stats[name]['ci95']
+                if stats[name].get('open'):
+                    entry[f'{name}_ci95_open'] = True
+            if q == 'peak':
+                entry['p95_runs_needed'] = runs_needed(stats['p95'], int(np.isfinite(values).sum()), within)
+            per[q] = entry
+        out['channels'][channel] = per
+    return out
+
+
+def still_needed(summary: Mapping[str, Any]) -> int:
+    """The most runs any channel's peak p95 still needs (its interval within the asked width)."""
+    needs = [c['peak']['p95_runs_needed'] for c in summary['channels'].values()]
+    return max([n for n in needs if n >= 0], default=0)
+
+
+def distribution(cfg: Mapping[str, Any], n: int, model: str, rate_hz: float, seed: int | None = None,
+                 workers: int | None = None) -> dict[str, Any]:
+    """An ensemble kept in memory (no files): summarize() of n perturbed runs of `cfg`, with
+    ``seed``; what `sled demo` and `sled analyze --ensemble N` print beside a run's peaks."""
+    from .sweep import run_grid
+    check_runs(n)
+    seed = int(cfg['ensemble.seed']) if seed is None else seed
+    rows = []
+    for row in run_grid(cfg, members(cfg, n, seed), model=model, rate_hz=rate_hz, workers=workers, task=run_member):
+        row.pop('_envelope')
+        rows.append(row)
+    return {'seed': seed, **summarize(rows, model, seed)}
