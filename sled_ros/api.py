@@ -609,11 +609,11 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
         raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
     forces, bins = force_channels(model), envelope_bins(duration)
     record_bytes = 4 * len(forces) * bins
+    if scheduler:
+        check_reachable(scheduler)
     if not resume:
         folder.parent.mkdir(parents=True, exist_ok=True)
         check_room(folder / 'runs.csv', n * (record_bytes + 1000))  # a CSV row is under 1 kB
-    if scheduler:
-        check_reachable(scheduler)
     perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
                     'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
                                                               'standard deviation',
@@ -649,7 +649,7 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
                         envelopes.write(row.pop('_envelope').tobytes())
                         envelopes.flush()
                         append(row)
-                    done = target
+                        done += 1
                     if until_p95 is None or done >= n:
                         break
                     more = still_needed(summarize(_read_csv(record.path), model, seed, until_p95))

@@ -167,7 +167,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         print('error: nothing was recorded', file=sys.stderr)
         return 1
     bag = recorder.bags[-1]
-    say(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration beside it (sled ensemble)')
+    print(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration to set it beside (sled ensemble)', file=sys.stderr)
     report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS, workers=1)
     add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(api.json_safe(report['ensemble']))})
     if identify:

@@ -95,3 +95,21 @@ def test_the_interface_gives_every_parameter_each_node_declares_in_its_section(m
     section = INTERFACE.split(f'### sled_{module.stem}\n', 1)[1].split('\n### ', 1)[0]
     for name in declared:
         assert f'`{name}`' in section, f'{module.stem}: {name}'
+
+
+def readme_output_lines():
+    """The README's example of the main job's output, less what names a run or is left out."""
+    section = README.split('## What the main job prints', 1)[1]
+    block = next(p for p in section.split('\n\n') if p.startswith('    '))
+    lines = [line[4:] for line in block.splitlines()]
+    return [line for line in lines if '...' not in line and 'run_2' not in line and not line.startswith('sled demo:')]
+
+
+def test_the_readme_shows_what_the_main_jobs_report_prints_now(tmp_path):
+    from helpers import REFERENCE, sled
+    assert sled('run', '--config', REFERENCE, '--out', tmp_path / 'b').returncode == 0
+    report = sled('analyze', tmp_path / 'b', '--ensemble', 64)  # the demo's report: the same run, 64 runs beside
+    assert report.returncode == 0, report.stderr
+    printed = report.stdout.splitlines()
+    for line in readme_output_lines():
+        assert line in printed, line

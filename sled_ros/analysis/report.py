@@ -128,13 +128,11 @@ def format_ensemble(result: Mapping[str, Any]) -> str:
 
 def format_predictability(p: Mapping[str, Any]) -> str:
     """One line: the exponent, the horizon, and whether the run outlasts it."""
+    start = f'predictability: Lyapunov exponent {p["lyapunov_per_s"]:.2f} 1/s, '
     if p['beyond_horizon']:
-        verdict = (f'the run ({p["duration_s"]:.2f} s) is beyond it: after {p["horizon_s"]:.2f} s its peaks are one '
-                   'draw of a spread')
-    else:
-        verdict = 'the whole run is within it: its numbers are the sled\'s'
-    return (f'predictability: Lyapunov exponent {p["lyapunov_per_s"]:.2f} 1/s, horizon {p["horizon_s"]:.2f} s; '
-            f'{verdict} ({p["method"]})')
+        return start + (f'horizon {p["horizon_s"]:.2f} s of the run\'s {p["duration_s"]:.2f} s: past it the peaks '
+                        'are one draw of a spread')
+    return start + f'horizon the whole run ({p["horizon_s"]:.2f} s): its numbers are the sled\'s'
 
 
 def format_draw(channels: Mapping[str, Mapping[str, float]], ensemble: Mapping[str, Any]) -> str:
