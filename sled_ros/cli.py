@@ -16,7 +16,6 @@ from typing import Any, Sequence
 
 from . import api
 from .model.channels import DEFAULT_MODEL, MODELS
-from .model.rail import ignores_seed
 
 EXIT_BAD_INPUT = 2
 
@@ -158,6 +157,7 @@ def cmd_sweep(args) -> int:
     show = _bar(line, state, 'runs')
     fix = _parse_set(args.fix)
     if args.seeds is not None:
+        from .model.rail import ignores_seed
         with _bad_input():
             if ignores_seed(api.configuration(args.config, fix)):
                 print('sled sweep: note: the rails do not depend on rail.seed here (straight rails or rail.file); '
