@@ -77,6 +77,11 @@ LIMITS = {
     'instruments.bias_walk': (0.0, CLOSED, 100.0, CLOSED, 'none to a very poor sensor'),
     'instruments.range': (0.0, CLOSED, 1e7, CLOSED, 'none, or a full scale'),
     'instruments.seed': (0, CLOSED, 2**31 - 1, CLOSED, 'a 32-bit signed seed'),
+    # an ensemble's perturbation: a seed, a fraction of the dead zone, a tolerance, a switch
+    'ensemble.seed': (0, CLOSED, 2**31 - 1, CLOSED, 'a 32-bit signed seed'),
+    'ensemble.offset': (0.0, CLOSED, 1.0, CLOSED, 'none to the whole dead zone'),
+    'ensemble.play_tolerance': (0.0, CLOSED, 0.2, CLOSED, 'exact to a fifth: a play stays positive to 5 sigma'),
+    'ensemble.rails': (0, CLOSED, 1, CLOSED, 'off or on'),
     'instruments.nose.x': (-50.0, CLOSED, 50.0, CLOSED, 'on a sled'),
     'instruments.payload.z': (-50.0, CLOSED, 50.0, CLOSED, 'on a sled'),
 }

@@ -1,6 +1,7 @@
 """The nodes, started in this process, exchanging real messages and real parameters."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -266,6 +267,21 @@ def test_without_sled_params_the_reference_configuration_runs(ros):
     ros.wait_for(lambda: sim.position_s > 1.0, 10, 'the run')
     assert sim.config_source == 'reference'
     ros.wait_for(lambda: any(d.get('config_source') == 'reference' for d in diagnostics(probe)), 5, 'diagnostics')
+
+
+class SlowWarmUp(SimulatorNode):
+    """A simulator whose warm-up outlasts its config_wait_s, as on a busy machine."""
+    def _warm_up(self):
+        super()._warm_up()
+        time.sleep(1.5)
+
+
+def test_the_configuration_wait_counts_from_the_first_spin_not_from_a_slow_warm_up(ros, tmp_path):
+    ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))  # the short run: 1.001 s
+    sim = ros.start(SlowWarmUp, time_scale=0.0, config_wait_s=1.0)
+    ros.wait_for(lambda: sim.run_id, 20, 'the run')
+    assert sim.config_source == 'sled_params'
+    assert sim.run_duration_s == pytest.approx(1.001)
 
 
 def test_params_node_descriptors_have_units_and_ranges(ros):

@@ -151,7 +151,9 @@ def test_paused_it_sends_nothing_and_a_seek_goes_on_from_the_time_asked_for(ros)
     assert result.successful, result.reason
     time.sleep(0.3)
     assert probe.received[topics.SLIPPERS] == []
-    assert ros.call(f'/{topics.PLAYER}/resume', Trigger).success
+    resumed = ros.call(f'/{topics.PLAYER}/resume', Trigger)
+    assert resumed.success
+    assert resumed.message == 'playing from 20.000 s'  # where it plays from, not where it was paused
     first = probe.wait_for_messages(topics.SLIPPERS, 1)[0]
     assert (first.header.stamp.sec, first.header.stamp.nanosec) == (20, 0)
     ros.stop(player)

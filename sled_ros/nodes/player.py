@@ -143,8 +143,10 @@ class PlayerNode(wiring.SledNode):
     def resume(self) -> str:
         with self._cond:
             self._paused, self._reanchor, self._changed = False, True, True
+            # a seek asked for while paused is where it goes on from, not where it paused
+            offset = self._seek_to if self._seek_to is not None else self.progress.offset_s
             self._cond.notify_all()
-        return f'playing from {self.progress.offset_s:.3f} s'
+        return f'playing from {offset:.3f} s'
 
     def seek(self, offset_s: float) -> str:
         """Go on from `offset_s` after the bag's first message; BagError outside the bag."""
@@ -217,6 +219,7 @@ class PlayerNode(wiring.SledNode):
                     return
                 if self._seek_to is not None:
                     offset, self._seek_to = self._seek_to, None
+                    self.progress = self.progress._replace(offset_s=offset)  # where it goes on from
                     continue
             if not (ended and self.get_parameter('loop').value):
                 break

@@ -157,7 +157,10 @@ class SimulatorNode(wiring.SledNode):
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
         self._autostart = bool(self.get_parameter('autostart').value)
-        self._wait_until = time.monotonic() + self.get_parameter('config_wait_s').value
+        # config_wait_s counts from when the node can first receive (its executor spins), not
+        # from here: on a busy machine the warm-up below alone can outlast it
+        self._wait_until = float('inf')
+        self._run_source = ''  # config_source when the current run was made
         self.dropped = 0  # samples not published whole because publish() failed
         self.late_s = 0.0  # how long after its due time the last paced sample was published
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
@@ -173,10 +176,21 @@ class SimulatorNode(wiring.SledNode):
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/reset', self._srv_reset)
         self.create_timer(1.0, self._idle_status)
-        # load the compiled integrator now (a fraction of a second), not at the first sample
-        TelemetryStream(Simulation({'profile.hold_s': 0.01, 'profile.u_max': 100.0, 'profile.u0': 100.0}), 'warm-up').next()
+        self._first_spin_timer = self.create_timer(0.0, self._first_spin)
+        self._warm_up()
         self._thread = threading.Thread(target=self._loop, name='sled_simulator', daemon=True)
         self._thread.start()
+
+    def _warm_up(self) -> None:
+        """Load the compiled integrator now (a fraction of a second), not at the first sample."""
+        TelemetryStream(Simulation({'profile.hold_s': 0.01, 'profile.u_max': 100.0, 'profile.u0': 100.0}), 'warm-up').next()
+
+    def _first_spin(self) -> None:
+        """The executor spins: from now on sled_params can be heard, so config_wait_s starts."""
+        self._first_spin_timer.cancel()
+        with self._cond:
+            self._wait_until = time.monotonic() + self.get_parameter('config_wait_s').value
+            self._cond.notify_all()
 
     # ---- configuration -----------------------------------------------------------------
     def _check_own(self, parameters) -> SetParametersResult:
@@ -283,6 +297,7 @@ class SimulatorNode(wiring.SledNode):
         chaos = predictability.as_values(predictability.predictability(sim.cfg, sim.model, sim.rate_hz))
         stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos})  # checks the sensors
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
+        self._run_source = self.config_source
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
         self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
@@ -366,6 +381,16 @@ class SimulatorNode(wiring.SledNode):
                 self._parked.clear()
                 if self._closing:
                     return
+                if self._sim is not None and self._ahead.next_k == 0 and self._run_source != self.config_source:
+                    # sled_params spoke after the deadline but before the run's first sample:
+                    # the run it configures, not the reference (profile and rails included)
+                    try:
+                        self._new_run()
+                        self.get_logger().info(f'{topics.PARAMS} spoke before the first sample: the run takes its '
+                                               'configuration')
+                    except (ConfigError, ValueError) as exc:
+                        self._run_source = self.config_source
+                        self.get_logger().error(f'cannot run the configuration of {topics.PARAMS}: {exc}')
                 sim, stream, ahead = self._sim, self._stream, self._ahead
                 scale = self.get_parameter('time_scale').value
                 if self._pending:
