@@ -462,3 +462,17 @@ def test_a_paced_run_that_falls_behind_says_so_and_catches_up(ros, tmp_path):
     start = min(int(d['wall_start_ns']) for d in diagnostics(probe) if int(d.get('wall_start_ns', 0)))
     assert seen_end - start < 3.0e9 + 0.9e9  # the backlog of the 1-s stall made up, not carried to the end
     ros.wait_for(lambda: any('behind the pace' in log.msg for log in logs), 5, 'the warning on /rosout')
+
+
+def test_the_analysis_carries_the_runs_predictability(sled_suite):
+    suite = sled_suite({**SHORT, 'profile.hold_s': 3.0})  # longer than the analyzer's 2-s window
+    analysis = suite.probe(topics.ANALYSIS)
+    suite.run_to_end()
+    def statuses():
+        return [s for raw in analysis.received[topics.ANALYSIS] for s in cdr.deserialize(raw, topics.ANALYSIS).status
+                if s.name == 'predictability']
+    suite.harness.wait_for(statuses, 10, 'a predictability status')
+    status = statuses()[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert float(values['run_duration_s']) == pytest.approx(3.0)
+    assert float(values['horizon_s']) <= float(values['run_duration_s'])

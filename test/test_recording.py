@@ -65,6 +65,9 @@ def test_live_recording_equals_the_offline_run(ros, tmp_path):
     # the bag says which configuration produced the samples
     assert live.configs
     assert live.config == resolve(SHORT)
+    # and how far they can be trusted: the simulator's twin pair, as sled run's
+    from sled_ros.bag import Bag
+    assert json.loads(Bag(rec.bags[0]).custom_data['sled_ros.predictability']) == json.loads(result.stdout)['predictability']
 
 
 def test_bag_metadata_has_types_and_offered_qos_and_an_independent_reader_agrees(ros, tmp_path):
