@@ -117,9 +117,9 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
         serializing, without the bag), ``status`` ('finished' or 'diverged'), ``reason`` and
         ``channels`` ({channel: {dominant_hz [Hz], peak, rms}}, forces in N, angles in rad).
     """
-    import numpy as np
-
     import json
+
+    import numpy as np
 
     from .analysis.summary import summarize, telemetry_from_block
     from .bag import BagWriter
@@ -247,14 +247,13 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
 
     from .analysis.recorded import read_run
     from .analysis.report import analyze as analyze_run
-    from .bag import Bag
     from .telemetry.topics import ENSEMBLE_KEY, PREDICTABILITY_KEY
 
     if not 0 <= ensemble:
         raise ConfigError(f'ensemble {ensemble}: must be 0 or more runs')
     recorded = read_run(bag)
     report = analyze_run(recorded)
-    custom = Bag(bag).custom_data
+    custom = recorded.custom_data
     if PREDICTABILITY_KEY in custom:
         report['predictability'] = json.loads(custom[PREDICTABILITY_KEY])
     else:  # an older bag, or one cut short: the twin pair of its configuration
@@ -602,12 +601,12 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
         raise ConfigError(f'--resume {folder}: no such ensemble folder')
     if plot is not None and not Path(plot).parent.is_dir():
         raise ConfigError(f'{plot}: no folder {Path(plot).parent} to write the plot into')
-    try:
+    try:  # a configuration that cannot run at this rate (its sensors, say) is refused before any file
         from .model.simulation import Simulation
-        duration = Simulation(cfg, model=model, rate_hz=rate_hz).profile.duration
+        Simulation(cfg, model=model, rate_hz=rate_hz)
     except ValueError as exc:
         raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
-    forces, bins = force_channels(model), envelope_bins(duration)
+    forces, bins = force_channels(model), envelope_bins(cfg)
     record_bytes = 4 * len(forces) * bins
     if scheduler:
         check_reachable(scheduler)

@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from .analysis.distribution import STATISTICS, describe, runs_needed
 from .model.channels import analysed_for
-from .model.parameters import ConfigError, spec_of
+from .model.parameters import ConfigError, check_value, spec_of
 from .model.rail import ignores_seed
 from .sweep import DOMINANT, simulate_case
 
@@ -97,9 +96,7 @@ def parse_vary(text: str) -> Vary:
         raise ConfigError(f'{where}: lognormal:MEDIAN:SIGMA needs a median above 0')
     vary = Vary(name, kind, a, b)
     lo, hi = vary.support()
-    out = [(v, edge) for v, edge in ((lo, p.low), (hi, p.high)) if edge is not None and
-           (v < edge if edge == p.low else v > edge)]
-    if out or (p.low_open and lo <= p.low):
+    if check_value(name, lo) or check_value(name, hi):
         spread = '' if kind == 'uniform' else f' (within {SUPPORT_SIGMAS:g} standard deviations)'
         raise ConfigError(f'{where}: gives {name} from {lo:g} to {hi:g}{spread}, outside its range '
                           f'{p.range_text()} {p.unit}'.rstrip())
@@ -157,27 +154,27 @@ def force_channels(model: str) -> list[str]:
     return [ch for ch in analysed_for(model) if ch in ENVELOPED]
 
 
-def envelope_bins(duration_s: float) -> int:
-    return int(math.floor(duration_s / ENVELOPE_S + 1e-9)) + 1
+def envelope_bins(base: Mapping[str, Any]) -> int:
+    """The envelope's bins of every run of an ensemble: those of the base configuration's
+    profile (a run that a drawn parameter makes longer is cut there, a shorter one is NaN past
+    its end), so that every run's record has one size."""
+    from .model.profile import VelocityProfile
+    return int(math.floor(VelocityProfile.from_config(base).duration / ENVELOPE_S + 1e-9)) + 1
 
 
 def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rate_hz: float) -> dict[str, Any]:
     """One run of the ensemble: the sweep's row with 'run' first, and under '_envelope' its
-    largest |force| per ENVELOPE_S bin (force_channels x bins, float32; NaN past its end)."""
-    from .model.profile import VelocityProfile
-    overrides = {k: v for k, v in case.items() if k != 'run'}
-    row, data = simulate_case(base, overrides, model, rate_hz)
-    bins = envelope_bins(VelocityProfile.from_config({**base, **overrides}).duration
-                         if row['status'] != 'invalid' else 0.0)
-    forces = force_channels(model)
+    largest |force| per ENVELOPE_S bin (force_channels x envelope_bins(base), float32)."""
+    row, data = simulate_case(base, {k: v for k, v in case.items() if k != 'run'}, model, rate_hz)
+    forces, bins = force_channels(model), envelope_bins(base)
     env = np.full((len(forces), bins), np.nan, dtype=np.float32)
     per_bin = max(1, int(round(ENVELOPE_S * rate_hz)))
     for j, ch in enumerate(forces):
-        signal = np.abs(data.get(ch, np.zeros(0)))
-        n = min(bins, math.ceil(len(signal) / per_bin))
-        if n:
+        signal = np.abs(data.get(ch, np.zeros(0)))[:bins * per_bin]
+        n = math.ceil(len(signal) / per_bin)
+        if n:  # the last bin may be part full: padded with NaN, which nanmax passes over
             padded = np.full(n * per_bin, np.nan)
-            padded[:len(signal[:n * per_bin])] = signal[:n * per_bin]
+            padded[:len(signal)] = signal
             env[j, :n] = np.nanmax(padded.reshape(n, per_bin), axis=1)
     return {'run': case['run'], **row, '_envelope': env}
 

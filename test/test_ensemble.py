@@ -219,3 +219,12 @@ def test_a_lognormal_is_positive_and_has_the_stated_median():
 def test_a_string_parameter_cannot_be_drawn():
     with pytest.raises(ConfigError, match='not a number parameter'):
         parse_vary('rail.file=normal:0:1')
+
+
+def test_runs_of_other_lengths_keep_one_envelope_record_size(short_config, tmp_path):
+    out = tmp_path / 'e'
+    result = sled('ensemble', '--config', short_config, '-n', 6, '--model', 'lateral', '--workers', 1, '--out', out,
+                  '--vary', 'profile.hold_s=uniform:1:3', '--plot', tmp_path / 'e.png')
+    assert result.returncode == 0, result.stderr
+    bins = int(resolve(SHORT)['profile.hold_s'] / 0.2) + 1  # the base profile's, at 0.2 s a bin
+    assert (out / 'runs.envelope.f4').stat().st_size == 6 * 2 * bins * 4  # 6 runs x 2 beams x bins, float32

@@ -27,6 +27,7 @@ class RecordedRun:
     rate_hz: float
     complete: bool  # the bag was closed cleanly (else: cut short, read as far as it goes)
     stations: dict = field(default_factory=dict)  # station -> (t [s], acceleration (n, 3) in body axes)
+    custom_data: dict = field(default_factory=dict)  # the bag metadata's (sled_ros.bag.Bag.custom_data)
 
     @property
     def config(self) -> dict:
@@ -91,4 +92,4 @@ def read_run(path: str | Path) -> RecordedRun:
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
     stations = {station_of(topic): _station_series(raws[topic], station_of(topic)) for topic in imu}
-    return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete, stations)
+    return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete, stations, bag.custom_data)

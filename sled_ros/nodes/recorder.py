@@ -248,20 +248,18 @@ class RecorderNode(wiring.SledNode):
             if not run_id:
                 continue
             named = run_id
-            chaos = predictability.from_values(values)
-            if chaos is not None and run_id == self._run_id and self._bag is not None:
-                self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
             if run_id != self._run_id and run_id != self._done_run and state == 'running':
                 if self._end_stamp is not None:  # the last run's bag takes its last samples first
                     self._next_run = (run_id, t)
                 else:
                     self._open_bag(run_id, t)
-                if chaos is not None and self._bag is not None and run_id == self._run_id:
-                    self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
             elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
                 self._end_stamp = round(float(values.get('last_t_s', -1.0)) * 1e9)  # the run's last sample
                 self._ended_at, self._end_logged = time.monotonic(), t
                 self._config_due = values.get('config_source') == topics.PARAMS
+            chaos = predictability.from_values(values)
+            if chaos is not None and run_id == self._run_id and self._bag is not None:  # for the bag's metadata
+                self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
         return named
 
     def _close_if_whole(self) -> None:
