@@ -265,11 +265,19 @@ def cmd_bag(args) -> int:
             print(f'{args.bag}: repaired ({sum(t.count for t in Bag(args.bag).topics.values())} messages); '
                   f'the original is kept at {original}')
         else:
+            from .analysis.recorded import read_gaps
+            from .telemetry.completeness import describe
             bag = Bag(args.bag)
-            print(f'{args.bag}: {"complete" if bag.complete else "cut short (no metadata.yaml): sled bag repair"}; '
+            print(f'{args.bag}: {"closed" if bag.complete else "cut short (no metadata.yaml): sled bag repair"}; '
                   f'files {", ".join(f.name for f in bag.files)}')
             for topic in bag.topics.values():
                 print(f'  {topic.name:<20} {topic.msgtype:<40} {topic.count}')
+            gaps, source = read_gaps(bag)
+            lines = describe(gaps)
+            if gaps and not lines:
+                print(f'every sample on every sample topic ({source}; /clock is best effort)')
+            for line in lines:
+                print(f'{line} ({source})')
     except BagError as exc:
         raise UsageError(str(exc)) from None
     return 0

@@ -1,6 +1,7 @@
 """The nodes, started in this process, exchanging real messages and real parameters."""
 
 import math
+import subprocess
 import time
 
 import numpy as np
@@ -282,6 +283,59 @@ def test_the_configuration_wait_counts_from_the_first_spin_not_from_a_slow_warm_
     ros.wait_for(lambda: sim.run_id, 20, 'the run')
     assert sim.config_source == 'sled_params'
     assert sim.run_duration_s == pytest.approx(1.001)
+
+
+def test_sigint_while_the_integrator_compiles_ends_the_simulator_without_waiting_for_the_compile(ros, tmp_path):
+    """No ahead-of-time build (an empty numba cache): the simulator says it compiles, and a SIGINT
+    then ends it before the compile (seconds) is done; rclpy's handler used to wait for it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id), NUMBA_CACHE_DIR=str(tmp_path))
+    proc = subprocess.Popen([sys.executable, '-P', '-m', 'sled_ros.nodes.simulator'], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        assert 'compiling the integrator' in proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 0
+        assert 'integrator compiled' not in proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def run_node(node: str, args, cwd, domain_id: int | None = None) -> subprocess.CompletedProcess:
+    """A node's executable with `--ros-args ARGS` (on the test's own domain, if it gets as far as DDS)."""
+    import os
+    import sys
+    (cwd / 'BROKEN').write_text('sled_params:\n  ros__parameters: [\n')
+    (cwd / 'TYPO').write_text('sled_params:\n  ros__parameters:\n    slipper.front.stifness: 1.0e+8\n')
+    env = dict(os.environ, **({'ROS_DOMAIN_ID': str(domain_id)} if domain_id is not None else {}))
+    return subprocess.run([sys.executable, '-P', '-m', f'sled_ros.nodes.{node}', '--ros-args', *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=60, env=env)
+
+
+@pytest.mark.parametrize('args, says', [
+    (['--params-file', '/nonexistent.yaml'], 'error: --params-file /nonexistent.yaml: no such file'),
+    (['--params-file', '/dev/zero'], 'error: --params-file /dev/zero: not a regular file'),
+    (['--params-file', 'BROKEN'], 'error: --params-file BROKEN: not valid YAML at line'),
+])
+@pytest.mark.parametrize('node', ['params', 'simulator', 'recorder', 'analyzer', 'player'])
+def test_a_params_file_that_cannot_be_read_is_one_line_and_status_2_for_every_node(tmp_path, node, args, says):
+    result = run_node(node, args, tmp_path)
+    assert result.returncode == 2
+    assert says in result.stdout
+    assert 'Traceback' not in result.stdout + result.stderr
+
+
+@pytest.mark.parametrize('args', [['--params-file', 'TYPO'], ['-p', 'slipper.front.stifness:=1.0e+8']])
+def test_sled_params_refuses_a_name_it_does_not_know_and_names_the_nearest(ros, tmp_path, args):
+    result = run_node('params', args, tmp_path, ros.domain_id)
+    assert result.returncode == 2
+    assert ("error: sled_params: unknown parameter 'slipper.front.stifness' (did you mean 'slipper.front.stiffness'?)"
+            in result.stdout)
 
 
 def test_params_node_descriptors_have_units_and_ranges(ros):

@@ -79,7 +79,7 @@ def test_bag_metadata_has_types_and_offered_qos_and_an_independent_reader_agrees
         assert connections['/sled/slippers'].msgcount == n
         slippers_qos = connections['/sled/slippers'].ext.offered_qos_profiles[0]
         assert slippers_qos.reliability.name == 'RELIABLE'
-        assert slippers_qos.depth == 1000
+        assert slippers_qos.depth == 40000  # 2 s at 20 kHz (docs/interface.md)
         assert connections['/clock'].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
         assert connections['/sled/config'].ext.offered_qos_profiles[0].durability.name == 'TRANSIENT_LOCAL'
     from mcap.reader import make_reader
@@ -504,3 +504,85 @@ def test_a_recorder_started_with_the_simulator_records_every_station_sample(ros,
     for station in ('nose', 'payload'):
         stamps = cdr.decode_imu([raw for _, _, raw in bag.messages([topics.imu_topic(station)])], station)['stamp']
         assert list(stamps) == [k * 1_000_000 for k in range(n)], station
+
+
+class StalledRecorder(RecorderNode):
+    """A recorder whose executor thread stops once, for STALL_S, at the run's first odometry
+    message (as on a loaded machine): none of its subscriptions is served meanwhile."""
+    STALL_S = 2.0
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        if topic == topics.ODOM:
+            stalled = []
+
+            def callback(raw, take=callback):
+                if not stalled:
+                    stalled.append(True)
+                    time.sleep(self.STALL_S)
+                take(raw)
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+
+def test_a_recorder_stalled_for_2_s_in_a_paced_run_records_every_sample(ros, tmp_path):
+    """8 kHz at half speed: the stall leaves 8000 samples of each topic untaken, more than the
+    6000 the subscription's and the publisher's histories held before the telemetry's depth was
+    sized for it (now 45 000: the whole run fits, so the result does not depend on speed)."""
+    config = config_file(tmp_path, {**SHORT, 'profile.hold_s': 1.0})
+    ros.start(ParamsNode, config_file=str(config))
+    rec = ros.start(StalledRecorder, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, time_scale=0.5, rate_hz=8000.0, min_subscribers=1, min_station_subscribers=1)
+    ros.wait_for(lambda: sim.finished, 60, 'the run')
+    ros.wait_for(lambda: rec.closed, 30, 'the bag to close')
+    n = sim.progress.n_samples
+    with AnyReader([rec.closed[0]]) as reader:  # an independent reader
+        for connection in reader.connections:
+            if topics.is_sample_topic(connection.topic) and connection.topic != topics.CLOCK:
+                stamps = [cdr.header_stamp(raw) for _, _, raw in reader.messages([connection])]
+                assert stamps == [round(k * 1e9 / 8000) for k in range(n)], connection.topic
+    assert json.loads(Bag(rec.closed[0]).custom_data[topics.GAPS_KEY])[topics.ODOM]['missing'] == 0
+
+
+def test_a_recorder_that_misses_samples_says_how_many_and_where_in_its_bag_bag_info_and_analyze(ros, tmp_path):
+    """Handed a run with 100 odometry samples left out in the middle and the last 100 of
+    /sled/accel never coming (as a subscriber that fell too far behind would), the recorder's
+    bag names both gaps, and the commands report them and compute over the samples present."""
+    assert sled('run', '--config', config_file(tmp_path), '--out', tmp_path / 'run').returncode == 0
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    psi = []  # the yaw of the odometry handed over, by an independent decoding
+    for topic, t, raw in Bag(tmp_path / 'run').messages():
+        k = round(cdr.header_stamp(raw) / 1e6) if topics.is_sample_topic(topic) else None
+        if (topic == topics.ODOM and 500 <= k < 600) or (topic == topics.ACCEL and k > 1900):
+            continue
+        if topic == topics.ODOM:
+            q = cdr.deserialize(raw, topic).pose.pose.orientation
+            psi.append(math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y ** 2 + q.z ** 2)))
+        rec.inject(topic, t, raw)
+    ros.wait_for(lambda: rec.closed, 30, 'the bag to close')
+    gaps = json.loads(Bag(rec.closed[0]).custom_data[topics.GAPS_KEY])
+    assert gaps[topics.ODOM] == {'missing': 100, 'received': 1901, 'gaps': [[0.5, 0.599]]}
+    assert gaps[topics.ACCEL] == {'missing': 100, 'received': 1901, 'gaps': [[1.901, 2.0]]}
+    assert gaps[topics.SLIPPERS]['missing'] == 0
+    assert rec.missing == 200
+    info = sled('bag', 'info', rec.closed[0])
+    assert '100 samples missing on /sled/odom (1 gaps: 0.500-0.599 s) (recorded by the recorder)' in info.stdout
+    analysis = sled('analyze', rec.closed[0], '--json')
+    report = json.loads(analysis.stdout)
+    assert report['missing'] == {topics.ACCEL: 100, topics.ODOM: 100}
+    assert report['channels']['yaw']['peak'] == pytest.approx(max(map(abs, psi)), rel=1e-12)
+    assert not math.isnan(report['channels']['yaw']['dominant_hz'])
+    printed = sled('analyze', rec.closed[0]).stdout
+    assert 'missing samples: 100 on /sled/accel, 100 on /sled/odom (of 2001)' in printed
+
+
+def test_the_grid_check_counts_each_missing_sample_once_whether_fed_sample_by_sample_or_whole():
+    from sled_ros.telemetry.completeness import TopicGaps
+    rng = np.random.default_rng(7)
+    for rate in (7.0, 200.0, 3000.0):
+        kept = np.sort(rng.choice(600, size=450, replace=False))
+        stamps = np.rint(kept * (1e9 / rate)).astype(np.int64)
+        live = TopicGaps(rate)
+        for stamp in stamps:
+            live.add(int(stamp))
+        live.end(649)
+        assert live.missing == 650 - 450
+        assert live.as_dict() == TopicGaps.of_stamps(stamps, rate, 649).as_dict()

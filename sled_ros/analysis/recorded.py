@@ -6,6 +6,7 @@ telemetry codecs, and gives the analysis (`report.py`, `srs.py`) arrays.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,8 +14,9 @@ import numpy as np
 
 from ..bag import Bag, BagError
 from ..model.parameters import ConfigError, defaults, parse_parameters, resolve
-from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize
-from ..telemetry.topics import ACCEL, CONFIG, ODOM, SLIPPERS, imu_topic, is_imu_topic, station_of
+from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps
+from ..telemetry import completeness
+from ..telemetry.topics import ACCEL, CONFIG, GAPS_KEY, ODOM, SLIPPERS, imu_topic, is_imu_topic, station_of
 from .summary import sample_rate
 
 
@@ -28,6 +30,14 @@ class RecordedRun:
     complete: bool  # the bag was closed cleanly (else: cut short, read as far as it goes)
     stations: dict = field(default_factory=dict)  # station -> (t [s], acceleration (n, 3) in body axes)
     custom_data: dict = field(default_factory=dict)  # the bag metadata's (sled_ros.bag.Bag.custom_data)
+    # per sample topic, its samples against the run's stamp grid (completeness.TopicGaps.as_dict):
+    # the recorder's record if the bag has one, else from the stamps; {} when they are off any grid
+    gaps: dict = field(default_factory=dict)
+
+    @property
+    def missing(self) -> int:
+        """Samples missing from the bag, all sample topics together."""
+        return sum(entry['missing'] for entry in self.gaps.values())
 
     @property
     def config(self) -> dict:
@@ -54,6 +64,20 @@ def _station_series(raws, station: str) -> tuple[np.ndarray, np.ndarray]:
     return f['stamp'][order] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])[order]
 
 
+def read_gaps(bag: Bag) -> tuple[dict, str]:
+    """(completeness.Completeness.as_dict(), where it comes from) of a bag: the recorder's record
+    (it knows where the run ended), else the stamps of the bag's sample topics against their grid
+    ({} when they are off any grid)."""
+    if GAPS_KEY in bag.custom_data:
+        return json.loads(bag.custom_data[GAPS_KEY]), 'recorded by the recorder'
+    found = bag.arrays([topic for topic in bag.topics if completeness.checked(topic)])
+    stamps = {topic: header_stamps(raws) for topic, (_, raws) in found.items()}
+    if not stamps:
+        return {}, 'no sample topics'
+    densest = max(stamps.values(), key=len)
+    return completeness.grid_gaps(stamps, sample_rate(np.sort(densest) / 1e9)), 'from the stamps'
+
+
 def read_run(path: str | Path) -> RecordedRun:
     """The telemetry of a bag made by `sled run` or by the recorder, samples aligned by stamp."""
 
@@ -70,20 +94,32 @@ def read_run(path: str | Path) -> RecordedRun:
     if not len(raws[SLIPPERS]):
         raise BagError(f'{bag.path}: no /sled/slippers messages: not a sled_ros run')
     decoder = TelemetryDecoder()
-    slippers = decoder.decode(SLIPPERS, raws[SLIPPERS])
-    order = np.argsort(slippers['stamp'], kind='stable')
-    stamps = slippers['stamp'][order]
-    tel = {key: value[order] for key, value in slippers.items() if key != 'stamp'}
-    for topic in (ODOM, ACCEL):
-        if len(raws[topic]):
-            fields = decoder.decode(topic, raws[topic])
-            index = np.searchsorted(fields['stamp'], stamps)
-            index = np.clip(index, 0, len(fields['stamp']) - 1)
-            matched = fields['stamp'][index] == stamps
+    decoded = {topic: decoder.decode(topic, raws[topic]) for topic in (SLIPPERS, ODOM, ACCEL) if len(raws[topic])}
+    rate = sample_rate(np.sort(decoded[SLIPPERS]['stamp']) / 1e9)
+    stations = {station_of(topic): _station_series(raws[topic], station_of(topic)) for topic in imu}
+    stamps = {topic: fields['stamp'] for topic, fields in decoded.items()}
+    stamps.update({imu_topic(name): np.rint(t * 1e9).astype(np.int64) for name, (t, _) in stations.items()})
+    span = completeness.grid(stamps, rate)
+    tel = {}
+    if span is None:  # stamps off any grid (not the simulator's): the slippers' stamps are the time base
+        t_ns = np.sort(decoded[SLIPPERS]['stamp'])
+        for fields in decoded.values():
+            order = np.argsort(fields['stamp'], kind='stable')
+            index = np.clip(np.searchsorted(fields['stamp'][order], t_ns), 0, len(order) - 1)
+            matched = fields['stamp'][order][index] == t_ns
+            tel.update({key: np.where(matched, value[order][index], np.nan) for key, value in fields.items()
+                        if key != 'stamp'})
+        tel['t'] = t_ns / 1e9
+    else:  # every sample at its place on the run's grid, NaN where a topic's sample is missing
+        k0, n = span[0], span[1] - span[0] + 1
+        for fields in decoded.values():
+            at = np.rint(fields['stamp'] * (rate / 1e9)).astype(np.int64) - k0
             for key, value in fields.items():
                 if key != 'stamp':
-                    tel[key] = np.where(matched, value[index], np.nan)
-    tel['t'] = stamps / 1e9
+                    column = np.full(n, np.nan)
+                    column[at] = value
+                    tel[key] = column
+        tel['t'] = np.rint((k0 + np.arange(n)) * (1e9 / rate)) / 1e9  # the stamps the simulator gives them
     joints = decoder.joints or []
     model = 'both' if 'front_vertical' in joints and 'front_beam' in joints else \
         'vertical' if 'front_vertical' in joints else 'lateral'
@@ -91,5 +127,5 @@ def read_run(path: str | Path) -> RecordedRun:
         tel.pop(key, None)
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
-    stations = {station_of(topic): _station_series(raws[topic], station_of(topic)) for topic in imu}
-    return RecordedRun(bag.path, tel, configs, model, sample_rate(tel['t']), bag.complete, stations, bag.custom_data)
+    gaps = json.loads(bag.custom_data[GAPS_KEY]) if GAPS_KEY in bag.custom_data else completeness.grid_gaps(stamps, rate)
+    return RecordedRun(bag.path, tel, configs, model, rate, bag.complete, stations, bag.custom_data, gaps)

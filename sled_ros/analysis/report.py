@@ -36,7 +36,8 @@ def analyze(run) -> dict[str, Any]:
     report = {'bag': str(run.path), 'complete': run.complete, 'model': run.model, 'rate_hz': run.rate_hz,
               'samples': len(tel['t']), 'duration_s': float(tel['t'][-1] - tel['t'][0]) if len(tel['t']) else 0.0,
               'configurations': len(run.configs), 'channels': summarize(tel, run.rate_hz),
-              'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {}}
+              'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {},
+              'missing': {topic: entry['missing'] for topic, entry in run.gaps.items() if entry['missing']}}
     if 'u' in tel:
         for code, name in enumerate(PHASE_NAMES[:3]):
             mask = phase == code
@@ -54,8 +55,11 @@ def station_spectra(t: np.ndarray, accel: np.ndarray, q: float = 10.0, per_octav
     fs = sample_rate(t)
     frequencies = octave_frequencies(SRS_FMIN_HZ, fs / 5, per_octave)
     out: dict[str, Any] = {'q': q}
+    # a recording with gaps: each stretch between two gaps from rest, the maximax over them all
+    stretches = [piece for piece in np.split(accel, np.flatnonzero(np.diff(t) > 1.5 / fs) + 1) if len(piece) > 2]
     for axis, column in (('lateral', 1), ('vertical', 2)):
-        maximax = shock_response_spectrum(accel[:, column], fs, frequencies, q).maximax
+        maximax = np.max([shock_response_spectrum(piece[:, column], fs, frequencies, q).maximax for piece in stretches],
+                         axis=0)
         top = int(np.argmax(maximax))
         out[axis] = {'frequencies_hz': frequencies.tolist(), 'maximax': maximax.tolist(),
                      'peak': float(maximax[top]), 'peak_hz': float(frequencies[top])}
@@ -71,10 +75,19 @@ def format_channels(channels: Mapping[str, Mapping[str, float]]) -> str:
     return '\n'.join(lines)
 
 
+def format_missing(missing: Mapping[str, int], samples: int) -> list[str]:
+    """The line that says a recording has gaps, and what the statistics are over."""
+    if not missing:
+        return []
+    counts = ', '.join(f'{n} on {topic}' for topic, n in sorted(missing.items()))
+    return [f'missing samples: {counts} (of {samples}); every figure below is over the samples present '
+            '(sled bag info lists the gaps)']
+
+
 def format_report(report: Mapping[str, Any]) -> str:
     lines = [f'{report["bag"]}: {report["samples"]} samples, {report["duration_s"]:.2f} s at {report["rate_hz"]:g} Hz, '
              f'model {report["model"]}' + ('' if report['complete'] else ' (cut short: read as far as it goes)'),
-             'overall', format_channels(report['channels'])]
+             *format_missing(report.get('missing', {}), report['samples']), 'overall', format_channels(report['channels'])]
     for phase, channels in report['phases'].items():
         lines += [f'{phase}: dominant frequency [Hz] per channel',
                   '  ' + ', '.join(f'{name} {stats["dominant_hz"]:.2f}' for name, stats in channels.items())]

@@ -62,9 +62,26 @@ def peak(signal: np.ndarray) -> float:
 def channel_stats(signal: np.ndarray, rate_hz: float, settled: np.ndarray | None = None) -> dict[str, float]:
     """dominant_hz [Hz], peak and rms of a channel. The dominant frequency is taken over the
     `settled` samples only (a boolean mask: the record without its start-up transient; all
-    of it if None); peak and RMS over the whole signal."""
-    steady = signal if settled is None else signal[settled]
-    return {'dominant_hz': dominant_frequency(steady, rate_hz), 'peak': peak(signal), 'rms': rms(signal)}
+    of it if None); peak and RMS over the whole signal. Missing samples (NaN: a recording with
+    gaps) are left out: peak and RMS over the samples present, the dominant frequency over the
+    longest stretch without a gap (a spectrum needs evenly spaced samples; none are invented)."""
+    x = np.asarray(signal, dtype=float)
+    steady = x if settled is None else x[settled]
+    present = np.isfinite(x)
+    if not present.all():
+        x, steady = x[present], longest_stretch(steady)
+    return {'dominant_hz': dominant_frequency(steady, rate_hz), 'peak': peak(x), 'rms': rms(x)}
+
+
+def longest_stretch(signal: np.ndarray) -> np.ndarray:
+    """The longest run of consecutive finite samples of `signal` (empty if it has none)."""
+    finite = np.concatenate([[False], np.isfinite(signal), [False]])
+    edges = np.flatnonzero(np.diff(finite.astype(np.int8)))
+    if not len(edges):
+        return signal[:0]
+    starts, ends = edges[::2], edges[1::2]
+    i = int(np.argmax(ends - starts))
+    return signal[starts[i]:ends[i]]
 
 
 def spectrogram(signal: np.ndarray, rate_hz: float, segment: int, step: int

@@ -108,6 +108,11 @@ def ahead_of_time_module() -> tuple[str, Path]:
     return name, folder / (name + importlib.machinery.EXTENSION_SUFFIXES[0])
 
 
+def built_ahead_of_time() -> bool:
+    """Whether this process will load `advance` built ahead of time (else numba compiles it)."""
+    return not os.environ.get(JIT_ONLY) and ahead_of_time_module()[1].is_file()
+
+
 def _ahead_of_time():
     """The built `advance`, put in place of the kernel, or None (no build of this source, one
     that does not load, or SLED_ROS_JIT set)."""

@@ -45,11 +45,28 @@ class ParamsNode(wiring.SledNode):
             self.declare_parameter(spec.name, base[spec.name], wiring.descriptor(spec))
         self._declare_stations(base)  # the stations as given, by the file or an override
         self._declaring = False
+        self._refuse_unknown_overrides()
         reasons = check_consistency(self._cfg)
         if reasons:
             raise ValueError(f'sled_params: inconsistent start-up parameters: {reasons[0]}')
         self.get_logger().info(f'configuration from {path or "built-in defaults"}; {len(names(self._cfg))} parameters')
         self._publish()
+
+    def _refuse_unknown_overrides(self) -> None:
+        """rcl ignores a --params-file or -p name that no node declares; here a dotted one (every
+        sled parameter is dotted: a typo of one) is refused, naming the nearest known names, and
+        another is warned about (it may be meant for another node, in a /** section)."""
+        import difflib
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
+        typos = [name for name in unknown if '.' in name]
+        if typos:
+            known = names(self._cfg)
+            hints = [f'{name!r}' + (f' (did you mean {close[0]!r}?)' if (close := difflib.get_close_matches(name, known, 1))
+                                    else '') for name in typos]
+            raise ValueError(f'{topics.PARAMS}: unknown parameter{"s" if len(typos) > 1 else ""} {", ".join(hints)} '
+                             '(the parameters: docs/interface.md; ros2 param list /sled_params)')
+        for name in unknown:
+            self.get_logger().warning(f'{name!r} is not a parameter of {topics.PARAMS}: ignored')
 
     def _declare_stations(self, values) -> None:
         """Declare the coordinates of every listed station that has none yet (at start-up,

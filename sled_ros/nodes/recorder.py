@@ -8,7 +8,9 @@ latest /sled/config and keeps every /parameter_events, so it says which configur
 produced which samples. A bag is closed, with complete metadata, at the end of its run, on
 ~/stop, on SIGINT or SIGTERM; it is flushed to disk every 0.5 s, so that after a SIGKILL it
 is readable to within half a second of the kill (`sled bag repair` completes it). An existing
-bag is never overwritten. Optional splitting by duration or size.
+bag is never overwritten. Optional splitting by duration or size. Every sample topic is checked
+against the run's stamp grid (telemetry/completeness.py): a gap is logged, counted in the status
+and written into the bag's metadata, never silent.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from __future__ import annotations
 import collections
 import json
 import re
-import struct
 import threading
 import time
 from pathlib import Path
@@ -25,7 +26,7 @@ from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 
 from ..bag import STORAGES, BagError, BagWriter
-from ..telemetry import cdr, diagnostics as diag, topics
+from ..telemetry import cdr, completeness, diagnostics as diag, topics
 from ..model import predictability
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
@@ -91,7 +92,10 @@ class RecorderNode(wiring.SledNode):
         self._end_stamp: int | None = None  # the stamp of its last sample [ns], once announced
         self._end_logged = 0  # the log time of the status that announced it [ns]
         self._config_due = False  # the simulator said sled_params configured the run: /sled/config will come
-        self._next_run: tuple[str, int] | None = None  # a run that began while the last one's bag ends
+        self._next_run: tuple[str, int, float | None] | None = None  # a run that began while the last one's bag ends
+        self._complete: completeness.Completeness | None = None  # the open bag's samples against the run's grid
+        self._end_t_s: float | None = None  # the run's last sample [s], once announced
+        self.missing = 0  # samples missing from the bags closed so far (each one logged and in its bag)
         self._last_stamp: dict[str, int] = {}  # per topic, the newest sample stamp of the run being recorded
         self._last_message = time.monotonic()
         self._pending: list[tuple[str, int, bytes, float]] = []  # waiting for a run id (with their arrival)
@@ -211,7 +215,7 @@ class RecorderNode(wiring.SledNode):
         status_of = self._on_status(raw, t) if topic == topics.DIAGNOSTICS else None
         if not self._recording:
             return
-        stamp = _stamp(raw) if topics.is_sample_topic(topic) else None
+        stamp = cdr.header_stamp(raw) if topics.is_sample_topic(topic) else None
         if self._bag is not None:
             going_back = stamp is not None and stamp < self._last_stamp.get(topic, -1)  # another run's
             if ending and stamp is None and status_of == self._run_id:
@@ -225,6 +229,7 @@ class RecorderNode(wiring.SledNode):
             elif not going_back and not (ending and stamp is None):  # (the rest waits for the next run)
                 if stamp is not None:
                     self._last_stamp[topic] = stamp
+                    self._check(topic, stamp)
                 self._bag.write(topic, t, raw)
                 self._close_if_whole()
                 return
@@ -235,6 +240,9 @@ class RecorderNode(wiring.SledNode):
             if stamp is not None and self._pending_since is None:
                 self._pending_since = now  # run_wait_s counts from here, not from an idle status
             self._pending.append((topic, t, raw, now))
+        else:  # never silently: the bag that opens will show the gap, and the log says why
+            self.get_logger().error(f'{MAX_PENDING} messages held while no run names a bag: {topic} messages are '
+                                    'dropped until one does', throttle_duration_sec=5.0)
 
     def _on_status(self, raw: bytes, t: int) -> str | None:
         """Follow the simulator's statuses: a run begins, ends, is reset. Returns the run id
@@ -248,13 +256,15 @@ class RecorderNode(wiring.SledNode):
             if not run_id:
                 continue
             named = run_id
+            rate_hz = float(values['rate_hz']) if 'rate_hz' in values else None  # its stamp grid
             if run_id != self._run_id and run_id != self._done_run and state == 'running':
                 if self._end_stamp is not None:  # the last run's bag takes its last samples first
-                    self._next_run = (run_id, t)
+                    self._next_run = (run_id, t, rate_hz)
                 else:
-                    self._open_bag(run_id, t)
+                    self._open_bag(run_id, t, rate_hz)
             elif run_id == self._run_id and state in ('finished', 'diverged', 'reset') and self._end_stamp is None:
-                self._end_stamp = round(float(values.get('last_t_s', -1.0)) * 1e9)  # the run's last sample
+                self._end_t_s = float(values.get('last_t_s', -1.0))
+                self._end_stamp = round(self._end_t_s * 1e9)  # the run's last sample
                 self._ended_at, self._end_logged = time.monotonic(), t
                 self._config_due = values.get('config_source') == topics.PARAMS
             chaos = predictability.from_values(values)
@@ -296,13 +306,14 @@ class RecorderNode(wiring.SledNode):
               and now - self._pending_since > self.get_parameter('run_wait_s').value):
             # samples, but no simulator names their run (sled_simulator speaks at least once a
             # wall second during a run, so a missed first status does not bring us here)
-            self._open_bag(f'recording_{topics.timestamp()}', None)
+            self._open_bag(f'recording_{topics.timestamp()}', None, None)
 
-    def _open_bag(self, run_id: str, opened_t: int | None) -> None:
+    def _open_bag(self, run_id: str, opened_t: int | None, rate_hz: float | None) -> None:
         """A bag for the run, starting with what was held for it. Its time starts when the
         run does (the first of its samples, or the status that opened it, `opened_t`):
         the latched /sled/config and whatever was held from before are logged then, not when
-        they came, so that the bag's start and duration are the run's."""
+        they came, so that the bag's start and duration are the run's. With the run's rate
+        known, every sample topic is checked against the run's stamp grid (completeness.py)."""
         if self._bag is not None:
             self._close_bag('a new run began')
         output = self.get_parameter('output').value
@@ -318,7 +329,8 @@ class RecorderNode(wiring.SledNode):
         for topic, (msgtype, qos) in list(self._types.items()):  # a copy: the executor thread adds to it
             self._bag.add_topic(topic, msgtype, qos)
         self._run_id, self._ended_at, self._end_stamp, self._last_stamp, self._done_run = run_id, None, None, {}, None
-        self._done_last_stamp = {}
+        self._done_last_stamp, self._end_t_s = {}, None
+        self._complete = completeness.Completeness(rate_hz) if rate_hz else None
         self.bags.append(path)
         self.get_logger().info(f'recording {run_id} to {path}')
         pending, self._pending, self._pending_since = self._pending, [], None
@@ -329,21 +341,47 @@ class RecorderNode(wiring.SledNode):
         for topic, t, raw, _ in pending:
             self._bag.write(topic, max(t, start), raw)
             if topics.is_sample_topic(topic):
-                self._last_stamp[topic] = max(self._last_stamp.get(topic, -1), _stamp(raw))
+                stamp = cdr.header_stamp(raw)
+                self._last_stamp[topic] = max(self._last_stamp.get(topic, -1), stamp)
+                self._check(topic, stamp)
+
+    def _check(self, topic: str, stamp: int) -> None:
+        """A sample goes into the bag: a gap before it is logged (and kept for the bag's metadata)."""
+        gap = self._complete.add(topic, stamp) if self._complete is not None else None
+        if gap and gap[0] == 0 and self._complete.topics[topic].received == 1:
+            self.get_logger().warning(f'{topic} begins at {gap[1] / self._complete.rate_hz:.3f} s of {self._run_id}: '
+                                      'the samples before it are not in the bag (a recorder started late?)',
+                                      throttle_duration_sec=5.0)
+        elif gap:
+            rate = self._complete.rate_hz
+            self.get_logger().warning(f'{gap[1]} samples of {topic} never came ({gap[0] / rate:.3f} to '
+                                      f'{(gap[0] + gap[1] - 1) / rate:.3f} s of {self._run_id}): a subscriber of '
+                                      'this recorder fell too far behind; the bag records the gap',
+                                      throttle_duration_sec=5.0)
 
     def _close_bag(self, why: str) -> None:
         bag = self._bag
         self._done_run, self._run_id, self._ended_at, self._end_stamp = self._run_id, None, None, None
         self._done_last_stamp, self._last_stamp = self._last_stamp, {}
+        complete, end_t_s, self._complete, self._end_t_s = self._complete, self._end_t_s, None, None
         if bag is not None:
             self._single_bag_done = True
+            if complete is not None:
+                if end_t_s is not None:
+                    complete.end(end_t_s)
+                bag.set_custom_data(topics.GAPS_KEY, json.dumps(complete.as_dict()))
             bag.close()
             self._bag = None
             self.closed.append(bag.path)
-            self.get_logger().info(f'closed {bag.path} ({bag.count} messages, {bag.bytes / 1e6:.1f} MB): {why}')
+            lost = complete.missing if complete is not None else 0
+            self.missing += lost
+            self.get_logger().info(f'closed {bag.path} ({bag.count} messages, {bag.bytes / 1e6:.1f} MB): {why}'
+                                   + ('' if complete is None or lost else '; every sample of every topic'))
+            for line in completeness.describe(complete.as_dict()) if lost else ():
+                self.get_logger().warning(f'{bag.path}: {line}')
         if self._next_run is not None:  # the run that began meanwhile: its bag, with what was held for it
-            (run_id, t), self._next_run = self._next_run, None
-            self._open_bag(run_id, t)
+            (run_id, t, rate_hz), self._next_run = self._next_run, None
+            self._open_bag(run_id, t, rate_hz)
 
     def _fail(self, reason: str) -> None:
         """A write failed (a full disk, say): report it, keep what is on disk, stop recording."""
@@ -381,10 +419,11 @@ class RecorderNode(wiring.SledNode):
             self._route(*self._inbox.popleft())
 
     def _publish_status(self) -> None:
-        bag = self._bag
+        bag, complete = self._bag, self._complete  # (read once: the writer thread replaces them)
         state = 'error' if self.error else ('recording' if bag else 'idle')
         values = {'state': state, 'bag': str(bag.path) if bag else '', 'messages': bag.count if bag else 0,
                   'megabytes': round(bag.bytes / 1e6, 3) if bag else 0.0, 'files': bag.files if bag else 0,
+                  'missing': self.missing + (complete.missing if complete is not None else 0),
                   'error': self.error}
         level = diag.ERROR if self.error else diag.OK
         raw = diag.diagnostic_array(time.time_ns(), [diag.status(topics.RECORDER, level, self.error or state, values)])
@@ -404,12 +443,6 @@ class RecorderNode(wiring.SledNode):
                 self._close_bag('shutdown')
             except BagError as exc:
                 self._fail(str(exc))
-
-
-def _stamp(raw: bytes) -> int:
-    """The header stamp (or the clock) of a serialized stamped message [ns]."""
-    sec, nanosec = struct.unpack_from('<iI', raw, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def main(args=None):

@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger
 
 from ..telemetry import diagnostics as diag, topics
 from ..model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ
+from ..model.dynamics import built_ahead_of_time
 from ..model import predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
@@ -163,6 +164,7 @@ class SimulatorNode(wiring.SledNode):
         self._run_source = ''  # config_source when the current run was made
         self.dropped = 0  # samples not published whole because publish() failed
         self.late_s = 0.0  # how long after its due time the last paced sample was published
+        self.late_max_s = 0.0  # the most any paced sample of the run was late
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
         self._pubs = {t: self.create_publisher(wiring.message_type(t), t, wiring.publisher_qos(t)) for t in topics.SAMPLE_TOPICS}
@@ -177,9 +179,27 @@ class SimulatorNode(wiring.SledNode):
         self.create_service(Trigger, '~/reset', self._srv_reset)
         self.create_timer(1.0, self._idle_status)
         self._first_spin_timer = self.create_timer(0.0, self._first_spin)
-        self._warm_up()
-        self._thread = threading.Thread(target=self._loop, name='sled_simulator', daemon=True)
+        self._warmed_up = threading.Event()
+        # the warm-up is the worker's first task, so that the node answers (SIGINT included) while
+        # it lasts: a fraction of a second with the ahead-of-time build, a minute's compile without
+        self._thread = threading.Thread(target=self._work, name='sled_simulator', daemon=True)
         self._thread.start()
+
+    def _work(self) -> None:
+        self._warm_up_said()
+        self._warmed_up.set()
+        self._loop()
+
+    def _warm_up_said(self) -> None:
+        """The warm-up, and a word about it when it is the long one (numba compiling)."""
+        start = time.monotonic()
+        compiling = not built_ahead_of_time()
+        if compiling:
+            self.get_logger().warning('compiling the integrator (no ahead-of-time build of this version here; '
+                                      '`ros2 run sled_ros warmup` makes one): about a minute, runs start after it')
+        self._warm_up()
+        if compiling:
+            self.get_logger().info(f'integrator compiled in {time.monotonic() - start:.1f} s')
 
     def _warm_up(self) -> None:
         """Load the compiled integrator now (a fraction of a second), not at the first sample."""
@@ -301,6 +321,7 @@ class SimulatorNode(wiring.SledNode):
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
         self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
+        self.late_max_s = 0.0
         self._pending.clear()
         self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
                                f'samples, time_scale {self.get_parameter("time_scale").value:g}, '
@@ -426,6 +447,7 @@ class SimulatorNode(wiring.SledNode):
         if due > 0:
             self._publish(ahead.stream, ahead.take(min(due, CATCH_UP)), acknowledged=False)
             self.late_s = time.monotonic() - (wall0 + (ahead.next_k - 1 - k0) * period)  # after its due time
+            self.late_max_s = max(self.late_max_s, self.late_s)
             if self.late_s > LATE_WARNING_S:
                 self.get_logger().warning(f'{1e3 * self.late_s:.0f} ms behind the pace (a busy machine?); it catches up '
                                           'when it can; lower time_scale or rate_hz if this persists',
@@ -491,7 +513,8 @@ class SimulatorNode(wiring.SledNode):
 
     def _node_values(self) -> dict:
         values = {'config_source': self.config_source, 'time_scale': self.get_parameter('time_scale').value,
-                  'dropped': self.dropped, 'late_ms': round(self.late_s * 1e3, 3)}
+                  'dropped': self.dropped, 'late_ms': round(self.late_s * 1e3, 3),
+                  'late_max_ms': round(self.late_max_s * 1e3, 3)}
         scale, sim = self.get_parameter('time_scale').value, self._sim
         if scale > 0 and sim is not None:  # wall clock (epoch ns) at which sample 0 was due
             wall0, k0 = self._anchor
@@ -521,7 +544,8 @@ class SimulatorNode(wiring.SledNode):
             self._closing = True
             self._running = False
             self._cond.notify_all()
-        self._thread.join(timeout=5.0)
+        # a compile cannot be interrupted: the process does not wait for it (the thread is a daemon)
+        self._thread.join(timeout=5.0 if self._warmed_up.is_set() else 0.5)
 
 
 def main(args=None):

@@ -53,8 +53,10 @@ from __future__ import annotations
 import gc
 import os
 import signal
+import sys
 import threading
 import traceback
+from pathlib import Path
 from typing import Callable, Sequence
 
 import rclpy
@@ -172,6 +174,37 @@ class Spinner:
         self.executor.shutdown()
 
 
+MAX_PARAMS_FILE_BYTES = 4_000_000  # a parameter file is a few kB; a bigger one is not one
+
+
+def params_file_problem(argv: Sequence[str]) -> str | None:
+    """Why a `--params-file FILE` of the arguments' ROS part cannot be read as rcl reads it (a
+    mapping of node names to a mapping with `ros__parameters`), or None."""
+    import yaml
+    ros = argv[argv.index('--ros-args') + 1:] if '--ros-args' in argv else []
+    files = [ros[i + 1] for i, arg in enumerate(ros) if arg == '--params-file' and i + 1 < len(ros)]
+    for name in files:
+        path = Path(name)
+        try:
+            if not path.is_file():
+                return f'--params-file {name}: ' + ('not a regular file' if path.exists() else 'no such file')
+            if path.stat().st_size > MAX_PARAMS_FILE_BYTES:
+                return f'--params-file {name}: larger than {MAX_PARAMS_FILE_BYTES // 1_000_000} MB: not a parameter file'
+            document = yaml.safe_load(path.read_text())
+        except (OSError, UnicodeDecodeError) as exc:
+            return f'--params-file {name}: cannot read it ({exc})'
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, 'problem_mark', None)
+            where = f' at line {mark.line + 1}' if mark else ''
+            return f'--params-file {name}: not valid YAML{where} ({getattr(exc, "problem", None) or exc})'
+        if not isinstance(document, dict) or not all(
+                isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict)
+                for section in document.values()):
+            return (f'--params-file {name}: expected node names, each with ros__parameters: (as '
+                    'config/holloman_1961.yaml)')
+    return None
+
+
 def run(node_factories: Sequence[Callable[[], Node]], args=None,
         done: Callable[[Sequence[Node]], bool] = lambda nodes: False) -> int:
     """The body of every executable: create the nodes and spin until SIGINT, SIGTERM or
@@ -180,8 +213,16 @@ def run(node_factories: Sequence[Callable[[], Node]], args=None,
     the nodes' last log lines still reach /rosout): close every node (a recorder closes its
     bag), stop the executor, destroy the nodes, end the context. A second signal while that
     runs ends the process at once."""
+    problem = params_file_problem(sys.argv[1:] if args is None else list(args))
+    if problem:  # rcl would refuse it at init with a traceback
+        print(f'error: {problem}', flush=True)
+        return 2
     ros_env.use_project_dds_profile()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rclpy's RCLError: arguments rcl cannot parse
+        print(f'error: {str(exc).splitlines()[0]}', flush=True)
+        return 2
     context = rclpy.get_default_context()
     quit_ = threading.Event()
 

@@ -11,6 +11,7 @@ quaternion and `deserialize` for any project topic.
 
 from __future__ import annotations
 
+import struct
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -329,6 +330,21 @@ class TelemetryDecoder:
 def one_size(raws: Sequence[bytes] | np.ndarray, size: int) -> bool:
     """Whether every message of `raws` (bytes, or rows of an array) is `size` bytes long."""
     return raws.shape[1] == size if isinstance(raws, np.ndarray) else set(map(len, raws)) == {size}
+
+
+def header_stamp(raw: bytes) -> int:
+    """The first stamp of a serialized message [ns]: its header's (or a /clock message's), which
+    follows the 4-byte CDR encapsulation header in every sample topic's type."""
+    sec, nanosec = struct.unpack_from('<iI', raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def header_stamps(raws: Sequence[bytes] | np.ndarray) -> np.ndarray:
+    """header_stamp of each message (bytes, or rows of a uint8 array) [ns]."""
+    if isinstance(raws, np.ndarray):
+        sec = raws[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
+        return sec * 1_000_000_000 + raws[:, 8:12].copy().view('<u4')[:, 0]
+    return np.array([header_stamp(raw) for raw in raws], dtype=np.int64)
 
 
 def stamp_ns(stamp) -> int:

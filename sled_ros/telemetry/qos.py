@@ -5,8 +5,10 @@ The nodes turn these into rclpy profiles, the bag writer into rosbag2's offered_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+from ..model.channels import MAX_RATE_HZ
 from .topics import ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, IDENTIFICATION, PARAMETER_EVENTS, SAMPLE_TOPICS, TopicTable
 
 
@@ -17,8 +19,14 @@ class TopicQos:
     transient_local: bool = False
 
 
-# Telemetry is recorded: reliable, deep enough to ride out a slow subscriber's hiccup.
-TELEMETRY = TopicQos(reliable=True, depth=1000)
+# Telemetry is recorded: reliable, and the publisher keeps RIDE_OUT_S of samples at the top rate
+# unacknowledged, so that a subscriber stalled that long (a loaded machine, a paced run) loses
+# nothing: with the reader's own history (KEEP_ALL, Fast DDS's limit of 5000 samples) a stall of
+# (5000 + depth) / rate_hz is ridden out: 2.25 s at 20 kHz, 45 s at 1 kHz. Past that the
+# publisher's history is full and publishing fails (the simulator counts it as dropped). It costs
+# memory only while a subscriber is behind: a volatile writer lets go of what every reader has.
+RIDE_OUT_S = 2.0
+TELEMETRY = TopicQos(reliable=True, depth=math.ceil(RIDE_OUT_S * MAX_RATE_HZ))
 # /clock as ROS expects it (rclcpp::ClockQoS, rclpy's TimeSource): best effort, depth 1.
 CLOCK_QOS = TopicQos(reliable=False, depth=1)
 # The effective configuration: latched, so a late subscriber (or recorder) gets it at once.

@@ -22,6 +22,7 @@ IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
 # keys of a bag's custom_data (rosbag2 metadata), each a JSON object
 PREDICTABILITY_KEY, ENSEMBLE_KEY = 'sled_ros.predictability', 'sled_ros.ensemble'
+GAPS_KEY = 'sled_ros.gaps'  # the samples a recorder did not get, per topic
 
 
 def timestamp() -> str:
