@@ -122,10 +122,8 @@ def test_the_imu_messages_carry_the_fields_the_docs_give():
         assert list(m.orientation_covariance) == [-1.0] + [0.0] * 8
         assert list(m.angular_velocity_covariance) == [0.0] * 9
         assert np.diag(np.reshape(m.linear_acceleration_covariance, (3, 3))) == pytest.approx([variance] * 3)
-        theta, psid = 2 * np.arcsin(o.pose.pose.orientation.y / np.cos(np.arctan2(
-            o.pose.pose.orientation.z, o.pose.pose.orientation.w))), o.twist.twist.angular.z  # (no roll)
-        assert (m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z) == pytest.approx(
-            (-psid * np.sin(theta), o.twist.twist.angular.y, psid * np.cos(theta)), abs=1e-12)  # body rates
+        twist = o.twist.twist.angular  # the body rates (REP-103: the twist in the child frame)
+        assert (m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z) == (twist.x, twist.y, twist.z)
 
 
 def test_a_sled_at_rest_reads_one_g_up_on_every_station():

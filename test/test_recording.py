@@ -262,8 +262,16 @@ def test_reference_bag_is_small_and_what_its_command_makes(tmp_path):
     result = sled(*REFERENCE_COMMAND, '--out', tmp_path / 'again')
     assert result.returncode == 0, result.stderr
     ours, again = read_run(REFERENCE_BAG), read_run(tmp_path / 'again')
+    # it was recorded with the twist in track axes (before REP-103 frames): the motion, converted
+    # one way when it was written and back when read, agrees to rounding; the rest bit for bit
+    converted = {'vx', 'vy', 'vz', 'wx', 'wy', 'wz', 'ax', 'ay', 'az', 'alpha_x', 'alpha_y', 'alpha_z',
+                 'u', 'y_rate', 'z_rate', 'theta_rate', 'psi_rate', 'accel', 'y_accel', 'z_accel', 'theta_accel',
+                 'psi_accel'}
     for key, value in ours.telemetry.items():
-        assert np.array_equal(value, again.telemetry[key], equal_nan=True), f'{key}: regenerate bags/reference (docs/interface.md)'
+        if key in converted:
+            assert np.abs(value - again.telemetry[key]).max() <= 1e-12 * max(np.abs(value).max(), 1e-9), key
+        else:
+            assert np.array_equal(value, again.telemetry[key], equal_nan=True), f'{key}: regenerate bags/reference (docs/interface.md)'
     assert sorted(ours.stations) == ['nose', 'payload']
     for station, (t, accel) in ours.stations.items():
         assert np.array_equal(accel, again.stations[station][1]), f'{station}: regenerate bags/reference'

@@ -13,10 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from ..bag import Bag, BagError
+from ..model import frames
 from ..model.parameters import ConfigError, defaults, parse_parameters, resolve
-from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps
 from ..telemetry import completeness
-from ..telemetry.topics import ACCEL, CONFIG, GAPS_KEY, ODOM, SLIPPERS, imu_topic, is_imu_topic, station_of
+from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps, recorded_axes
+from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, ODOM, SIMULATOR, SLIPPERS,
+                                imu_topic, is_imu_topic, station_of)
 from .summary import sample_rate
 
 
@@ -57,6 +59,21 @@ def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray
     return _station_series(bag.arrays([topic]).get(topic, ((), []))[1], station)
 
 
+def body_frames(statuses) -> bool:
+    """Whether a recording's /sled/odom twist and /sled/accel are in body axes (REP-103, today's
+    simulator): its simulator statuses (serialized /diagnostics) say so with topics.FRAMES_KEY;
+    statuses without it are from before (track axes); none at all: today's."""
+    seen = False
+    for raw in statuses:
+        for status in deserialize(bytes(raw), DIAGNOSTICS).status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name == SIMULATOR and values.get('run_id'):
+                if values.get(FRAMES_KEY) == FRAMES_BODY:
+                    return True
+                seen = True
+    return not seen
+
+
 def _station_series(raws, station: str) -> tuple[np.ndarray, np.ndarray]:
     """(t [s], acceleration (n, 3)) of a station's messages, in stamp order."""
     f = decode_imu(raws, station)
@@ -83,7 +100,7 @@ def read_run(path: str | Path) -> RecordedRun:
 
     bag = Bag(path)
     imu = [t for t in bag.topics if is_imu_topic(t)]
-    found = bag.arrays([SLIPPERS, ODOM, ACCEL, CONFIG, *imu])
+    found = bag.arrays([SLIPPERS, ODOM, ACCEL, CONFIG, DIAGNOSTICS, *imu])
     raws = {topic: found[topic][1] if topic in found else [] for topic in (SLIPPERS, ODOM, ACCEL, *imu)}
     configs = []
     for stamp, raw in zip(*found.get(CONFIG, ([], []))):
@@ -120,6 +137,10 @@ def read_run(path: str | Path) -> RecordedRun:
                     column[at] = value
                     tel[key] = column
         tel['t'] = np.rint((k0 + np.arange(n)) * (1e9 / rate)) / 1e9  # the stamps the simulator gives them
+    body = body_frames(found.get(DIAGNOSTICS, ([], []))[1])
+    tel.update(recorded_axes(tel, body))
+    if not body and all(key in tel for key in (*frames.TRACK_RATES, *frames.TRACK_ACCELS, 'psi', 'theta')):
+        tel.update(frames.body_motion(tel))  # an old recording: the body-axis motion as today's messages carry it
     joints = decoder.joints or []
     model = 'both' if 'front_vertical' in joints and 'front_beam' in joints else \
         'vertical' if 'front_vertical' in joints else 'lateral'

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import frames
 from .units import G
 
 FILTER_ORDER = 4
@@ -62,13 +63,10 @@ def station_acceleration(channels, station: Station) -> np.ndarray:
     and alpha its derivative, all elementwise (the same as R^T (a_cg + Rdd r))."""
     get = lambda key: np.asarray(channels[key], dtype=float)  # noqa: E731
     psi, dpsi, ddpsi, th, dth, ddth = map(get, ('psi', 'psi_rate', 'psi_accel', 'theta', 'theta_rate', 'theta_accel'))
-    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(th), np.sin(th)
-    ax, ay, az = get('accel'), get('y_accel'), get('z_accel')
-    bx, by = cp * ax + sp * ay, -sp * ax + cp * ay  # Rz^T a, then Ry^T
     out = np.empty((len(psi), 3))
-    out[:, 0], out[:, 1], out[:, 2] = ct * bx - st * az, by, st * bx + ct * az
-    w = (-dpsi * st, dth, dpsi * ct)
-    alpha = (-ddpsi * st - dpsi * dth * ct, ddth, ddpsi * ct - dpsi * dth * st)
+    out[:, 0], out[:, 1], out[:, 2] = frames.to_body(psi, th, get('accel'), get('y_accel'), get('z_accel'))
+    w = frames.angular_velocity(th, dth, dpsi)
+    alpha = frames.angular_acceleration(th, dth, dpsi, ddth, ddpsi)
     r = station.position
     wr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])  # omega x r
     out[:, 0] += alpha[1] * r[2] - alpha[2] * r[1] + w[1] * wr[2] - w[2] * wr[1]
@@ -80,9 +78,8 @@ def station_acceleration(channels, station: Station) -> np.ndarray:
 def body_rates(channels) -> np.ndarray:
     """(n, 3) angular velocity of the body in body axes [rad/s]: what a gyro reads,
     (-psid sin theta, thetad, psid cos theta) for R = Rz(psi) Ry(theta)."""
-    theta, dpsi = np.asarray(channels['theta'], dtype=float), np.asarray(channels['psi_rate'], dtype=float)
-    return np.column_stack([-dpsi * np.sin(theta), np.asarray(channels['theta_rate'], dtype=float),
-                            dpsi * np.cos(theta)])
+    get = lambda key: np.asarray(channels[key], dtype=float)  # noqa: E731
+    return np.column_stack(frames.angular_velocity(get('theta'), get('theta_rate'), get('psi_rate')))
 
 
 def specific_force(channels, station: Station) -> np.ndarray:

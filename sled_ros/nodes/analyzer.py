@@ -53,6 +53,7 @@ class AnalyzerNode(wiring.SledNode):
         self._inbox: dict[str, collections.deque] = {}  # topic -> serialized messages, appended by the executor
         self._data: dict[str, dict[str, np.ndarray]] = {}  # topic -> recent samples
         self._decoder = cdr.TelemetryDecoder()
+        self._body_frames = True  # /sled/odom's twist and /sled/accel in body axes, as today's simulator sends them
         self._next_hop: int | None = None  # stamp [ns] of the next analysis
         self._run_start: int | None = None
         self.published = 0
@@ -214,6 +215,8 @@ class AnalyzerNode(wiring.SledNode):
             run_id = values.get('run_id', '')
             if status.name != topics.SIMULATOR:
                 continue
+            if run_id:  # a run's status says which axes its twist is in (a played old bag's: track axes)
+                self._body_frames = values.get(topics.FRAMES_KEY) == topics.FRAMES_BODY
             self._predictability = predictability.from_values(values) or self._predictability
             if (not self.get_parameter('identify').value or values.get('state') != 'finished'
                     or run_id in self._identified):
@@ -253,8 +256,10 @@ class AnalyzerNode(wiring.SledNode):
 
     def _lateral_status(self, sources: dict, end: int):
         cfg = self.config
-        speed = float(sources['u'][-1]) if 'u' in sources else cfg['profile.u0']
-        accel = float(sources['accel'][-1]) if 'accel' in sources else 0.0
+        last = {key: value[-1:] for key, value in sources.items()}  # the window's last sample, in track axes
+        track = cdr.recorded_axes(last, self._body_frames) if 'psi' in last and 'theta' in last else {}
+        speed = float(track['u'][0]) if 'u' in track else cfg['profile.u0']
+        accel = float(track['accel'][0]) if 'accel' in track else 0.0
         thrust = thrust_surplus(cfg, speed, accel)
         result = lateral_analysis(cfg, speed, thrust)
         modes = [m for m in result.modes if m.frequency_hz > 0] + [None, None]

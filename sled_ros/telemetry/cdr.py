@@ -16,6 +16,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..model import frames
 from ..model.channels import JOINT_FIELDS, joints_for
 from ..model.dynamics import CH
 from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TOPIC_TYPES, TRACK_FRAME, imu_topic
@@ -138,8 +139,8 @@ def _vector(cls: str, v: _Slots, names: tuple[str, str, str]):
 def _odometry(v: _Slots):
     point = T['geometry_msgs/msg/Point'](x=v.f64('x'), y=v.f64('y'), z=v.f64('z'))
     quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
-    twist = T['geometry_msgs/msg/Twist'](linear=_vector('geometry_msgs/msg/Vector3', v, ('u', 'y_rate', 'z_rate')),
-                                         angular=_vector('geometry_msgs/msg/Vector3', v, ('roll_rate', 'theta_rate', 'psi_rate')))
+    twist = T['geometry_msgs/msg/Twist'](linear=_vector('geometry_msgs/msg/Vector3', v, frames.TWIST[:3]),
+                                         angular=_vector('geometry_msgs/msg/Vector3', v, frames.TWIST[3:]))
     return T['nav_msgs/msg/Odometry'](
         header=_header(v, TRACK_FRAME), child_frame_id=SLED_FRAME,
         pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=T['geometry_msgs/msg/Pose'](position=point, orientation=quat),
@@ -148,8 +149,8 @@ def _odometry(v: _Slots):
 
 
 def _accel(v: _Slots):
-    accel = T['geometry_msgs/msg/Accel'](linear=_vector('geometry_msgs/msg/Vector3', v, ('accel', 'y_accel', 'z_accel')),
-                                         angular=_vector('geometry_msgs/msg/Vector3', v, ('roll_accel', 'theta_accel', 'psi_accel')))
+    accel = T['geometry_msgs/msg/Accel'](linear=_vector('geometry_msgs/msg/Vector3', v, frames.ACCEL[:3]),
+                                         angular=_vector('geometry_msgs/msg/Vector3', v, frames.ACCEL[3:]))
     return T['geometry_msgs/msg/AccelStamped'](header=_header(v, SLED_FRAME), accel=accel)
 
 
@@ -248,10 +249,10 @@ class TelemetryEncoder:
         stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
         time = {'sec': stamps_ns // 1_000_000_000, 'nanosec': stamps_ns % 1_000_000_000}
         qx, qy, qz, qw = orientation(col['psi'], col['theta'])
-        odom = dict(time, x=col['x'], y=col['y'], z=col['z'], qx=qx, qy=qy, qz=qz, qw=qw, u=col['u'],
-                    y_rate=col['y_rate'], z_rate=col['z_rate'], theta_rate=col['theta_rate'], psi_rate=col['psi_rate'])
-        accel = dict(time, accel=col['accel'], y_accel=col['y_accel'], z_accel=col['z_accel'],
-                     theta_accel=col['theta_accel'], psi_accel=col['psi_accel'])
+        body = frames.body_motion(col)  # the twist in the child frame (REP-103; docs/interface.md)
+        odom = dict(time, x=col['x'], y=col['y'], z=col['z'], qx=qx, qy=qy, qz=qz, qw=qw,
+                    **{key: body[key] for key in frames.TWIST})
+        accel = dict(time, **{key: body[key] for key in frames.ACCEL})
         slippers = dict(time)
         for joint, channels in self.joints.items():
             for kind, channel in zip(JOINT_FIELDS, channels):
@@ -272,9 +273,11 @@ class TelemetryDecoder:
     from the simulator or a bag. Messages of another layout (another publisher) are
     deserialized one by one.
 
-    decode(topic, raws) -> {'stamp': int64 ns, ...}: /sled/odom gives x, y, z, u, y_rate,
-    z_rate, theta_rate, psi_rate, psi, theta; /sled/accel accel, y_accel, z_accel,
-    theta_accel, psi_accel; /sled/slippers '<joint>.position|velocity|effort'.
+    decode(topic, raws) -> {'stamp': int64 ns, ...}: /sled/odom gives x, y, z, psi, theta and
+    the twist as sent (frames.TWIST: vx, vy, vz, wx, wy, wz); /sled/accel frames.ACCEL (ax, ay,
+    az, alpha_x, alpha_y, alpha_z); /sled/slippers '<joint>.position|velocity|effort'. Which
+    axes the twist and acceleration are in depends on the recording (`frames.track_channels`
+    and `recorded_axes` turn them into the model's track-axis channels).
     """
 
     def __init__(self):
@@ -296,9 +299,6 @@ class TelemetryDecoder:
         out = {'stamp': fields.pop('sec').astype(np.int64) * 1_000_000_000 + fields.pop('nanosec').astype(np.int64)}
         if topic == ODOM:
             out['psi'], out['theta'] = yaw_pitch(fields.pop('qx'), fields.pop('qy'), fields.pop('qz'), fields.pop('qw'))
-            fields.pop('roll_rate')
-        elif topic == ACCEL:
-            fields.pop('roll_accel')
         out.update(fields)
         return out
 
@@ -312,12 +312,12 @@ class TelemetryDecoder:
             values = {'sec': stamp.sec, 'nanosec': stamp.nanosec}
             if topic == ODOM:
                 p, o, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
-                values.update(x=p.x, y=p.y, z=p.z, qx=o.x, qy=o.y, qz=o.z, qw=o.w, u=tw.linear.x, y_rate=tw.linear.y,
-                              z_rate=tw.linear.z, roll_rate=tw.angular.x, theta_rate=tw.angular.y, psi_rate=tw.angular.z)
+                values.update(x=p.x, y=p.y, z=p.z, qx=o.x, qy=o.y, qz=o.z, qw=o.w,
+                              **dict(zip(frames.TWIST, (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x,
+                                                        tw.angular.y, tw.angular.z))))
             elif topic == ACCEL:
                 lin, ang = msg.accel.linear, msg.accel.angular
-                values.update(accel=lin.x, y_accel=lin.y, z_accel=lin.z, roll_accel=ang.x, theta_accel=ang.y,
-                              psi_accel=ang.z)
+                values.update(zip(frames.ACCEL, (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)))
             elif topic == SLIPPERS:
                 for kind in JOINT_FIELDS:
                     data = dict(zip(msg.name, getattr(msg, kind)))
@@ -325,6 +325,19 @@ class TelemetryDecoder:
             for name in names:
                 rows[name].append(values[name])
         return {name: np.array(v) for name, v in rows.items()}
+
+
+def recorded_axes(fields: Mapping[str, np.ndarray], body: bool) -> dict[str, np.ndarray]:
+    """The track-axis channels (frames.TRACK_RATES and TRACK_ACCELS) of decoded /sled/odom and
+    /sled/accel fields, aligned by stamp: from the body-axis twist and acceleration (`body`,
+    today's messages, REP-103), or as sent by a recording made before them (the twist and
+    acceleration in track axes, the angular parts the Euler angles' rates and accelerations):
+    its simulator statuses lack topics.FRAMES_KEY."""
+    if body:
+        return frames.track_channels(fields)
+    track = dict(zip(frames.TRACK_RATES, ('vx', 'vy', 'vz', 'wy', 'wz')))
+    track.update(zip(frames.TRACK_ACCELS, ('ax', 'ay', 'az', 'alpha_y', 'alpha_z')))
+    return {name: fields[key] for name, key in track.items() if key in fields}
 
 
 def one_size(raws: Sequence[bytes] | np.ndarray, size: int) -> bool:

@@ -121,7 +121,8 @@ class TelemetryStream:
             level, text = diag.OK, f'run {state}'
         values = {'run_id': self.run_id, 'phase': PHASE_NAMES[phase], 't_s': sample / sim.rate_hz,
                   'sample': sample, 'model': sim.model, 'state': state, 'small_angle': small_angle,
-                  'reason': sim.reason, 'rate_hz': sim.rate_hz, **(self.extra_values() if self.extra_values else {})}
+                  'reason': sim.reason, 'rate_hz': sim.rate_hz,
+                  topics.FRAMES_KEY: topics.FRAMES_BODY, **(self.extra_values() if self.extra_values else {})}
         if state in (Status.FINISHED, Status.DIVERGED, 'reset'):  # the run's last sample: a recorder waits for it
             last = sim.k - 1 if state != 'reset' else sample - 1  # (a reset names the next unpublished one)
             values['last_t_s'] = last / sim.rate_hz

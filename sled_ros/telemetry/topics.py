@@ -20,6 +20,9 @@ CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysi
 IDENTIFICATION = '/sled/identification'
 IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
+# the simulator's statuses say so: /sled/odom's twist and /sled/accel in the sled (body) frame,
+# REP-103; recordings whose statuses lack the key have them in track axes (sled_ros.model.frames)
+FRAMES_KEY, FRAMES_BODY = 'frames', 'rep103'
 # keys of a bag's custom_data (rosbag2 metadata), each a JSON object
 PREDICTABILITY_KEY, ENSEMBLE_KEY = 'sled_ros.predictability', 'sled_ros.ensemble'
 GAPS_KEY = 'sled_ros.gaps'  # the samples a recorder did not get, per topic

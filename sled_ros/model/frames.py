@@ -1,0 +1,80 @@
+"""The track frame and the sled's body frame, and the run's motion in either (no ROS).
+
+Frames (REP-103). `track`: x along the track, y left, z up, fixed. `sled`: the body, x
+forward of the c.g., y left, z up, at orientation R = Rz(psi) Ry(theta) in the track frame (yaw
+psi about z, then pitch theta about y, no roll; positive theta puts the nose down).
+
+The model's channels are track-axis: the c.g.'s velocity (u, y_rate, z_rate) and acceleration
+(accel, y_accel, z_accel) in track axes, the Euler angles' rates and accelerations. The
+messages carry the motion as ROS defines it (nav_msgs/Odometry: the twist in the child frame):
+the velocity and acceleration in body axes, R^T v; the angular velocity in body axes, the
+gyros' omega = (-psid sin theta, thetad, psid cos theta), and its derivative alpha. Each
+conversion is exact, and `track_channels` inverts `body_motion` (to rounding).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+TWIST = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')  # body velocity [m/s], body angular velocity [rad/s]
+ACCEL = ('ax', 'ay', 'az', 'alpha_x', 'alpha_y', 'alpha_z')  # body acceleration [m/s^2], [rad/s^2]
+TRACK_RATES = ('u', 'y_rate', 'z_rate', 'theta_rate', 'psi_rate')
+TRACK_ACCELS = ('accel', 'y_accel', 'z_accel', 'theta_accel', 'psi_accel')
+
+
+def to_body(psi, theta, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R^T (x, y, z): a track-axis vector in body axes, elementwise."""
+    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
+    bx, by = cp * x + sp * y, -sp * x + cp * y  # Rz^T, then Ry^T
+    return ct * bx - st * z, by, st * bx + ct * z
+
+
+def to_track(psi, theta, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R (x, y, z): a body-axis vector in track axes, elementwise."""
+    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
+    tx, tz = ct * x + st * z, -st * x + ct * z  # Ry, then Rz
+    return cp * tx - sp * y, sp * tx + cp * y, tz
+
+
+def angular_velocity(theta, theta_rate, psi_rate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """omega in body axes [rad/s]: (-psid sin theta, thetad, psid cos theta)."""
+    return -psi_rate * np.sin(theta), np.asarray(theta_rate, dtype=float), psi_rate * np.cos(theta)
+
+
+def angular_acceleration(theta, theta_rate, psi_rate, theta_accel, psi_accel):
+    """alpha = d omega / dt in body axes [rad/s^2] (the same vector as in the track frame's
+    derivative, for omega x omega = 0)."""
+    ct, st = np.cos(theta), np.sin(theta)
+    return (-psi_accel * st - psi_rate * theta_rate * ct, np.asarray(theta_accel, dtype=float),
+            psi_accel * ct - psi_rate * theta_rate * st)
+
+
+def body_motion(channels: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """TWIST and ACCEL from a run's track-axis channels (psi, theta with their rates and
+    accelerations; u, y_rate, z_rate; accel, y_accel, z_accel)."""
+    get = lambda key: np.asarray(channels[key], dtype=float)  # noqa: E731
+    psi, theta = get('psi'), get('theta')
+    out = dict(zip(TWIST[:3], to_body(psi, theta, get('u'), get('y_rate'), get('z_rate'))))
+    out.update(zip(TWIST[3:], angular_velocity(theta, get('theta_rate'), get('psi_rate'))))
+    out.update(zip(ACCEL[:3], to_body(psi, theta, get('accel'), get('y_accel'), get('z_accel'))))
+    out.update(zip(ACCEL[3:], angular_acceleration(theta, get('theta_rate'), get('psi_rate'), get('theta_accel'),
+                                                   get('psi_accel'))))
+    return out
+
+
+def track_channels(fields: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The track-axis channels (TRACK_RATES, TRACK_ACCELS) from psi, theta and the body motion:
+    the inverse of body_motion. Only the groups whose fields are present."""
+    get = lambda key: np.asarray(fields[key], dtype=float)  # noqa: E731
+    psi, theta = get('psi'), get('theta')
+    out: dict[str, np.ndarray] = {}
+    if all(k in fields for k in TWIST):
+        out['u'], out['y_rate'], out['z_rate'] = to_track(psi, theta, get('vx'), get('vy'), get('vz'))
+        out['theta_rate'], out['psi_rate'] = get('wy'), get('wz') / np.cos(theta)
+    if all(k in fields for k in ACCEL) and 'psi_rate' in out:
+        out['accel'], out['y_accel'], out['z_accel'] = to_track(psi, theta, get('ax'), get('ay'), get('az'))
+        out['theta_accel'] = get('alpha_y')
+        out['psi_accel'] = (get('alpha_z') + out['psi_rate'] * out['theta_rate'] * np.sin(theta)) / np.cos(theta)
+    return out
