@@ -54,6 +54,8 @@ setup(
         (f'lib/{PACKAGE}', [f'scripts/nodes/{name}' for name in NODES]),
     ],
     install_requires=['setuptools'],  # the pinned dependencies are in requirements.txt
+    extras_require={'test': ['pytest']},  # so that `colcon test` runs the suite with pytest
+    tests_require=['pytest'],
     zip_safe=False,
     cmdclass={'install': InstallAndBuild},
     entry_points={'console_scripts': ['sled = sled_ros.cli:main'],

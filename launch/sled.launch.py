@@ -7,7 +7,9 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-from sled_ros.model.channels import DEFAULT_MODEL
+# a launch file imports launch alone: ros2 launch may run on another Python than the package's
+# (a test checks that this is sled_ros.model.channels.DEFAULT_MODEL)
+DEFAULT_MODEL = 'both'
 
 NODES = [('params', 'sled_params'), ('simulator', 'sled_simulator'), ('analyzer', 'sled_analyzer'),
          ('recorder', 'sled_recorder')]

@@ -128,6 +128,8 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     from .model.simulation import Block, Simulation
     from .telemetry import topics
     from .telemetry.diagnostics import string_message
+    from .model.frames import fixed_frames
+    from .telemetry.cdr import static_transforms
     from .telemetry.stream import TelemetryStream
 
     cfg = configuration(config, overrides)
@@ -147,6 +149,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
         for topic in topics.SAMPLE_TOPICS:
             writer.add_topic(topic)
         writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(sim.cfg)))
+        writer.write(topics.TF_STATIC, 0, static_transforms(fixed_frames(sim.cfg)))
         while not sim.done:
             tick = time.perf_counter()
             chunk = stream.next(BLOCK_SAMPLES)

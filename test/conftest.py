@@ -6,6 +6,10 @@ import os
 import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+if 'ROS_DOMAIN_ID' not in os.environ:  # (scripts/test sets one; colcon test does not) a domain of the run's own
+    from sled_ros.ros_env import DomainLease
+    _RUN_DOMAIN = DomainLease()  # held until the run ends
+    os.environ['ROS_DOMAIN_ID'] = str(_RUN_DOMAIN.acquire())
 
 from helpers import REFERENCE  # noqa: E402  (test/ is on the path)
 

@@ -8,6 +8,16 @@ from pathlib import Path
 from sled_ros.bag import STORAGES
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def repository_files() -> list[str]:
+    """The repository's files (relative paths): git's list in a checkout, else every file of the
+    tree (a `git archive` copy, as in a colcon workspace), caches left out."""
+    if (REPO / '.git').exists():
+        return subprocess.run(['git', 'ls-files', '-co', '--exclude-standard'], cwd=REPO, capture_output=True, text=True,
+                              check=True).stdout.split()
+    return sorted(str(p.relative_to(REPO)) for p in REPO.rglob('*')
+                  if p.is_file() and '__pycache__' not in p.parts and '.pytest_cache' not in p.parts)
 CONFIG = REPO / 'config'
 REFERENCE = CONFIG / 'holloman_1961.yaml'
 MONORAIL = CONFIG / 'monorail_damper.yaml'

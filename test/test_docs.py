@@ -2,11 +2,10 @@
 the nodes' parameters are those of the code, and nothing points outside the repository."""
 
 import re
-import subprocess
 
 import pytest
 
-from helpers import REPO
+from helpers import REPO, repository_files
 from sled_ros.model.parameters import markdown_table
 from sled_ros.telemetry import topics
 
@@ -50,8 +49,7 @@ def test_every_relative_link_of_a_document_resolves(name):
 
 def test_nothing_in_the_repository_points_outside_it():
     outside = '..' + '/shared'  # the project's steering folder beside the clone (split: this file may not say it)
-    files = subprocess.run(['git', 'ls-files'], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
-    for name in files:
+    for name in repository_files():
         path = REPO / name
         if path.suffix in ('.py', '.md', '.yaml', '.xml', '.json', '.cfg', '.txt') or path.parent.name in ('scripts', '.ci'):
             assert outside not in path.read_text(errors='replace'), name

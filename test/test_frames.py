@@ -107,3 +107,98 @@ def test_an_old_bag_analyses_to_the_numbers_of_the_same_run_recorded_now(tmp_pat
     for phase in ('accelerate', 'coast', 'brake'):
         assert old['predicted'][phase]['speed'] == pytest.approx(now['predicted'][phase]['speed'], rel=1e-9), phase
         assert old['predicted'][phase]['thrust'] == pytest.approx(now['predicted'][phase]['thrust'], rel=1e-9), phase
+
+
+# ---- transforms: /tf and /tf_static, composed by the test's own code ------------------------
+def quaternion_rotate(q, v):
+    """v rotated by the unit quaternion q = (x, y, z, w): v + 2 w (u x v) + 2 u x (u x v)."""
+    u, w = np.array(q[:3]), q[3]
+    return v + 2 * w * np.cross(u, v) + 2 * np.cross(u, np.cross(u, v))
+
+
+def compose(bag, parent: str, child: str, leaf: str) -> dict[int, np.ndarray]:
+    """The origin of `leaf` in `parent` at each stamp of /tf (parent -> child), through /tf_static
+    (child -> leaf), as tf2 would look it up."""
+    (static,) = messages(bag, '/tf_static')
+    (fixed,) = [t for t in static.transforms if t.header.frame_id == child and t.child_frame_id == leaf]
+    offset = np.array([fixed.transform.translation.x, fixed.transform.translation.y, fixed.transform.translation.z])
+    out = {}
+    for msg in messages(bag, '/tf'):
+        (tf,) = msg.transforms
+        assert (tf.header.frame_id, tf.child_frame_id) == (parent, child)
+        r, p = tf.transform.rotation, tf.transform.translation
+        stamp = tf.header.stamp.sec * 1_000_000_000 + tf.header.stamp.nanosec
+        out[stamp] = np.array([p.x, p.y, p.z]) + quaternion_rotate((r.x, r.y, r.z, r.w), offset)
+    return out
+
+
+def check_payload_station(bag, config):
+    """The payload's origin composed through the transforms equals the kinematics: the c.g. on
+    /sled/odom plus R times the station's place in the configuration file (read as YAML here)."""
+    import yaml
+    params = yaml.safe_load(config.read_text())['sled_params']['ros__parameters']
+    station = np.array([params['instruments']['payload'][axis] for axis in 'xyz'])
+    composed = compose(bag, 'track', 'sled', 'payload')
+    odom = messages(bag, '/sled/odom')
+    assert len(composed) == len(odom)
+    for msg in odom[::97]:
+        o, p = msg.pose.pose.orientation, msg.pose.pose.position
+        expected = np.array([p.x, p.y, p.z]) + quaternion_rotate((o.x, o.y, o.z, o.w), station)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        assert np.allclose(composed[stamp], expected, rtol=0, atol=1e-9), stamp
+
+
+def test_sled_run_s_bag_places_the_payload_station_by_its_transforms(run_bag):
+    check_payload_station(run_bag, run_bag.parent / 'short.yaml')
+
+
+def test_the_slippers_frames_are_the_beam_ends_at_half_the_gauge(run_bag):
+    import yaml
+    params = yaml.safe_load((run_bag.parent / 'short.yaml').read_text())['sled_params']['ros__parameters']
+    (static,) = messages(run_bag, '/tf_static')
+    places = {t.child_frame_id: (t.transform.translation.x, t.transform.translation.y) for t in static.transforms}
+    half = params['lateral']['gauge'] / 2
+    assert places['slipper_front_left'] == pytest.approx((params['lateral']['l_front'], half))
+    assert places['slipper_rear_right'] == pytest.approx((-params['lateral']['l_rear'], -half))
+
+
+def test_the_recorder_s_bag_has_the_transforms_made_from_the_odometry_and_the_configuration(ros, tmp_path):
+    from sled_ros.nodes.params import ParamsNode
+    from sled_ros.nodes.recorder import RecorderNode
+    from sled_ros.nodes.simulator import SimulatorNode
+    config = config_file(tmp_path, SHORT)
+    ros.start(ParamsNode, config_file=str(config))
+    rec = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1, min_station_subscribers=1)
+    ros.wait_for(lambda: sim.finished, 60, 'the run')
+    ros.wait_for(lambda: rec.closed, 20, 'the bag to close')
+    check_payload_station(rec.closed[0], config)
+
+
+def test_a_foxglove_client_gets_the_transforms(ros, tmp_path):
+    from foxglove_client import FoxgloveClient
+    from sled_ros.nodes.foxglove import FoxgloveNode
+    from sled_ros.nodes.params import ParamsNode
+    from sled_ros.nodes.simulator import SimulatorNode
+    from sled_ros.telemetry import topics
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, SHORT)))
+    fox = ros.start(FoxgloveNode, port=0, reliable=True)
+    client = FoxgloveClient(f'ws://127.0.0.1:{fox.port}')
+    try:
+        client.wait_for_channels([topics.TF, topics.TF_STATIC, topics.ODOM])
+        assert client.channels[topics.TF]['schemaName'] == 'tf2_msgs/msg/TFMessage'
+        client.subscribe([topics.TF, topics.TF_STATIC, topics.ODOM, topics.SLIPPERS])
+        ros.wait_for(lambda: len([i for i in fox.get_subscriptions_info_by_topic(topics.ODOM)
+                                  if i.node_name == 'sled_foxglove']) == 2, 10, "the viewer's /tf and /sled/odom")
+        sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)  # the viewer's /sled/slippers
+        ros.wait_for(lambda: sim.finished, 60, 'the run')
+        n = sim.progress.n_samples
+        ros.wait_for(lambda: len(client.received[topics.TF]) >= n, 10, 'the transforms at the client')
+        tf = client.decoder(topics.TF)(client.received[topics.TF][-1][1]).transforms[0]
+        odom = client.decoder(topics.ODOM)(client.received[topics.ODOM][-1][1])
+        assert (tf.transform.translation.x, tf.transform.rotation.w) == (odom.pose.pose.position.x,
+                                                                        odom.pose.pose.orientation.w)
+        static = client.decoder(topics.TF_STATIC)(client.received[topics.TF_STATIC][0][1])
+        assert {'nose', 'payload', 'slipper_front_left'} <= {t.child_frame_id for t in static.transforms}
+    finally:
+        client.close()

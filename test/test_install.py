@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import sled_ros
-from helpers import REPO
+from helpers import REPO, repository_files
 
 PREFIX = Path(sys.prefix)
 INSTALLED = Path(sled_ros.__file__).resolve().is_relative_to(PREFIX.resolve())
@@ -40,9 +40,7 @@ def test_sled_command_is_installed():
 @pytest.mark.skipif(shutil.which('colcon', path=str(PREFIX / 'bin')) is None, reason='colcon is not installed')
 def test_colcon_build_gives_the_same_layout(tmp_path):
     src = tmp_path / 'src' / 'sled_ros'
-    files = subprocess.run(['git', 'ls-files', '-co', '--exclude-standard'], cwd=REPO, capture_output=True,
-                           text=True, check=True).stdout.split()
-    for name in files:
+    for name in repository_files():
         if (REPO / name).is_file():
             (src / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / name, src / name)
@@ -130,3 +128,17 @@ def test_launch_file_is_installed_and_names_every_node():
         assert f"('{executable}', '{node}')" in source
     if INSTALLED:
         assert (PREFIX / 'share/sled_ros/launch/sled.launch.py').is_file()
+
+
+def test_the_launch_file_imports_launch_alone_and_defaults_as_the_simulator():
+    """ros2 launch may run on another Python than the package's: the launch file imports only
+    launch and launch_ros, and its default model is the simulator's."""
+    import ast
+    from sled_ros.model.channels import DEFAULT_MODEL
+    tree = ast.parse((REPO / 'launch' / 'sled.launch.py').read_text())
+    imported = {node.module.split('.')[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    imported |= {alias.name.split('.')[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    assert imported <= {'launch', 'launch_ros'}
+    (default,) = [node.value.value for node in tree.body if isinstance(node, ast.Assign)
+                  and getattr(node.targets[0], 'id', '') == 'DEFAULT_MODEL']
+    assert default == DEFAULT_MODEL

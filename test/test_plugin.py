@@ -10,11 +10,16 @@ from helpers import REPO
 EXAMPLE = REPO / 'docs' / 'examples' / 'test_slipper_alarm.py'
 
 
+# the nested pytest's environment: not the options of the pytest running this one (colcon test
+# passes its own, --junit-xml and the like, through PYTEST_ADDOPTS)
+NESTED = {key: value for key, value in os.environ.items() if key != 'PYTEST_ADDOPTS'}
+
+
 def pytest_run(tmp_path, *args):
     """pytest in a fresh process, outside this repository's configuration."""
     return subprocess.run([sys.executable, '-P', '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-c', '/dev/null',
                            '--rootdir', str(tmp_path), *args], capture_output=True, text=True, cwd=tmp_path,
-                          timeout=300)
+                          timeout=300, env=NESTED)
 
 
 def test_the_documented_example_passes_with_the_installed_plugin(tmp_path):
@@ -53,7 +58,7 @@ def test_under_pytest_xdist_two_workers_at_once_lease_two_domains(tmp_path):
     (tmp_path / 'test_pair.py').write_text(PAIR)
     result = subprocess.run([sys.executable, '-P', '-m', 'pytest', '-q', '-p', 'no:cacheprovider', '-c', '/dev/null',
                              '--rootdir', str(tmp_path), '-n', '2', 'test_pair.py'], capture_output=True, text=True,
-                            cwd=tmp_path, timeout=300, env={**os.environ, 'PAIR_DIR': str(tmp_path)})
+                            cwd=tmp_path, timeout=300, env={**NESTED, 'PAIR_DIR': str(tmp_path)})
     assert result.returncode == 0, result.stdout[-3000:]
     (worker_a, domain_a), (worker_b, domain_b) = ((tmp_path / n).read_text().split() for n in 'ab')
     assert worker_a != worker_b

@@ -18,10 +18,24 @@ from typing import Mapping
 
 import numpy as np
 
+SLIPPER_FRAME = 'slipper_{}'  # a slipper's frame on /tf_static, by its joint (a station may be 'front_left')
 TWIST = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')  # body velocity [m/s], body angular velocity [rad/s]
 ACCEL = ('ax', 'ay', 'az', 'alpha_x', 'alpha_y', 'alpha_z')  # body acceleration [m/s^2], [rad/s^2]
 TRACK_RATES = ('u', 'y_rate', 'z_rate', 'theta_rate', 'psi_rate')
 TRACK_ACCELS = ('accel', 'y_accel', 'z_accel', 'theta_accel', 'psi_accel')
+
+
+def fixed_frames(cfg: Mapping) -> dict[str, tuple[float, float, float]]:
+    """The frames fixed to the sled, by name, each its origin in the `sled` frame [m] (axes as the
+    sled's): every station (instruments.<station>.x/y/z) and the four lateral slippers (the beam
+    ends, l_front ahead and l_rear behind the c.g., half the gauge to each side, at the c.g.'s
+    height), named slipper_<joint>."""
+    out = {name: tuple(float(cfg[f'instruments.{name}.{axis}']) for axis in 'xyz') for name in cfg['instruments.stations']}
+    half = 0.5 * cfg['lateral.gauge']
+    for joint, x, y in (('front_left', cfg['lateral.l_front'], half), ('front_right', cfg['lateral.l_front'], -half),
+                        ('rear_left', -cfg['lateral.l_rear'], half), ('rear_right', -cfg['lateral.l_rear'], -half)):
+        out[SLIPPER_FRAME.format(joint)] = (float(x), float(y), 0.0)
+    return out
 
 
 def to_body(psi, theta, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

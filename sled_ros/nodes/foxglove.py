@@ -22,11 +22,12 @@ import threading
 import foxglove
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from ..telemetry import topics, typestore
+from ..model import frames
+from ..telemetry import cdr, topics, typestore
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
-LATCHED = (topics.CONFIG,)  # sent again to each client that subscribes
+LATCHED = (topics.CONFIG, topics.TF_STATIC)  # sent again to each client that subscribes
 VIEW_DEPTH = 1000  # history of each subscription (1 s of samples at 1 kHz)
 
 
@@ -84,14 +85,23 @@ class FoxgloveNode(wiring.SledNode):
         self.url = f'ws://{address}:{self.port}'
         self.get_logger().info(f'Foxglove WebSocket server on {self.url}: in the Foxglove app, Open connection, '
                                f'Foxglove WebSocket, {self.url}')
+        self._tf_of_odometry = cdr.TransformsOfOdometry()
         for topic in sorted(self._wanted):
             if topic in topics.TOPIC_TYPES:
                 self._forward(topic, topics.TOPIC_TYPES[topic], None)
-        self._follower = config_follower.ConfigFollower(self, self._follow_stations)
+        self._follower = config_follower.ConfigFollower(self, self._on_config_change)
         self.create_timer(1.0, self._discover)
         self.create_timer(0.05, self._sync_subscriptions)
 
-    def _follow_stations(self, changes: dict) -> None:
+    def _on_config_change(self, changes: dict) -> None:
+        if topics.TF_STATIC in self._subs:  # a station added or moved: its frame again
+            self._log_static()
+        self._follow_stations()
+
+    def _log_static(self) -> None:
+        self._channels[topics.TF_STATIC].log(cdr.static_transforms(frames.fixed_frames(self._follower.config)))
+
+    def _follow_stations(self) -> None:
         for topic in topics.station_topics(self._follower.config, self._prefixes):
             if topic not in self._channels:
                 self._forward(topic, topics.IMU_TYPE, None)
@@ -107,13 +117,16 @@ class FoxgloveNode(wiring.SledNode):
     def _forward(self, topic: str, msgtype: str, qos: TopicQos | None) -> None:
         """Advertise the topic now; subscribe to it in ROS while a client watches it."""
         try:
-            cls = wiring.message_type(topic) if topic in topics.TOPIC_TYPES else wiring.message_class(msgtype)
+            # /tf is made from /sled/odom, /tf_static from the configuration (tf2_msgs has no wheel)
+            source = topics.ODOM if topic == topics.TF else topic
+            cls = (None if topic == topics.TF_STATIC else wiring.message_type(source) if source in topics.TOPIC_TYPES
+                   else wiring.message_class(msgtype))
             definition = schema(msgtype)
         except (ImportError, AttributeError, ValueError, KeyError) as exc:
             self.get_logger().error(f'cannot forward {topic}: message type {msgtype} is not known ({exc})',
                                     throttle_duration_sec=60.0)
             return
-        profile = wiring.qos_profile(TOPIC_QOS[topic] if topic in TOPIC_QOS else qos)
+        profile = wiring.qos_profile(TOPIC_QOS[source] if source in TOPIC_QOS else qos)
         if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:  # (a latched topic stays as it is)
             # KEEP_LAST, deep, and by default best effort: a viewer never holds up a run (the
             # recorder's reliable KEEP_ALL makes the simulator wait at time_scale 0; a viewer
@@ -135,6 +148,17 @@ class FoxgloveNode(wiring.SledNode):
         log, latest = self._channels[topic].log, self._latest
         count = self._counts.setdefault(topic, [0])  # a cell: cheaper than an attribute of the node
 
+        if topic == topics.TF_STATIC:  # no ROS subscription: the frames of the latest configuration
+            self._log_static()
+            count[0] += 1
+            return None
+        if topic == topics.TF:
+            tf_of = self._tf_of_odometry
+
+            def take(raw):  # the odometry's pose as the transform track -> sled
+                log(tf_of(raw))
+                count[0] += 1
+            return self.create_subscription(cls, topics.ODOM, take, profile, raw=True)
         if topic in LATCHED:
             def take(raw):
                 latest[topic] = raw
@@ -169,9 +193,13 @@ class FoxgloveNode(wiring.SledNode):
             self._subs[topic] = self._subscribe(topic)  # a latched topic arrives with its subscription
             resend.discard(topic)
         for topic in set(self._subs) - watched:
-            self.destroy_subscription(self._subs.pop(topic))
+            sub = self._subs.pop(topic)
+            if sub is not None:
+                self.destroy_subscription(sub)
         for topic in resend:
-            if topic in self._latest:
+            if topic == topics.TF_STATIC:
+                self._log_static()
+            elif topic in self._latest:
                 self._channels[topic].log(self._latest[topic])
 
     def close(self) -> None:

@@ -27,7 +27,8 @@ from std_srvs.srv import Trigger
 
 from ..bag import STORAGES, BagError, BagWriter
 from ..telemetry import cdr, completeness, diagnostics as diag, topics
-from ..model import predictability
+from ..model import frames, predictability
+from ..model.parameters import ConfigError, parse_parameters, resolve
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
@@ -111,6 +112,8 @@ class RecorderNode(wiring.SledNode):
         self._sim_time = self.get_parameter('use_sim_time').value
         self._now = (lambda: self.get_clock().now().nanoseconds) if self._sim_time else time.time_ns  # log times
         self._types: dict[str, tuple[str, TopicQos]] = {}
+        self._derived: set[str] = set()  # /tf, /tf_static, when listed: written from the odometry and configuration
+        self._tf_of_odometry = cdr.TransformsOfOdometry()
         self._subscribed: set[str] = set()
         self._status = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
                                              wiring.publisher_qos(topics.DIAGNOSTICS))
@@ -139,7 +142,11 @@ class RecorderNode(wiring.SledNode):
     # ---- subscriptions: serialized messages into the inbox ---------------------------------
     def _subscribe_known(self) -> None:
         for topic in self.get_parameter('topics').value:
-            if topic in topics.TOPIC_TYPES:
+            if topic in topics.DERIVED_TOPICS:  # made here from /sled/odom and /sled/config (_write)
+                self._types[topic] = (topics.TOPIC_TYPES[topic], TOPIC_QOS[topic])
+                self._subscribed.add(topic)
+                self._derived.add(topic)
+            elif topic in topics.TOPIC_TYPES:
                 self._subscribe(topic, topics.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
 
     def _follow_stations(self, changes: dict) -> None:
@@ -221,7 +228,7 @@ class RecorderNode(wiring.SledNode):
             if ending and stamp is None and status_of == self._run_id:
                 return  # the run is over: its bag ends with it (no repeated statuses after it)
             if ending and topic == topics.CONFIG:  # the configuration it ran with, come late (from another host):
-                self._bag.write(topic, min(t, self._end_logged), raw)  # in its bag, which still ends with the run
+                self._write(topic, min(t, self._end_logged), raw)  # in its bag, which still ends with the run
                 self._close_if_whole()
                 return
             if going_back and not ending:
@@ -230,7 +237,7 @@ class RecorderNode(wiring.SledNode):
                 if stamp is not None:
                     self._last_stamp[topic] = stamp
                     self._check(topic, stamp)
-                self._bag.write(topic, t, raw)
+                self._write(topic, t, raw)
                 self._close_if_whole()
                 return
         if stamp is not None and self._done_run is not None and stamp > self._done_last_stamp.get(topic, -1):
@@ -337,13 +344,33 @@ class RecorderNode(wiring.SledNode):
         starts = [t for topic, t, _, _ in pending if topics.is_sample_topic(topic)] + ([opened_t] if opened_t is not None else [])
         start = min(starts) if starts else self._now()
         if self._config is not None and not any(m[0] == topics.CONFIG for m in pending):
-            self._bag.write(topics.CONFIG, max(self._config[0], start), self._config[1])
+            self._write(topics.CONFIG, max(self._config[0], start), self._config[1])
+        elif self._config is None and topics.TF_STATIC in self._derived:  # the reference configuration's frames
+            self._write_static(start, None)
         for topic, t, raw, _ in pending:
-            self._bag.write(topic, max(t, start), raw)
+            self._write(topic, max(t, start), raw)
             if topics.is_sample_topic(topic):
                 stamp = cdr.header_stamp(raw)
                 self._last_stamp[topic] = max(self._last_stamp.get(topic, -1), stamp)
                 self._check(topic, stamp)
+
+    def _write(self, topic: str, t: int, raw: bytes) -> None:
+        """Into the open bag, with what it implies: /tf with each odometry sample (its pose is the
+        transform track -> sled), /tf_static with each configuration (the stations and slippers)."""
+        self._bag.write(topic, t, raw)
+        if topic == topics.ODOM and topics.TF in self._derived:
+            self._bag.write(topics.TF, t, self._tf_of_odometry(raw))
+        elif topic == topics.CONFIG and topics.TF_STATIC in self._derived:
+            self._write_static(t, raw)
+
+    def _write_static(self, t: int, config_raw: bytes | None) -> None:
+        try:
+            cfg = (resolve(parse_parameters(cdr.deserialize(config_raw, topics.CONFIG).data, topics.PARAMS))
+                   if config_raw is not None else self._follower.config)
+        except ConfigError as exc:
+            self.get_logger().warning(f'no /tf_static from a configuration it cannot read: {exc}', throttle_duration_sec=60.0)
+            return
+        self._bag.write(topics.TF_STATIC, t, cdr.static_transforms(frames.fixed_frames(cfg)))
 
     def _check(self, topic: str, stamp: int) -> None:
         """A sample goes into the bag: a gap before it is logged (and kept for the bag's metadata)."""

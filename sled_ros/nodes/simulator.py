@@ -462,7 +462,8 @@ class SimulatorNode(wiring.SledNode):
         /diagnostics comes at least once a wall second (a run's own statuses come once a
         simulated second, 8 s apart at the analog pace), so that a recorder that missed the
         first status, or started late, soon learns the run id."""
-        pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items()]
+        # (/tf is not published live: tf2_msgs has no PyPI wheel; recorders and views derive it)
+        pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items() if topic in self._pubs]
         i = 0
         try:
             for i in range(len(chunk.samples)):

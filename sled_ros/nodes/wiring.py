@@ -43,6 +43,9 @@ def message_type(topic: str):
     if topics.is_imu_topic(topic):
         from sensor_msgs.msg import Imu
         return Imu
+    if topic in (topics.TF, topics.TF_STATIC):
+        from tf2_msgs.msg import TFMessage  # ImportError where tf2_msgs is not installed (no PyPI wheel)
+        return TFMessage
     return {topics.ODOM: Odometry, topics.ACCEL: AccelStamped, topics.SLIPPERS: JointState, topics.CLOCK: Clock,
             topics.DIAGNOSTICS: DiagnosticArray, topics.ANALYSIS: DiagnosticArray, topics.CONFIG: String,
             topics.IDENTIFICATION: DiagnosticArray,

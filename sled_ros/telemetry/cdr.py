@@ -19,7 +19,7 @@ import numpy as np
 from ..model import frames
 from ..model.channels import JOINT_FIELDS, joints_for
 from ..model.dynamics import CH
-from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TOPIC_TYPES, TRACK_FRAME, imu_topic
+from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TF, TF_TYPE, TOPIC_TYPES, TRACK_FRAME, imu_topic
 from .typestore import TYPESTORE, for_type
 
 T = TYPESTORE.types
@@ -163,6 +163,29 @@ def _joint_state(names: Sequence[str]):
     return build
 
 
+def _tf(v: _Slots):
+    """/tf at a sample: the one transform track -> sled, the pose of /sled/odom."""
+    translation = _vector('geometry_msgs/msg/Vector3', v, ('x', 'y', 'z'))
+    rotation = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
+    transform = T['geometry_msgs/msg/TransformStamped'](
+        header=_header(v, TRACK_FRAME), child_frame_id=SLED_FRAME,
+        transform=T['geometry_msgs/msg/Transform'](translation=translation, rotation=rotation))
+    return T[TF_TYPE](transforms=[transform])
+
+
+def static_transforms(fixed: Mapping[str, tuple[float, float, float]], stamp_ns: int = 0) -> bytes:
+    """/tf_static: sled -> each frame of `fixed` (frames.fixed_frames), translation only."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    stamp = T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+    identity = T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)
+    transforms = [T['geometry_msgs/msg/TransformStamped'](
+        header=T['std_msgs/msg/Header'](stamp=stamp, frame_id=SLED_FRAME), child_frame_id=child,
+        transform=T['geometry_msgs/msg/Transform'](translation=T['geometry_msgs/msg/Vector3'](x=x, y=y, z=z),
+                                                   rotation=identity))
+        for child, (x, y, z) in fixed.items()]
+    return bytes(for_type(TF_TYPE).serialize_cdr(T[TF_TYPE](transforms=transforms), TF_TYPE))
+
+
 def _clock(v: _Slots):
     return T['rosgraph_msgs/msg/Clock'](clock=_stamp(v))
 
@@ -238,6 +261,7 @@ class TelemetryEncoder:
             ACCEL: Template(TOPIC_TYPES[ACCEL], _accel),
             SLIPPERS: Template(TOPIC_TYPES[SLIPPERS], _joint_state(list(self.joints))),
             CLOCK: Template(TOPIC_TYPES[CLOCK], _clock),
+            TF: Template(TF_TYPE, _tf),
         }
 
     def encode(self, data: np.ndarray, stamps_ns: np.ndarray) -> dict[str, np.ndarray]:
@@ -257,8 +281,34 @@ class TelemetryEncoder:
         for joint, channels in self.joints.items():
             for kind, channel in zip(JOINT_FIELDS, channels):
                 slippers[f'{joint}.{kind}'] = col[channel]
+        pose = {key: odom[key] for key in ('sec', 'nanosec', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')}
         return {ODOM: self.templates[ODOM].encode(odom, n), ACCEL: self.templates[ACCEL].encode(accel, n),
-                SLIPPERS: self.templates[SLIPPERS].encode(slippers, n), CLOCK: self.templates[CLOCK].encode(time, n)}
+                SLIPPERS: self.templates[SLIPPERS].encode(slippers, n), CLOCK: self.templates[CLOCK].encode(time, n),
+                TF: self.templates[TF].encode(pose, n)}
+
+
+class TransformsOfOdometry:
+    """/tf messages made from /sled/odom messages (the pose is the transform track -> sled), for a
+    recorder or a view that has the odometry and not /tf (no tf2_msgs in this Python)."""
+
+    POSE = ('sec', 'nanosec', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')
+
+    def __init__(self):
+        self.odom, self.tf = Template(TOPIC_TYPES[ODOM], _odometry), Template(TF_TYPE, _tf)
+        # (offset in /tf, offset in /sled/odom, length) of each pose field: the bytes are copied
+        self._copies = [(self.tf.fields[k][0], self.odom.fields[k][0], np.dtype(self.tf.fields[k][1]).itemsize)
+                        for k in self.POSE]
+
+    def __call__(self, raw: bytes) -> bytes:
+        if self.odom.matches(raw):
+            out = bytearray(self.tf.data.tobytes())
+            for to, source, size in self._copies:
+                out[to:to + size] = raw[source:source + size]
+            return bytes(out)
+        msg = deserialize(bytes(raw), ODOM)  # another publisher's layout
+        p, o, stamp = msg.pose.pose.position, msg.pose.pose.orientation, msg.header.stamp
+        values = dict(zip(self.POSE, (stamp.sec, stamp.nanosec, p.x, p.y, p.z, o.x, o.y, o.z, o.w)))
+        return self.tf.encode({k: np.array([v]) for k, v in values.items()}, 1)[0].tobytes()
 
 
 def yaw_pitch(qx, qy, qz, qw) -> tuple[np.ndarray, np.ndarray]:

@@ -19,6 +19,7 @@ CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/sli
 CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
 IDENTIFICATION = '/sled/identification'
 IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
+TF, TF_STATIC, TF_TYPE = '/tf', '/tf_static', 'tf2_msgs/msg/TFMessage'
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
 # the simulator's statuses say so: /sled/odom's twist and /sled/accel in the sled (body) frame,
 # REP-103; recordings whose statuses lack the key have them in track axes (sled_ros.model.frames)
@@ -85,11 +86,17 @@ TOPIC_TYPES = TopicTable({
     IDENTIFICATION: 'diagnostic_msgs/msg/DiagnosticArray',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
+    TF: TF_TYPE,
+    TF_STATIC: TF_TYPE,
 }, IMU_TYPE)
 SAMPLE_TOPICS = (ODOM, ACCEL, SLIPPERS, CLOCK)  # one message each per sample
 # what the recorder records and the Foxglove view offers by default (a trailing * takes in
 # every topic below it: each station's)
-DEFAULT_TOPICS = (CLOCK, ODOM, ACCEL, SLIPPERS, IMU_PREFIX + '*', CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS)
+DEFAULT_TOPICS = (CLOCK, ODOM, ACCEL, SLIPPERS, IMU_PREFIX + '*', CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS, TF,
+                  TF_STATIC)
+# made from the odometry and the configuration by whoever records or views the run (tf2_msgs, which
+# rclpy would need to take them, has no PyPI wheel: docs/nodes.md, "Transforms")
+DERIVED_TOPICS = (TF, TF_STATIC)
 
 
 def is_sample_topic(topic: str) -> bool:
