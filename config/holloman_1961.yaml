@@ -84,6 +84,9 @@ sled_params:
       bandwidth_hz: 0.0             # anti-alias corner; 0: none
       range: 0.0                    # full scale [m/s^2]; 0: no clipping
       seed: 0
+      gyro_noise_density: 0.0       # rad/s/sqrt(Hz), one-sided (the gyros: gz-sensors' model)
+      gyro_bias: 0.0                # turn-on bias, standard deviation [rad/s]
+      gyro_bias_walk: 0.0           # bias random walk [rad/s/sqrt(s)]
     ensemble:                       # sled ensemble: each run perturbed in what is uncertain
       seed: 0
       offset: 1.0                   # initial.y uniform within +-1 x the play

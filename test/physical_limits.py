@@ -77,6 +77,10 @@ LIMITS = {
     'instruments.bias_walk': (0.0, CLOSED, 100.0, CLOSED, 'none to a very poor sensor'),
     'instruments.range': (0.0, CLOSED, 1e7, CLOSED, 'none, or a full scale'),
     'instruments.seed': (0, CLOSED, 2**31 - 1, CLOSED, 'a 32-bit signed seed'),
+    # gyros: a noise density, a bias, its walk (none with 0)
+    'instruments.gyro_noise_density': (0.0, CLOSED, 100.0, CLOSED, 'none to a very poor sensor'),
+    'instruments.gyro_bias': (0.0, CLOSED, 100.0, CLOSED, 'none to turns a second: a broken sensor'),
+    'instruments.gyro_bias_walk': (0.0, CLOSED, 100.0, CLOSED, 'none to a very poor sensor'),
     # an ensemble's perturbation: a seed, a fraction of the dead zone, a tolerance, a switch
     'ensemble.seed': (0, CLOSED, 2**31 - 1, CLOSED, 'a 32-bit signed seed'),
     'ensemble.offset': (0.0, CLOSED, 1.0, CLOSED, 'none to the whole dead zone'),

@@ -140,6 +140,10 @@ def test_the_layout_shows_beams_yaw_stations_and_the_analysis_on_advertised_topi
         assert path.split('.')[0] in EVERY, path
     for panel_id in _leaves(layout['layout']):
         assert panel_id in panels
+    (scene,) = [config for panel_id, config in panels.items() if panel_id.startswith('3D!')]
+    assert scene['followTf'] == topics.SLED_FRAME
+    assert [layer['topic'] for layer in scene['layers'].values() if layer['layerId'] == 'foxglove.Urdf'] == [
+        topics.ROBOT_DESCRIPTION]
 
 
 def _leaves(tree):

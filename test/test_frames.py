@@ -50,6 +50,12 @@ def test_the_odometry_is_the_pose_of_sled_in_track(odom):
     assert odom['frames'] == ('track', 'sled')
 
 
+def test_the_odometry_states_that_it_is_exact_not_unknown(run_bag):
+    msg = messages(run_bag, '/sled/odom')[0]
+    exact = list(np.diag([1e-18] * 6).ravel())
+    assert (list(msg.pose.covariance), list(msg.twist.covariance)) == (exact, exact)
+
+
 def test_the_linear_twist_is_the_pose_s_derivative_in_body_axes(odom):
     t, p, q = odom['t'], odom['p'], odom['q']
     velocity = (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]  # central differences, track axes
@@ -202,3 +208,50 @@ def test_a_foxglove_client_gets_the_transforms(ros, tmp_path):
         assert {'nose', 'payload', 'slipper_front_left'} <= {t.child_frame_id for t in static.transforms}
     finally:
         client.close()
+
+
+# ---- the robot description -------------------------------------------------------------------
+def parse_urdf(text: str):
+    import io
+    yourdfpy = pytest.importorskip('yourdfpy')  # the independent parser (requirements-nodeps.txt)
+    return yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False).robot
+
+
+def test_the_description_in_a_bag_parses_and_matches_the_configuration(run_bag):
+    import yaml
+    from sled_ros.telemetry import cdr
+    params = yaml.safe_load((run_bag.parent / 'short.yaml').read_text())['sled_params']['ros__parameters']
+    (msg,) = messages(run_bag, '/robot_description')
+    robot = parse_urdf(msg.data)
+    links = {link.name: link for link in robot.links}
+    lateral = params['lateral']
+    assert links['sled'].inertial.mass == pytest.approx(lateral['mass'])
+    assert links['sled'].inertial.inertia[2, 2] == pytest.approx(lateral['inertia_z'])
+    origins = {joint.child: joint.origin[:3, 3] for joint in robot.joints}
+    assert all(joint.parent == 'sled' and joint.type == 'fixed' for joint in robot.joints)
+    half = lateral['gauge'] / 2
+    expected = {'slipper_front_left': (lateral['l_front'], half, 0), 'slipper_rear_right': (-lateral['l_rear'], -half, 0),
+                'front_beam': (lateral['l_front'], 0, 0), 'rear_beam': (-lateral['l_rear'], 0, 0),
+                **{name: tuple(params['instruments'][name][axis] for axis in 'xyz')
+                   for name in params['instruments']['stations']}}
+    for child, origin in expected.items():
+        assert origins[child] == pytest.approx(origin), child
+    # every link a frame of /tf_static, so that a viewer places each by the transforms
+    (static,) = messages(run_bag, '/tf_static')
+    assert set(links) - {'sled'} == {t.child_frame_id for t in static.transforms}
+
+
+def test_sled_params_publishes_the_description_latched_and_again_when_a_station_moves(ros, tmp_path):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from sled_ros.nodes.params import ParamsNode
+    from sled_ros.telemetry import topics
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, SHORT)))
+    late = ros.probe(topics.ROBOT_DESCRIPTION)  # after sled_params published it: latched
+    ros.wait_for(lambda: late.received[topics.ROBOT_DESCRIPTION], 10, 'the description')
+    request = SetParameters.Request(parameters=[Parameter('instruments.payload.x', value=1.25).to_parameter_msg()])
+    ros.call('/sled_params/set_parameters', SetParameters, request)
+    ros.wait_for(lambda: len(late.received[topics.ROBOT_DESCRIPTION]) == 2, 10, 'the description again')
+    robot = parse_urdf(late.decoded(topics.ROBOT_DESCRIPTION)[-1].data)
+    (payload,) = [joint for joint in robot.joints if joint.child == 'payload']
+    assert payload.origin[0, 3] == pytest.approx(1.25)

@@ -13,8 +13,27 @@ from helpers import REPO, repository_files
 
 PREFIX = Path(sys.prefix)
 INSTALLED = Path(sled_ros.__file__).resolve().is_relative_to(PREFIX.resolve())
-needs_install = pytest.mark.skipif(not INSTALLED, reason='sled_ros is imported from the source tree; '
-                                   'the installed layout is checked on an install (scripts/bootstrap)')
+
+
+def package_prefix() -> Path | None:
+    """Where the installed layout is: this environment's root when sled_ros is imported from it
+    (pip), else the ament prefix that has the package (`colcon test` imports the source tree,
+    with the workspace's install/sled_ros on AMENT_PREFIX_PATH); None with neither."""
+    if INSTALLED:
+        return PREFIX
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    except ImportError:
+        return None
+    try:
+        return Path(get_package_prefix('sled_ros'))
+    except PackageNotFoundError:
+        return None
+
+
+PACKAGE_PREFIX = package_prefix()
+needs_install = pytest.mark.skipif(PACKAGE_PREFIX is None, reason='sled_ros is imported from the source tree and no '
+                                   'install is on AMENT_PREFIX_PATH (scripts/bootstrap or colcon build makes one)')
 
 
 def check_layout(prefix: Path):
@@ -25,13 +44,26 @@ def check_layout(prefix: Path):
 
 
 @needs_install
-def test_pip_install_has_the_ament_layout():
-    check_layout(PREFIX)
+def test_the_install_has_the_ament_layout():
+    check_layout(PACKAGE_PREFIX)
+
+
+@needs_install
+def test_the_installed_package_loads_its_integrator_built_ahead_of_time():
+    """The set-up (scripts/bootstrap, or colcon's install step) built it for the installed source:
+    a node's first start does not compile."""
+    code = 'from sled_ros.model import dynamics; print(dynamics.built_ahead_of_time(), dynamics.__file__)'
+    result = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True, timeout=60,
+                            env={k: v for k, v in os.environ.items() if k != 'SLED_ROS_JIT'})
+    built, where = result.stdout.split()
+    assert Path(where).resolve().is_relative_to(PACKAGE_PREFIX.resolve())
+    assert built == 'True'
 
 
 @needs_install
 def test_sled_command_is_installed():
-    result = subprocess.run([PREFIX / 'bin' / 'sled', 'modes', '--config', REPO / 'config/holloman_1961.yaml'],
+    command = next(p for p in (PACKAGE_PREFIX / 'bin' / 'sled', PACKAGE_PREFIX / 'lib/sled_ros/sled') if p.exists())
+    result = subprocess.run([command, 'modes', '--config', REPO / 'config/holloman_1961.yaml'],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert 'n1 =' in result.stdout
@@ -81,7 +113,7 @@ def test_ros2_run_finds_and_starts_every_executable(executable, ros, monkeypatch
     import time
 
     from rcl_interfaces.srv import ListParameters
-    monkeypatch.setenv('AMENT_PREFIX_PATH', str(PREFIX))
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(PACKAGE_PREFIX))
     path = ros2_run_path('sled_ros', executable)
     assert os.access(path, os.X_OK), path
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
@@ -126,8 +158,8 @@ def test_launch_file_is_installed_and_names_every_node():
     for executable, node in [('params', 'sled_params'), ('simulator', 'sled_simulator'),
                              ('analyzer', 'sled_analyzer'), ('recorder', 'sled_recorder')]:
         assert f"('{executable}', '{node}')" in source
-    if INSTALLED:
-        assert (PREFIX / 'share/sled_ros/launch/sled.launch.py').is_file()
+    if PACKAGE_PREFIX is not None:
+        assert (PACKAGE_PREFIX / 'share/sled_ros/launch/sled.launch.py').is_file()
 
 
 def test_the_launch_file_imports_launch_alone_and_defaults_as_the_simulator():

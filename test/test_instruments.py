@@ -120,7 +120,7 @@ def test_the_imu_messages_carry_the_fields_the_docs_give():
         assert (m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w) == (
             o.pose.pose.orientation.x, o.pose.pose.orientation.y, o.pose.pose.orientation.z, o.pose.pose.orientation.w)
         assert list(m.orientation_covariance) == [-1.0] + [0.0] * 8
-        assert list(m.angular_velocity_covariance) == [0.0] * 9
+        assert list(m.angular_velocity_covariance) == [1e-18, 0, 0, 0, 1e-18, 0, 0, 0, 1e-18]  # exact, not "unknown"
         assert np.diag(np.reshape(m.linear_acceleration_covariance, (3, 3))) == pytest.approx([variance] * 3)
         twist = o.twist.twist.angular  # the body rates (REP-103: the twist in the child frame)
         assert (m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z) == (twist.x, twist.y, twist.z)
@@ -178,3 +178,35 @@ def test_with_bias_and_noise_zero_the_sequences_of_the_noise_are_those_of_before
     plain = SensorModel(1000.0, noise_density=0.02, seed=5)(np.zeros((100, 3)))
     biased = SensorModel(1000.0, noise_density=0.02, seed=5, bias=0.3)(np.zeros((100, 3)))
     assert np.ptp(biased - plain, axis=0).max() < 1e-12  # a constant apart
+
+
+def imu_run(overrides: dict, seconds: float = 2.0, station: str = 'payload'):
+    """(odometry, IMU messages) of a run at 1 kHz at constant speed with a side wind."""
+    from sled_ros.model.parameters import resolve
+    from sled_ros.telemetry import cdr, topics
+    from sled_ros.telemetry.stream import TelemetryStream
+    cfg = resolve({'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': seconds, 'wind.force': 1500.0,
+                   **overrides})
+    chunk = TelemetryStream(Simulation(cfg, model='both'), 'run_gyro').next()
+    odom = [cdr.deserialize(row.tobytes(), topics.ODOM) for row in chunk.messages[topics.ODOM]]
+    imu = [cdr.deserialize(row.tobytes(), topics.IMU_TYPE) for row in chunk.messages[topics.imu_topic(station)]]
+    return odom, imu
+
+
+def test_gyro_white_noise_has_its_density_and_the_covariance_says_so():
+    density = 0.002  # rad/s/sqrt(Hz): at 1 kHz a standard deviation of 0.0447 rad/s
+    odom, imu = imu_run({'instruments.gyro_noise_density': density})
+    error = np.array([[m.angular_velocity.x - o.twist.twist.angular.x, m.angular_velocity.y - o.twist.twist.angular.y,
+                       m.angular_velocity.z - o.twist.twist.angular.z] for o, m in zip(odom, imu)])
+    expected = density * np.sqrt(1000.0 / 2)
+    n = error.size
+    assert error.std() == pytest.approx(expected, rel=4 / np.sqrt(2 * n))  # within 4 sampling standard errors
+    assert imu[-1].angular_velocity_covariance[4] == pytest.approx(expected**2)
+
+
+def test_a_bias_walk_makes_the_stated_variance_grow_with_time():
+    walk = 0.01  # m/s^2/sqrt(s)
+    _, imu = imu_run({'instruments.bias_walk': walk, 'instruments.bias': 0.05})
+    t = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in imu])
+    variance = np.array([m.linear_acceleration_covariance[8] for m in imu])
+    assert variance == pytest.approx(0.05**2 + walk**2 * t)

@@ -12,6 +12,7 @@ are compared over short windows.
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -376,10 +377,18 @@ def numbas_run(tmp_path_factory):
     return np.load(out), done.stdout.strip()
 
 
+# `colcon test` imports the package from its source tree, where no build is made (the install has
+# it: test_install checks it there)
+installed_build = pytest.mark.skipif(not Path(dynamics.__file__).resolve().is_relative_to(Path(sys.prefix).resolve()),
+                                 reason='sled_ros is imported from its source tree, which has no ahead-of-time build')
+
+
+@installed_build
 def test_the_set_up_built_the_integrator_ahead_of_time():
     assert dynamics.ahead_of_time_module()[1].is_file()
 
 
+@installed_build
 def test_a_run_uses_the_ahead_of_time_build():
     Simulation(SAME_RUN).advance(1)
     assert dynamics.advance.__module__ == dynamics.ahead_of_time_module()[0]

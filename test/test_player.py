@@ -99,7 +99,14 @@ def test_the_best_effort_clock_comes_back_in_order_with_nothing_invented(replaye
 
 def test_the_player_says_it_played_the_whole_bag(replayed):
     before, _, player = replayed
-    assert f'played {sum(map(len, before.values()))} messages' in player.summary
+    assert f'played {sum(len(before[topic]) for topic in player.played)} messages' in player.summary
+
+
+def test_the_player_leaves_out_only_the_topics_this_python_has_no_message_type_for(replayed):
+    import importlib.util
+    before, _, player = replayed
+    unplayable = {topics.TF, topics.TF_STATIC} if importlib.util.find_spec('tf2_msgs') is None else set()
+    assert set(before) - set(player.played) == unplayable
 
 
 def test_played_into_the_analyzer_it_gives_the_frequencies_of_sled_analyze(ros):

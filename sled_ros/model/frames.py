@@ -19,6 +19,7 @@ from typing import Mapping
 import numpy as np
 
 SLIPPER_FRAME = 'slipper_{}'  # a slipper's frame on /tf_static, by its joint (a station may be 'front_left')
+BEAMS = ('front_beam', 'rear_beam')  # the slipper beams' frames, at their middles
 TWIST = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')  # body velocity [m/s], body angular velocity [rad/s]
 ACCEL = ('ax', 'ay', 'az', 'alpha_x', 'alpha_y', 'alpha_z')  # body acceleration [m/s^2], [rad/s^2]
 TRACK_RATES = ('u', 'y_rate', 'z_rate', 'theta_rate', 'psi_rate')
@@ -27,10 +28,11 @@ TRACK_ACCELS = ('accel', 'y_accel', 'z_accel', 'theta_accel', 'psi_accel')
 
 def fixed_frames(cfg: Mapping) -> dict[str, tuple[float, float, float]]:
     """The frames fixed to the sled, by name, each its origin in the `sled` frame [m] (axes as the
-    sled's): every station (instruments.<station>.x/y/z) and the four lateral slippers (the beam
-    ends, l_front ahead and l_rear behind the c.g., half the gauge to each side, at the c.g.'s
-    height), named slipper_<joint>."""
+    sled's): every station (instruments.<station>.x/y/z), the two slipper beams (l_front ahead
+    and l_rear behind the c.g., at its height) and the four lateral slippers at the beams' ends
+    (half the gauge to each side), named slipper_<joint>."""
     out = {name: tuple(float(cfg[f'instruments.{name}.{axis}']) for axis in 'xyz') for name in cfg['instruments.stations']}
+    out[BEAMS[0]], out[BEAMS[1]] = (float(cfg['lateral.l_front']), 0.0, 0.0), (-float(cfg['lateral.l_rear']), 0.0, 0.0)
     half = 0.5 * cfg['lateral.gauge']
     for joint, x, y in (('front_left', cfg['lateral.l_front'], half), ('front_right', cfg['lateral.l_front'], -half),
                         ('rear_left', -cfg['lateral.l_rear'], half), ('rear_right', -cfg['lateral.l_rear'], -half)):

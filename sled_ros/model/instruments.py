@@ -101,8 +101,14 @@ def sensor_problem(cfg, rate_hz: float) -> str | None:
     return None
 
 
+# The variance a message states for an exact quantity [unit^2]: sensor_msgs/Imu reads an all-zero
+# covariance as "unknown", and the simulated truth is known to rounding (a standard deviation of 1e-9).
+EXACT_VARIANCE = 1e-18
+GYRO_INDEX = 1000  # a station's gyros draw from (seed, GYRO_INDEX + its index): apart from its accelerometer
+
+
 class SensorModel:
-    """One station's accelerometer (three axes): filter, noise, clipping, with state."""
+    """One station's accelerometer or gyro (three axes): bias, noise, filter, clipping, with state."""
 
     def __init__(self, rate_hz: float, noise_density: float = 0.0, bandwidth_hz: float = 0.0,
                  range_: float = 0.0, seed: int = 0, index: int = 0, bias: float = 0.0, bias_walk: float = 0.0):
@@ -119,6 +125,7 @@ class SensorModel:
         self._rng = np.random.default_rng([seed, index])
         # the bias of each axis, from generators of their own (the noise repeats without them)
         self._bias = np.random.default_rng([seed, index, 1]).normal(0.0, bias, 3) if bias > 0 else np.zeros(3)
+        self.bias_sd, self.bias_walk = bias, bias_walk
         self._walk_step = bias_walk / np.sqrt(rate_hz)  # per sample: bias_walk sqrt(dt)
         self._walk_rng = np.random.default_rng([seed, index, 2])
         self._sos = self._zi = None
@@ -138,6 +145,13 @@ class SensorModel:
         impulse = np.zeros(int(40 * self.rate_hz / self.bandwidth_hz) + 64)  # decayed long before its end
         impulse[0] = 1.0
         return float(self.sigma**2 * np.sum(sosfilt(self._sos, impulse) ** 2))
+
+    def variance(self, t_s: np.ndarray) -> np.ndarray:
+        """Variance of each axis' error at times t_s [s] of the run [unit^2], what the message's
+        covariance states: the output noise (`covariance`), the turn-on bias and the walk's spread
+        by then (bias^2 + bias_walk^2 t), never below EXACT_VARIANCE."""
+        t = np.asarray(t_s, dtype=float)
+        return np.maximum(self.covariance + self.bias_sd**2 + self.bias_walk**2 * t, EXACT_VARIANCE)
 
     def __call__(self, force: np.ndarray) -> np.ndarray:
         """The sensor's output for the next samples of (n, 3) specific force [m/s^2]."""

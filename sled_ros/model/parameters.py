@@ -133,7 +133,14 @@ SPECS: tuple[ParamSpec, ...] = (
     _p('instruments.bandwidth_hz', 0.0, 'Hz', 'anti-alias low-pass corner, 4-pole Butterworth, below rate_hz / 2 '
        '(0: none)', 0.0, 1e5, live=False),
     _p('instruments.range', 0.0, 'm/s^2', 'full scale: the output is clipped at +-range (0: none)', 0.0, 1e7, live=False),
-    _p('instruments.seed', 0, '', 'random seed of the accelerometer noise and bias', 0, 2**31 - 1, live=False),
+    _p('instruments.seed', 0, '', 'random seed of the accelerometer and gyro noise and bias', 0, 2**31 - 1, live=False),
+    # the gyros: gz-sensors' IMU noise model (white noise, a turn-on bias, its random walk)
+    _p('instruments.gyro_noise_density', 0.0, 'rad/s/sqrt(Hz)', 'white noise of each gyro axis, one-sided density '
+       '(0: none)', 0.0, 100.0, live=False),
+    _p('instruments.gyro_bias', 0.0, 'rad/s', 'turn-on bias of each gyro axis, standard deviation (0: none)', 0.0, 100.0,
+       live=False),
+    _p('instruments.gyro_bias_walk', 0.0, 'rad/s/sqrt(s)', 'random walk of the gyro bias: its standard deviation after '
+       't is gyro_bias_walk sqrt(t) (0: none)', 0.0, 100.0, live=False),
     # an ensemble's default perturbation (sled_ros.ensemble): what is uncertain from run to run
     _p('ensemble.seed', 0, '', "random seed of an ensemble's perturbations (sled ensemble --seed)", 0, 2**31 - 1,
        live=False),

@@ -27,7 +27,7 @@ from ..telemetry import cdr, topics, typestore
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
-LATCHED = (topics.CONFIG, topics.TF_STATIC)  # sent again to each client that subscribes
+LATCHED = (topics.CONFIG, topics.TF_STATIC, topics.ROBOT_DESCRIPTION)  # sent again to each client that subscribes
 VIEW_DEPTH = 1000  # history of each subscription (1 s of samples at 1 kHz)
 
 

@@ -15,6 +15,7 @@ from std_msgs.msg import String
 from .. import ros_env
 from ..model.parameters import (SPECS, ConfigError, check_consistency, load_config, names, normalize, spec_of,
                                 to_parameter_yaml, updated)
+from ..model.urdf import robot_description
 from ..telemetry import topics
 from ..telemetry.topics import CONFIG
 from . import spinner, wiring
@@ -41,6 +42,9 @@ class ParamsNode(wiring.SledNode):
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
         self._pub = self.create_publisher(String, CONFIG, wiring.publisher_qos(CONFIG))
+        self._description = self.create_publisher(String, topics.ROBOT_DESCRIPTION,
+                                                  wiring.publisher_qos(topics.ROBOT_DESCRIPTION))
+        self._described = ''
         for spec in SPECS:
             self.declare_parameter(spec.name, base[spec.name], wiring.descriptor(spec))
         self._declare_stations(base)  # the stations as given, by the file or an override
@@ -107,7 +111,12 @@ class ParamsNode(wiring.SledNode):
             self._publish()
 
     def _publish(self) -> None:
+        """/sled/config, and /robot_description whenever it changes (a station added or moved)."""
         self._pub.publish(String(data=to_parameter_yaml(self._cfg)))
+        description = robot_description(self._cfg)
+        if description != self._described:
+            self._described = description
+            self._description.publish(String(data=description))
 
 
 def main(args=None):

@@ -29,6 +29,7 @@ from ..bag import STORAGES, BagError, BagWriter
 from ..telemetry import cdr, completeness, diagnostics as diag, topics
 from ..model import frames, predictability
 from ..model.parameters import ConfigError, parse_parameters, resolve
+from ..model.urdf import robot_description
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
 
@@ -345,7 +346,7 @@ class RecorderNode(wiring.SledNode):
         start = min(starts) if starts else self._now()
         if self._config is not None and not any(m[0] == topics.CONFIG for m in pending):
             self._write(topics.CONFIG, max(self._config[0], start), self._config[1])
-        elif self._config is None and topics.TF_STATIC in self._derived:  # the reference configuration's frames
+        elif self._config is None:  # the reference configuration's frames and description
             self._write_static(start, None)
         for topic, t, raw, _ in pending:
             self._write(topic, max(t, start), raw)
@@ -356,21 +357,28 @@ class RecorderNode(wiring.SledNode):
 
     def _write(self, topic: str, t: int, raw: bytes) -> None:
         """Into the open bag, with what it implies: /tf with each odometry sample (its pose is the
-        transform track -> sled), /tf_static with each configuration (the stations and slippers)."""
+        transform track -> sled), /tf_static and /robot_description with each configuration."""
         self._bag.write(topic, t, raw)
         if topic == topics.ODOM and topics.TF in self._derived:
             self._bag.write(topics.TF, t, self._tf_of_odometry(raw))
-        elif topic == topics.CONFIG and topics.TF_STATIC in self._derived:
+        elif topic == topics.CONFIG:
             self._write_static(t, raw)
 
     def _write_static(self, t: int, config_raw: bytes | None) -> None:
+        """/tf_static and /robot_description (those of them derived) of a configuration (None: the
+        reference's, as the simulator runs it without sled_params)."""
+        if not self._derived & {topics.TF_STATIC, topics.ROBOT_DESCRIPTION}:
+            return
         try:
             cfg = (resolve(parse_parameters(cdr.deserialize(config_raw, topics.CONFIG).data, topics.PARAMS))
                    if config_raw is not None else self._follower.config)
         except ConfigError as exc:
             self.get_logger().warning(f'no /tf_static from a configuration it cannot read: {exc}', throttle_duration_sec=60.0)
             return
-        self._bag.write(topics.TF_STATIC, t, cdr.static_transforms(frames.fixed_frames(cfg)))
+        if topics.TF_STATIC in self._derived:
+            self._bag.write(topics.TF_STATIC, t, cdr.static_transforms(frames.fixed_frames(cfg)))
+        if topics.ROBOT_DESCRIPTION in self._derived:
+            self._bag.write(topics.ROBOT_DESCRIPTION, t, diag.string_message(robot_description(cfg)))
 
     def _check(self, topic: str, stamp: int) -> None:
         """A sample goes into the bag: a gap before it is logged (and kept for the bag's metadata)."""

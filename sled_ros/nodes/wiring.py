@@ -48,6 +48,7 @@ def message_type(topic: str):
         return TFMessage
     return {topics.ODOM: Odometry, topics.ACCEL: AccelStamped, topics.SLIPPERS: JointState, topics.CLOCK: Clock,
             topics.DIAGNOSTICS: DiagnosticArray, topics.ANALYSIS: DiagnosticArray, topics.CONFIG: String,
+            topics.ROBOT_DESCRIPTION: String,
             topics.IDENTIFICATION: DiagnosticArray,
             topics.PARAMETER_EVENTS: ParameterEvent}[topic]
 

@@ -19,6 +19,7 @@ import numpy as np
 from ..model import frames
 from ..model.channels import JOINT_FIELDS, joints_for
 from ..model.dynamics import CH
+from ..model.instruments import EXACT_VARIANCE
 from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TF, TF_TYPE, TOPIC_TYPES, TRACK_FRAME, imu_topic
 from .typestore import TYPESTORE, for_type
 
@@ -144,8 +145,13 @@ def _odometry(v: _Slots):
     return T['nav_msgs/msg/Odometry'](
         header=_header(v, TRACK_FRAME), child_frame_id=SLED_FRAME,
         pose=T['geometry_msgs/msg/PoseWithCovariance'](pose=T['geometry_msgs/msg/Pose'](position=point, orientation=quat),
-                                                        covariance=np.zeros(36)),
-        twist=T['geometry_msgs/msg/TwistWithCovariance'](twist=twist, covariance=np.zeros(36)))
+                                                        covariance=EXACT_COVARIANCE),
+        twist=T['geometry_msgs/msg/TwistWithCovariance'](twist=twist, covariance=EXACT_COVARIANCE))
+
+
+# the odometry is the simulated truth: exact, which a covariance of zeros would not say to every
+# consumer (robot_localization takes zeros as a mistake); the roll (no degree of freedom) too
+EXACT_COVARIANCE = np.diag([EXACT_VARIANCE] * 6).ravel()
 
 
 def _accel(v: _Slots):
@@ -190,19 +196,27 @@ def _clock(v: _Slots):
     return T['rosgraph_msgs/msg/Clock'](clock=_stamp(v))
 
 
-def _imu(frame: str, variance: float):
+def _diagonal(v: _Slots, name: str) -> np.ndarray:
+    """A 3 x 3 covariance (row-major) with a slot on each diagonal entry."""
+    out = np.zeros(9)
+    out[[0, 4, 8]] = [v.f64(f'{name}_{axis}') for axis in 'xyz']
+    return out
+
+
+def _imu(frame: str):
     """sensor_msgs/Imu of a station (REP-145): the orientation as on /sled/odom, but not an
-    estimate of the sensor's (covariance[0] = -1); the body rates, exact (no gyro model:
-    covariance 0); the specific force with the sensor model's noise variance on the diagonal."""
+    estimate of the sensor's (covariance[0] = -1); the gyros' body rates and the specific force,
+    each with its sensor model's error variance on the diagonal (sample by sample: a bias walk
+    grows)."""
     def build(v: _Slots):
         quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
         not_estimated = np.zeros(9)
         not_estimated[0] = -1.0
         return T[IMU_TYPE](header=_header(v, frame), orientation=quat, orientation_covariance=not_estimated,
                            angular_velocity=_vector('geometry_msgs/msg/Vector3', v, ('roll_rate', 'theta_rate', 'psi_rate')),
-                           angular_velocity_covariance=np.zeros(9),
+                           angular_velocity_covariance=_diagonal(v, 'gyro_var'),
                            linear_acceleration=_vector('geometry_msgs/msg/Vector3', v, ('ax', 'ay', 'az')),
-                           linear_acceleration_covariance=np.diag([variance] * 3).ravel())
+                           linear_acceleration_covariance=_diagonal(v, 'accel_var'))
     return build
 
 
@@ -210,7 +224,7 @@ def decode_imu(raws: Sequence[bytes], station: str) -> dict[str, np.ndarray]:
     """stamp [ns] and ax, ay, az [m/s^2] (body axes) of a station's sensor_msgs/Imu messages:
     by the layout ImuEncoder writes when they have it, else one by one."""
     if station not in _imu_layouts:
-        _imu_layouts[station] = ImuEncoder(station, 0.0).template
+        _imu_layouts[station] = ImuEncoder(station).template
     template = _imu_layouts[station]
     if len(raws) and one_size(raws, template.size):
         f = template.decode(raws)  # the covariance may differ: only the layout matters here
@@ -229,18 +243,22 @@ _imu_layouts: dict[str, Template] = {}
 class ImuEncoder:
     """Serializes a station's accelerometer output, sample by sample, as sensor_msgs/Imu."""
 
-    def __init__(self, station: str, variance: float):
+    def __init__(self, station: str):
         self.topic = imu_topic(station)
-        self.template = Template(IMU_TYPE, _imu(station, variance))
+        self.template = Template(IMU_TYPE, _imu(station))
 
-    def encode(self, accel: np.ndarray, rates: np.ndarray, data: np.ndarray, stamps_ns: np.ndarray) -> np.ndarray:
+    def encode(self, accel: np.ndarray, rates: np.ndarray, data: np.ndarray, stamps_ns: np.ndarray,
+               accel_var: np.ndarray, gyro_var: np.ndarray) -> np.ndarray:
         """(n, size) messages: accel (n, 3) specific force and rates (n, 3) body rates, both in
-        body axes; data: the samples' CHANNELS (for the orientation)."""
+        body axes, with each sample's error variance (n,) of each; data: the samples' CHANNELS
+        (for the orientation)."""
         stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
         qx, qy, qz, qw = orientation(data[:, CH['psi']], data[:, CH['theta']])
         values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=qx, qy=qy, qz=qz, qw=qw,
                       roll_rate=rates[:, 0], theta_rate=rates[:, 1], psi_rate=rates[:, 2],
-                      ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2])
+                      ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2],
+                      **{f'{name}_{axis}': var for name, var in (('accel_var', accel_var), ('gyro_var', gyro_var))
+                         for axis in 'xyz'})
         return self.template.encode(values, len(data))
 
 

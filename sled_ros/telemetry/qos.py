@@ -9,8 +9,8 @@ import math
 from dataclasses import dataclass
 
 from ..model.channels import MAX_RATE_HZ
-from .topics import (ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, IDENTIFICATION, PARAMETER_EVENTS, SAMPLE_TOPICS, TF, TF_STATIC,
-                     TopicTable)
+from .topics import (ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, IDENTIFICATION, PARAMETER_EVENTS, ROBOT_DESCRIPTION,
+                     SAMPLE_TOPICS, TF, TF_STATIC, TopicTable)
 
 
 @dataclass(frozen=True)
@@ -41,4 +41,5 @@ TF_STATIC_QOS = TopicQos(reliable=True, depth=1, transient_local=True)
 
 TOPIC_QOS = TopicTable({topic: TELEMETRY for topic in SAMPLE_TOPICS}, imu=TELEMETRY)  # /sled/imu/* too
 TOPIC_QOS.update({CLOCK: CLOCK_QOS, CONFIG: CONFIG_QOS, IDENTIFICATION: CONFIG_QOS, DIAGNOSTICS: STATUS, ANALYSIS: STATUS,
-                  PARAMETER_EVENTS: PARAMETER_EVENTS_QOS, TF: TF_QOS, TF_STATIC: TF_STATIC_QOS})
+                  PARAMETER_EVENTS: PARAMETER_EVENTS_QOS, TF: TF_QOS, TF_STATIC: TF_STATIC_QOS,
+                  ROBOT_DESCRIPTION: CONFIG_QOS})

@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from . import cdr, diagnostics as diag, topics
-from ..model.instruments import SensorModel, Station, body_rates, specific_force
+from ..model.instruments import GYRO_INDEX, SensorModel, Station, body_rates, specific_force
 from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
 
@@ -58,7 +58,10 @@ class TelemetryStream:
                                     cfg['instruments.range'], cfg['instruments.seed'], index,
                                     cfg['instruments.bias'], cfg['instruments.bias_walk'])
                         for index in range(len(self.stations))]
-        self.imu = [cdr.ImuEncoder(station.name, sensor.covariance) for station, sensor in zip(self.stations, self.sensors)]
+        self.gyros = [SensorModel(sim.rate_hz, cfg['instruments.gyro_noise_density'], 0.0, 0.0, cfg['instruments.seed'],
+                                  GYRO_INDEX + index, cfg['instruments.gyro_bias'], cfg['instruments.gyro_bias_walk'])
+                      for index in range(len(self.stations))]
+        self.imu = [cdr.ImuEncoder(station.name) for station in self.stations]
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
         self._phase = None
         self._small = False
@@ -71,9 +74,11 @@ class TelemetryStream:
         stamps = sim.stamp_ns(np.arange(block.k0, block.k0 + len(block)))
         chunk = Chunk(block, stamps, self.encoder.encode(block.data, stamps) if len(block) else {})
         if len(block):
-            for station, sensor, imu in zip(self.stations, self.sensors, self.imu):
-                chunk.messages[imu.topic] = imu.encode(sensor(specific_force(block, station)), body_rates(block),
-                                                       block.data, stamps)
+            t = stamps / 1e9
+            rates = body_rates(block)
+            for station, sensor, gyro, imu in zip(self.stations, self.sensors, self.gyros, self.imu):
+                chunk.messages[imu.topic] = imu.encode(sensor(specific_force(block, station)), gyro(rates), block.data,
+                                                       stamps, sensor.variance(t), gyro.variance(t))
         if len(block):
             phase = block['phase'].astype(int)
             small = block['small_angle'] > 0
@@ -93,12 +98,12 @@ class TelemetryStream:
 
     def snapshot(self) -> tuple:
         return (self.sim.snapshot(), (self._phase, self._small, self._final_sent),
-                [sensor.snapshot() for sensor in self.sensors])
+                [sensor.snapshot() for sensor in (*self.sensors, *self.gyros)])
 
     def restore(self, snapshot: tuple) -> None:
         sim_state, (self._phase, self._small, self._final_sent), sensors = snapshot
         self.sim.restore(sim_state)
-        for sensor, state in zip(self.sensors, sensors):
+        for sensor, state in zip((*self.sensors, *self.gyros), sensors):
             sensor.restore(state)
 
     def status(self, stamp: int, sample: int, phase: int, small_angle: bool, state: str | None = None,

@@ -20,6 +20,7 @@ CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysi
 IDENTIFICATION = '/sled/identification'
 IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
 TF, TF_STATIC, TF_TYPE = '/tf', '/tf_static', 'tf2_msgs/msg/TFMessage'
+ROBOT_DESCRIPTION = '/robot_description'  # the URDF, latched, as robot_state_publisher offers it
 TRACK_FRAME, SLED_FRAME = 'track', 'sled'
 # the simulator's statuses say so: /sled/odom's twist and /sled/accel in the sled (body) frame,
 # REP-103; recordings whose statuses lack the key have them in track axes (sled_ros.model.frames)
@@ -88,15 +89,17 @@ TOPIC_TYPES = TopicTable({
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
     TF: TF_TYPE,
     TF_STATIC: TF_TYPE,
+    ROBOT_DESCRIPTION: 'std_msgs/msg/String',
 }, IMU_TYPE)
 SAMPLE_TOPICS = (ODOM, ACCEL, SLIPPERS, CLOCK)  # one message each per sample
 # what the recorder records and the Foxglove view offers by default (a trailing * takes in
 # every topic below it: each station's)
 DEFAULT_TOPICS = (CLOCK, ODOM, ACCEL, SLIPPERS, IMU_PREFIX + '*', CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS, TF,
-                  TF_STATIC)
-# made from the odometry and the configuration by whoever records or views the run (tf2_msgs, which
-# rclpy would need to take them, has no PyPI wheel: docs/nodes.md, "Transforms")
-DERIVED_TOPICS = (TF, TF_STATIC)
+                  TF_STATIC, ROBOT_DESCRIPTION)
+# what a recorder makes from the odometry and the configuration instead of taking it (tf2_msgs, which
+# rclpy would need for the transforms, has no PyPI wheel; the description is in every bag even
+# without sled_params): docs/nodes.md, "Transforms"
+DERIVED_TOPICS = (TF, TF_STATIC, ROBOT_DESCRIPTION)
 
 
 def is_sample_topic(topic: str) -> bool:
