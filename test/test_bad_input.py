@@ -25,7 +25,8 @@ from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.nodes.simulator import SimulatorNode
 
-RUN = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 300.0}  # longer than the matrix takes
+# 20 minutes of real time: longer than the module takes on a loaded machine
+RUN = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 1200.0}
 
 
 def bad_values(spec):
@@ -122,7 +123,8 @@ def live(tmp_path_factory):
         config = tmp / 'run.yaml'
         config.write_text(to_parameter_yaml(resolve(RUN)))
         params = harness.start(ParamsNode, config_file=str(config))
-        recorder = harness.start(RecorderNode, root=str(tmp / 'bags'))
+        # what the last test reads, and no more: the bag stays small however long the module takes
+        recorder = harness.start(RecorderNode, root=str(tmp / 'bags'), topics=[topics.SLIPPERS, topics.CONFIG])
         harness.start(AnalyzerNode)
         harness.start(FoxgloveNode, port=0)  # a free port on 127.0.0.1
         sim = harness.start(SimulatorNode, time_scale=1.0, min_subscribers=2)

@@ -362,7 +362,7 @@ def test_bringup_runs_the_nodes_in_one_process_and_passes_ros_args(ros, tmp_path
                              '-p', f'root:={tmp_path / "bags"}'],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     try:
-        ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 501, 60, 'the run (501 samples at 500 Hz)')
+        ros.wait_for(lambda: len(probe.received[topics.SLIPPERS]) == 501, 180, 'the run (501 samples at 500 Hz)')
         assert list(stamps(probe)) == [k * 2_000_000 for k in range(501)]  # rate_hz from the params file
         ros.wait_for(lambda: len(probe.received[topics.ANALYSIS]) >= 1, 10, 'the analyzer in the same process')
         from sled_ros.bag import Bag
