@@ -255,3 +255,32 @@ def test_sled_params_publishes_the_description_latched_and_again_when_a_station_
     robot = parse_urdf(late.decoded(topics.ROBOT_DESCRIPTION)[-1].data)
     (payload,) = [joint for joint in robot.joints if joint.child == 'payload']
     assert payload.origin[0, 3] == pytest.approx(1.25)
+
+
+def test_where_tf2_msgs_is_installed_the_simulator_publishes_the_transforms_live(ros, tmp_path, monkeypatch):
+    """tf2_msgs has no wheel here: a stand-in type (std_msgs/String) takes its place in the wiring,
+    and a raw subscriber gets the stream's /tf bytes, one a sample, and the latched /tf_static."""
+    from std_msgs.msg import String
+    from sled_ros.nodes import wiring
+    from sled_ros.nodes.params import ParamsNode
+    from sled_ros.nodes.simulator import SimulatorNode
+    from sled_ros.telemetry import cdr, topics
+    real = wiring.message_type
+    monkeypatch.setattr(wiring, 'message_type', lambda topic: String if topic in (topics.TF, topics.TF_STATIC)
+                        else real(topic))
+    ros.start(ParamsNode, config_file=str(config_file(tmp_path, SHORT)))
+    probe = ros.probe(topics.SLIPPERS)
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    got = {topics.TF: [], topics.TF_STATIC: []}
+    for topic, qos in ((topics.TF, QoSProfile(depth=10000)),
+                       (topics.TF_STATIC, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))):
+        probe.create_subscription(String, topic, got[topic].append, qos, raw=True)  # the stand-in type, raw
+    sim = ros.start(SimulatorNode, time_scale=0.0, min_subscribers=1)
+    ros.wait_for(lambda: sim.finished, 60, 'the run')
+    n = sim.progress.n_samples
+    ros.wait_for(lambda: len(got[topics.TF]) == n, 10, 'every /tf')
+    last = cdr.deserialize(got[topics.TF][-1], topics.TF).transforms[0]
+    odom = cdr.deserialize(probe.received[topics.SLIPPERS][-1], topics.SLIPPERS)
+    assert (last.header.stamp.sec, last.header.stamp.nanosec) == (odom.header.stamp.sec, odom.header.stamp.nanosec)
+    static = cdr.deserialize(got[topics.TF_STATIC][-1], topics.TF_STATIC)
+    assert 'payload' in {t.child_frame_id for t in static.transforms}

@@ -29,10 +29,10 @@ from typing import Any, NamedTuple
 from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 
-from ..telemetry import diagnostics as diag, topics
+from ..telemetry import cdr, diagnostics as diag, topics
 from ..model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ
 from ..model.dynamics import built_ahead_of_time
-from ..model import predictability
+from ..model import frames, predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
 from ..model.simulation import MODELS, Simulation
@@ -168,6 +168,7 @@ class SimulatorNode(wiring.SledNode):
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
         self._pubs = {t: self.create_publisher(wiring.message_type(t), t, wiring.publisher_qos(t)) for t in topics.SAMPLE_TOPICS}
+        self._static = self._live_transforms()
         self._station_publishers(self._cfg)
         # flow control at time_scale 0 waits on these (a best-effort writer is never acknowledged)
         self._reliable = [self._pubs[t] for t in topics.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
@@ -232,6 +233,22 @@ class SimulatorNode(wiring.SledNode):
             self._station_publishers(self._cfg)
             self.config_source = topics.PARAMS
             self._cond.notify_all()
+        self._publish_static(self._cfg)
+
+    def _live_transforms(self):
+        """/tf (each sample's, from the stream) and /tf_static, live, where this Python has
+        tf2_msgs (a ROS install; it has no PyPI wheel): the /tf_static publisher, else None."""
+        try:
+            tf, static = (wiring.message_type(t) for t in (topics.TF, topics.TF_STATIC))
+        except ImportError:
+            return None
+        self._pubs[topics.TF] = self.create_publisher(tf, topics.TF, wiring.publisher_qos(topics.TF))
+        return self.create_publisher(static, topics.TF_STATIC, wiring.publisher_qos(topics.TF_STATIC))
+
+    def _publish_static(self, cfg) -> None:
+        """/tf_static of a configuration (latched: the last one is what a late subscriber gets)."""
+        if self._static is not None:
+            self._static.publish(cdr.static_transforms(frames.fixed_frames(cfg)))
 
     def _station_publishers(self, cfg) -> list[str]:
         """The /sled/imu topics of the configured stations, each with its publisher, made as
@@ -318,6 +335,7 @@ class SimulatorNode(wiring.SledNode):
         stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos})  # checks the sensors
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
         self._run_source = self.config_source
+        self._publish_static(sim.cfg)
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
         self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
@@ -462,7 +480,7 @@ class SimulatorNode(wiring.SledNode):
         /diagnostics comes at least once a wall second (a run's own statuses come once a
         simulated second, 8 s apart at the analog pace), so that a recorder that missed the
         first status, or started late, soon learns the run id."""
-        # (/tf is not published live: tf2_msgs has no PyPI wheel; recorders and views derive it)
+        # (/tf only where tf2_msgs is installed: _live_transforms)
         pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items() if topic in self._pubs]
         i = 0
         try:
