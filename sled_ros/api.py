@@ -314,13 +314,16 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         ``frequencies_hz`` [Hz], ``maximax``, ``positive``, ``negative`` [m/s^2] (and
         ``pseudo_velocity``, ``plot``).
     """
-    from .analysis.recorded import read_station
+    from .analysis.recorded import read_station, recorded_model
     from .analysis.srs import octave_frequencies, shock_response_spectrum
     from .analysis.summary import sample_rate
 
     if axis not in SRS_AXES:
         raise ConfigError(f'axis must be one of {", ".join(SRS_AXES)}, not {axis!r}')
     t, accel = read_station(bag, station)
+    model = recorded_model(bag)
+    if (axis, model) in (('vertical', 'lateral'), ('lateral', 'vertical')):
+        raise ConfigError(f'{bag}: the run is of model {model}: it has no {axis} motion to take an SRS of')
     if len(t) < 3:
         raise ConfigError(f'{bag}: /sled/imu/{station} has {len(t)} samples; an SRS needs more')
     fs = sample_rate(t)

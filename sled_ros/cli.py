@@ -308,21 +308,26 @@ def cmd_identify(args) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return 1
     line.end()
+    fit = result['fit']
+    status = 0 if fit['explains'] else 1  # a fit that does not explain the record is a failed one
     if args.json:
         _emit_json(result)
-        return 0
-    print(f'{"parameter":<26} {"estimate":>12} {"95 % interval":>27} {"nominal":>12}')
-    for name, p in result['parameters'].items():
-        unit = f' {p["unit"]}' if p['unit'] else ''
-        print(f'{name:<26} {p["value"]:>12.5g} [{p["ci95"][0]:>11.5g}, {p["ci95"][1]:>11.5g}] {p["nominal"]:>12.5g}{unit}')
-    fit = result['fit']
-    print(f'fit: NRMSE {fit["nrmse"]:.3f} over {len(fit["windows_s"])} windows from {fit["windows_s"][0]:.2f} s, '
+        return status
+    if fit['explains']:
+        print(f'{"parameter":<26} {"estimate":>12} {"95 % interval":>27} {"nominal":>12}')
+        for name, p in result['parameters'].items():
+            unit = f' {p["unit"]}' if p['unit'] else ''
+            print(f'{name:<26} {p["value"]:>12.5g} [{p["ci95"][0]:>11.5g}, {p["ci95"][1]:>11.5g}] {p["nominal"]:>12.5g}{unit}')
+    print(f'fit: NRMSE {fit["nrmse"]:.3g} over {len(fit["windows_s"])} windows from {fit["windows_s"][0]:.2f} s, '
           f'{fit["evaluations"]} window runs, {fit["seconds"]:.1f} s')
     for warning in result['warnings']:
         print(f'warning: {warning}')
     if result.get('plot'):
         print(f'plot: {result["plot"]}')
-    return 0
+    if not fit['explains']:
+        print(f'error: the fit does not explain the record (NRMSE {fit["nrmse"]:.3g}, more than {fit["nrmse_limit"]:g}): '
+              f'no estimates; is {args.config} the nominal configuration of this sled?', file=sys.stderr)
+    return status
 
 
 # ---- sled play -------------------------------------------------------------------------

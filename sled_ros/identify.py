@@ -71,6 +71,11 @@ class Estimate:
     unit: str
 
 
+# A fit whose residual's RMS is more than this fraction of the measured signal's does not explain
+# the record (a good one leaves a few percent or less: docs/identification.md): no estimates.
+NRMSE_LIMIT = 0.5
+
+
 @dataclass
 class Identification:
     parameters: dict[str, Estimate]
@@ -81,12 +86,17 @@ class Identification:
     windows: list[float] = field(default_factory=list)  # the fitted windows' start times [s]
     fitted: dict = field(default_factory=dict, repr=False)  # the problem and the best fit, for plot_data
 
+    @property
+    def explains(self) -> bool:
+        """The fit explains the record (NRMSE at most NRMSE_LIMIT): its values are estimates."""
+        return self.nrmse <= NRMSE_LIMIT
+
     def as_dict(self) -> dict[str, Any]:
         """The JSON of `sled identify --json`."""
         return {'parameters': {name: {'value': e.value, 'ci95': list(e.ci95), 'nominal': e.nominal, 'unit': e.unit}
                                for name, e in self.parameters.items()},
-                'fit': {'nrmse': self.nrmse, 'seconds': self.seconds, 'evaluations': self.evaluations,
-                        'windows_s': self.windows},
+                'fit': {'nrmse': self.nrmse, 'nrmse_limit': NRMSE_LIMIT, 'explains': self.explains,
+                        'seconds': self.seconds, 'evaluations': self.evaluations, 'windows_s': self.windows},
                 'warnings': list(self.warnings)}
 
 

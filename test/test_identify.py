@@ -187,6 +187,23 @@ def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy
 
 
 @pytest.fixture(scope='module')
+def another_sled(windy_bag):
+    """The run identified against another sled's nominal file (config/monorail_damper.yaml)."""
+    from helpers import MONORAIL
+    _, _, bag = windy_bag
+    return sled('identify', bag, '--config', MONORAIL, '--fit', 'slipper.front.stiffness', '--workers', '1')
+
+
+def test_a_fit_that_does_not_explain_the_record_ends_with_status_1(another_sled):
+    assert another_sled.returncode == 1
+
+
+def test_a_fit_that_does_not_explain_the_record_says_so_and_prints_no_estimates(another_sled):
+    assert 'error: the fit does not explain the record' in another_sled.stderr
+    assert not [line for line in another_sled.stdout.splitlines() if line.startswith('slipper.front.stiffness')]
+
+
+@pytest.fixture(scope='module')
 def one_parameter(windy_bag, tmp_path_factory):
     """An identification of one parameter (3 starts) with its plot: (result, progress calls)."""
     nominal, _, bag = windy_bag

@@ -594,3 +594,32 @@ def test_the_grid_check_counts_each_missing_sample_once_whether_fed_sample_by_sa
         live.end(649)
         assert live.missing == 650 - 450
         assert live.as_dict() == TopicGaps.of_stamps(stamps, rate, 649).as_dict()
+
+
+@pytest.fixture(scope='module')
+def lateral_bag(tmp_path_factory):
+    """The issue's 2-s lateral run at 200 Hz: the left slippers never touch their rails."""
+    out = tmp_path_factory.mktemp('lateral') / 'run'
+    result = sled('run', '--config', REPO / 'config/holloman_1961.yaml', '--set', 'profile.u0=300', '--set',
+                  'profile.u_max=300', '--set', 'profile.hold_s=2', '--model', 'lateral', '--rate-hz', '200', '--out', out)
+    assert result.returncode == 0, result.stderr
+    return out, result.stdout
+
+
+def test_a_slipper_without_contact_says_so_and_no_number_is_nan(lateral_bag):
+    _, printed = lateral_bag
+    (left,) = [line for line in printed.splitlines() if line.split()[:1] == ['front_left']]
+    assert left.endswith('(no contact)')
+    assert not re.search(r'\bnan\b', printed)
+
+
+def test_the_analysis_of_a_lateral_run_has_nothing_vertical(lateral_bag):
+    report = json.loads(sled('analyze', lateral_bag[0], '--json').stdout)
+    assert 'vertical_modes_hz' not in report['predicted']
+    assert all(set(srs) == {'q', 'lateral'} for srs in report['stations'].values())
+
+
+def test_the_vertical_srs_of_a_lateral_run_is_refused(lateral_bag):
+    result = sled('srs', lateral_bag[0], '--station', 'payload', '--axis', 'vertical')
+    assert result.returncode == 2
+    assert 'no vertical motion' in result.stderr

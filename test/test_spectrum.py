@@ -49,3 +49,13 @@ def test_the_spectrogram_puts_a_sinusoids_power_at_its_frequency():
     t = np.arange(5000) / 1000.0
     freqs, _, power = spectrogram(3.0 * np.sin(2 * np.pi * 40.0 * t), 1000.0, 1000, 250)
     assert power[np.argmin(np.abs(freqs - 40.0))] == pytest.approx(np.full(power.shape[1], 4.5), rel=1e-3)
+
+
+@pytest.mark.parametrize('n', [301, 400, 1001])
+@pytest.mark.parametrize('power', [2, 3, 4])
+def test_a_spectrum_falling_from_below_the_band_gives_its_edge_never_less(n, power):
+    """A slow drift (a 2-s run's yaw, say): the largest magnitude in the band is at its lower edge,
+    2 rate / N; the refinement once moved it below the band, to negative frequencies too."""
+    rate = 200.0
+    t = np.arange(n) / rate
+    assert dominant_frequency(t ** power, rate) >= 2 * rate / n

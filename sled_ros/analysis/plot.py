@@ -126,6 +126,8 @@ def _plot_station_spectra(ax, stations: Mapping[str, Mapping]) -> None:
     """Each station's maximax SRS, lateral (solid) and vertical (dashed), log-log."""
     for i, (name, srs) in enumerate(stations.items()):
         for axis, style in (('lateral', '-'), ('vertical', '--')):
+            if axis not in srs:  # (a run without that model's motion)
+                continue
             ax.loglog(srs[axis]['frequencies_hz'], srs[axis]['maximax'], style, color=f'C{i}', lw=1.2,
                       label=f'{name}, {axis}')
     ax.set_xlabel('natural frequency [Hz]')

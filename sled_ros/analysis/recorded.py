@@ -59,6 +59,19 @@ def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray
     return _station_series(bag.arrays([topic]).get(topic, ((), []))[1], station)
 
 
+def model_of(joints) -> str:
+    """The model a run ran, from its /sled/slippers joint names."""
+    return ('both' if 'front_vertical' in joints and 'front_beam' in joints else
+            'vertical' if 'front_vertical' in joints else 'lateral')
+
+
+def recorded_model(path: str | Path) -> str | None:
+    """The model of a bag's run (from its first /sled/slippers message), None without one."""
+    for _, _, raw in Bag(path).messages([SLIPPERS]):
+        return model_of(list(deserialize(bytes(raw), SLIPPERS).name))
+    return None
+
+
 def body_frames(statuses) -> bool:
     """Whether a recording's /sled/odom twist and /sled/accel are in body axes (REP-103, today's
     simulator): its simulator statuses (serialized /diagnostics) say so with topics.FRAMES_KEY;
@@ -141,9 +154,7 @@ def read_run(path: str | Path) -> RecordedRun:
     tel.update(recorded_axes(tel, body))
     if not body and all(key in tel for key in (*frames.TRACK_RATES, *frames.TRACK_ACCELS, 'psi', 'theta')):
         tel.update(frames.body_motion(tel))  # an old recording: the body-axis motion as today's messages carry it
-    joints = decoder.joints or []
-    model = 'both' if 'front_vertical' in joints and 'front_beam' in joints else \
-        'vertical' if 'front_vertical' in joints else 'lateral'
+    model = model_of(decoder.joints or [])
     for key in ('y', 'y_rate', 'psi', 'psi_rate', 'y_accel', 'psi_accel') if model == 'vertical' else ():
         tel.pop(key, None)
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():

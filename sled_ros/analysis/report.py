@@ -44,20 +44,29 @@ def analyze(run) -> dict[str, Any]:
             if mask.any():
                 report['predicted'][name] = predicted(cfg, float(np.nanmean(tel['u'][mask])),
                                                       float(np.nanmean(accel[mask])))
-    report['predicted']['vertical_modes_hz'] = [m.frequency_hz for m in vertical_modes(cfg)]
-    report['stations'] = {name: station_spectra(t, accel) for name, (t, accel) in run.stations.items() if len(t) > 2}
+    if run.model != 'lateral':  # a run without the vertical model has no vertical motion to speak of
+        report['predicted']['vertical_modes_hz'] = [m.frequency_hz for m in vertical_modes(cfg)]
+    axes = AXES_OF[run.model]
+    report['stations'] = {name: station_spectra(t, accel, axes=axes) for name, (t, accel) in run.stations.items()
+                          if len(t) > 2}
     return report
 
 
-def station_spectra(t: np.ndarray, accel: np.ndarray, q: float = 10.0, per_octave: int = 12) -> dict[str, Any]:
-    """A station's maximax SRS on its lateral and vertical axes (Q 10, 1/12 octave, 5 Hz to a
-    fifth of the sample rate), each with its peak and where it is."""
+AXES_OF = {'lateral': ('lateral',), 'vertical': ('vertical',), 'both': ('lateral', 'vertical')}  # a model's motion
+
+
+def station_spectra(t: np.ndarray, accel: np.ndarray, q: float = 10.0, per_octave: int = 12,
+                    axes: tuple[str, ...] = ('lateral', 'vertical')) -> dict[str, Any]:
+    """A station's maximax SRS on its `axes` (Q 10, 1/12 octave, 5 Hz to a fifth of the sample
+    rate), each with its peak and where it is."""
     fs = sample_rate(t)
     frequencies = octave_frequencies(SRS_FMIN_HZ, fs / 5, per_octave)
     out: dict[str, Any] = {'q': q}
     # a recording with gaps: each stretch between two gaps from rest, the maximax over them all
     stretches = [piece for piece in np.split(accel, np.flatnonzero(np.diff(t) > 1.5 / fs) + 1) if len(piece) > 2]
     for axis, column in (('lateral', 1), ('vertical', 2)):
+        if axis not in axes:
+            continue
         maximax = np.max([shock_response_spectrum(piece[:, column], fs, frequencies, q).maximax for piece in stretches],
                          axis=0)
         top = int(np.argmax(maximax))
@@ -71,6 +80,10 @@ def format_channels(channels: Mapping[str, Mapping[str, float]]) -> str:
     lines = [f'  {"channel":<15}{"dominant [Hz]":>14}{"peak":>14}{"rms":>14}']
     for name, stats in channels.items():
         unit = 'rad' if name in ('yaw', 'pitch') else 'N'
+        if stats['peak'] == 0:  # a slipper that never touched its rail: no frequency to give
+            lines.append(f'  {name:<15}{"none":>14}{0:>10} {unit:<3}{0:>10} {unit}  '
+                         + ('(no contact)' if unit == 'N' else '(no motion)'))
+            continue
         lines.append(f'  {name:<15}{stats["dominant_hz"]:>14.3f}{stats["peak"]:>10.4g} {unit:<3}{stats["rms"]:>10.4g} {unit}')
     return '\n'.join(lines)
 
@@ -90,7 +103,8 @@ def format_report(report: Mapping[str, Any]) -> str:
              *format_missing(report.get('missing', {}), report['samples']), 'overall', format_channels(report['channels'])]
     for phase, channels in report['phases'].items():
         lines += [f'{phase}: dominant frequency [Hz] per channel',
-                  '  ' + ', '.join(f'{name} {stats["dominant_hz"]:.2f}' for name, stats in channels.items())]
+                  '  ' + ', '.join(f'{name} {stats["dominant_hz"]:.2f}' if stats['peak'] else f'{name} none'
+                                   for name, stats in channels.items())]
     for phase, pred in report['predicted'].items():
         if phase == 'vertical_modes_hz':
             lines.append('vertical natural frequencies [Hz]: ' + ', '.join(f'{f:.2f}' for f in pred))
@@ -99,9 +113,9 @@ def format_report(report: Mapping[str, Any]) -> str:
             state = 'stable' if pred['stable'] else f'UNSTABLE ({pred["reason"]})'
             lines.append(f'linear prediction, {phase} (U {pred["speed"]:.1f} m/s, T* {pred["thrust"]:.0f} N): {modes}; {state}')
     for name, srs in report.get('stations', {}).items():
-        lines.append(f'station {name}: maximax SRS (Q {srs["q"]:g}) peaks, lateral {srs["lateral"]["peak"]:.4g} m/s^2 '
-                     f'at {srs["lateral"]["peak_hz"]:.3g} Hz, vertical {srs["vertical"]["peak"]:.4g} m/s^2 at '
-                     f'{srs["vertical"]["peak_hz"]:.3g} Hz')
+        peaks = ', '.join(f'{axis} {srs[axis]["peak"]:.4g} m/s^2 at {srs[axis]["peak_hz"]:.3g} Hz'
+                          for axis in ('lateral', 'vertical') if axis in srs)
+        lines.append(f'station {name}: maximax SRS (Q {srs["q"]:g}) peaks, {peaks}')
     if 'predictability' in report:
         lines.append(format_predictability(report['predictability']))
     if 'ensemble' in report:

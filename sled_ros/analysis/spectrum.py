@@ -16,8 +16,9 @@ def dominant_frequency(signal: np.ndarray, rate_hz: float, f_min: float | None =
     The signal is detrended (linear) and Hann-windowed; the peak of its zero-padded
     spectrum is refined by a parabola through the log magnitudes of the three bins around
     it (sub-bin accuracy: within 0.02 Hz on a 2-s window of a clean sinusoid). Frequencies
-    below f_min (default: two resolution bins, 2 rate / N) are ignored. NaN for a signal
-    with no variation or fewer than 4 samples.
+    below f_min (default: two resolution bins, 2 rate / N) are ignored; a maximum at an edge of
+    that band (a spectrum falling from below f_min) is that edge's bin, unrefined, so the result
+    is never outside the band. NaN for a signal with no variation or fewer than 4 samples.
     """
     x = np.asarray(signal, dtype=float)
     n = len(x)
@@ -35,11 +36,11 @@ def dominant_frequency(signal: np.ndarray, rate_hz: float, f_min: float | None =
     if hi - lo < 2:
         return float('nan')
     k = lo + int(np.argmax(mag[lo:hi + 1]))
-    if k <= 0 or k >= len(mag) - 1 or mag[k] == 0:
-        return k * df
+    if k <= lo or k >= hi or mag[k] == 0:  # at the band's edge: a slope into it, not a peak to refine
+        return float(k * df)
     a, b, c = np.log(np.maximum(mag[k - 1:k + 2], 1e-300))
     denom = a - 2 * b + c
-    delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
+    delta = min(max(0.5 * (a - c) / denom, -0.5), 0.5) if denom < 0 else 0.0  # within its own bin
     return float((k + delta) * df)
 
 

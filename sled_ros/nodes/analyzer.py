@@ -287,8 +287,10 @@ def identification_array(result: dict) -> bytes:
                              'nominal': p['nominal'], 'unit': p['unit']})
                 for name, p in result['parameters'].items()]
     fit = result['fit']
-    statuses.append(diag.status('identification', diag.WARN if result['warnings'] else diag.OK,
-                                '; '.join(result['warnings']) or 'fitted',
+    explains = fit.get('explains', True)
+    statuses.append(diag.status('identification', diag.ERROR if not explains else diag.WARN if result['warnings'] else diag.OK,
+                                ('the fit does not explain the record: no estimates' if not explains else
+                                 '; '.join(result['warnings']) or 'fitted'),
                                 {'run_id': result['run_id'], 'nrmse': fit.get('nrmse', float('nan')),
                                  'seconds': fit.get('seconds', float('nan')), 'evaluations': fit.get('evaluations', 0)}))
     return diag.diagnostic_array(0, statuses)
