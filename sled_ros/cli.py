@@ -333,12 +333,12 @@ def cmd_identify(args) -> int:
 # ---- sled play -------------------------------------------------------------------------
 def cmd_play(args) -> int:
     from .bag import BagError
-    from .bag.playback import ALL, MAX_RATE, Playback
+    from .bag.playback import ALL, MAX_RATE, MAX_SUBSCRIBERS, Playback
     if not (args.rate == args.rate and 0 <= args.rate <= MAX_RATE):
-        raise UsageError(f'sled play: --rate {args.rate:g}: must be 0 (as fast as the subscribers take it) to '
+        raise UsageError(f'sled play: --rate {args.rate!r}: must be 0 (as fast as the subscribers take it) to '
                          f'{MAX_RATE:g}')
-    if args.min_subscribers < 0:
-        raise UsageError(f'sled play: --min-subscribers {args.min_subscribers}: must be 0 or more')
+    if not 0 <= args.min_subscribers <= MAX_SUBSCRIBERS:
+        raise UsageError(f'sled play: --min-subscribers {args.min_subscribers}: must be 0 to {MAX_SUBSCRIBERS}')
     topics = args.topics or list(ALL)
     try:
         Playback(args.bag, topics, args.start)  # a bad bag, topic or start: one line, before ROS starts
@@ -512,9 +512,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _refuse_empty(args) -> None:
+    """An option given as '' (`--fit ""`, `--out ""`) is a mistake, not a default: no option of
+    any command means anything by an empty value."""
+    for name, value in vars(args).items():
+        if value == '' or (isinstance(value, list) and '' in value):
+            raise UsageError(f'--{name.replace("_", "-")} "": an empty value; leave the option out for its default')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
+        _refuse_empty(args)
         status = args.func(args)
         sys.stdout.flush()  # a reader that has gone shows here, inside the handlers below
         return status

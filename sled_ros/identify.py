@@ -224,6 +224,7 @@ def choose_windows(measured: np.ndarray, length: int, noise_rms: float | None = 
     if n == 0:
         return []
     rms = np.array([np.sqrt(np.mean(measured[i * length:(i + 1) * length] ** 2)) for i in range(n)])
+    rms[~np.isfinite(rms)] = 0.0  # a window with a NaN or inf sample is never fitted (problem_of says so)
     floor = noise_rms if noise_rms else np.percentile(rms, 10)
     span = min(MAX_WINDOWS, n)
     first = int(np.argmax(np.convolve(rms, np.ones(span), mode='valid')))
@@ -429,19 +430,35 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
         measured[:, i] = accel[:n, 1]
     positions = np.array([[cfg[f'instruments.{s}.x'], cfg[f'instruments.{s}.y']] for s in stations])
     length = int(round(WINDOW_S * rate_hz))
+    nonfinite = nonfinite_samples(measured, stations, rate_hz)
     every = np.array([np.mean(measured[i * length:(i + 1) * length] ** 2) for i in range(n // length)])
-    noise_variance = sensor_noise_variance(cfg, rate_hz) or float(np.percentile(every, 10))
+    every = every[np.isfinite(every)]
+    noise_variance = sensor_noise_variance(cfg, rate_hz) or (float(np.percentile(every, 10)) if len(every) else 0.0)
     windows = choose_windows(measured, length, math.sqrt(noise_variance), from_start=_straight(cfg))
     if len(windows) < MIN_WINDOWS:
         raise ConfigError(f'{n / rate_hz:.2f} s of record with {len(windows)} window(s) of motion: too little of '
                           f'the run to fit (at least {MIN_WINDOWS} windows of {WINDOW_S:g} s in which the sled moves '
-                          'beyond twice the noise: does a slipper touch the rail?)')
+                          'beyond twice the noise: does a slipper touch the rail?)'
+                          + (f'; {nonfinite}, and the windows that hold them are left out' if nonfinite else ''))
     unknown_rail = rail_unknown(cfg, rail_from_seed)
     model_cfg = resolve({**cfg, 'rail.amplitude': 0.0}) if unknown_rail else dict(cfg)
     return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'blur': rail_blur(cfg) if unknown_rail else (0.0, 0.0),
             'fit': list(fit), 'measured': measured,
             'positions': positions, 'rate_hz': rate_hz,
-            'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance}
+            'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance,
+            'nonfinite': nonfinite}
+
+
+def nonfinite_samples(measured: np.ndarray, stations: Sequence[str], rate_hz: float) -> str:
+    """What a record holds that is not a number, named: '3 samples are NaN or inf (the first at
+    1.234 s, station nose)', or '' when every sample is a number."""
+    bad = ~np.isfinite(measured)
+    if not bad.any():
+        return ''
+    k, column = np.argwhere(bad)[0]
+    count = int(bad.sum())
+    return (f'{count} sample{"s are" if count > 1 else " is"} NaN or inf (the first at {k / rate_hz:.3f} s, station '
+            f'{stations[column]})')
 
 
 def sensor_noise_variance(cfg: Mapping[str, Any], rate_hz: float) -> float:
@@ -597,6 +614,8 @@ def _result(problem, best, fits, variance, profiled, seconds) -> Identification:
         warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
                         'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
                         'as a disturbance; a survey of the rails (rail.file) would pin the plays down')
+    if problem.get('nonfinite'):
+        warnings.append(f'{problem["nonfinite"]}: left out of the fit with the windows that hold them')
     excess = float(np.mean(residual**2)) / problem['noise_variance']
     if excess > NOISE_EXCESS:
         warnings.append(f'the fit leaves {excess:.1f} times the noise\'s variance: a '

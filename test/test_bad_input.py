@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from rcl_interfaces.msg import ParameterType
@@ -246,18 +247,28 @@ def _file(tmp_path, kind):
         'profile not monotonic': 'sled_params:\n  ros__parameters:\n    profile:\n      file: back.csv\n',
         'misspelled section': 'sled_parms:\n  ros__parameters:\n    slipper:\n      play_inner: 0.001\n',
         'no sled_params section': 'sled_simulator:\n  ros__parameters:\n    rate_hz: 500.0\n',
+        'a key twice': 'sled_params:\n  ros__parameters:\n    wind:\n      force: 1.0\n      force: 2.0\n',
+        'a key dotted and nested': ('sled_params:\n  ros__parameters:\n    wind.force: 1.0\n    wind:\n'
+                                    '      force: 2.0\n'),
+        'two sled_params sections': ('sled_params:\n  ros__parameters:\n    wind: {force: 1.0}\n'
+                                     'sled_params:\n  ros__parameters:\n    wind: {force: 2.0}\n'),
+        'too large': 'sled_params:\n  ros__parameters:\n' + ''.join(f'    k{i}: {i}\n' for i in range(80_000)),
     }[kind]
     path.write_text(body)
     (tmp_path / 'short.csv').write_text('t,u\n0,100\n1\n2,100\n')
     (tmp_path / 'back.csv').write_text('t,u\n0,100\n2,100\n1,100\n')
     key = {'unknown name': 'slipper.ply_inner', 'wrong type': 'aero.rho', 'profile rows missing': 'profile.file',
            'profile not monotonic': 'profile.file', 'misspelled section': 'sled_parms',
-           'no sled_params section': 'no sled_params section'}.get(kind)
+           'no sled_params section': 'no sled_params section', 'a key twice': "'force' is given twice (lines 4 and 5)",
+           'a key dotted and nested': "'wind.force' is given twice (lines 3 and 5)",
+           'two sled_params sections': "'sled_params' is given twice (lines 1 and 4)",
+           'too large': 'larger than a parameter file can be'}.get(kind)
     return path, key
 
 
 FILE_FAULTS = ['missing', 'empty', 'invalid yaml', 'unknown name', 'wrong type', 'profile rows missing',
-               'profile not monotonic', 'misspelled section', 'no sled_params section']
+               'profile not monotonic', 'misspelled section', 'no sled_params section', 'a key twice',
+               'a key dotted and nested', 'two sled_params sections', 'too large', 'not a regular file']
 COMMANDS = {'run': ['run', '--config'], 'modes': ['modes', '--config'],
             'sweep': ['sweep', '--set', 'slipper.play_inner=0:0.001:2', '--config'], 'demo': ['demo', '--config']}
 
@@ -267,6 +278,8 @@ COMMANDS = {'run': ['run', '--config'], 'modes': ['modes', '--config'],
 def test_commands_refuse_bad_files_in_one_line(tmp_path, command, fault):
     if fault == 'missing':
         path, key = tmp_path / 'nope.yaml', None
+    elif fault == 'not a regular file':  # read without a bound, it never ends
+        path, key = Path('/dev/zero'), 'not a regular file'
     else:
         path, key = _file(tmp_path, fault)
     result = subprocess.run([sys.executable, '-P', '-m', 'sled_ros.cli', *COMMANDS[command], str(path)],
@@ -315,6 +328,18 @@ BAD_ARGUMENTS = {  # what the one line must say
     'only /clock played without a clock': (['play', str(REPO / 'bags' / 'reference'), '--topics', '/clock',
                                             '--no-clock'], 'nothing to play'),
     'a start past the bag': (['play', str(REPO / 'bags' / 'reference'), '--start', '99'], 'outside the bag'),
+    'a player waiting for 101 subscribers': (['play', str(REPO / 'bags' / 'reference'), '--min-subscribers', '101'],
+                                             '--min-subscribers 101: must be 0 to 100'),
+    'a play rate just past the top': (['play', str(REPO / 'bags' / 'reference'), '--rate', '1000.001'],
+                                      '--rate 1000.001:'),
+    'an empty --fit': (['identify', str(REPO / 'bags' / 'reference'), '--config', REFERENCE_FILE, '--fit', ''],
+                       '--fit ""'),
+    'an empty --stations': (['identify', str(REPO / 'bags' / 'reference'), '--config', REFERENCE_FILE, '--stations', ''],
+                            '--stations ""'),
+    'an empty --out': (['run', '--config', REFERENCE_FILE, '--out', ''], '--out ""'),
+    'an --out of 300 characters': (['run', '--config', REFERENCE_FILE, '--out', 'b' * 300], 'a name of 300 bytes'),
+    'an --out whose files would be too long': (['run', '--config', REFERENCE_FILE, '--out', 'b' * 252],
+                                               'the file system takes 255 at most'),
 }
 
 

@@ -186,6 +186,25 @@ def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy
     assert {'nrmse', 'seconds', 'evaluations'} <= set(out['fit'])
 
 
+def test_nan_and_inf_samples_are_named_and_left_out_of_the_fit(windy_bag):
+    """A record with an inf and two NaN (a dropout, a saturated converter): the fit goes on
+    without the window that holds them, and says what it left out."""
+    from sled_ros.analysis.recorded import read_station
+    from sled_ros.identify import WINDOW_S, identify
+    from sled_ros.model import load_config
+    nominal, _, bag = windy_bag
+    records = {station: read_station(bag, station) for station in ('nose', 'payload')}
+    t, accel = records['payload']
+    accel = accel.copy()
+    bad = int(np.searchsorted(t, 1.5))
+    accel[bad, 1], accel[bad + 1:bad + 3, 1] = np.inf, np.nan
+    records['payload'] = (t, accel)
+    result = identify(records, load_config(nominal), fit=['slipper.front.stiffness'], workers=1)
+    named = f'3 samples are NaN or inf (the first at {t[bad]:.3f} s, station payload)'
+    assert any(named in warning for warning in result.warnings)
+    assert not [w for w in result.windows if w <= t[bad] < w + WINDOW_S]
+
+
 @pytest.fixture(scope='module')
 def another_sled(windy_bag):
     """The run identified against another sled's nominal file (config/monorail_damper.yaml)."""

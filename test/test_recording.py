@@ -623,3 +623,14 @@ def test_the_vertical_srs_of_a_lateral_run_is_refused(lateral_bag):
     result = sled('srs', lateral_bag[0], '--station', 'payload', '--axis', 'vertical')
     assert result.returncode == 2
     assert 'no vertical motion' in result.stderr
+
+
+def test_a_run_whose_odometry_is_missing_still_analyses(tmp_path):
+    """A bag cut short (a SIGINTed demo's) can lack a topic's samples for a whole phase: its
+    prediction is left out, and nothing raises (it once ended in numpy's LinAlgError)."""
+    from sled_ros.analysis.report import analyze, format_report
+    run = read_run(REFERENCE_BAG)
+    run.telemetry['u'][:] = np.nan  # as if no /sled/odom had come
+    report = analyze(run)
+    assert [name for name in report['predicted'] if name != 'vertical_modes_hz'] == []
+    assert 'yaw' in format_report(report)

@@ -41,9 +41,10 @@ def analyze(run) -> dict[str, Any]:
     if 'u' in tel:
         for code, name in enumerate(PHASE_NAMES[:3]):
             mask = phase == code
-            if mask.any():
-                report['predicted'][name] = predicted(cfg, float(np.nanmean(tel['u'][mask])),
-                                                      float(np.nanmean(accel[mask])))
+            speed, thrust_accel = tel['u'][mask], accel[mask]
+            speed, thrust_accel = speed[np.isfinite(speed)], thrust_accel[np.isfinite(thrust_accel)]
+            if len(speed) and len(thrust_accel):  # (a phase whose odometry or acceleration never came: none)
+                report['predicted'][name] = predicted(cfg, float(speed.mean()), float(thrust_accel.mean()))
     if run.model != 'lateral':  # a run without the vertical model has no vertical motion to speak of
         report['predicted']['vertical_modes_hz'] = [m.frequency_hz for m in vertical_modes(cfg)]
     axes = AXES_OF[run.model]

@@ -31,6 +31,7 @@ class PlayedTopic:
 
 ALL = ('*',)  # the topics played by default
 MAX_RATE = 1000.0  # bag seconds per wall second, at most
+MAX_SUBSCRIBERS = 100  # the most subscribing nodes a player waits for
 READ_AHEAD_BYTES = 64 * 2**20  # messages read ahead of the playback (a 1-kHz reference run whole)
 REORDER_BYTES = 32 * 2**20  # messages held to put them in log-time order (sled run's 5-s blocks at 1 kHz: 10 MB)
 

@@ -8,6 +8,7 @@ lacks only its last fraction of a second and its metadata.yaml (`repair.py` rest
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import time
 from pathlib import Path
@@ -37,6 +38,23 @@ def rosbag_qos(qos: TopicQos) -> list[Qos]:
                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)]
 
 
+def _check_length(path: Path, storage: str) -> None:
+    """BagError, before anything is made, for a path whose folder or files the file system would
+    refuse as too long (a bag's files are named after its folder: <name>_<n>.<ext>)."""
+    absolute = path.absolute()
+    existing = next((p for p in absolute.parents if p.exists()), Path('/'))
+    name_max = os.pathconf(existing, 'PC_NAME_MAX')
+    path_max = os.pathconf(existing, 'PC_PATH_MAX')
+    longest = f'{path.name}_9999.{"db3" if storage == "sqlite3" else storage}'  # a split bag's files
+    for part in (*absolute.parts[1:], longest):
+        if len(part.encode()) > name_max:
+            raise BagError(f'{path}: a name of {len(part.encode())} bytes ({part[:24]}...): the file system takes '
+                           f'{name_max} at most (the bag\'s files add {len(longest) - len(path.name)} to its name)')
+    if len(str(absolute / longest).encode()) >= path_max:
+        raise BagError(f'{path}: a path of {len(str(absolute / longest))} characters with its files: the file system '
+                       f'takes {path_max - 1} at most')
+
+
 class BagWriter:
     """A rosbag2 bag being written. Refuses an existing path.
 
@@ -53,6 +71,7 @@ class BagWriter:
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {", ".join(STORAGES)}, not {storage!r}')
         self.path = Path(path)
+        _check_length(self.path, storage)  # (exists() itself fails on a name too long)
         if self.path.exists() or self.path.is_symlink():  # a dangling link too: it names something
             raise BagError(f'{self.path}: exists already; a bag is never overwritten')
         if compress and storage != 'mcap':

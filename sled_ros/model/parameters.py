@@ -324,31 +324,55 @@ def resolve(overrides: Mapping[str, Any] | None = None, source: str = 'configura
         raise ConfigError(f'{source}: {exc}') from None
 
 
-def _flatten(tree: Mapping, prefix: str = '') -> dict[str, Any]:
-    flat = {}
+def _flatten(tree: Mapping, prefix: str = '', lines: dict | None = None) -> dict[str, Any]:
+    """Dotted names of a nested mapping; one name given twice (dotted and nested) is refused,
+    with the lines of both where the YAML loader noted them (LinedDict)."""
+    flat: dict[str, Any] = {}
+    lines = {} if lines is None else lines
     for key, value in tree.items():
         name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, name + '.'))
-        else:
-            flat[name] = value
+        line = getattr(tree, 'lines', {}).get(key)
+        known = dict(lines)  # the lines of the names so far (the nested ones' are added below)
+        inner = _flatten(value, name + '.', lines) if isinstance(value, Mapping) else {name: value}
+        for dotted in inner:
+            if dotted in flat:
+                first, second = known.get(dotted), lines.get(dotted) if isinstance(value, Mapping) else line
+                where = f' (lines {first} and {second})' if first and second else ''
+                raise ConfigError(f'{dotted!r} is given twice{where}: once dotted, once nested')
+        if not isinstance(value, Mapping):
+            lines[name] = line
+        flat.update(inner)
     return flat
+
+
+MAX_PARAMETER_FILE_BYTES = 1_000_000  # a parameter file is a few kB (the reference: 6 kB); more is not one
+
+
+def read_text(path: str | Path) -> str:
+    """A parameter file's text, checked before it is read: a regular file (not /dev/zero, a
+    folder or a pipe) of at most MAX_PARAMETER_FILE_BYTES; ConfigError naming it otherwise."""
+    path = Path(path)
+    try:
+        if not path.exists():
+            raise ConfigError(f'{path}: no such file')
+        if not path.is_file():
+            raise ConfigError(f'{path}: not a regular file')
+        if path.stat().st_size > MAX_PARAMETER_FILE_BYTES:
+            raise ConfigError(f'{path}: {path.stat().st_size / 1e6:.1f} MB: larger than a parameter file can be '
+                              f'({MAX_PARAMETER_FILE_BYTES // 1_000_000} MB)')
+        return path.read_text()
+    except (PermissionError, UnicodeDecodeError) as exc:
+        raise ConfigError(f'{path}: cannot read: {exc.__class__.__name__}') from None
 
 
 def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     """The flattened `ros__parameters` of `node` in a ROS 2 parameter file.
 
     Sections for `node`, `/node` and the wildcard `/**` are merged (the node's own win),
-    as rcl does. Missing file, empty file, invalid YAML: ConfigError naming the file.
+    as rcl does. Missing file, empty file, invalid YAML, a key given twice: ConfigError naming
+    the file.
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f'{path}: no such file') from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise ConfigError(f'{path}: cannot read: {exc.__class__.__name__}') from None
-    return parse_parameters(text, node, str(path))
+    return parse_parameters(read_text(path), node, str(path))
 
 
 class NumberLoader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
@@ -358,6 +382,28 @@ class NumberLoader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
     the pure-Python one's speed)."""
 
 
+class LinedDict(dict):
+    """A YAML mapping that remembers each key's line (`lines`), for messages that name them."""
+    lines: dict
+
+
+def _mapping(loader, node, deep=False):
+    """A mapping, refusing a key given twice in it (PyYAML would keep the last silently; rcl's
+    parser refuses it too), naming both lines."""
+    out, seen = LinedDict(), {}
+    loader.flatten_mapping(node)
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        line = key_node.start_mark.line + 1
+        if key in seen:
+            raise ConfigError(f'{key!r} is given twice (lines {seen[key]} and {line})')
+        seen[key] = line
+        out[key] = loader.construct_object(value_node, deep=deep)
+    out.lines = seen
+    return out
+
+
+NumberLoader.add_constructor('tag:yaml.org,2002:map', _mapping)
 NumberLoader.add_implicit_resolver(
     'tag:yaml.org,2002:float',
     re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'),
@@ -377,6 +423,8 @@ def parse_parameters(text: str, node: str, source: str = 'configuration') -> dic
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark else ''
         raise ConfigError(f'{source}: invalid YAML{where}: {getattr(exc, "problem", exc)}') from None
+    except ConfigError as exc:  # a key given twice
+        raise ConfigError(f'{source}: {exc}') from None
     if doc is None:
         raise ConfigError(f'{source}: the file is empty')
     if not isinstance(doc, Mapping):
@@ -389,7 +437,10 @@ def parse_parameters(text: str, node: str, source: str = 'configuration') -> dic
             continue
         if not isinstance(body, Mapping) or not isinstance(body.get('ros__parameters'), Mapping):
             raise ConfigError(f'{source}: {section}: expected a ros__parameters mapping')
-        merged.update(_flatten(body['ros__parameters']))
+        try:
+            merged.update(_flatten(body['ros__parameters']))
+        except ConfigError as exc:
+            raise ConfigError(f'{source}: {exc}') from None
         found = True
     if not found and not any(isinstance(v, Mapping) and 'ros__parameters' in v for v in doc.values()):
         raise ConfigError(f'{source}: no ros__parameters section (expected "{node}: ros__parameters: ...")')
@@ -401,8 +452,8 @@ def check_sections(path: str | Path) -> None:
     that does not exist (a misspelled one would be silently ignored): ConfigError naming
     the sections it has."""
     try:
-        doc = load_yaml(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        doc = load_yaml(read_text(path))
+    except (yaml.YAMLError, ConfigError):
         return  # read_parameter_file says what is wrong with it
     if not isinstance(doc, Mapping):
         return

@@ -28,7 +28,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from ..bag import BagError
-from ..bag.playback import ALL, MAX_RATE, Playback, ReadAhead
+from ..bag.playback import ALL, MAX_RATE, MAX_SUBSCRIBERS, Playback, ReadAhead
 from ..telemetry import diagnostics as diag, topics
 from ..telemetry.qos import CLOCK_QOS
 from . import spinner, wiring
@@ -66,7 +66,7 @@ class PlayerNode(wiring.SledNode):
                                                 'time', **fixed))
         self.declare_parameter('start_paused', False, d(bool, 'wait for ~/resume before the first message', **fixed))
         self.declare_parameter('min_subscribers', 0, d(int, 'begin once this many nodes subscribe to the played '
-                                                       'topics (so that they miss nothing)', 0, 100, **fixed))
+                                                       'topics (so that they miss nothing)', 0, MAX_SUBSCRIBERS, **fixed))
         self.declare_parameter('stall_s', 10.0, d(float, 'at rate 0, a playback that waits this long for an '
                                                   'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
         value = lambda name: self.get_parameter(name).value  # noqa: E731
