@@ -24,7 +24,7 @@ MONORAIL = CONFIG / 'monorail_damper.yaml'
 REFERENCE_BAG = REPO / 'bags' / 'reference'
 STORAGE_NAMES = tuple(STORAGES)  # every storage the bag code offers, for parametrized tests
 
-# The short run: 4 s of track at a constant 300 m/s with a steady side wind, so the slippers
+# The short run: 2 s of track at a constant 300 m/s with a steady side wind, so the slippers
 # hit the rails from the first second (2001 samples at 1 kHz).
 SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 2.0, 'wind.force': 1500.0}
 
