@@ -120,7 +120,7 @@ def test_a_full_disk_is_reported_and_recording_stops_cleanly(ros, tmp_path, smal
     (path,) = [p for p in small_disk.iterdir() if p.is_dir()]
     bag = Bag(path)  # readable up to where the disk was full
     stamps = cdr.TelemetryDecoder().decode(topics.SLIPPERS, [r for _, _, r in bag.messages([topics.SLIPPERS])])['stamp']
-    assert len(stamps) > 1000
+    assert len(stamps) > 500  # about 1000 samples' messages (3 kB each, /tf with them) fill the 3 MB
     assert list(stamps) == [k * 1_000_000 for k in range(len(stamps))]
 
 
@@ -191,3 +191,13 @@ def test_at_the_analog_pace_a_recorder_that_joins_late_still_learns_the_run_id(r
     running = [float({kv.key: kv.value for kv in s.values}['t_s']) for s in statuses
                if {kv.key: kv.value for kv in s.values}.get('state') == 'running']
     assert len(running) >= 4  # a 0.5-s run's own statuses (once a simulated second) would be one
+
+
+def test_a_full_disk_during_a_plot_is_status_1_and_leaves_no_half_plot(small_disk):
+    """A machine problem, not bad input (docs/interface.md, exit statuses)."""
+    from helpers import REFERENCE_BAG, sled
+    (small_disk / 'filler').write_bytes(b'\0' * (3 * 1024 * 1024 - 16 * 1024))  # 16 kB left of 3 MB
+    result = sled('analyze', REFERENCE_BAG, '--plot', small_disk / 'run.png')
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert 'No space left' in result.stderr
+    assert not (small_disk / 'run.png').exists()

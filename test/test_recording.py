@@ -634,3 +634,23 @@ def test_a_run_whose_odometry_is_missing_still_analyses(tmp_path):
     report = analyze(run)
     assert [name for name in report['predicted'] if name != 'vertical_modes_hz'] == []
     assert 'yaw' in format_report(report)
+
+
+def _header_only(path):
+    from mcap.writer import Writer
+    with open(path, 'wb') as handle:
+        Writer(handle).start(profile='ros2', library='a writer killed at once')  # no message, no footer
+
+
+@pytest.mark.parametrize('content', ['zero bytes', 'header only'])
+def test_repair_of_a_bag_without_a_whole_message_is_refused_and_changes_nothing(tmp_path, content):
+    bag = tmp_path / 'cut'
+    bag.mkdir()
+    file = bag / 'cut.mcap'
+    file.write_bytes(b'') if content == 'zero bytes' else _header_only(file)
+    before = file.read_bytes()
+    result = sled('bag', 'repair', bag)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert 'nothing to repair' in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['cut']  # no .orig, no half-made copy
+    assert file.read_bytes() == before

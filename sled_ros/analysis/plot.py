@@ -3,6 +3,7 @@ a shock response spectrum and of an identification."""
 
 from __future__ import annotations
 
+import errno
 import warnings
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -22,6 +23,11 @@ from .spectrum import spectrogram  # noqa: E402
 PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
 
 
+# errors of the machine rather than of the path given: a full disk, a quota, an I/O error, a
+# read-only file system
+MACHINE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS}
+
+
 def save(fig, path: str | Path) -> Path:
     """Write the figure to `path` (PNG) and close it. Only the file asked for is made: its folder
     must exist (ConfigError, as for any write that fails). Log axes are labelled 10, 100, ...
@@ -32,12 +38,17 @@ def save(fig, path: str | Path) -> Path:
         for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
             if scale == 'log':
                 axis.set_major_formatter(LogFormatter())
+    existed = path.exists()
     try:
         if not path.parent.is_dir():
             raise ConfigError(f'{path}: no folder {path.parent} to write the plot into')
         # zlib level 1: 0.1 s less a run's plot than the default 6, for a file 8 % larger
         fig.savefig(path, dpi=110, pil_kwargs={'compress_level': 1})
     except OSError as exc:
+        if not existed:
+            path.unlink(missing_ok=True)  # no half-written plot left behind
+        if exc.errno in MACHINE_ERRORS:
+            raise  # the machine, not the input: status 1 (docs/interface.md, exit statuses)
         raise ConfigError(f'{path}: cannot write the plot: {exc.strerror or exc}') from None
     finally:
         plt.close(fig)
