@@ -128,7 +128,6 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     from .model.simulation import Block, Simulation
     from .telemetry import topics
     from .telemetry.diagnostics import string_message
-    from .model.frames import fixed_frames
     from .model.urdf import robot_description
     from .telemetry.cdr import static_transforms
     from .telemetry.stream import TelemetryStream
@@ -150,7 +149,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
         for topic in topics.SAMPLE_TOPICS:
             writer.add_topic(topic)
         writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(sim.cfg)))
-        writer.write(topics.TF_STATIC, 0, static_transforms(fixed_frames(sim.cfg)))
+        writer.write(topics.TF_STATIC, 0, static_transforms(sim.cfg))
         writer.write(topics.ROBOT_DESCRIPTION, 0, string_message(robot_description(sim.cfg)))
         while not sim.done:
             tick = time.perf_counter()

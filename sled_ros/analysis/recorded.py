@@ -14,7 +14,7 @@ import numpy as np
 
 from ..bag import Bag, BagError
 from ..model import frames
-from ..model.parameters import ConfigError, defaults, parse_parameters, resolve
+from ..model.parameters import ConfigError, defaults, from_parameter_yaml
 from ..telemetry import completeness
 from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps, recorded_axes
 from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, ODOM, SIMULATOR, SLIPPERS,
@@ -94,14 +94,15 @@ def _station_series(raws, station: str) -> tuple[np.ndarray, np.ndarray]:
     return f['stamp'][order] / 1e9, np.column_stack([f['ax'], f['ay'], f['az']])[order]
 
 
-def read_gaps(bag: Bag) -> tuple[dict, str]:
+def read_gaps(bag: Bag, stamps: dict[str, np.ndarray] | None = None) -> tuple[dict, str]:
     """(completeness.Completeness.as_dict(), where it comes from) of a bag: the recorder's record
-    (it knows where the run ended), else the stamps of the bag's sample topics against their grid
-    ({} when they are off any grid)."""
+    (it knows where the run ended), else the stamps of the bag's sample topics (read here unless
+    given, {topic: stamps [ns]}) against their grid ({} when they are off any grid)."""
     if GAPS_KEY in bag.custom_data:
         return json.loads(bag.custom_data[GAPS_KEY]), 'recorded by the recorder'
-    found = bag.arrays([topic for topic in bag.topics if completeness.checked(topic)])
-    stamps = {topic: header_stamps(raws) for topic, (_, raws) in found.items()}
+    if stamps is None:
+        found = bag.arrays([topic for topic in bag.topics if completeness.checked(topic)])
+        stamps = {topic: header_stamps(raws) for topic, (_, raws) in found.items()}
     if not stamps:
         return {}, 'no sample topics'
     densest = max(stamps.values(), key=len)
@@ -118,7 +119,7 @@ def read_run(path: str | Path) -> RecordedRun:
     configs = []
     for stamp, raw in zip(*found.get(CONFIG, ([], []))):
         try:
-            configs.append((int(stamp), resolve(parse_parameters(deserialize(bytes(raw), CONFIG).data, 'sled_params'))))
+            configs.append((int(stamp), from_parameter_yaml(deserialize(bytes(raw), CONFIG).data, CONFIG)))
         except ConfigError:
             pass
     if not len(raws[SLIPPERS]):
@@ -159,5 +160,5 @@ def read_run(path: str | Path) -> RecordedRun:
         tel.pop(key, None)
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
-    gaps = json.loads(bag.custom_data[GAPS_KEY]) if GAPS_KEY in bag.custom_data else completeness.grid_gaps(stamps, rate)
-    return RecordedRun(bag.path, tel, configs, model, rate, bag.complete, stations, bag.custom_data, gaps)
+    return RecordedRun(bag.path, tel, configs, model, rate, bag.complete, stations, bag.custom_data,
+                       read_gaps(bag, stamps)[0])

@@ -80,7 +80,7 @@ def format_channels(channels: Mapping[str, Mapping[str, float]]) -> str:
     """The per-channel table of dominant frequency, peak and RMS."""
     lines = [f'  {"channel":<15}{"dominant [Hz]":>14}{"peak":>14}{"rms":>14}']
     for name, stats in channels.items():
-        unit = 'rad' if name in ('yaw', 'pitch') else 'N'
+        unit = _unit(name)
         if stats['peak'] == 0:  # a slipper that never touched its rail: no frequency to give
             lines.append(f'  {name:<15}{"none":>14}{0:>10} {unit:<3}{0:>10} {unit}  '
                          + ('(no contact)' if unit == 'N' else '(no motion)'))

@@ -33,6 +33,7 @@ state, so that a run streamed in chunks reads as the same run in one piece.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,7 +135,7 @@ class SensorModel:
             self._sos = butter(FILTER_ORDER, bandwidth_hz, fs=rate_hz, output='sos')
             self._zi_unit = sosfilt_zi(self._sos)[:, :, None]  # the steady state of a unit input
 
-    @property
+    @functools.cached_property
     def covariance(self) -> float:
         """Variance of each axis' noise at the output [(m/s^2)^2] (the diagonal of the Imu
         covariance): the white noise through the filter, sigma^2 times the sum of the squared

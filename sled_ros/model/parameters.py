@@ -348,18 +348,18 @@ def _flatten(tree: Mapping, prefix: str = '', lines: dict | None = None) -> dict
 MAX_PARAMETER_FILE_BYTES = 1_000_000  # a parameter file is a few kB (the reference: 6 kB); more is not one
 
 
-def read_text(path: str | Path) -> str:
+def read_text(path: str | Path, max_bytes: int = MAX_PARAMETER_FILE_BYTES) -> str:
     """A parameter file's text, checked before it is read: a regular file (not /dev/zero, a
-    folder or a pipe) of at most MAX_PARAMETER_FILE_BYTES; ConfigError naming it otherwise."""
+    folder or a pipe) of at most `max_bytes`; ConfigError naming it otherwise."""
     path = Path(path)
     try:
         if not path.exists():
             raise ConfigError(f'{path}: no such file')
         if not path.is_file():
             raise ConfigError(f'{path}: not a regular file')
-        if path.stat().st_size > MAX_PARAMETER_FILE_BYTES:
+        if path.stat().st_size > max_bytes:
             raise ConfigError(f'{path}: {path.stat().st_size / 1e6:.1f} MB: larger than a parameter file can be '
-                              f'({MAX_PARAMETER_FILE_BYTES // 1_000_000} MB)')
+                              f'({max_bytes // 1_000_000} MB)')
         return path.read_text()
     except (PermissionError, UnicodeDecodeError) as exc:
         raise ConfigError(f'{path}: cannot read: {exc.__class__.__name__}') from None
@@ -482,6 +482,12 @@ def load_config(path: str | Path) -> dict[str, Any]:
         if isinstance(value, str) and value and not Path(value).is_absolute():
             values[key] = str((path.parent / value).resolve())
     return resolve(values, source=str(path))
+
+
+def from_parameter_yaml(text: str, source: str = 'configuration') -> dict[str, Any]:
+    """The complete, checked configuration of a parameter file's text (section sled_params): the
+    inverse of to_parameter_yaml, for a /sled/config message. ConfigError naming `source`."""
+    return resolve(parse_parameters(text, NODE_NAME, source), source=source)
 
 
 def to_parameter_yaml(cfg: Mapping[str, Any], node: str = NODE_NAME) -> str:

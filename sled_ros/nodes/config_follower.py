@@ -11,7 +11,7 @@ from typing import Callable, Sequence
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 
-from ..model.parameters import ConfigError, defaults, parse_parameters, resolve, spec_of
+from ..model.parameters import ConfigError, defaults, from_parameter_yaml, spec_of
 from ..telemetry import topics
 from .wiring import message_type, subscriber_qos
 
@@ -52,7 +52,7 @@ class ConfigFollower:
 
     def _on_config(self, msg) -> None:
         try:
-            cfg = resolve(parse_parameters(msg.data, topics.PARAMS, topics.CONFIG), source=topics.CONFIG)
+            cfg = from_parameter_yaml(msg.data, topics.CONFIG)
         except ConfigError as exc:
             self.node.get_logger().error(f'ignoring an invalid /sled/config: {exc}')
             return

@@ -22,7 +22,6 @@ import threading
 import foxglove
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from ..model import frames
 from ..telemetry import cdr, topics, typestore
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
@@ -99,7 +98,7 @@ class FoxgloveNode(wiring.SledNode):
         self._follow_stations()
 
     def _log_static(self) -> None:
-        self._channels[topics.TF_STATIC].log(cdr.static_transforms(frames.fixed_frames(self._follower.config)))
+        self._channels[topics.TF_STATIC].log(cdr.static_transforms(self._follower.config))
 
     def _follow_stations(self) -> None:
         for topic in topics.station_topics(self._follower.config, self._prefixes):

@@ -27,8 +27,8 @@ from std_srvs.srv import Trigger
 
 from ..bag import STORAGES, BagError, BagWriter
 from ..telemetry import cdr, completeness, diagnostics as diag, topics
-from ..model import frames, predictability
-from ..model.parameters import ConfigError, parse_parameters, resolve
+from ..model import predictability
+from ..model.parameters import ConfigError, from_parameter_yaml
 from ..model.urdf import robot_description
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
@@ -370,13 +370,13 @@ class RecorderNode(wiring.SledNode):
         if not self._derived & {topics.TF_STATIC, topics.ROBOT_DESCRIPTION}:
             return
         try:
-            cfg = (resolve(parse_parameters(cdr.deserialize(config_raw, topics.CONFIG).data, topics.PARAMS))
+            cfg = (from_parameter_yaml(cdr.deserialize(config_raw, topics.CONFIG).data, topics.CONFIG)
                    if config_raw is not None else self._follower.config)
         except ConfigError as exc:
             self.get_logger().warning(f'no /tf_static from a configuration it cannot read: {exc}', throttle_duration_sec=60.0)
             return
         if topics.TF_STATIC in self._derived:
-            self._bag.write(topics.TF_STATIC, t, cdr.static_transforms(frames.fixed_frames(cfg)))
+            self._bag.write(topics.TF_STATIC, t, cdr.static_transforms(cfg))
         if topics.ROBOT_DESCRIPTION in self._derived:
             self._bag.write(topics.ROBOT_DESCRIPTION, t, diag.string_message(robot_description(cfg)))
 

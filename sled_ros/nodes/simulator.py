@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 from ..telemetry import cdr, diagnostics as diag, topics
 from ..model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ
 from ..model.dynamics import built_ahead_of_time
-from ..model import frames, predictability
+from ..model import predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
 from ..model.simulation import MODELS, Simulation
@@ -248,7 +248,7 @@ class SimulatorNode(wiring.SledNode):
     def _publish_static(self, cfg) -> None:
         """/tf_static of a configuration (latched: the last one is what a late subscriber gets)."""
         if self._static is not None:
-            self._static.publish(cdr.static_transforms(frames.fixed_frames(cfg)))
+            self._static.publish(cdr.static_transforms(cfg))
 
     def _station_publishers(self, cfg) -> list[str]:
         """The /sled/imu topics of the configured stations, each with its publisher, made as

@@ -56,7 +56,6 @@ import signal
 import sys
 import threading
 import traceback
-from pathlib import Path
 from typing import Callable, Sequence
 
 import rclpy
@@ -181,18 +180,15 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
     """Why a `--params-file FILE` of the arguments' ROS part cannot be read as rcl reads it (a
     mapping of node names to a mapping with `ros__parameters`), or None."""
     import yaml
+
+    from ..model.parameters import ConfigError, read_text
     ros = argv[argv.index('--ros-args') + 1:] if '--ros-args' in argv else []
     files = [ros[i + 1] for i, arg in enumerate(ros) if arg == '--params-file' and i + 1 < len(ros)]
     for name in files:
-        path = Path(name)
         try:
-            if not path.is_file():
-                return f'--params-file {name}: ' + ('not a regular file' if path.exists() else 'no such file')
-            if path.stat().st_size > MAX_PARAMS_FILE_BYTES:
-                return f'--params-file {name}: larger than {MAX_PARAMS_FILE_BYTES // 1_000_000} MB: not a parameter file'
-            document = yaml.safe_load(path.read_text())
-        except (OSError, UnicodeDecodeError) as exc:
-            return f'--params-file {name}: cannot read it ({exc})'
+            document = yaml.safe_load(read_text(name, MAX_PARAMS_FILE_BYTES))
+        except ConfigError as exc:  # missing, not a regular file, too large, unreadable
+            return f'--params-file {exc}'
         except yaml.YAMLError as exc:
             mark = getattr(exc, 'problem_mark', None)
             where = f' at line {mark.line + 1}' if mark else ''

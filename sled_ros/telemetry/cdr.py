@@ -169,6 +169,9 @@ def _joint_state(names: Sequence[str]):
     return build
 
 
+POSE = ('sec', 'nanosec', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')  # the fields /sled/odom and /tf share
+
+
 def _tf(v: _Slots):
     """/tf at a sample: the one transform track -> sled, the pose of /sled/odom."""
     translation = _vector('geometry_msgs/msg/Vector3', v, ('x', 'y', 'z'))
@@ -179,16 +182,16 @@ def _tf(v: _Slots):
     return T[TF_TYPE](transforms=[transform])
 
 
-def static_transforms(fixed: Mapping[str, tuple[float, float, float]], stamp_ns: int = 0) -> bytes:
-    """/tf_static: sled -> each frame of `fixed` (frames.fixed_frames), translation only."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    stamp = T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+def static_transforms(cfg: Mapping) -> bytes:
+    """/tf_static of a configuration: sled -> each of its frames.fixed_frames, translation only,
+    stamp 0 (a static transform holds at every time)."""
+    stamp = T['builtin_interfaces/msg/Time'](sec=0, nanosec=0)
     identity = T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)
     transforms = [T['geometry_msgs/msg/TransformStamped'](
         header=T['std_msgs/msg/Header'](stamp=stamp, frame_id=SLED_FRAME), child_frame_id=child,
         transform=T['geometry_msgs/msg/Transform'](translation=T['geometry_msgs/msg/Vector3'](x=x, y=y, z=z),
                                                    rotation=identity))
-        for child, (x, y, z) in fixed.items()]
+        for child, (x, y, z) in frames.fixed_frames(cfg).items()]
     return bytes(for_type(TF_TYPE).serialize_cdr(T[TF_TYPE](transforms=transforms), TF_TYPE))
 
 
@@ -299,7 +302,7 @@ class TelemetryEncoder:
         for joint, channels in self.joints.items():
             for kind, channel in zip(JOINT_FIELDS, channels):
                 slippers[f'{joint}.{kind}'] = col[channel]
-        pose = {key: odom[key] for key in ('sec', 'nanosec', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')}
+        pose = {key: odom[key] for key in POSE}
         return {ODOM: self.templates[ODOM].encode(odom, n), ACCEL: self.templates[ACCEL].encode(accel, n),
                 SLIPPERS: self.templates[SLIPPERS].encode(slippers, n), CLOCK: self.templates[CLOCK].encode(time, n),
                 TF: self.templates[TF].encode(pose, n)}
@@ -309,13 +312,11 @@ class TransformsOfOdometry:
     """/tf messages made from /sled/odom messages (the pose is the transform track -> sled), for a
     recorder or a view that has the odometry and not /tf (no tf2_msgs in this Python)."""
 
-    POSE = ('sec', 'nanosec', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')
-
     def __init__(self):
         self.odom, self.tf = Template(TOPIC_TYPES[ODOM], _odometry), Template(TF_TYPE, _tf)
         # (offset in /tf, offset in /sled/odom, length) of each pose field: the bytes are copied
         self._copies = [(self.tf.fields[k][0], self.odom.fields[k][0], np.dtype(self.tf.fields[k][1]).itemsize)
-                        for k in self.POSE]
+                        for k in POSE]
 
     def __call__(self, raw: bytes) -> bytes:
         if self.odom.matches(raw):
@@ -325,7 +326,7 @@ class TransformsOfOdometry:
             return bytes(out)
         msg = deserialize(bytes(raw), ODOM)  # another publisher's layout
         p, o, stamp = msg.pose.pose.position, msg.pose.pose.orientation, msg.header.stamp
-        values = dict(zip(self.POSE, (stamp.sec, stamp.nanosec, p.x, p.y, p.z, o.x, o.y, o.z, o.w)))
+        values = dict(zip(POSE, (stamp.sec, stamp.nanosec, p.x, p.y, p.z, o.x, o.y, o.z, o.w)))
         return self.tf.encode({k: np.array([v]) for k, v in values.items()}, 1)[0].tobytes()
 
 
