@@ -12,6 +12,7 @@ be used) or `BagError` (a bag that cannot be read or written), each naming what 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from pathlib import Path
@@ -129,7 +130,9 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     from .telemetry import topics
     from .telemetry.diagnostics import string_message
     from .model.urdf import robot_description
+    from .interrupt import deferred, signal_name
     from .telemetry.cdr import static_transforms
+    from .telemetry.completeness import interruption
     from .telemetry.stream import TelemetryStream
 
     cfg = configuration(config, overrides)
@@ -142,24 +145,32 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     except ValueError as exc:
         raise ConfigError(f'{config if named else "configuration"}: {exc}') from None
     check_room(out, estimated_bytes(stream, compress))
-    writer = BagWriter(out, storage=storage, compress=compress)
     start = time.perf_counter()
     blocks, integration = [], 0.0
-    with writer:
-        for topic in topics.SAMPLE_TOPICS:
-            writer.add_topic(topic)
-        writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(sim.cfg)))
-        writer.write(topics.TF_STATIC, 0, static_transforms(sim.cfg))
-        writer.write(topics.ROBOT_DESCRIPTION, 0, string_message(robot_description(sim.cfg)))
-        while not sim.done:
-            tick = time.perf_counter()
-            chunk = stream.next(BLOCK_SAMPLES)
-            integration += time.perf_counter() - tick
-            for topic, raw in chunk.messages.items():
-                writer.write_many(topic, chunk.stamps, raw)
-            for topic, stamp, raw in chunk.events:
-                writer.write(topic, stamp, raw)
-            blocks.append(chunk.samples.data)
+    last_t_s, writer = None, None
+    with contextlib.ExitStack() as bag_open:
+        try:
+            with deferred():  # a bag made whole and then always closed, or no bag
+                writer = bag_open.enter_context(BagWriter(out, storage=storage, compress=compress))
+            for topic in topics.SAMPLE_TOPICS:
+                writer.add_topic(topic)
+            writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(sim.cfg)))
+            writer.write(topics.TF_STATIC, 0, static_transforms(sim.cfg))
+            writer.write(topics.ROBOT_DESCRIPTION, 0, string_message(robot_description(sim.cfg)))
+            while not sim.done:
+                tick = time.perf_counter()
+                chunk = stream.next(BLOCK_SAMPLES)
+                integration += time.perf_counter() - tick
+                for topic, raw in chunk.messages.items():
+                    writer.write_many(topic, chunk.stamps, raw)
+                for topic, stamp, raw in chunk.events:
+                    writer.write(topic, stamp, raw)
+                blocks.append(chunk.samples.data)
+                last_t_s = chunk.stamps[-1] / 1e9 if len(chunk.stamps) else last_t_s
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: the bag closes with what it has, marked
+            if writer is not None:
+                writer.set_custom_data(topics.INTERRUPTED_KEY, interruption(f'sled run: {signal_name(exc)}', last_t_s))
+            raise
         block = Block(0, np.concatenate(blocks))
         tick = time.perf_counter()
         chaos = predictability(sim.cfg, model, rate_hz, {name: block[name] for name in analysed_channels(model)})
@@ -455,7 +466,7 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
 
 def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequence[str] | None = None,
              stations: Sequence[str] | None = None, workers: int | None = None, scheduler: str | None = None,
-             plot: PathLike | None = None, progress: Callable[[int, int], None] | None = None,
+             plot: PathLike | None = None, progress: Callable[..., None] | None = None,
              rail_from_seed: bool = False) -> dict[str, Any]:
     """Slipper play and beam stiffness (or other `fit` parameters) from a run's accelerometers.
 
@@ -476,10 +487,11 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         As for `sweep`: the fit's starts run on this machine's processes or a Dask cluster.
     plot : path, optional
         A PNG: measured and identified accelerations, the residual's spectrum, the cost around
-        the estimate.
+        the estimate. Its folder is checked first; a write that fails on the machine (a full
+        disk) leaves the result whole, with ``plot_error`` saying why.
     progress : callable, optional
-        ``progress(done, total)`` as fits finish: the starts, then those taken on and the
-        profiles' walks (the total grows with each round).
+        ``progress(done, total, round, rounds)`` as fits finish, round by round
+        (sled_ros.identify.identify).
     rail_from_seed : bool
         The run's rails are the nominal file's generated ones (`rail.seed`): a run of this
         emulator from the same file. Otherwise a generated rail is not taken for the track's
@@ -497,6 +509,9 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     from .telemetry.topics import is_imu_topic, station_of
     cfg = configuration(config)
     check_engine(workers, scheduler)
+    if plot:
+        from .analysis.plot import check_folder
+        check_folder(plot)
     in_bag = sorted(station_of(t) for t, info in Bag(bag).topics.items() if is_imu_topic(t) and info.count)
     if not in_bag:
         raise ConfigError(f'{bag}: no /sled/imu/<station> messages: nothing to identify the sled from')
@@ -511,7 +526,10 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     if plot:
         from .analysis.plot import plot_identification
         from .identify import plot_data
-        out['plot'] = str(plot_identification(plot_data(result), plot, f'{Path(bag).name}: identified'))
+        try:
+            out['plot'] = str(plot_identification(plot_data(result), plot, f'{Path(bag).name}: identified'))
+        except OSError as exc:  # a full disk, say: the fit is not lost with the plot
+            out['plot_error'] = f'{plot}: cannot write the plot: {exc.strerror or exc}'
     return out
 
 
@@ -606,8 +624,9 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
         raise ConfigError(f'{folder}: exists already; an ensemble is never overwritten (--resume continues it)')
     if resume and not folder.is_dir():
         raise ConfigError(f'--resume {folder}: no such ensemble folder')
-    if plot is not None and not Path(plot).parent.is_dir():
-        raise ConfigError(f'{plot}: no folder {Path(plot).parent} to write the plot into')
+    if plot is not None:
+        from .analysis.plot import check_folder
+        check_folder(plot)
     try:  # a configuration that cannot run at this rate (its sensors, say) is refused before any file
         from .model.simulation import Simulation
         Simulation(cfg, model=model, rate_hz=rate_hz)

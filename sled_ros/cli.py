@@ -15,6 +15,7 @@ import time
 from typing import Any, Sequence
 
 from . import api
+from .interrupt import exit_status, signal_name, terminate_as_interrupt
 from .model.channels import DEFAULT_MODEL, MODELS
 
 EXIT_BAD_INPUT = 2
@@ -170,10 +171,10 @@ def cmd_sweep(args) -> int:
     except (KeyboardInterrupt, SweepError) as exc:
         line.end()
         written = state.get('done', state['first'])
-        why = 'interrupted' if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
+        why = _interrupted(exc) if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
         print(f'sled sweep: {why}; {written} of {state["total"]} cases are in {state["out"]}: the same command with '
               f'--out {state["out"]} --resume runs the rest', file=sys.stderr)
-        return 130 if isinstance(exc, KeyboardInterrupt) else 1
+        return exit_status(exc) if isinstance(exc, KeyboardInterrupt) else 1
     line.end()
     failed = result['failed']
     print(f'sled sweep: {result["cases"] - result["first"]} runs in {result["seconds"]:.1f} s, {result["rows"]} in the CSV'
@@ -211,11 +212,11 @@ def cmd_ensemble(args) -> int:
     except (KeyboardInterrupt, SweepError) as exc:
         line.end()
         written = state.get('done', state['first'])
-        why = 'interrupted' if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
+        why = _interrupted(exc) if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
         kept = (f'{written} runs are in {state["dir"]}: the same command with --out {state["dir"]} --resume runs '
                 'the rest') if written else 'nothing was kept'
         print(f'sled ensemble: {why}; {kept}', file=sys.stderr)
-        return 130 if isinstance(exc, KeyboardInterrupt) else 1
+        return exit_status(exc) if isinstance(exc, KeyboardInterrupt) else 1
     line.end()
     if args.json:
         _emit_json(result)
@@ -266,12 +267,15 @@ def cmd_bag(args) -> int:
                   f'the original is kept at {original}')
         else:
             from .analysis.recorded import read_gaps
-            from .telemetry.completeness import describe
+            from .telemetry.completeness import describe, describe_interruption
+            from .telemetry.topics import INTERRUPTED_KEY
             bag = Bag(args.bag)
             print(f'{args.bag}: {"closed" if bag.complete else "cut short (no metadata.yaml): sled bag repair"}; '
                   f'files {", ".join(f.name for f in bag.files)}')
             for topic in bag.topics.values():
                 print(f'  {topic.name:<20} {topic.msgtype:<40} {topic.count}')
+            if INTERRUPTED_KEY in bag.custom_data:
+                print(describe_interruption(json.loads(bag.custom_data[INTERRUPTED_KEY])))
             gaps, source = read_gaps(bag)
             lines = describe(gaps)
             if gaps and not lines:
@@ -285,13 +289,15 @@ def cmd_bag(args) -> int:
 
 # ---- sled identify -----------------------------------------------------------------------
 def cmd_identify(args) -> int:
+    from .identify import ROUNDS
     from .progress import Progress
     from .sweep import SweepError
     line = Progress()
     began = time.monotonic()
 
-    def show(done: int, total: int) -> None:
-        line.show(f'  {done}/{total} fits done, {time.monotonic() - began:.1f} s', final=done == total)
+    def show(done: int, total: int, number: int, rounds: int) -> None:
+        line.show(f'  round {number} of at most {rounds} ({ROUNDS[number - 1]}): {done}/{total} fits, '
+                  f'{time.monotonic() - began:.1f} s', final=done == total)
 
     names = [n.strip() for n in args.fit.split(',') if n.strip()] if args.fit else None
     stations = [s.strip() for s in args.stations.split(',') if s.strip()] if args.stations else None
@@ -307,9 +313,16 @@ def cmd_identify(args) -> int:
         line.end()
         print(f'error: {exc}', file=sys.stderr)
         return 1
+    except KeyboardInterrupt as exc:
+        line.end()
+        print(f'sled identify: {_interrupted(exc)}; no estimate (a fit is not kept: the same command starts '
+              'it again)', file=sys.stderr)
+        return exit_status(exc)
     line.end()
     fit = result['fit']
-    status = 0 if fit['explains'] else 1  # a fit that does not explain the record is a failed one
+    # a fit that does not explain the record is a failed one; a plot the machine could not write
+    # is the machine's problem (docs/interface.md), the estimates stand
+    status = 0 if fit['explains'] and not result.get('plot_error') else 1
     if args.json:
         _emit_json(result)
         return status
@@ -327,6 +340,8 @@ def cmd_identify(args) -> int:
     if not fit['explains']:
         print(f'error: the fit does not explain the record (NRMSE {fit["nrmse"]:.3g}, more than {fit["nrmse_limit"]:g}): '
               f'no estimates; is {args.config} the nominal configuration of this sled?', file=sys.stderr)
+    if result.get('plot_error'):
+        print(f'error: {result["plot_error"]}', file=sys.stderr)
     return status
 
 
@@ -520,7 +535,12 @@ def _refuse_empty(args) -> None:
             raise UsageError(f'--{name.replace("_", "-")} "": an empty value; leave the option out for its default')
 
 
+def _interrupted(exc: KeyboardInterrupt) -> str:
+    return f'interrupted ({signal_name(exc)})'
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    terminate_as_interrupt()
     try:
         args = build_parser().parse_args(argv)
         _refuse_empty(args)
@@ -530,9 +550,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print('interrupted', file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(_interrupted(exc), file=sys.stderr)
+        return exit_status(exc)
     except BrokenPipeError:
         # the reader of the output has gone (`sled bag info BAG | head -1`): stop quietly, as
         # Unix tools do; what is still buffered goes nowhere instead of raising at exit

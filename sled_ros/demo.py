@@ -124,6 +124,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         for name in (topics.PARAMS, topics.RECORDER, topics.ANALYZER, topics.SIMULATOR, topics.FOXGLOVE):
             # the summary below says what matters; warnings and errors still show
             rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
+        interrupted = None
         try:
             def start(cls, **params):
                 node = cls(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
@@ -151,6 +152,8 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             failure = watch(sim, recorder, start_wait_s=simulator['config_wait_s'] + START_GRACE_S)
             if identify and not failure:
                 failure = wait_identification(analyzer)
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: said once the nodes have closed the bag
+            interrupted = exc
         finally:
             for node in reversed(nodes):
                 if hasattr(node, 'close'):
@@ -160,13 +163,19 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
             for node in nodes:
                 node.destroy_node()
             context.try_shutdown()
+    if interrupted is not None:
+        kept = [path for node in nodes if isinstance(node, RecorderNode) for path in node.closed]
+        if kept:
+            print(f'sled demo: the run so far is in {kept[-1]}, marked as interrupted (sled bag info, sled analyze '
+                  'read it)', file=sys.stderr)
+        raise interrupted
     if failure:
         print(f'error: {failure}', file=sys.stderr)
         return 1
-    if not recorder.bags:
+    if not recorder.closed:
         print('error: nothing was recorded', file=sys.stderr)
         return 1
-    bag = recorder.bags[-1]
+    bag = recorder.closed[-1]
     print(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration to set it beside (sled ensemble)', file=sys.stderr)
     report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS, workers=1)
     add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(api.json_safe(report['ensemble']))})

@@ -40,7 +40,8 @@ def run_play(bag: str, rate: float, start: float, topics: Sequence[str], loop: b
         while not node.finished.is_set() and context.ok():
             p = node.progress
             if p.state == 'waiting':
-                line.show(f'  waiting for {min_subscribers} subscribing node(s)')
+                line.show(f'  waiting for {min_subscribers} subscribing node(s)' if min_subscribers
+                          else '  reading the bag')
             else:
                 line.show(f'  {p.offset_s:7.2f} / {node.playback.duration_s:.2f} s {p.state}, {p.messages} messages'
                           + (f'; {node.stall}' if node.stall else ''))

@@ -33,6 +33,7 @@ import numpy as np
 
 from .model.channels import DEFAULT_MODEL, analysed_for, simulation_channel
 from .model.parameters import ConfigError, check_value, resolve, spec_of
+from .model.units import MACHINE_ERRORS
 
 
 @dataclass(frozen=True)
@@ -189,13 +190,30 @@ def batch_size(cases: int, slots: int) -> int:
     return max(1, min(BATCH_MAX, math.ceil(cases / (max(slots, 1) * TASKS_A_SLOT))))
 
 
+def _worker_start(parent: int) -> None:
+    """In a pool's worker: Ctrl-C is for the parent, which ends the pool (a worker's own
+    KeyboardInterrupt would only fail its task); the worker ends with its parent, whatever
+    ends that (SIGKILL included: no orphan computes on for nobody)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+        pr_set_pdeathsig = 1  # linux/prctl.h
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    except (OSError, AttributeError):  # not Linux: the parent's abort still ends the pool
+        pass
+    if os.getppid() != parent:  # the parent ended before the signal was armed
+        os._exit(1)
+
+
 class _LocalPool:
     """This machine's cores: a process pool (spawned: workers must not inherit threads, a DDS
     participant of the caller, say)."""
 
     def __init__(self, workers: int | None):
         self.slots = workers or os.cpu_count() or 1
-        self._pool = ProcessPoolExecutor(max_workers=self.slots, mp_context=multiprocessing.get_context('spawn'))
+        self._pool = ProcessPoolExecutor(max_workers=self.slots, mp_context=multiprocessing.get_context('spawn'),
+                                         initializer=_worker_start, initargs=(os.getpid(),))
 
     def submit(self, fn, *args):
         return self._pool.submit(fn, *args)
@@ -209,6 +227,18 @@ class _LocalPool:
             return future.result()
         except BrokenProcessPool as exc:  # a worker process was killed (out of memory, say)
             raise SweepError(f'a worker process of the pool died: {exc}') from None
+
+    def abort(self, futures) -> None:
+        """End now (an interruption, an error): the running tasks' workers are killed, not
+        waited for (a batch may take seconds)."""
+        processes = list((getattr(self._pool, '_processes', None) or {}).values())
+        for process in processes:
+            process.kill()
+        try:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        except RuntimeError:  # interrupted between starting its processes and its manager thread
+            for process in processes:
+                process.join()
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -292,6 +322,14 @@ class _DaskCluster:
         except Exception as exc:  # KilledWorker (its workers died again and again), a lost scheduler, ...
             raise SweepError(f'a batch of cases failed on the cluster: {type(exc).__name__}: {exc}') from None
 
+    def abort(self, futures) -> None:
+        """End now: the cluster forgets this sweep's tasks (its workers stay for other work)."""
+        try:
+            self.client.cancel(list(futures), force=True)
+        except Exception:  # noqa: BLE001 - a scheduler already gone has nothing to cancel
+            pass
+        self.close()
+
     def close(self) -> None:
         self.client.close()
 
@@ -332,17 +370,19 @@ def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model:
             yield row
         return
     engine = _DaskCluster(scheduler, base) if scheduler else _LocalPool(workers)
+    running: dict = {}  # future -> its first case
     try:
-        yield from _ordered(engine, base, cases, first, model, rate_hz, progress, task)
-    finally:
-        engine.close()
+        yield from _ordered(engine, base, cases, first, model, rate_hz, progress, task, running)
+    except BaseException:  # Ctrl-C, SIGTERM, an error, a caller that stops reading: end the work now
+        engine.abort(running)
+        raise
+    engine.close()
 
 
-def _ordered(engine, base, cases, first, model, rate_hz, progress, task) -> Iterator[dict[str, Any]]:
+def _ordered(engine, base, cases, first, model, rate_hz, progress, task, running) -> Iterator[dict[str, Any]]:
     total = len(cases)
     size = batch_size(total - first, engine.slots)
     starts = iter(range(first, total, size))
-    running: dict = {}  # future -> its first case
     finished: dict[int, list] = {}  # first case -> rows, waiting for the batches before it
     done, next_row = first, first
     while True:
@@ -391,13 +431,19 @@ class TaskRounds:
         if self._engine is None:
             self._engine = (_DaskCluster(self.scheduler, resolve(self.base or {})) if self.scheduler
                             else _LocalPool(self.workers))
-        running = {self._engine.submit(fn, *task): i for i, task in enumerate(tasks)}
-        results: dict[int, Any] = {}
-        while running:
-            for future in self._engine.wait(list(running)):
-                results[running.pop(future)] = self._engine.result(future)
-                if progress:
-                    progress(len(results), len(tasks))
+        running: dict = {}
+        try:
+            running.update((self._engine.submit(fn, *task), i) for i, task in enumerate(tasks))
+            results: dict[int, Any] = {}
+            while running:
+                for future in self._engine.wait(list(running)):
+                    results[running.pop(future)] = self._engine.result(future)
+                    if progress:
+                        progress(len(results), len(tasks))
+        except BaseException:  # Ctrl-C, SIGTERM, an error: end the work now
+            engine, self._engine = self._engine, None
+            engine.abort(running)
+            raise
         return [results[i] for i in range(len(tasks))]
 
     def close(self) -> None:
@@ -428,19 +474,28 @@ class SweepFile:
         self.columns = columns(case_names, model)
 
     def create(self) -> int:
+        """The CSV (its header) and its record, both whole or neither: a full disk leaves nothing
+        that would block the next sweep or a --resume."""
         if self.path.exists():
             raise ConfigError(f'{self.path}: exists already; a sweep is never overwritten (--resume continues it)')
+        made = []
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            with self.path.open('x', newline='') as handle:
-                csv.writer(handle).writerow(self.columns)
-            with self.spec_path.open('x') as handle:  # another sweep's record is never overwritten
-                handle.write(json.dumps(self.spec, indent=1) + '\n')
-        except FileExistsError:
-            self.path.unlink()
-            raise ConfigError(f'{self.spec_path}: exists already: the record of another sweep; give another --out') from None
-        except OSError as exc:
-            raise ConfigError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+            header = io.StringIO()
+            csv.writer(header).writerow(self.columns)
+            for path, text in ((self.spec_path, json.dumps(self.spec, indent=1) + '\n'), (self.path, header.getvalue())):
+                with path.open('x', newline='') as handle:  # another sweep's record is never overwritten
+                    made.append(path)
+                    handle.write(text)
+        except BaseException as exc:
+            for path in made:
+                path.unlink(missing_ok=True)
+            if isinstance(exc, FileExistsError):
+                raise ConfigError(f'{exc.filename}: exists already: the record of another sweep; give another '
+                                  '--out') from None
+            if isinstance(exc, OSError) and exc.errno not in MACHINE_ERRORS:
+                raise ConfigError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
+            raise  # a full disk: the machine's problem (status 1)
         return 0
 
     def resume(self, cases) -> int:

@@ -194,3 +194,37 @@ def test_a_bag_of_another_writer_reads_the_same_as_arrays_and_as_messages(tmp_pa
     got = {topic: [(int(t), bytes(r)) for t, r in zip(times, rows)]
            for topic, (times, rows) in Bag(tmp_path / 'foreign').arrays(['/chatter0', '/chatter1']).items()}
     assert got == expected
+
+
+def _in_log_time_order(messages):
+    return sorted(messages, key=lambda m: m[1])  # stable: recording order among equal times
+
+
+def test_messages_in_log_time_order_are_the_mcap_librarys_sorted_by_time(short_bag):
+    from sled_ros.bag import Bag
+    bag = Bag(short_bag)
+    expected = _in_log_time_order(_mcap_library_messages(short_bag / 'run.mcap'))
+    assert [(topic, t, bytes(raw)) for topic, t, raw in bag.time_ordered(bag.topics)] == expected
+
+
+def test_from_a_time_on_come_that_times_messages_and_the_kept_topics_earlier_ones(short_bag):
+    from sled_ros.bag import Bag
+    bag = Bag(short_bag)
+    since = bag.start_ns + 1_200_000_000
+    expected = [m for m in _in_log_time_order(_mcap_library_messages(short_bag / 'run.mcap'))
+                if m[1] >= since or m[0] == topics.CONFIG]
+    got = bag.time_ordered(bag.topics, since_ns=since, keep={topics.CONFIG})
+    assert [(topic, t, bytes(raw)) for topic, t, raw in got] == expected
+
+
+def test_a_chunk_wholly_before_the_time_asked_for_is_not_decompressed(short_bag, monkeypatch):
+    """A seek costs the chunks from there on, not the bag before it."""
+    from sled_ros.bag import Bag, reader
+    bag = Bag(short_bag)
+    since = bag.start_ns + 1_500_000_000
+    ends = []  # each decompressed chunk's last log time (after its start time in the chunk record)
+    decompress = reader.Bag._chunk_records
+    monkeypatch.setattr(reader.Bag, '_chunk_records', staticmethod(
+        lambda file, content: ends.append(reader.U64.unpack_from(content, 8)[0]) or decompress(file, content)))
+    list(bag.time_ordered([topics.SLIPPERS, topics.ODOM], since_ns=since))
+    assert ends and min(ends) >= since

@@ -24,6 +24,40 @@ def test_readme_has_the_two_setup_commands():
     assert 'scripts/bootstrap && scripts/test' in README
 
 
+@pytest.fixture
+def bootstrap_with_a_stand_in_python(tmp_path):
+    """scripts/bootstrap run over a stand-in .venv/bin/python that only says what it was asked
+    (nothing is installed): its output, the stand-in's lines among the script's."""
+    import shutil
+    import subprocess
+    (tmp_path / 'scripts').mkdir()
+    shutil.copy(REPO / 'scripts' / 'bootstrap', tmp_path / 'scripts' / 'bootstrap')
+    python = tmp_path / '.venv' / 'bin' / 'python'
+    python.parent.mkdir(parents=True)
+    python.write_text('#!/bin/sh\necho "stand-in: $*"\n'
+                      'case "$*" in *pip*) echo "Requirement already satisfied: numpy";; esac\n')
+    python.chmod(0o755)
+    done = subprocess.run([tmp_path / 'scripts' / 'bootstrap'], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.splitlines()
+
+
+def test_bootstrap_announces_each_step_before_it_runs(bootstrap_with_a_stand_in_python):
+    lines = bootstrap_with_a_stand_in_python
+    announced = [i for i, line in enumerate(lines) if line.startswith('bootstrap: [')]
+    ran = [i for i, line in enumerate(lines) if line.startswith('stand-in:')]
+    assert len(announced) == 5 and all(a < r for a, r in zip(announced[1:], ran)), lines
+
+
+def test_bootstrap_shows_pips_progress(bootstrap_with_a_stand_in_python):
+    pip = [line for line in bootstrap_with_a_stand_in_python if line.startswith('stand-in: -m pip')]
+    assert pip and not [line for line in pip if '--quiet' in line or ' -q ' in line]
+
+
+def test_bootstrap_leaves_out_what_is_there_already(bootstrap_with_a_stand_in_python):
+    assert not [line for line in bootstrap_with_a_stand_in_python if line.startswith('Requirement already')]
+
+
 def test_ci_runs_the_readme_test_command():
     ci = (REPO / '.ci' / 'run').read_text()
     assert 'scripts/bootstrap' in ci

@@ -201,3 +201,42 @@ def test_a_full_disk_during_a_plot_is_status_1_and_leaves_no_half_plot(small_dis
     assert result.returncode == 1, result.stdout + result.stderr
     assert 'No space left' in result.stderr
     assert not (small_disk / 'run.png').exists()
+
+
+def fill(disk) -> None:
+    """Fill the small disk to its last byte."""
+    with (disk / 'filler').open('wb') as handle:
+        try:
+            while True:
+                handle.write(b'\0' * 65536)
+                handle.flush()
+        except OSError:
+            pass
+
+
+def test_a_sweep_that_finds_the_disk_full_leaves_nothing_to_block_the_next(tmp_path, small_disk):
+    from helpers import SHORT, config_file, sled
+    fill(small_disk)
+    out = small_disk / 's.csv'
+    sweep = ['sweep', '--config', config_file(tmp_path, SHORT), '--model', 'lateral', '--set',
+             'slipper.play_inner=1e-4,2e-4', '--workers', '1', '--out', out]
+    full = sled(*sweep)
+    assert full.returncode == 1, full.stderr
+    assert 'No space left' in full.stderr
+    assert sorted(p.name for p in small_disk.iterdir()) == ['filler']
+    (small_disk / 'filler').unlink()
+    again = sled(*sweep)
+    assert again.returncode == 0, again.stderr
+
+
+def test_an_identification_whose_plot_finds_the_disk_full_still_prints_its_estimates(tmp_path, small_disk):
+    from helpers import SHORT, config_file, sled
+    from sled_ros import api
+    config = config_file(tmp_path, SHORT)
+    api.run(config, tmp_path / 'run', rate_hz=200.0)
+    fill(small_disk)
+    fit = sled('identify', tmp_path / 'run', '--config', config, '--fit', 'slipper.front.stiffness',
+               '--rail-from-seed', '--workers', '1', '--plot', small_disk / 'fit.png')
+    assert fit.returncode == 1, fit.stderr
+    assert fit.stdout.splitlines()[1].startswith('slipper.front.stiffness'), fit.stdout
+    assert 'No space left' in fit.stderr

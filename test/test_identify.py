@@ -229,17 +229,30 @@ def one_parameter(windy_bag, tmp_path_factory):
     calls = []
     result = api.identify(bag, nominal, fit=['slipper.front.stiffness'], workers=1,
                           plot=tmp_path_factory.mktemp('plot') / 'identified.png',
-                          progress=lambda d, t: calls.append((d, t)))
+                          progress=lambda *call: calls.append(call))
     return result, calls
 
 
-def test_progress_ends_with_every_fit_done(one_parameter):
-    done, total = one_parameter[1][-1]
+def test_progress_ends_with_every_fit_of_its_round_done(one_parameter):
+    done, total, _, _ = one_parameter[1][-1]
     assert done == total
 
 
-def test_progress_counts_the_fits_taken_on_after_the_starts(one_parameter):
-    assert one_parameter[1][-1][1] > 3
+def test_progress_names_the_rounds_in_order_from_the_first(one_parameter):
+    rounds = [number for _, _, number, _ in one_parameter[1]]
+    assert rounds[0] == 1 and rounds == sorted(rounds)
+
+
+def test_a_rounds_total_is_known_from_its_first_report_on(one_parameter):
+    """No total that grows once reached (10/14, 14/14, 15/18): each round's stays."""
+    totals = {}
+    for _, total, number, _ in one_parameter[1]:
+        totals.setdefault(number, set()).add(total)
+    assert all(len(seen) == 1 for seen in totals.values()), totals
+
+
+def test_the_first_round_is_the_starts(one_parameter):
+    assert {total for _, total, number, _ in one_parameter[1] if number == 1} == {3}
 
 
 def test_the_plot_is_a_png(one_parameter):

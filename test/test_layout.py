@@ -9,9 +9,9 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['model', 'telemetry', 'bag', 'analysis', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
+ROOMS = ['interrupt', 'model', 'telemetry', 'bag', 'analysis', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
-NO_ROS = {'model', 'telemetry', 'bag', 'analysis', 'sweep', 'ensemble', 'identify', 'api'}
+NO_ROS = {'interrupt', 'model', 'telemetry', 'bag', 'analysis', 'sweep', 'ensemble', 'identify', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
 
 
@@ -75,3 +75,10 @@ def test_the_command_line_parser_loads_no_numerics():
             'print(sorted(m for m in ("numpy", "scipy", "rclpy", "matplotlib", "numba") if m in sys.modules))')
     loaded = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True, timeout=60, check=True)
     assert loaded.stdout.strip() == '[]'
+
+
+def test_the_identification_has_a_room_for_each_of_its_jobs():
+    """The window model, the starts, the intervals, the rails, the result and the plot's data
+    each in a module of their own, none holding another's (issue 33, item 22)."""
+    rooms = {p.stem for p in (PACKAGE / 'identify').glob('*.py')}
+    assert rooms == {'__init__', 'windows', 'starts', 'intervals', 'rails', 'result', 'plot_data'}

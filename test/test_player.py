@@ -306,3 +306,24 @@ def test_with_loop_it_plays_the_bag_again(ros):
     ros.stop(player)
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in messages]
     assert stamps[87] == stamps[0]
+
+
+def test_the_read_ahead_gives_its_first_message_before_the_bag_is_read_whole():
+    """A start or a seek waits for the first few MB, not the whole buffer: here the source
+    stands still after 8 MB and the first message must still come."""
+    from threading import Event, Thread
+
+    from sled_ros.bag.playback import ReadAhead
+    stand_still = Event()
+
+    def source():
+        for k in range(8):
+            yield '/sled/odom', k, bytes(2**20)
+        stand_still.wait()
+
+    got = []
+    reader = Thread(target=lambda: got.append(next(iter(ReadAhead(source())))), daemon=True)
+    reader.start()
+    reader.join(timeout=30)
+    stand_still.set()
+    assert got and got[0][1] == 0

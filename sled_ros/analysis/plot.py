@@ -3,7 +3,6 @@ a shock response spectrum and of an identification."""
 
 from __future__ import annotations
 
-import errno
 import warnings
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -16,16 +15,19 @@ import numpy as np  # noqa: E402
 from matplotlib.ticker import LogFormatter  # noqa: E402
 
 from ..model.profile import PHASE_NAMES  # noqa: E402
-from ..model.units import ConfigError  # noqa: E402
+from ..model.units import MACHINE_ERRORS, ConfigError  # noqa: E402
 from .report import phases_from_accel  # noqa: E402
 from .spectrum import spectrogram  # noqa: E402
 
 PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
 
 
-# errors of the machine rather than of the path given: a full disk, a quota, an I/O error, a
-# read-only file system
-MACHINE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS}
+
+
+def check_folder(path: str | Path) -> None:
+    """ConfigError unless the plot's folder exists (checked before long work, and at the write)."""
+    if not Path(path).parent.is_dir():
+        raise ConfigError(f'{path}: no folder {Path(path).parent} to write the plot into')
 
 
 def save(fig, path: str | Path) -> Path:
@@ -40,8 +42,7 @@ def save(fig, path: str | Path) -> Path:
                 axis.set_major_formatter(LogFormatter())
     existed = path.exists()
     try:
-        if not path.parent.is_dir():
-            raise ConfigError(f'{path}: no folder {path.parent} to write the plot into')
+        check_folder(path)
         # zlib level 1: 0.1 s less a run's plot than the default 6, for a file 8 % larger
         fig.savefig(path, dpi=110, pil_kwargs={'compress_level': 1})
     except OSError as exc:

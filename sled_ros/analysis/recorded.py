@@ -17,8 +17,8 @@ from ..model import frames
 from ..model.parameters import ConfigError, defaults, from_parameter_yaml
 from ..telemetry import completeness
 from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps, recorded_axes
-from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, ODOM, SIMULATOR, SLIPPERS,
-                                imu_topic, is_imu_topic, station_of)
+from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, INTERRUPTED_KEY, ODOM,
+                                SIMULATOR, SLIPPERS, imu_topic, is_imu_topic, station_of)
 from .summary import sample_rate
 
 
@@ -123,6 +123,9 @@ def read_run(path: str | Path) -> RecordedRun:
         except ConfigError:
             pass
     if not len(raws[SLIPPERS]):
+        if INTERRUPTED_KEY in bag.custom_data:
+            raise BagError(f'{bag.path}: no /sled/slippers messages: '
+                           f'{completeness.describe_interruption(json.loads(bag.custom_data[INTERRUPTED_KEY]))}')
         raise BagError(f'{bag.path}: no /sled/slippers messages: not a sled_ros run')
     decoder = TelemetryDecoder()
     decoded = {topic: decoder.decode(topic, raws[topic]) for topic in (SLIPPERS, ODOM, ACCEL) if len(raws[topic])}

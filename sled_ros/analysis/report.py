@@ -6,7 +6,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..model.profile import COAST_THRESHOLD, PHASE_NAMES, thrust_surplus
+import json
+
+from ..model.profile import COAST_THRESHOLD, PHASE_NAMES, VelocityProfile, thrust_surplus
+from ..telemetry.completeness import describe_interruption
+from ..telemetry.topics import INTERRUPTED_KEY
 from .linear import lateral_analysis
 from .modal import vertical_modes
 from .srs import octave_frequencies, shock_response_spectrum
@@ -38,6 +42,8 @@ def analyze(run) -> dict[str, Any]:
               'configurations': len(run.configs), 'channels': summarize(tel, run.rate_hz),
               'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {},
               'missing': {topic: entry['missing'] for topic, entry in run.gaps.items() if entry['missing']}}
+    if INTERRUPTED_KEY in run.custom_data:  # the recording ended before the run: say how far it goes
+        report['interrupted'] = {**json.loads(run.custom_data[INTERRUPTED_KEY]), 'run_s': _run_length(cfg)}
     if 'u' in tel:
         for code, name in enumerate(PHASE_NAMES[:3]):
             mask = phase == code
@@ -51,6 +57,14 @@ def analyze(run) -> dict[str, Any]:
     report['stations'] = {name: station_spectra(t, accel, axes=axes) for name, (t, accel) in run.stations.items()
                           if len(t) > 2}
     return report
+
+
+def _run_length(cfg: Mapping) -> float | None:
+    """The configured run's length [s] (None: its profile file is not on this machine)."""
+    try:
+        return VelocityProfile.from_config(cfg).duration
+    except (OSError, ValueError):
+        return None
 
 
 AXES_OF = {'lateral': ('lateral',), 'vertical': ('vertical',), 'both': ('lateral', 'vertical')}  # a model's motion
@@ -101,7 +115,11 @@ def format_missing(missing: Mapping[str, int], samples: int) -> list[str]:
 def format_report(report: Mapping[str, Any]) -> str:
     lines = [f'{report["bag"]}: {report["samples"]} samples, {report["duration_s"]:.2f} s at {report["rate_hz"]:g} Hz, '
              f'model {report["model"]}' + ('' if report['complete'] else ' (cut short: read as far as it goes)'),
-             *format_missing(report.get('missing', {}), report['samples']), 'overall', format_channels(report['channels'])]
+             *format_missing(report.get('missing', {}), report['samples'])]
+    if 'interrupted' in report:
+        lines.append(describe_interruption(report['interrupted'], report['interrupted']['run_s'])
+                     + '; every figure below is of that part')
+    lines += ['overall', format_channels(report['channels'])]
     for phase, channels in report['phases'].items():
         lines += [f'{phase}: dominant frequency [Hz] per channel',
                   '  ' + ', '.join(f'{name} {stats["dominant_hz"]:.2f}' if stats['peak'] else f'{name} none'

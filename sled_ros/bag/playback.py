@@ -1,8 +1,8 @@
 """What a player publishes, in what order and at what bag time: `Playback` over a Bag (no ROS).
 
 Bag time is a message's log time, and messages play in its order, as rosbag2 plays them (a
-bag of `sled run` stores each topic in blocks of 5 s: they are merged through a reorder
-window of REORDER_BYTES); offsets (the start, a seek) are seconds from the bag's first
+bag of `sled run` stores each topic in blocks of 5 s: Bag.time_ordered merges them, exactly
+by the chunk indexes of a complete mcap file, else through a window of REORDER_BYTES); offsets (the start, a seek) are seconds from the bag's first
 message, as rosbag2's `--start-offset`. The player node (sled_ros/nodes/player.py)
 paces and publishes what this yields.
 """
@@ -10,7 +10,6 @@ paces and publishes what this yields.
 from __future__ import annotations
 
 import collections
-import heapq
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +32,8 @@ ALL = ('*',)  # the topics played by default
 MAX_RATE = 1000.0  # bag seconds per wall second, at most
 MAX_SUBSCRIBERS = 100  # the most subscribing nodes a player waits for
 READ_AHEAD_BYTES = 64 * 2**20  # messages read ahead of the playback (a 1-kHz reference run whole)
-REORDER_BYTES = 32 * 2**20  # messages held to put them in log-time order (sled run's 5-s blocks at 1 kHz: 10 MB)
+FIRST_FILL_BYTES = 4 * 2**20  # read before the first message is played (2 s of a 1-kHz run's topics)
+REORDER_BYTES = 32 * 2**20  # messages held to order a bag without chunk indexes (sled run's 5-s blocks at 1 kHz: 10 MB)
 
 
 class Playback:
@@ -93,62 +93,39 @@ class Playback:
 
     def messages(self, offset_s: float | None = None) -> Iterator[tuple[str, int, bytes]]:
         """(topic, log time [ns], serialized message) from `offset_s` (default: the start) in
-        recording order; first the latched topics' last messages logged before it, at its time."""
+        log-time order; first the latched topics' last messages logged before it, at its time."""
         begin = self.time_ns(self.start_s if offset_s is None else offset_s)
         latched = {name for name, t in self.topics.items() if t.qos.transient_local}
         held: dict[str, tuple[str, int, bytes]] = {}
         started = False
-        for topic, t, raw in self._time_ordered(self.bag.messages(self.topics)):
+        ordered = self.bag.time_ordered(self.topics, since_ns=begin, keep=latched, window=REORDER_BYTES)
+        try:
+            for topic, t, raw in ordered:
+                if not started:
+                    if t < begin:
+                        held[topic] = (topic, begin, raw)  # (only latched topics come before `begin`)
+                        continue
+                    started = True
+                    yield from held.values()
+                yield topic, t, raw
             if not started:
-                if t < begin:
-                    if topic in latched:
-                        held[topic] = (topic, begin, raw)
-                    continue
-                started = True
                 yield from held.values()
-            yield topic, t, raw
-        if not started:
-            yield from held.values()
-
-
-    def _time_ordered(self, messages: Iterable[tuple[str, int, bytes]], window: int = REORDER_BYTES):
-        """`messages` in log-time order (recording order among equal times), through a window
-        of `window` bytes; a message that comes after the window has moved past its time plays
-        at once, counted in `out_of_order`."""
-        heap: list = []
-        held = seq = 0
-        last = None
-
-        def earliest():
-            nonlocal held, last
-            t, _, topic, raw = heapq.heappop(heap)
-            held -= len(raw)
-            if last is not None and t < last:
-                self.out_of_order += 1
-            else:
-                last = t
-            return topic, t, raw
-
-        self.out_of_order = 0
-        for topic, t, raw in messages:
-            heapq.heappush(heap, (t, seq, topic, raw))
-            seq, held = seq + 1, held + len(raw)
-            while held > window:
-                yield earliest()
-        while heap:
-            yield earliest()
+        finally:
+            self.out_of_order = self.bag.out_of_order
 
 
 class ReadAhead:
     """Messages read by a thread of their own into a buffer of at most `max_bytes`, so that a
-    paced player never waits while the storage parses a chunk (tens of milliseconds each). A
-    bag smaller than the buffer is read whole before the first message is taken.
+    paced player never waits while the storage parses a chunk (tens of milliseconds each). The
+    first message is taken once `first_bytes` are read (or the whole bag, if smaller): a start
+    or a seek does not wait for the whole buffer, and the thread stays ahead from there.
 
         with ReadAhead(playback.messages()) as messages:
             for topic, log_time_ns, raw in messages: ...
     """
 
-    def __init__(self, messages: Iterable[tuple[str, int, bytes]], max_bytes: int = READ_AHEAD_BYTES):
+    def __init__(self, messages: Iterable[tuple[str, int, bytes]], max_bytes: int = READ_AHEAD_BYTES,
+                 first_bytes: int = FIRST_FILL_BYTES):
         self._source, self._max = messages, max_bytes
         self._buffer: collections.deque = collections.deque()
         self._bytes = 0
@@ -157,8 +134,8 @@ class ReadAhead:
         self._cond = threading.Condition()
         self._thread = threading.Thread(target=self._fill, name='sled_read_ahead', daemon=True)
         self._thread.start()
-        with self._cond:  # the first fill: the whole bag, or a full buffer
-            self._cond.wait_for(lambda: self._done or self._bytes >= self._max)
+        with self._cond:  # the first fill
+            self._cond.wait_for(lambda: self._done or self._bytes >= min(first_bytes, self._max))
 
     def _fill(self) -> None:
         try:

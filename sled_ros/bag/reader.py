@@ -3,13 +3,14 @@ own (it reads a killed file as far as it is whole, and a complete file's topics 
 summary) and on sqlite3.
 
 The walker reads the MCAP records it needs (https://mcap.dev/spec: Schema, Channel, Message,
-Chunk, Statistics, Footer) with struct and skips the rest; the `mcap` library's stream reader,
+Chunk, Chunk Index, Statistics, Footer) with struct and skips the rest; the `mcap` library's stream reader,
 a Python object per record, took about 2 s for the 1.6-MB reference bag, most of
 `sled analyze` (docs/performance.md).
 """
 
 from __future__ import annotations
 
+import heapq
 import re
 import sqlite3
 import struct
@@ -24,7 +25,8 @@ from ..telemetry.qos import TopicQos
 from .errors import BagError
 
 MAGIC = b'\x89MCAP0\r\n'
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_STATISTICS = 2, 3, 4, 5, 6, 7, 11
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS = (
+    2, 3, 4, 5, 6, 7, 8, 11)
 RECORD = struct.Struct('<BQ')  # opcode, content length
 HEAD = struct.Struct('<BQHIQ')  # a message record's opcode, length, channel id, sequence, log time
 MESSAGE_DATA = 22  # where a message's data starts in its content (after the publish time)
@@ -99,6 +101,64 @@ class Bag:
         """(topic, log time [ns], serialized message) in recording order."""
         return self._scan(None if topics is None else set(topics), with_data=True)
 
+    def time_ordered(self, topics: Iterable[str], since_ns: int | None = None, keep: Iterable[str] = (),
+                     window: int = 32 * 2**20) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time [ns], serialized message) in log-time order (recording order among
+        equal times): those from `since_ns` on, and of the `keep` topics those before it too
+        (a latched topic's last message before a seek).
+
+        In complete mcap files the chunk indexes say the earliest time still to come, so a
+        message goes out as soon as nothing can come before it, and a chunk wholly before
+        `since_ns` without a `keep` topic is not decompressed: a seek costs the chunks from
+        there on. Otherwise messages are put in order through a window of `window` bytes; one
+        that comes after the window has moved past its time goes out at once, counted in
+        `out_of_order`."""
+        wanted, keep = set(topics), set(keep)
+        self.out_of_order = 0
+        marked = all(f.suffix == '.mcap' and self._file_summary(f) and self._file_summary(f)[4] for f in self.files)
+        if not marked:
+            source = ((t, m, r) for t, m, r in self._scan(wanted, True) if since_ns is None or m >= since_ns
+                      or t in keep)
+            yield from self._windowed(source, window)
+            return
+        heap: list = []
+        seq = 0
+        later = _earliest_after([self._file_summary(f)[4] for f in self.files])
+        for index, file in enumerate(self.files):
+            for topic, t, raw in self._mcap_messages(file, wanted, True, since_ns=since_ns, keep=keep,
+                                                     marks=later[index]):
+                if topic is None:  # a chunk done: nothing earlier than t is still to come
+                    while heap and heap[0][0] < t:
+                        yield _popped(heap)
+                elif since_ns is None or t >= since_ns or topic in keep:
+                    heapq.heappush(heap, (t, seq, topic, raw))
+                    seq += 1
+        while heap:
+            yield _popped(heap)
+
+    def _windowed(self, messages, window: int):
+        heap: list = []
+        held = seq = 0
+        last = None
+
+        def earliest():
+            nonlocal held, last
+            t, _, topic, raw = heapq.heappop(heap)
+            held -= len(raw)
+            if last is not None and t < last:
+                self.out_of_order += 1
+            else:
+                last = t
+            return topic, t, raw
+
+        for topic, t, raw in messages:
+            heapq.heappush(heap, (t, seq, topic, raw))
+            seq, held = seq + 1, held + len(raw)
+            while held > window:
+                yield earliest()
+        while heap:
+            yield earliest()
+
     def arrays(self, topics: Iterable[str]) -> dict[str, tuple[np.ndarray, np.ndarray | list[bytes]]]:
         """{topic: (log times [ns], messages)} of each topic that has messages, in recording
         order: the messages an (n, size) uint8 array where all have one size (the telemetry's),
@@ -143,14 +203,19 @@ class Bag:
             else:
                 yield from self._mcap_messages(file, wanted, with_data)
 
-    def _mcap_messages(self, file: Path, wanted, with_data: bool, blocks: bool = False):
+    def _mcap_messages(self, file: Path, wanted, with_data: bool, blocks: bool = False, since_ns: int | None = None,
+                       keep=frozenset(), marks: dict[int, int] | None = None):
         """The messages of an mcap file up to its first incomplete record (a killed writer);
         with `blocks` (a complete file only), (topic, log times, messages) a chunk and topic.
 
         In a complete file (its summary read first) each chunk is read through the message
         indexes that follow it: a chunk without a wanted channel is not even decompressed, and
         the wanted messages are cut out by their offsets. A file cut short is walked record by
-        record: its last indexes may be missing."""
+        record: its last indexes may be missing.
+
+        With `since_ns`, a complete file's chunk whose messages are all before it gives only
+        its `keep` topics' messages (none: not decompressed). With `marks` ({chunk offset: the
+        earliest log time of any later chunk}), (None, that time, None) follows each chunk."""
         summary = self._file_summary(file)
         channels: dict[int, str] = summary[0] if summary else {}
         schemas: dict[int, str] = {}
@@ -175,11 +240,17 @@ class Bag:
                         pending[1].append(content)
                         continue
                     if pending is not None:
+                        chunk, indexes, chunk_at = pending
+                        chunk_wanted = wanted
+                        if since_ns is not None and U64.unpack_from(chunk, 8)[0] < since_ns:  # its last message
+                            chunk_wanted = keep if wanted is None else wanted & keep
                         take = self._indexed_blocks if blocks else self._indexed
-                        yield from take(file, *pending, channels, wanted, with_data)
+                        yield from take(file, chunk, indexes, channels, chunk_wanted, with_data)
+                        if marks is not None:
+                            yield None, marks.get(chunk_at, 0), None
                         pending = None
                     if op == OP_CHUNK and summary:
-                        pending = (content, [])
+                        pending = (content, [], at - RECORD.size - length)
                     elif op == OP_CHUNK:
                         yield from self._records(self._chunk_records(file, content), channels, schemas, wanted,
                                                  with_data)
@@ -306,7 +377,7 @@ class Bag:
             summary = self._file_summary(file)
             if summary is None:
                 return None
-            channels, per_channel, start, end = summary
+            channels, per_channel, start, end, _ = summary
             for channel, count in per_channel.items():
                 if channel in channels:
                     counts[channels[channel]] = counts.get(channels[channel], 0) + count
@@ -315,15 +386,16 @@ class Bag:
                 last = end if last is None else max(last, end)
         return counts, first or 0, last or 0
 
-    def _file_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int] | None:
-        """(channel id -> topic, channel id -> messages, first and last log time) from the
-        summary section of a complete mcap file (its Schema, Channel and Statistics records);
-        None for a file without one (cut short, or written without statistics)."""
+    def _file_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int, list] | None:
+        """(channel id -> topic, channel id -> messages, first and last log time, sorted
+        (chunk offset, its first log time)) from the summary section of a complete mcap file
+        (its Schema, Channel, Statistics and Chunk Index records); None for a file without one
+        (cut short, or written without statistics)."""
         if file not in self._summaries:
             self._summaries[file] = self._read_summary(file)
         return self._summaries[file]
 
-    def _read_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int] | None:
+    def _read_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int, list] | None:
         tail_size = len(MAGIC) + 20 + RECORD.size  # the footer: summary start, summary offset start, crc
         with file.open('rb') as f:
             size = f.seek(0, 2)
@@ -341,6 +413,7 @@ class Bag:
         channels: dict[int, str] = {}
         schemas: dict[int, str] = {}
         statistics = None
+        chunks = []  # (chunk record offset, its first log time) from the Chunk Index records
         off = 0
         while off + RECORD.size <= len(buf):
             op, length = RECORD.unpack_from(buf, off)
@@ -351,12 +424,15 @@ class Bag:
                 self._channel(buf, body, channels, schemas)
             elif op == OP_STATISTICS:
                 statistics = body
+            elif op == OP_CHUNK_INDEX:
+                first, _, at = struct.unpack_from('<QQQ', buf, body)
+                chunks.append((at, first))
         if statistics is None:
             return None
         start, end = struct.unpack_from('<QQ', buf, statistics + 26)  # after the counts of everything
         size, = U32.unpack_from(buf, statistics + 42)
         per_channel = dict(struct.unpack_from('<HQ', buf, at) for at in range(statistics + 46, statistics + 46 + size, 10))
-        return channels, per_channel, start, end
+        return channels, per_channel, start, end, sorted(chunks)
 
     def _sqlite_messages(self, file: Path, wanted, with_data: bool):
         try:
@@ -377,6 +453,24 @@ class Bag:
             self.cut_at = f'{file}: unreadable from there on ({exc})'
         finally:
             conn.close()
+
+def _earliest_after(files: list[list[tuple[int, int]]]) -> list[dict[int, int]]:
+    """Per file, {chunk offset: the earliest first log time of the chunks after it}, over this
+    file's later chunks and every later file's (2**64 after the last)."""
+    out, earliest = [], 2**64
+    for chunks in reversed(files):
+        marks = {}
+        for at, first in reversed(chunks):
+            marks[at] = earliest
+            earliest = min(earliest, first)
+        out.append(marks)
+    return out[::-1]
+
+
+def _popped(heap: list) -> tuple[str, int, bytes]:
+    t, _, topic, raw = heapq.heappop(heap)
+    return topic, t, raw
+
 
 def _record_lengths(raw: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """The content length of the record at each offset of a chunk's records (its uint64 after

@@ -396,6 +396,8 @@ class RecorderNode(wiring.SledNode):
 
     def _close_bag(self, why: str) -> None:
         bag = self._bag
+        if bag is not None and self._end_stamp is None:  # the run goes on (or its end was never heard)
+            self._mark_interrupted(bag, why)
         self._done_run, self._run_id, self._ended_at, self._end_stamp = self._run_id, None, None, None
         self._done_last_stamp, self._last_stamp = self._last_stamp, {}
         complete, end_t_s, self._complete, self._end_t_s = self._complete, self._end_t_s, None, None
@@ -418,6 +420,12 @@ class RecorderNode(wiring.SledNode):
             (run_id, t, rate_hz), self._next_run = self._next_run, None
             self._open_bag(run_id, t, rate_hz)
 
+    def _mark_interrupted(self, bag, why: str) -> None:
+        """The bag ends before its run: say so in its metadata, with its last sample's time."""
+        last = max(self._last_stamp.values(), default=None)
+        bag.set_custom_data(topics.INTERRUPTED_KEY, completeness.interruption(
+            f'the recorder: {why}', None if last is None else last / 1e9))
+
     def _fail(self, reason: str) -> None:
         """A write failed (a full disk, say): report it, keep what is on disk, stop recording."""
         self.error = reason
@@ -425,6 +433,7 @@ class RecorderNode(wiring.SledNode):
         bag, self._bag = self._bag, None
         self.get_logger().error(f'recording stopped: {reason}')
         if bag is not None:
+            self._mark_interrupted(bag, reason)
             try:
                 bag.close()
             except BagError as exc:

@@ -1,13 +1,18 @@
 """Which samples of a run a recording holds: each sample topic's stamps checked against the run's
-stamp grid (sample k at k / rate_hz, from 0), the missing ones counted and located (no rclpy).
+stamp grid (sample k at k / rate_hz, from 0), the missing ones counted and located, and whether
+the recording ended before its run did (no rclpy).
 
 One check for every reader: the recorder as messages come, `sled bag info` and `sled analyze`
 over a bag's stamps. /clock is not checked: it is best effort by design (docs/interface.md).
+A recording that ends before its run (Ctrl-C, SIGTERM, a full disk) is complete as a bag and
+says so in its metadata (topics.INTERRUPTED_KEY), or readers would take it for the whole run.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import json
 
 import numpy as np
 
@@ -145,3 +150,18 @@ def describe(report: dict) -> list[str]:
             lines.append(f'{entry["missing"]} samples missing on {topic} ({len(entry["gaps"])}'
                          f'{"+" if len(entry["gaps"]) >= MAX_GAPS else ""} gaps: {where}{f", {more} more" if more > 0 else ""})')
     return lines
+
+
+def interruption(why: str, last_t_s: float | None) -> str:
+    """The INTERRUPTED_KEY entry: why the recording ended before the run, and the run time of
+    its last sample [s] (None: no sample)."""
+    return json.dumps({'why': why, 'last_t_s': last_t_s})
+
+
+def describe_interruption(entry: dict, run_s: float | None = None) -> str:
+    """'interrupted: the recording ends at 10.00 s of a 27.43-s run (why)'; run_s: the run's
+    planned length [s], where the reader knows it."""
+    last = entry.get('last_t_s')
+    at = 'before its first sample' if last is None else f'at {last:.2f} s'
+    of = f' of a {run_s:.2f}-s run' if run_s else ' of the run'
+    return f'interrupted: the recording ends {at}{of} ({entry.get("why", "no reason recorded")})'

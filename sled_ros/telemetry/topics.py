@@ -28,6 +28,7 @@ FRAMES_KEY, FRAMES_BODY = 'frames', 'rep103'
 # keys of a bag's custom_data (rosbag2 metadata), each a JSON object
 PREDICTABILITY_KEY, ENSEMBLE_KEY = 'sled_ros.predictability', 'sled_ros.ensemble'
 GAPS_KEY = 'sled_ros.gaps'  # the samples a recorder did not get, per topic
+INTERRUPTED_KEY = 'sled_ros.interrupted'  # the recording ended before its run (completeness.interruption)
 
 
 def timestamp() -> str:

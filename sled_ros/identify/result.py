@@ -1,0 +1,117 @@
+"""The result of an identification: estimates with their intervals, the fit's NRMSE and the
+warnings where the data do not constrain a parameter (no ROS)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..model.parameters import spec_of
+from .intervals import CHI2_95, MAX_LOG_REACH, Z95, intervals_at
+from .rails import straight
+
+NOISE_EXCESS = 4.0  # a fit whose residual variance passes the noise's by this factor is suspect
+LOOSE = 0.5  # a 95 % interval wider than this fraction of the estimate: not constrained
+
+
+@dataclass
+class Estimate:
+    name: str
+    value: float
+    ci95: tuple[float, float]
+    nominal: float
+    unit: str
+
+
+# A fit whose residual's RMS is more than this fraction of the measured signal's does not explain
+# the record (a good one leaves a few percent or less: docs/identification.md): no estimates.
+NRMSE_LIMIT = 0.5
+
+
+@dataclass
+class Identification:
+    parameters: dict[str, Estimate]
+    nrmse: float  # RMS residual / RMS measured signal, over the fitted windows
+    seconds: float
+    evaluations: int  # model evaluations (every window once), all starts together
+    warnings: list[str] = field(default_factory=list)
+    windows: list[float] = field(default_factory=list)  # the fitted windows' start times [s]
+    fitted: dict = field(default_factory=dict, repr=False)  # the problem and the best fit, for plot_data
+
+    @property
+    def explains(self) -> bool:
+        """The fit explains the record (NRMSE at most NRMSE_LIMIT): its values are estimates."""
+        return self.nrmse <= NRMSE_LIMIT
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON of `sled identify --json`."""
+        return {'parameters': {name: {'value': e.value, 'ci95': list(e.ci95), 'nominal': e.nominal, 'unit': e.unit}
+                               for name, e in self.parameters.items()},
+                'fit': {'nrmse': self.nrmse, 'nrmse_limit': NRMSE_LIMIT, 'explains': self.explains,
+                        'seconds': self.seconds, 'evaluations': self.evaluations, 'windows_s': self.windows},
+                'warnings': list(self.warnings)}
+
+
+def result_of(problem, best, fits, variance, profiled, seconds) -> Identification:
+    """Estimates from the best fit; each 95 % interval spans the interval (sd_along) of every
+    optimum the data cannot tell from the best (its cost within the chi-square 95 % point of
+    the best's, in units of the residual variance), so that two explanations of the data
+    equally good (the two plays on straight rails) both lie inside it; or, for the unknowns in
+    `profiled` ({index: (low, high) theta}), is their profile-likelihood interval."""
+    fit, cfg = problem['fit'], problem['cfg']
+    p = len(fit)
+    residual = best['residual']
+    threshold = 0.5 * CHI2_95.get(p, p + 2 * math.sqrt(2 * p)) * variance  # in cost (half the sum of squares)
+    plausible = [f for f in fits if f['cost'] <= best['cost'] + threshold]
+    nominal = np.array([cfg[name] for name in fit])
+    value = nominal * np.exp(best['x'][:p])
+    low, high = np.full(p, np.inf), np.full(p, -np.inf)
+    for f in plausible:
+        theta, sd = intervals_at(f, variance, len(problem['starts']))
+        reach = np.minimum(Z95 * sd[:p], MAX_LOG_REACH)  # an unconstrained parameter: a finite, very wide interval
+        low = np.minimum(low, nominal * np.exp(theta[:p] - reach))
+        high = np.maximum(high, nominal * np.exp(theta[:p] + reach))
+    for k, (lo, hi) in profiled.items():
+        low[k], high[k] = nominal[k] * np.exp(lo), nominal[k] * np.exp(hi)
+    plays_trade = straight(cfg) and {'slipper.play_inner', 'slipper.play_outer'} <= set(fit)
+    if plays_trade:
+        # on straight rails (the model's, so on rails not known too) a beam's two slippers see one
+        # displacement, and the plays exchanged explain the run as well: only the yaw's (D/2) sin psi
+        # terms tell them apart, far below the noise, or on unknown rails the rails' spread, which
+        # the run's own realisation may tell the other way. Each play's interval spans both plays'.
+        i, o = fit.index('slipper.play_inner'), fit.index('slipper.play_outer')
+        low[i] = low[o] = min(low[i], low[o])
+        high[i] = high[o] = max(high[i], high[o])
+    warnings = []
+    estimates = {}
+    for i, name in enumerate(fit):
+        estimates[name] = Estimate(name, float(value[i]), (float(low[i]), float(high[i])), float(nominal[i]),
+                                   spec_of(name).unit)
+        if best['contacts'].get(name, 1) == 0:
+            warnings.append(f'{name}: no slipper closes this gap in the fitted windows: the data do not constrain it')
+        elif not high[i] - low[i] < LOOSE * value[i]:
+            warnings.append(f'{name}: the data constrain it poorly (95 % interval {low[i]:.4g} to {high[i]:.4g})')
+    if plays_trade:
+        warnings.append('on straight rails, or rails not known, a beam\'s two slippers move together, so the inner '
+                        'and the outer play may trade places: each play\'s interval spans both plays\'')
+    elif len(plausible) > 1 and any(not np.allclose(f['x'][:p], best['x'][:p], rtol=0, atol=0.01) for f in plausible):
+        warnings.append(f'{len(plausible)} fits, from different starts, explain the data equally well: each '
+                        'interval spans them')
+    if problem['unknown_rail']:
+        warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
+                        'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
+                        'as a disturbance; a survey of the rails (rail.file) would pin the plays down')
+    if problem.get('nonfinite'):
+        warnings.append(f'{problem["nonfinite"]}: left out of the fit with the windows that hold them')
+    excess = float(np.mean(residual**2)) / problem['noise_variance']
+    if excess > NOISE_EXCESS:
+        warnings.append(f'the fit leaves {excess:.1f} times the noise\'s variance: a '
+                        'local optimum, or a model that does not match this run (another rail?); the estimates may '
+                        'be off by more than their intervals')
+    signal = problem['measured'][np.concatenate([np.arange(k, k + problem['length']) for k in problem['starts']])]
+    nrmse = float(np.sqrt(np.mean(residual**2)) / np.sqrt(np.mean(signal**2)))
+    return Identification(estimates, nrmse, seconds, sum(f['evaluations'] for f in fits), warnings,
+                          [k / problem['rate_hz'] for k in problem['starts']], {'problem': problem, 'best': best})
