@@ -232,6 +232,9 @@ class _LocalPool:
         """End now (an interruption, an error): the running tasks' workers are killed, not
         waited for (a batch may take seconds)."""
         processes = list((getattr(self._pool, '_processes', None) or {}).values())
+        call_queue = getattr(self._pool, '_call_queue', None)
+        if call_queue is not None:  # its feeder thread may be stuck writing a task to a killed worker's pipe
+            call_queue.cancel_join_thread()
         for process in processes:
             process.kill()
         try:

@@ -198,3 +198,20 @@ def test_sigterm_ends_a_player(start):
     assert play.end() == 143, play.err
     assert play.processes() == []
     assert 'interrupted (SIGTERM)' in play.err
+
+
+def test_a_player_whose_stderr_is_a_log_prints_a_progress_line_every_few_seconds(start):
+    play = start('play', REFERENCE_BAG)  # stderr a pipe, not a terminal
+    wait_for(lambda: sum('s playing' in line for line in play.stderr) >= 2 or play.proc.poll() is not None, 60,
+             'two progress lines')
+    play.signal(signal.SIGINT)
+    play.end()
+    assert sum('s playing' in line for line in play.stderr) >= 2, play.err
+
+
+def test_a_player_that_waits_for_nobody_does_not_say_it_waits(start):
+    play = start('play', REFERENCE_BAG)
+    wait_for(lambda: 's playing' in play.err or play.proc.poll() is not None, 60, 'a progress line')
+    play.signal(signal.SIGINT)
+    play.end()
+    assert 'waiting for 0' not in play.err

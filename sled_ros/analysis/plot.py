@@ -12,7 +12,7 @@ import matplotlib
 matplotlib.use('Agg')  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.ticker import LogFormatter  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from ..model.profile import PHASE_NAMES  # noqa: E402
 from ..model.units import MACHINE_ERRORS, ConfigError  # noqa: E402
@@ -30,16 +30,31 @@ def check_folder(path: str | Path) -> None:
         raise ConfigError(f'{path}: no folder {Path(path).parent} to write the plot into')
 
 
+def _plain_log_labels(axis) -> None:
+    """A log axis labelled in one style, plain numbers: each decade (1, 10, 100), and on an axis
+    of under two decades also 2 and 5 of each (2, 5, 20, 50), never a label between them."""
+    lo, hi = sorted(abs(v) for v in axis.get_view_interval())
+    plain = FuncFormatter(lambda v, _: f'{v:g}')
+    axis.set_major_locator(LogLocator(base=10))
+    axis.set_major_formatter(plain)
+    if lo > 0 and np.log10(hi / lo) < 2:
+        axis.set_minor_locator(LogLocator(base=10, subs=(2.0, 5.0)))
+        axis.set_minor_formatter(plain)
+    else:
+        axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10)))
+        axis.set_minor_formatter(NullFormatter())
+
+
 def save(fig, path: str | Path) -> Path:
     """Write the figure to `path` (PNG) and close it. Only the file asked for is made: its folder
-    must exist (ConfigError, as for any write that fails). Log axes are labelled 10, 100, ...
-    without mathtext: its first use costs a plot 0.4 s (the labels are Unicode for the same
-    reason)."""
+    must exist (ConfigError, as for any write that fails). Log axes are labelled 1, 10, 100, ...
+    as plain numbers, without mathtext: its first use costs a plot 0.4 s (the labels are Unicode
+    for the same reason)."""
     path = Path(path)
     for ax in fig.axes:
         for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
             if scale == 'log':
-                axis.set_major_formatter(LogFormatter())
+                _plain_log_labels(axis)
     existed = path.exists()
     try:
         check_folder(path)
@@ -57,14 +72,20 @@ def save(fig, path: str | Path) -> Path:
 
 # Fig. 11, top to bottom: (telemetry key, label, unit, scale from SI)
 LATERAL_TRACES = [
-    ('front_beam.position', 'front beam end y (front)', 'mm', 1e3),
-    ('rear_beam.position', 'rear beam end y (rear)', 'mm', 1e3),
+    ('front_beam.position', 'front beam end y', 'mm', 1e3),
+    ('rear_beam.position', 'rear beam end y', 'mm', 1e3),
     ('y', 'c.g. y', 'mm', 1e3),
     ('psi', 'yaw ψ', 'mrad', 1e3),
     ('y_rate', 'lateral velocity dy/dt', 'mm/s', 1e3),
     ('psi_rate', 'yaw rate dψ/dt', 'mrad/s', 1e3),
-    ('rear_beam.effort', 'rear beam force S (rear)', 'kN', 1e-3),
-    ('front_beam.effort', 'front beam force S (front)', 'kN', 1e-3),
+    ('rear_beam.effort', 'rear beam force S', 'kN', 1e-3),
+    ('front_beam.effort', 'front beam force S', 'kN', 1e-3),
+]
+# a run of both models: the lateral traces and the vertical motion's loads
+BOTH_TRACES = LATERAL_TRACES + [
+    ('theta', 'pitch θ', 'mrad', 1e3),
+    ('front_vertical.effort', 'front vertical contact force', 'kN', 1e-3),
+    ('rear_vertical.effort', 'rear vertical contact force', 'kN', 1e-3),
 ]
 VERTICAL_TRACES = [
     ('z', 'body z', 'mm', 1e3),
@@ -91,8 +112,8 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     """The run's traces against time, the phases shaded, and a spectrogram underneath."""
     tel = run.telemetry
     if traces is None:
-        lateral = 'front_beam.effort' in tel
-        traces = LATERAL_TRACES if lateral else VERTICAL_TRACES
+        lateral, vertical = 'front_beam.effort' in tel, 'front_vertical.effort' in tel
+        traces = BOTH_TRACES if lateral and vertical else LATERAL_TRACES if lateral else VERTICAL_TRACES
         spectrogram_key = 'front_beam.effort' if lateral else 'front_vertical.effort'
     traces = [tr for tr in traces if tr[0] in tel]
     t = tel['t']
@@ -106,8 +127,9 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
         axes = axes[:-1]
     for ax in axes[1:]:
         ax.sharex(axes[0])
-    for ax in axes[:-1]:
+    for ax in axes[:-2]:  # the last trace and the spectrogram carry the time axis' labels
         ax.tick_params(labelbottom=False)
+    axes[-2].set_xlabel('time [s]', fontsize=8)
     for ax, (key, label, unit, scale) in zip(axes, traces):
         ax.plot(t, tel[key] * scale, lw=0.5, color='k')
         ax.set_ylabel(f'{label}\n[{unit}]', fontsize=8, rotation=0, ha='right', va='center')
@@ -123,7 +145,8 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     axes[-1].set_ylabel(f'{spectrogram_key.split(".")[0].replace("_", " ")} force\nspectrogram [Hz]', fontsize=8,
                         rotation=0, ha='right', va='center')
     # the colour bar in an inset, so that every time axis keeps the same width
-    fig.colorbar(mesh, cax=axes[-1].inset_axes([1.01, 0.0, 0.015, 1.0]), label='power [dB N²]')
+    # each bin the power of a sinusoid at its frequency (amplitude² / 2): decibels re 1 N²
+    fig.colorbar(mesh, cax=axes[-1].inset_axes([1.01, 0.0, 0.015, 1.0]), label='power [dB re 1 N²]')
     axes[-1].set_xlabel('time [s]')
     axes[-1].set_xlim(t[0], t[-1])
     front = report['channels'].get('front_beam') or report['channels'].get('front_vertical') or {}
@@ -194,7 +217,7 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
             for ax, key, scale, style, colour, curve_label in curves:
                 if key in mean:
                     ax.plot(x, mean[key] * scale, style, marker='o', ms=3, color=colour,
-                            label=curve_label if value == ordered[0][0] else None)
+                            label=curve_label if value == ordered[0][0] and not group_key else None)
                     if np.any(high[key] > low[key]):
                         ax.fill_between(x, low[key] * scale, high[key] * scale, color=colour, alpha=0.15, lw=0)
         ax_force.set_ylabel('peak beam force [kN]')
@@ -202,8 +225,13 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
         ax_freq.set_xlabel(_with_unit(name))
         for ax in (ax_force, ax_freq):
             ax.grid(alpha=0.3)
-        if ax_force.get_legend_handles_labels()[0]:
-            ax_force.legend(fontsize=7, loc='best')
+        if group_key:  # the colour is the other parameter's: the beams' legend in black, by line style
+            from matplotlib.lines import Line2D
+            ax_force.legend(handles=[Line2D([], [], color='k', ls=style, marker='o', ms=3, label=label)
+                                     for style, label in (('-', 'front beam'), ('--', 'rear beam'))],
+                            fontsize=7, loc='best', handlelength=4)  # long enough to show the dashes
+        elif ax_force.get_legend_handles_labels()[0]:
+            ax_force.legend(fontsize=7, loc='best', handlelength=4)
         if group_key:
             bar = fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=(ax_force, ax_freq), shrink=0.6)
             bar.set_label(_with_unit(group_key), fontsize=8)
@@ -245,7 +273,7 @@ def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Pat
         ax.loglog(spectrum.frequencies_hz, spectrum.positive, ':', color=color, lw=1.0, label=f'{label}: positive')
         ax.loglog(spectrum.frequencies_hz, spectrum.negative, '--', color=color, lw=0.8, label=f'{label}: negative')
     ax.set_xlabel('natural frequency [Hz]')
-    ax.set_ylabel('peak absolute acceleration [m/s^2]')
+    ax.set_ylabel('peak absolute acceleration [m/s²]')
     ax.set_title(title, fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=7)
@@ -263,21 +291,36 @@ def plot_tripartite(spectra: Mapping[str, object], path: str | Path, title: str)
     pv = pv[pv > 0]
     v_lo, v_hi = (pv.min() / 3, pv.max() * 3) if len(pv) else (1e-3, 1.0)
     f = np.geomspace(f_lo, f_hi, 50)
-    for decade in range(-8, 6):  # constant displacement 10^d m and acceleration 10^d m/s^2
-        for line, style in ((10.0**decade * 2 * np.pi * f, '#bbbbbb'), (10.0**decade / (2 * np.pi * f), '#dddddd')):
-            ax.loglog(f, line, color=style, lw=0.6, zorder=0)
+    for decade in range(-8, 6):  # constant displacement 10^d m (rising) and acceleration 10^d m/s² (falling)
+        value = 10.0**decade
+        for line, colour, label in ((value * 2 * np.pi * f, '#aaaaaa', _length(value)),
+                                    (value / (2 * np.pi * f), '#cccccc', f'{value:g} m/s²')):
+            ax.loglog(f, line, color=colour, lw=0.6, zorder=0)
+            inside = np.nonzero((line >= v_lo) & (line <= v_hi))[0]
+            if len(inside) and f[inside[-1]] > 1.3 * f_lo:  # the value, where the line leaves the plot
+                k = inside[-1]
+                ax.text(f[k], line[k], label, color='#777777', fontsize=6, ha='right', va='bottom', zorder=1)
     for i, (label, spectrum) in enumerate(spectra.items()):
         ax.loglog(spectrum.frequencies_hz, spectrum.pseudo_velocity, color=f'C{i}', lw=1.8, label=label)
     ax.set_xlim(f_lo, f_hi)
     ax.set_ylim(v_lo, v_hi)
     ax.set_xlabel('natural frequency [Hz]')
     ax.set_ylabel('pseudo-velocity [m/s]')
-    ax.set_title(title + '\ngrey: constant displacement (rising) and acceleration (falling), per decade', fontsize=9)
+    ax.set_title(title + '\ngrey: constant peak displacement (rising) and acceleration (falling), per decade',
+                 fontsize=9)
     ax.grid(True, which='major', alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save(fig, path)
 
+
+
+def _length(metres: float) -> str:
+    """A length as a test engineer writes it: 1 µm, 10 mm, 1 m."""
+    for unit, scale in (('m', 1.0), ('mm', 1e-3), ('µm', 1e-6), ('nm', 1e-9)):
+        if metres >= scale:
+            return f'{metres / scale:g} {unit}'
+    return f'{metres:g} m'
 
 
 def plot_identification(data: Mapping, path: str | Path, title: str = 'identification') -> Path:
@@ -292,8 +335,8 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
         ax.plot(t, data['measured'][:, i], '.', ms=2, color='0.4', label='measured')
         ax.plot(t, data['predicted'][:, i], '-', lw=0.8, color='C3', label='identified model')
         ax.set_ylabel(f'{name}\nlateral [m/s²]')
+        ax.set_xlabel('time [s] (the fitted windows)')
         ax.legend(loc='upper right', fontsize=8)
-    axes[len(stations) - 1].set_xlabel('t [s] (the fitted windows)')
     residual = data['measured'] - data['predicted']
     from scipy import signal
     f, psd = signal.welch(residual, fs=data['rate_hz'], nperseg=min(256, len(residual)), axis=0)
@@ -307,8 +350,9 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
     cost = np.asarray(data['cost'])
     if np.isfinite(cost).any():
         shown = ax.contourf(data['stiffness_factors'], data['play_factors'], np.log10(cost), levels=20, cmap='viridis')
-        fig.colorbar(shown, ax=ax, label='log10 cost')
-        ax.plot([1.0], [1.0], 'r+', ms=12)
+        fig.colorbar(shown, ax=ax, label='log10 of the cost, ½ Σ residual² [(m/s²)²]')
+        ax.plot([1.0], [1.0], 'r+', ms=12, mew=2, label='the estimate')
+        ax.legend(fontsize=8, loc='upper right')
     ax.set_xlabel('stiffnesses / estimate')
     ax.set_ylabel('plays / estimate')
     fig.suptitle(title)
