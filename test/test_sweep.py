@@ -242,3 +242,21 @@ def test_batches_keep_every_slot_busy_and_tasks_large():
     assert batch_size(10_000, 2) == 64  # 157 tasks of about 0.75 s
     assert batch_size(120, 2) == 8
     assert batch_size(3, 16) == 1
+
+
+def test_sigterm_to_a_sweep_on_a_cluster_leaves_the_cluster_nothing_of_it_to_run(tmp_path, config, cluster):
+    from distributed import Client
+    address, _ = cluster
+    worker_pids(address)  # both workers up
+    out = tmp_path / 'dask.csv'
+    sweep = start_sled('sweep', '--config', config, '--model', 'lateral', *GRID, '--out', out, '--scheduler', address)
+    try:
+        with Client(address, timeout='20s', set_as_default=False) as watcher:
+            wait_for(lambda: any(watcher.processing().values()) or sweep.poll() is not None, 120, 'a batch on a worker')
+            sweep.send_signal(signal.SIGTERM)
+            _, stderr = sweep.communicate(timeout=60)
+            wait_for(lambda: not any(watcher.processing().values()), 30, 'the cluster to drop the sweep\'s tasks')
+    finally:
+        end_processes(sweep)
+    assert sweep.returncode == 143, stderr
+    assert '--resume' in stderr
