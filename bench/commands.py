@@ -13,7 +13,10 @@ without the build gets it); numpy with the project's type store, under `sled ana
 matplotlib's pyplot, under `--plot`. Time to first
 sample: `ros2 run sled_ros simulator` (its executable, as ros2 run starts it) with
 sled_params up, from the process's start to the first /sled/odom message at a subscriber
-in this process. `sled demo` is timed by bench/soak.py. DDS on loopback, a leased domain.
+in this process. `sled demo` is timed by bench/soak.py. `sled export` of the reference bag to
+each format, and `sled import` of a logger's 27-s, 2-station, 10-kHz recording as each
+format's own library writes it (issue 34's targets: 1 s and 2 s). DDS on loopback, a leased
+domain.
 """
 
 import argparse
@@ -107,6 +110,48 @@ def first_sample(env, runs: int) -> list[float]:
     return times[1:]
 
 
+def measured_recordings(folder: Path) -> dict:
+    """A logger's 27.43 s of two stations' three axes at 10 kHz, in g, as each format's own
+    library writes it (with its map beside it): {suffix: path}."""
+    import csv
+
+    import h5py
+    import numpy as np
+    import yaml
+    from nptdms import ChannelObject, TdmsWriter
+    rng = np.random.default_rng(1)
+    t = np.arange(274_300) / 10_000.0
+    channels = {f'{s}_{a}': rng.normal(0.0, 2.0, len(t)) for s in ('nose', 'payload') for a in 'xyz'}
+    out = {}
+    for suffix, prefix in (('csv', ''), ('h5', 'acq/'), ('tdms', 'acq/')):
+        path = folder / f'logger_{suffix}.{suffix}'  # (its map: logger_{suffix}.yaml)
+        if suffix == 'csv':
+            with path.open('w', newline='') as handle:
+                writer = csv.writer(handle)
+                writer.writerow(['time', *channels])
+                writer.writerows(zip(t.tolist(), *(v.tolist() for v in channels.values())))
+        elif suffix == 'h5':
+            with h5py.File(path, 'w') as f:
+                f.create_dataset('acq/t', data=t)
+                for name, values in channels.items():
+                    f.create_dataset(f'acq/{name}', data=values).attrs['unit'] = 'g'
+        else:
+            with TdmsWriter(path) as writer:
+                writer.write_segment([ChannelObject('acq', name, values, properties={
+                    'unit_string': 'g', 'wf_increment': 1e-4, 'wf_start_offset': 0.0}) for name, values in channels.items()])
+        stations = {s: {a: {'channel': f'{prefix}{s}_{a}', 'unit': 'g'} for a in 'xyz'} for s in ('nose', 'payload')}
+        path.with_suffix('.yaml').write_text(yaml.safe_dump({'stations': stations}))
+        out[suffix] = path
+    return out
+
+
+def _remove_bag(path: Path) -> None:
+    if path.exists():
+        for part in path.iterdir():
+            part.unlink()
+        path.rmdir()
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--runs', type=int, default=7)
@@ -148,6 +193,17 @@ def main():
                                                                     runs), 0.5))
         rows.append(row('sled --help', timed([sled, '--help'], env, runs), None))
         rows.append(row('  floor: python with numpy', timed([sys.executable, '-c', 'import numpy'], env, runs), None))
+        for suffix in ('csv', 'h5', 'tdms', 'ch10'):
+            exported = Path(tmp) / f'reference.{suffix}'
+            rows.append(row(f'sled export of the reference bag (.{suffix})',
+                            timed([sled, 'export', str(REPO / 'bags' / 'reference'), '--to', str(exported)], env, runs,
+                                  before=lambda path=exported: path.unlink(missing_ok=True)), 1.0))
+        for suffix, source in measured_recordings(Path(tmp)).items():
+            imported = Path(tmp) / f'imported_{suffix}'
+            rows.append(row(f'sled import of a 27-s, 2-station, 10-kHz recording (.{suffix})',
+                            timed([sled, 'import', str(source), '--out', str(imported), '--map',
+                                   str(source.with_suffix('.yaml'))], env, runs,
+                                  before=lambda path=imported: _remove_bag(path)), 2.0))
         ttfs = first_sample(env, runs)
         rows.append(row('simulator executable: start to the first /sled/odom at a subscriber', ttfs,
                         FIRST_SAMPLE_TARGET_S))

@@ -464,6 +464,25 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
             'plots': plots}
 
 
+def import_recording(source: PathLike, out: PathLike, *, map_path: PathLike | None = None,
+                     config: PathLike | None = None, fmt: str | None = None, t0_s: float | None = None,
+                     resample_hz: float | None = None) -> dict[str, Any]:
+    """A measured recording (CSV, HDF5, TDMS, Chapter 10) as a bag of /sled/imu/<station>
+    topics: sled_ros.exchange.bags.import_recording (its parameters and result)."""
+    from .exchange.bags import import_recording as run_import
+    if resample_hz is not None and not (math.isfinite(resample_hz) and 0 < resample_hz <= MAX_RATE_HZ):
+        raise ConfigError(f'--resample {resample_hz!r}: a rate above 0 and at most {MAX_RATE_HZ:g} Hz')
+    return run_import(source, out, map_path=map_path, config=config, fmt=fmt, t0_s=t0_s, resample_hz=resample_hz)
+
+
+def export_bag(bag: PathLike, out: PathLike, *, topics: Sequence[str] | None = None,
+               fmt: str | None = None) -> dict[str, Any]:
+    """A bag's stations, odometry and slipper forces as CSV, HDF5, TDMS or Chapter 10:
+    sled_ros.exchange.bags.export_bag (its parameters and result)."""
+    from .exchange.bags import export_bag as run_export
+    return run_export(bag, out, topics, fmt)
+
+
 def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequence[str] | None = None,
              stations: Sequence[str] | None = None, workers: int | None = None, scheduler: str | None = None,
              plot: PathLike | None = None, progress: Callable[..., None] | None = None,

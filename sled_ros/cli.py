@@ -287,6 +287,35 @@ def cmd_bag(args) -> int:
     return 0
 
 
+# ---- sled import, sled export ------------------------------------------------------------
+def cmd_import(args) -> int:
+    with _bad_input():
+        result = api.import_recording(args.file, args.out, map_path=args.map, config=args.config, fmt=args.format,
+                                      t0_s=args.t0, resample_hz=args.resample)
+    if args.json:
+        _emit_json(result)
+        return 0
+    print(f'sled import: {args.file} ({result["format"]}, {result["map"]}) -> {result["bag"]}')
+    for name, s in result['stations'].items():
+        print(f'  station {name:<12} {s["samples"]} samples, {s["rate_hz"]:g} Hz, {s["duration_s"]:.3f} s')
+    if result['config']:
+        print(f'  /sled/config from {result["config"]}')
+    for line in result['problems']:
+        print(f'warning: {line}', file=sys.stderr)
+    return 0
+
+
+def cmd_export(args) -> int:
+    with _bad_input():
+        result = api.export_bag(args.bag, args.to, topics=args.topics, fmt=args.format)
+    if args.json:
+        _emit_json(result)
+        return 0
+    print(f'sled export: {args.bag} -> {result["file"]} ({result["format"]}, {len(result["channels"])} channels, '
+          f'{result["samples"]} samples)')
+    return 0
+
+
 # ---- sled identify -----------------------------------------------------------------------
 def cmd_identify(args) -> int:
     from .identify import ROUNDS
@@ -473,6 +502,27 @@ def build_parser() -> argparse.ArgumentParser:
     srs.add_argument('--plot', metavar='PNG', help='the spectrum, log-log')
     srs.set_defaults(func=cmd_srs)
 
+    imp = sub.add_parser('import', help='a measured recording (CSV, HDF5, TDMS, Chapter 10) into a bag of '
+                         '/sled/imu/<station> topics')
+    imp.add_argument('file')
+    imp.add_argument('--out', required=True, help='the bag folder to create')
+    imp.add_argument('--map', help='which channel is which station\'s axis, its unit and sign (YAML: '
+                     'docs/interface.md); default: the channel names sled export writes')
+    imp.add_argument('--config', help='the nominal parameter file, written as the bag\'s /sled/config')
+    imp.add_argument('--format', choices=('csv', 'hdf5', 'tdms', 'ch10'), help='default: from the suffix')
+    imp.add_argument('--t0', type=float, help='the recording time [s] of the run\'s start (default: the first sample)')
+    imp.add_argument('--resample', type=float, metavar='HZ', help='resample to this rate, band-limited '
+                     '(scipy.signal.resample_poly); refused across gaps')
+    imp.add_argument('--json', action='store_true', help='print the result as one JSON object')
+    imp.set_defaults(func=cmd_import)
+    exp = sub.add_parser('export', help="a bag's stations, odometry and slipper forces as CSV, HDF5, TDMS or "
+                         'Chapter 10')
+    exp.add_argument('bag')
+    exp.add_argument('--to', required=True, help='the file to create: .csv, .h5, .tdms or .ch10')
+    exp.add_argument('--topics', nargs='+', help='/sled/imu/<station>, /sled/odom, /sled/slippers (default: all)')
+    exp.add_argument('--format', choices=('csv', 'hdf5', 'tdms', 'ch10'), help='default: from the suffix')
+    exp.add_argument('--json', action='store_true', help='print the result as one JSON object')
+    exp.set_defaults(func=cmd_export)
     bag = sub.add_parser('bag', help='inspect a bag, or complete one cut short by a crash')
     bag.add_argument('action', choices=('info', 'repair'))
     bag.add_argument('bag')

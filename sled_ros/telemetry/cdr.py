@@ -264,6 +264,19 @@ class ImuEncoder:
                          for axis in 'xyz'})
         return self.template.encode(values, len(data))
 
+    def encode_measured(self, accel: np.ndarray, stamps_ns: np.ndarray) -> np.ndarray:
+        """(n, size) messages of a measured accelerometer: specific force (n, 3) in body axes and
+        nothing else known (REP-145: orientation and angular velocity covariance[0] -1; the
+        acceleration's covariance 0, unknown)."""
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        n = len(stamps_ns)
+        zero, one, none = np.zeros(n), np.ones(n), np.full(n, -1.0)
+        values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=zero, qy=zero, qz=zero,
+                      qw=one, roll_rate=zero, theta_rate=zero, psi_rate=zero,
+                      ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2],
+                      **{f'accel_var_{axis}': zero for axis in 'xyz'}, **{f'gyro_var_{axis}': none for axis in 'xyz'})
+        return self.template.encode(values, n)
+
 
 def orientation(psi: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
     """Quaternion (x, y, z, w) of yaw psi about z, then pitch theta about y, no roll."""

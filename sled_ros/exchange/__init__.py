@@ -1,0 +1,3 @@
+"""Measured recordings in, range formats out: CSV, HDF5, TDMS and IRIG 106 Chapter 10 to and from
+bags (`sled import`, `sled export`; no ROS): formats.py the files, maps.py which channel is
+which station's axis, bags.py the bags."""

@@ -1,0 +1,248 @@
+"""Measured recordings into bags and bags into recordings: `sled import` and `sled export` (no ROS).
+
+    import_recording('run.tdms', 'bags/run', map_path='run_map.yaml', config='nominal.yaml')
+    export_bag('bags/run', 'run.h5')
+
+An imported bag holds a /sled/imu/<station> topic per station of the map (REP-145
+sensor_msgs/Imu: specific force in body axes; no orientation, no gyro: their covariance[0] is
+-1) stamped from the recording's own time from its first sample (or `t0_s`), and /sled/config
+from the nominal file when given, so that `sled identify`, `sled srs`, `sled play` and
+`sled bag info` read it (`sled analyze` reads a run of this emulator, with its odometry and
+slipper forces). Nothing is invented: a gap stays a gap; a NaN and an inf are
+kept; a saturated sample (where the map gives the sensor's full scale, `range`, and its channel
+reaches it) is written as NaN, for it is not the acceleration. Each kind is named in one line,
+and identification leaves such samples out.
+"""
+
+from __future__ import annotations
+
+import json
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..model.parameters import load_config, resolve, to_parameter_yaml
+from ..model.units import ConfigError
+from ..telemetry import topics
+from ..telemetry.qos import TELEMETRY
+from . import formats
+from .formats import Series
+from .maps import AXES, default_map, load_map
+
+GAP_FACTOR = 1.5  # a step this many times the median is a gap
+IMPORT_KEY = 'sled_ros.import'  # the bag's custom data: where it came from
+# what `sled export` writes of a run besides its stations: (telemetry key, unit)
+RUN_CHANNELS = (('x', 'm'), ('y', 'm'), ('z', 'm'), ('u', 'm/s'), ('psi', 'rad'), ('theta', 'rad'),
+                ('vx', 'm/s'), ('vy', 'm/s'), ('vz', 'm/s'), ('wx', 'rad/s'), ('wy', 'rad/s'), ('wz', 'rad/s'))
+
+
+def import_recording(source: str | Path, out: str | Path, map_path: str | Path | None = None,
+                     config: str | Path | None = None, fmt: str | None = None, t0_s: float | None = None,
+                     resample_hz: float | None = None, storage: str = 'mcap') -> dict[str, Any]:
+    """A measured recording as a bag.
+
+    Parameters
+    ----------
+    source : path
+        CSV, HDF5, TDMS or Chapter 10 (sled_ros.exchange.formats), its format from its suffix
+        unless `fmt` is given.
+    out : path
+        The bag folder to create (never an existing path).
+    map_path : path, optional
+        The import map (sled_ros.exchange.maps); default: the channel names `sled export` writes.
+    config : path, optional
+        The nominal parameter file, written as the bag's /sled/config.
+    t0_s : float, optional
+        The recording time [s] of the run's start: the bag's time 0 (default: the first sample);
+        samples before it are left out.
+    resample_hz : float, optional
+        Resample every station to this rate, band-limited (scipy.signal.resample_poly: a
+        Kaiser-windowed FIR low-pass at the lower Nyquist frequency); refused across gaps or
+        non-finite samples.
+
+    Returns
+    -------
+    dict
+        ``bag``, ``format``, ``map``, ``t0_s``, ``stations`` ({name: {"samples", "rate_hz",
+        "duration_s"}}), ``problems`` (one line each: gaps, NaN or inf, saturation) and
+        ``config``. ConfigError for anything that cannot be imported, before anything is written.
+    """
+    from ..bag import BagWriter
+    from ..bag.writer import _check_length
+    from ..interrupt import deferred
+    from ..telemetry.cdr import ImuEncoder
+    from ..telemetry.diagnostics import string_message
+
+    out = Path(out)
+    if out.exists() or out.is_symlink():
+        raise ConfigError(f'{out}: exists already; a bag is never overwritten')
+    _check_length(out, storage)
+    kind = formats.format_of(source, fmt)
+    mapping = load_map(map_path) if map_path else default_map(list(formats.read(source, fmt=kind)))
+    channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind)
+    cfg = resolve(load_config(config)) if config else None
+    stations = {s.name: _station_series(s, channels, source) for s in mapping.stations}
+    start = t0_s if t0_s is not None else min(float(t[0]) for t, _, _ in stations.values() if len(t))
+    problems: list[str] = []
+    for name, (t, accel, clipped) in list(stations.items()):
+        keep = t >= start - 1e-12
+        if not keep.all():
+            problems.append(f'station {name}: {int((~keep).sum())} samples before t0 {start:g} s left out')
+        t, accel, clipped = t[keep] - start, accel[keep], clipped[keep]
+        if not len(t):
+            raise ConfigError(f'{source}: station {name}: no sample at or after t0 {start:g} s')
+        problems += _problems(name, t, accel, clipped)
+        accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
+        if resample_hz:
+            t, accel = _resampled(name, t, accel, resample_hz)
+        stations[name] = (t, accel)
+    for name, (t, accel) in stations.items():
+        if len(t) < 2:
+            raise ConfigError(f'{source}: station {name}: {len(t)} sample: too little to be a run')
+    with deferred():
+        writer = BagWriter(out, storage=storage)
+    with writer:
+        if cfg is not None:
+            writer.add_topic(topics.CONFIG)
+            writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(cfg)))
+        for name, (t, accel) in stations.items():
+            topic = topics.imu_topic(name)
+            writer.add_topic(topic, topics.IMU_TYPE, TELEMETRY)
+            stamps = np.rint(t * 1e9).astype(np.int64)
+            writer.write_many(topic, stamps, ImuEncoder(name).encode_measured(accel, stamps))
+        summary = {'source': str(source), 'format': kind, 'map': mapping.source, 't0_s': start,
+                   'problems': problems}
+        writer.set_custom_data(IMPORT_KEY, json.dumps(summary))
+    return {'bag': str(out), 'format': kind, 'map': mapping.source, 't0_s': start, 'problems': problems,
+            'config': str(config) if config else None,
+            'stations': {name: {'samples': len(t), 'rate_hz': _rate(t), 'duration_s': float(t[-1] - t[0])}
+                         for name, (t, _) in stations.items()}}
+
+
+def _station_series(station, channels: Mapping[str, Series], source) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t [s], specific force (n, 3) [m/s^2] in body axes, which samples are saturated) of a
+    station, from its map."""
+    series = {axis: channels[station.axes[axis].channel] for axis in AXES}
+    t = series['x'].t
+    for axis in AXES[1:]:
+        other = series[axis].t
+        if len(other) != len(t) or not np.allclose(other, t, rtol=0, atol=1e-9):
+            raise ConfigError(f'{source}: station {station.name}: its x and {axis} channels '
+                              f'({station.axes["x"].channel}, {station.axes[axis].channel}) are not sampled '
+                              'together')
+    accel = np.column_stack([series[axis].values * station.axes[axis].scale for axis in AXES])
+    for axis in AXES:  # a file that names the channel's unit must name the map's
+        unit, wanted = series[axis].unit, station.axes[axis].unit
+        if unit and unit.replace('²', '^2') != wanted:
+            raise ConfigError(f'{source}: channel {station.axes[axis].channel} is in {unit}, the map says {wanted}')
+    if not station.gravity_included:
+        accel = accel + np.asarray(station.gravity)
+    clipped = np.zeros(accel.shape, dtype=bool)
+    for i, axis in enumerate(AXES):
+        full_scale = station.axes[axis].range
+        if full_scale is not None:
+            clipped[:, i] = np.abs(series[axis].values) >= full_scale
+    return np.asarray(t, dtype=float), accel, clipped
+
+
+def _rate(t: np.ndarray) -> float:
+    return float(round(1.0 / np.median(np.diff(t)), 6)) if len(t) > 1 else 0.0
+
+
+def _problems(name: str, t: np.ndarray, accel: np.ndarray, clipped: np.ndarray) -> list[str]:
+    """One line per kind of trouble in a station's record: gaps, NaN or inf, saturation."""
+    out = []
+    steps = np.diff(t)
+    step = float(np.median(steps)) if len(steps) else 0.0
+    gaps = np.nonzero(steps > GAP_FACTOR * step)[0] if step > 0 else np.zeros(0, int)
+    if len(gaps):
+        missing = int(np.sum(np.rint(steps[gaps] / step) - 1))
+        out.append(f'station {name}: {len(gaps)} gap(s), about {missing} samples missing (the first after '
+                   f'{t[gaps[0]]:.6f} s): kept as gaps')
+    bad = ~np.isfinite(accel)
+    if bad.any():
+        rows = np.nonzero(bad.any(axis=1))[0]
+        out.append(f'station {name}: {int(bad.sum())} samples NaN or inf (the first at {t[rows[0]]:.6f} s): '
+                   'kept, and left out of an identification')
+    if clipped.any():
+        out.append(f'station {name}: {int(clipped.sum())} samples saturated (at the sensor\'s full scale; the first at '
+                   f'{t[np.argmax(clipped.any(axis=1))]:.6f} s): written as NaN, left out of an identification')
+    return out
+
+
+def _resampled(name: str, t: np.ndarray, accel: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.signal import resample_poly
+    if not np.all(np.isfinite(accel)):
+        raise ConfigError(f'--resample: station {name} has NaN or inf samples: a band-limited resampling would '
+                          'spread them')
+    step = formats.even_step(t)
+    if step is None:
+        raise ConfigError(f'--resample: station {name}\'s samples are not evenly spaced (a gap): resampling would '
+                          'invent the samples of the gap')
+    ratio = Fraction(rate_hz * step).limit_denominator(1000)
+    if abs(float(ratio) - rate_hz * step) > 1e-9 * rate_hz * step:
+        raise ConfigError(f'--resample {rate_hz:g}: not a ratio of at most 1000 to {1 / step:g} Hz')
+    out = resample_poly(accel, ratio.numerator, ratio.denominator, axis=0)
+    return t[0] + np.arange(len(out)) / rate_hz, out
+
+
+def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | None = None,
+               fmt: str | None = None) -> dict[str, Any]:
+    """A bag's stations (and, for a run of this emulator, its odometry and slipper forces) as a
+    recording a range's tools read (sled_ros.exchange.formats).
+
+    Parameters
+    ----------
+    bag : path
+    out : path
+        The file to create (.csv, .h5, .tdms, .ch10; never an existing path).
+    topic_names : sequence of str, optional
+        /sled/imu/<station>, /sled/odom and /sled/slippers to export (default: each the bag has).
+
+    Returns
+    -------
+    dict
+        ``file``, ``format``, ``channels`` ({name: unit}), ``samples``. Channels: `<station>.ax`,
+        `.ay`, `.az` [m/s^2] (specific force, body axes), and of a run `run.x`, `run.u`, ...,
+        `run.<joint>.effort` [N], each with its unit.
+    """
+    from ..analysis.recorded import read_run, read_station
+    from ..bag import Bag
+
+    out = Path(out)
+    kind = formats.format_of(out, fmt)
+    if out.exists() or out.is_symlink():
+        raise ConfigError(f'{out}: exists already; nothing is overwritten')
+    if not out.parent.is_dir():
+        raise ConfigError(f'{out}: no folder {out.parent} to write into')
+    recorded = Bag(bag)
+    present = set(recorded.topics)
+    wanted = set(topic_names) if topic_names else present
+    unknown = sorted(wanted - present)
+    if unknown:
+        raise ConfigError(f'{bag}: no topic {unknown[0]} (it has {", ".join(sorted(present))})')
+    groups: dict[str, dict[str, Series]] = {}
+    for topic in sorted(t for t in wanted if topics.is_imu_topic(t)):
+        station = topics.station_of(topic)
+        t, accel = read_station(bag, station)
+        groups[station] = {f'{station}.a{axis}': Series(t, accel[:, i], 'm/s^2') for i, axis in enumerate(AXES)}
+    if wanted & {topics.ODOM, topics.SLIPPERS} and topics.SLIPPERS in present:
+        run = read_run(bag)
+        tel = run.telemetry
+        keys = [(k, u) for k, u in RUN_CHANNELS if k in tel and topics.ODOM in wanted]
+        if topics.SLIPPERS in wanted:
+            keys += [(k, 'N') for k in sorted(tel) if k.endswith('.effort')]
+        groups['run'] = {f'run.{k}': Series(tel['t'], np.asarray(tel[k], dtype=float), unit) for k, unit in keys}
+    groups = {g: c for g, c in groups.items() if c}
+    if not groups:
+        raise ConfigError(f'{bag}: nothing to export (no /sled/imu/<station>, /sled/odom or /sled/slippers)')
+    try:
+        formats.write(out, groups, kind)
+    except BaseException:
+        out.unlink(missing_ok=True)  # no half-written file
+        raise
+    return {'file': str(out), 'format': kind,
+            'channels': {name: s.unit for channels in groups.values() for name, s in channels.items()},
+            'samples': sum(len(s.t) for channels in groups.values() for s in channels.values())}

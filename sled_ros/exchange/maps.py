@@ -1,0 +1,157 @@
+"""Import maps: which channel of a measured recording is which station's body axis, in what unit
+and sign, and whether gravity is in the signal (YAML; no ROS).
+
+    time: t                        # the time channel [s] (CSV, HDF5; TDMS and Chapter 10 carry their own)
+    stations:
+      nose:
+        gravity: included          # DC-coupled: the signal holds gravity; `added`: AC-coupled
+        x: {channel: ch_3, unit: g, sign: -1, range: 50}  # along the track (REP-103 x, forward); full scale 50 g
+        y: {channel: ch_1, unit: m/s^2}                   # lateral (y, left)
+        z: {channel: ch_2, unit: mV, sensitivity: 10.0}   # vertical (z, up); mV with mV/g
+
+The body axes are REP-103's (x forward, y left, z up) and the values specific force, as
+REP-145's sensor_msgs/Imu carries them (+9.80665 m/s^2 on z at rest). An AC-coupled
+(piezoelectric) accelerometer passes no steady acceleration: `gravity: added` adds the level
+sled's gravity, (0, 0, +g) or `gravity_vector` [m/s^2] in body axes, and nothing restores the
+rest of what it lost below its high-pass corner (docs/identification.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..model.parameters import STATION_NAME, load_yaml, read_text
+from ..model.units import FT, G, ConfigError
+
+AXES = ('x', 'y', 'z')  # body axes (REP-103): along, lateral, vertical
+# a unit's factor to m/s^2; mV and V also need the accelerometer's sensitivity [mV/g]
+UNITS = {'m/s^2': 1.0, 'm/s2': 1.0, 'mm/s^2': 1e-3, 'g': G, 'ft/s^2': FT}
+VOLTAGE_UNITS = {'mV': 1.0, 'V': 1e3}  # in mV
+GRAVITY = (0.0, 0.0, G)  # a level sled's gravity as specific force in body axes [m/s^2]
+MAX_MAP_BYTES = 1_000_000
+
+
+@dataclass(frozen=True)
+class AxisSource:
+    channel: str
+    unit: str = 'm/s^2'
+    sign: float = 1.0
+    sensitivity: float | None = None  # mV/g, for a unit of mV or V
+    range: float | None = None  # the sensor's full scale, in the channel's unit: |value| at it is saturated
+
+    @property
+    def scale(self) -> float:
+        """m/s^2 per unit of the channel, the sign included."""
+        if self.unit in VOLTAGE_UNITS:
+            return self.sign * VOLTAGE_UNITS[self.unit] * G / self.sensitivity
+        return self.sign * UNITS[self.unit]
+
+
+@dataclass(frozen=True)
+class StationMap:
+    name: str
+    axes: dict[str, AxisSource]  # body axis -> its source
+    gravity_included: bool = True
+    gravity: tuple[float, float, float] = GRAVITY  # added where it is not included [m/s^2]
+
+
+@dataclass(frozen=True)
+class ImportMap:
+    stations: list[StationMap]
+    time: str | None = None  # the time channel, where the format does not carry its own
+    source: str = 'the default map'
+
+    @property
+    def channels(self) -> list[str]:
+        return [axis.channel for s in self.stations for axis in s.axes.values()]
+
+
+def load_map(path: str | Path) -> ImportMap:
+    """An import map from its YAML file; ConfigError naming the key for anything wrong."""
+    text = read_text(path, MAX_MAP_BYTES)
+    try:
+        data = load_yaml(text)
+    except Exception as exc:  # noqa: BLE001 - yaml's errors: one line
+        raise ConfigError(f'{path}: not YAML: {str(exc).splitlines()[0]}') from None
+    return parse_map(data, str(path))
+
+
+def parse_map(data: Any, where: str = 'the map') -> ImportMap:
+    if not isinstance(data, Mapping) or not isinstance(data.get('stations'), Mapping) or not data['stations']:
+        raise ConfigError(f'{where}: expected `stations:` with at least one station (docs/interface.md, sled import)')
+    unknown = set(data) - {'time', 'stations'}
+    if unknown:
+        raise ConfigError(f'{where}: unknown key {sorted(unknown)[0]!r} (time, stations)')
+    time = data.get('time')
+    if time is not None and not isinstance(time, str):
+        raise ConfigError(f'{where}: time: the name of the time channel')
+    return ImportMap([_station(name, spec, where) for name, spec in data['stations'].items()], time, where)
+
+
+def _station(name: str, spec: Any, where: str) -> StationMap:
+    at = f'{where}: stations.{name}'
+    if not isinstance(name, str) or not STATION_NAME.fullmatch(name):
+        raise ConfigError(f'{at}: a station name is lower case letters, digits and _ (up to 32)')
+    if not isinstance(spec, Mapping):
+        raise ConfigError(f'{at}: expected x, y, z and gravity')
+    unknown = set(spec) - {*AXES, 'gravity', 'gravity_vector'}
+    if unknown:
+        raise ConfigError(f'{at}: unknown key {sorted(unknown)[0]!r} (x, y, z, gravity, gravity_vector)')
+    missing = [axis for axis in AXES if axis not in spec]
+    if missing:
+        raise ConfigError(f'{at}: no {missing[0]} axis (every station has x, y and z)')
+    gravity = spec.get('gravity', 'included')
+    if gravity not in ('included', 'added'):
+        raise ConfigError(f'{at}.gravity: {gravity!r}: included (DC-coupled) or added (AC-coupled)')
+    vector = spec.get('gravity_vector', GRAVITY)
+    if (not isinstance(vector, Sequence) or len(vector) != 3
+            or not all(isinstance(v, (int, float)) and np.isfinite(v) for v in vector)):
+        raise ConfigError(f'{at}.gravity_vector: three numbers [m/s^2], body axes')
+    return StationMap(name, {axis: _axis(spec[axis], f'{at}.{axis}') for axis in AXES}, gravity == 'included',
+                      tuple(float(v) for v in vector))
+
+
+def _axis(spec: Any, at: str) -> AxisSource:
+    if isinstance(spec, str):
+        spec = {'channel': spec}
+    if not isinstance(spec, Mapping) or not isinstance(spec.get('channel'), (str, int)):
+        raise ConfigError(f'{at}: expected {{channel: NAME, unit: UNIT, sign: 1 or -1}}')
+    unknown = set(spec) - {'channel', 'unit', 'sign', 'sensitivity', 'range'}
+    if unknown:
+        raise ConfigError(f'{at}: unknown key {sorted(unknown)[0]!r} (channel, unit, sign, sensitivity, range)')
+    full_scale = spec.get('range')
+    if full_scale is not None and not (isinstance(full_scale, (int, float)) and full_scale > 0):
+        raise ConfigError(f'{at}.range: the sensor\'s full scale in the channel\'s unit, a positive number')
+    unit = spec.get('unit', 'm/s^2')
+    if unit not in UNITS and unit not in VOLTAGE_UNITS:
+        raise ConfigError(f'{at}.unit: {unit!r}: not a unit sled import knows ({", ".join([*UNITS, *VOLTAGE_UNITS])})')
+    sign = spec.get('sign', 1)
+    if sign not in (1, -1):
+        raise ConfigError(f'{at}.sign: {sign!r}: 1 or -1')
+    sensitivity = spec.get('sensitivity')
+    if unit in VOLTAGE_UNITS and not (isinstance(sensitivity, (int, float)) and sensitivity > 0):
+        raise ConfigError(f'{at}.sensitivity: a unit of {unit} needs the sensitivity [mV/g], a positive number')
+    return AxisSource(str(spec['channel']), unit, float(sign), None if sensitivity is None else float(sensitivity),
+                      None if full_scale is None else float(full_scale))
+
+
+def default_map(channels: Sequence[str]) -> ImportMap:
+    """The map of a file `sled export` wrote: channels <station>.ax, .ay, .az in m/s^2, gravity in
+    them (their time: each format's own, `t` in CSV and HDF5)."""
+    found = {}
+    for name in channels:
+        base = name.rsplit('/', 1)[-1]
+        station, _, axis = base.rpartition('.')
+        if axis in ('ax', 'ay', 'az') and STATION_NAME.fullmatch(station):
+            found.setdefault(station, {})[axis[1]] = name
+    stations = [StationMap(s, {axis: AxisSource(found[s][axis]) for axis in AXES}) for s in sorted(found)
+                if set(found[s]) == set(AXES)]
+    if not stations:
+        raise ConfigError('no <station>.ax, .ay, .az channels (the names sled export writes): give --map MAP.yaml '
+                          'to say which channel is which')
+    return ImportMap(stations, None, 'the default map (sled export\'s channel names)')
+
