@@ -13,6 +13,13 @@ stations' records and the nominal file alone. Three kinds:
   (b) a rough rail the identifier is given as a surveyed rail file: play 5 %, stiffness 10 %;
   (c) a rough rail it does not know (the nominal file has another rail.seed): 15 %, 20 %; the
       plays as a pair, as in (a): without the rails, nothing tells the inner play from the outer;
+  (d) as (c), on rails this project's generator does not make (a rail file the identifier is
+      not given; its nominal file keeps the generated rail's statistics): by turns a flat
+      spectrum from 2 to 30 m, 11.9-m (39-ft) rails laid with joint offsets and kinks, and the
+      FRA form with another cutoff, from 0.5 to 300 m, right_ratio 1 or 3; each at 0.5 to 2
+      times the nominal RMS: (c)'s targets;
+  (e) a surveyed rail with survey error (the identifier given the survey: the run's rail plus
+      white error of 10 % of its RMS and a 200-m drift of 30 %): (c)'s targets;
 and in each, the share of 95 % intervals that contain the true value (target >= 90 %). Then
 the time of one identification of the reference run itself (target <= 60 s on 2 cores), on
 the local pool and on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
@@ -32,8 +39,9 @@ FIT = ('slipper.play_inner', 'slipper.play_outer', 'slipper.front.stiffness', 's
 SENSORS = {'instruments.noise_density': 0.02, 'instruments.bandwidth_hz': 200.0}
 WIND = {'rail.amplitude': 0.0, 'wind.force': 1500.0, 'wind.gust.amplitude': 3000.0, 'wind.gust.start': 8.0,
         'wind.gust.duration': 0.5}
-TARGETS = {'a': (3.0, 5.0), 'b': (5.0, 10.0), 'c': (15.0, 20.0)}
-NAMES = {'a': '(a) straight rails, wind and gust', 'b': '(b) rough rail, surveyed', 'c': '(c) rough rail, unknown'}
+TARGETS = {'a': (3.0, 5.0), 'b': (5.0, 10.0), 'c': (15.0, 20.0), 'd': (15.0, 20.0), 'e': (15.0, 20.0)}
+NAMES = {'a': '(a) straight rails, wind and gust', 'b': '(b) rough rail, surveyed', 'c': '(c) rough rail, unknown',
+         'd': '(d) unknown rails of other spectra', 'e': '(e) surveyed rail, survey error'}
 
 
 def rail_file(cfg, path: Path) -> Path:
@@ -41,6 +49,59 @@ def rail_file(cfg, path: Path) -> Path:
     from sled_ros.model.simulation import Simulation
     rail = Simulation(cfg, model='lateral').rail
     np.savetxt(path, np.column_stack([rail.x, rail.left, rail.right, rail.vertical]), delimiter=',',
+               header='x,left,right,vertical', comments='')
+    return path
+
+
+def other_rails(index: int, rms: float, x_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, left, right) [m] of rails the project's generator does not make (kind d), by turns:
+    a flat spectrum from 2 to 30 m; 11.9-m rails laid with joint offsets and kinks; the FRA form
+    with another cutoff from 0.5 to 300 m. Scaled to 0.5 to 2 times `rms`, the right rail 1 or
+    3 times the left."""
+    from sled_ros.model.rail import fra_psd
+    rng = np.random.default_rng([1865, index])
+    x = np.arange(-20.0, x_max, 0.25)  # (the run starts a few metres behind x = 0)
+    right_ratio = (1.0, 3.0)[index % 2]
+    scale = rms * rng.uniform(0.5, 2.0)
+
+    def spectral(psd, shortest, longest):
+        k = 2 * np.pi * np.fft.rfftfreq(len(x), 0.25)
+        band = (k >= 2 * np.pi / longest) & (k <= 2 * np.pi / shortest)
+        amplitude = np.where(band, np.sqrt(psd(np.where(k > 0, k, 1.0))), 0.0)
+        return np.fft.irfft(amplitude * np.exp(2j * np.pi * rng.uniform(size=len(k))), len(x))
+
+    def joints():
+        length = 11.8872  # 39 ft
+        ends = np.arange(x[0], x_max + length, length)
+        offsets, kinks = rng.normal(0, 1, len(ends)), rng.normal(0, 1, len(ends)) / length
+        at = np.minimum(np.searchsorted(ends, x, side='right') - 1, len(ends) - 1)
+        return offsets[at] + kinks[at] * (x - ends[at])
+
+    kind = index % 3
+    draws = []
+    for _ in range(2):
+        if kind == 0:
+            draw = spectral(lambda k: np.ones_like(k), 2.0, 30.0)
+        elif kind == 1:
+            draw = joints()
+        else:
+            draw = spectral(lambda k: fra_psd(k, 0.8), 0.5, 300.0)
+        draws.append(draw / np.sqrt(np.mean(draw ** 2)))
+    return x, scale * draws[0], scale * right_ratio * draws[1]
+
+
+def surveyed_with_error(cfg, index: int, path: Path) -> Path:
+    """The run's rails (kind e) as a survey would give them: plus white error of 10 % of their
+    RMS and a 200-m drift of 30 %."""
+    from sled_ros.model.simulation import Simulation
+    rng = np.random.default_rng([1866, index])
+    rail = Simulation(cfg, model='lateral').rail
+    columns = []
+    for profile in (rail.left, rail.right):
+        rms = float(np.sqrt(np.mean(profile ** 2)))
+        drift = 0.3 * rms * np.sqrt(2) * np.sin(2 * np.pi * rail.x / 200.0 + rng.uniform(0, 2 * np.pi))
+        columns.append(profile + 0.1 * rms * rng.normal(size=len(profile)) + drift)
+    np.savetxt(path, np.column_stack([rail.x, *columns, rail.vertical]), delimiter=',',
                header='x,left,right,vertical', comments='')
     return path
 
@@ -60,8 +121,16 @@ def make_case(kind: str, index: int, tmp: Path):
     nominal = resolve(base)
     factors = rng.uniform(0.6, 1.4, len(FIT))
     true = resolve({**base, **{name: nominal[name] * f for name, f in zip(FIT, factors)}})
-    if kind == 'c':
-        nominal = resolve({**base, 'rail.seed': 7})
+    if kind in 'cd':
+        nominal = resolve({**base, 'rail.seed': 7})  # the nominal file's rail: its statistics, not the run's
+    if kind == 'd':  # the run on rails of another kind, in a file the identifier is not given
+        x, left, right = other_rails(index, nominal['rail.amplitude'], 12_100.0)  # the 12-km run
+        path = tmp / f'other_{index}.csv'
+        np.savetxt(path, np.column_stack([x, left, right, np.zeros_like(x)]), delimiter=',',
+                   header='x,left,right,vertical', comments='')
+        true = resolve({**true, 'rail.file': str(path)})
+    if kind == 'e':  # the identifier given a survey of the run's rails, with its errors
+        nominal = resolve({**nominal, 'rail.file': str(surveyed_with_error(true, index, tmp / f'survey_{index}.csv'))})
     bag = tmp / f'{kind}_{index}'
     api.run(true, bag)
     return nominal, true, bag
@@ -71,7 +140,7 @@ def errors(kind: str, result, true) -> dict[str, float]:
     """Each parameter's error [%]; on straight or unknown rails the plays as a pair (the smaller to the smaller)."""
     value = {name: result.parameters[name].value for name in FIT}
     truth = {name: true[name] for name in FIT}
-    if kind in 'ac':
+    if kind in 'acd':
         inner, outer = sorted((value[FIT[0]], value[FIT[1]])), sorted((truth[FIT[0]], truth[FIT[1]]))
         value[FIT[0]], value[FIT[1]] = inner
         truth[FIT[0]], truth[FIT[1]] = outer

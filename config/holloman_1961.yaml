@@ -92,6 +92,16 @@ sled_params:
       offset: 1.0                   # initial.y uniform within +-1 x the play
       play_tolerance: 0.03          # each play: normal, 3 % standard deviation
       rails: 1                      # each run on rails of its own
+    faults:                         # telemetry faults (docs/interface.md, /sled/faults): none
+      seed: 0
+      dropout: {rate: 0.0, mean_burst: 1.0, topics: ['/sled/imu/*']}   # fraction lost; mean burst [samples]
+      dead: {station: '', start_s: 0.0, end_s: 0.0}         # a station: '' none, '*' every one
+      stuck: {station: '', start_s: 0.0, end_s: 0.0}        # end_s 0: to the run's end
+      saturation: {station: '', level: 0.0}                 # clipped at +-level [m/s^2]
+      spikes: {station: '', rate: 0.0, size: 0.0}           # per second; size [m/s^2]
+      noise_burst: {station: '', density: 0.0, start_s: 0.0, end_s: 0.0}   # [m/s^2/sqrt(Hz)]
+      stamp_jump: {offset_s: 0.0, at_s: 0.0, topics: ['/sled/imu/*']}
+      latency: {mean_s: 0.0, jitter_s: 0.0, topics: ['/sled/imu/*']}
 
 sled_simulator:
   ros__parameters:

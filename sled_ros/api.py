@@ -161,8 +161,8 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
                 tick = time.perf_counter()
                 chunk = stream.next(BLOCK_SAMPLES)
                 integration += time.perf_counter() - tick
-                for topic, raw in chunk.messages.items():
-                    writer.write_many(topic, chunk.stamps, raw)
+                for topic in chunk.messages:
+                    writer.write_many(topic, *chunk.sent(topic))  # (a dropout's samples are not sent)
                 for topic, stamp, raw in chunk.events:
                     writer.write(topic, stamp, raw)
                 blocks.append(chunk.samples.data)

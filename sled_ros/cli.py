@@ -385,12 +385,17 @@ def cmd_play(args) -> int:
         raise UsageError(f'sled play: --min-subscribers {args.min_subscribers}: must be 0 to {MAX_SUBSCRIBERS}')
     topics = args.topics or list(ALL)
     try:
-        Playback(args.bag, topics, args.start)  # a bad bag, topic or start: one line, before ROS starts
+        playback = Playback(args.bag, topics, args.start)  # a bad bag, topic or start: one line, before ROS starts
+        if args.faults:  # a bad faults file, or faults the run cannot have, too
+            from .telemetry.faults import read_faults, replay_of
+            with _bad_input():
+                replay_of(playback.bag, read_faults(args.faults))
     except BagError as exc:
         raise UsageError(str(exc)) from None
     from .play import run_play
     try:
-        return run_play(args.bag, args.rate, args.start, topics, args.loop, not args.no_clock, args.min_subscribers)
+        return run_play(args.bag, args.rate, args.start, topics, args.loop, not args.no_clock, args.min_subscribers,
+                        args.faults or '')
     except ValueError as exc:  # what only the node finds: nothing it can publish
         raise UsageError(str(exc)) from None
 
@@ -557,6 +562,8 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument('--no-clock', action='store_true', help="no /clock (default: the bag's own, else made from "
                       'the recorded time)')
     play.add_argument('--clock', action='store_false', dest='no_clock', help='/clock (the default)')
+    play.add_argument('--faults', metavar='FILE', help='play it with telemetry faults: a YAML file of faults.* '
+                      'parameters (dropout.rate: 0.05, ...), their ground truth on /sled/faults')
     play.add_argument('--min-subscribers', type=int, default=0, metavar='N',
                       help='begin once N nodes subscribe to the played topics, so that they miss nothing')
     play.set_defaults(func=cmd_play)

@@ -12,7 +12,7 @@ from .progress import Progress
 
 
 def run_play(bag: str, rate: float, start: float, topics: Sequence[str], loop: bool, clock: bool,
-             min_subscribers: int) -> int:
+             min_subscribers: int, faults: str = '') -> int:
     """Play `bag` until its end (forever with `loop`; Ctrl-C ends it). The bag is checked by
     the caller (sled_ros.bag.playback.Playback) before ROS starts."""
     ros_env.use_project_dds_profile()
@@ -32,7 +32,7 @@ def run_play(bag: str, rate: float, start: float, topics: Sequence[str], loop: b
     line = Progress()
     try:
         params = dict(bag=bag, rate=float(rate), start=float(start), topics=list(topics), loop=loop, clock=clock,
-                      min_subscribers=min_subscribers)
+                      min_subscribers=min_subscribers, faults=faults)
         node = PlayerNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
         spinner = Spinner(context, [node]).start()
         print(f'sled play: {bag} ({node.playback.duration_s:.3f} s, {len(node.played)} topics) at rate {rate:g}'

@@ -69,3 +69,12 @@ def test_the_documented_example_passes_under_pytest_xdist(tmp_path):
     result = pytest_run(tmp_path, '-n', '2', str(EXAMPLE))
     assert result.returncode == 0, result.stdout[-3000:]
     assert '2 passed' in result.stdout
+
+
+FAULTS_EXAMPLE = REPO / 'docs' / 'examples' / 'test_silence_alarm.py'
+
+
+def test_the_documented_fault_example_passes_under_two_workers(tmp_path):
+    result = pytest_run(tmp_path, '-n', '2', str(FAULTS_EXAMPLE))
+    assert result.returncode == 0, result.stdout[-3000:]
+    assert '2 passed' in result.stdout

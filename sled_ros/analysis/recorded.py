@@ -17,7 +17,7 @@ from ..model import frames
 from ..model.parameters import ConfigError, defaults, from_parameter_yaml
 from ..telemetry import completeness
 from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps, recorded_axes
-from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, INTERRUPTED_KEY, ODOM,
+from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FAULTS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, INTERRUPTED_KEY, ODOM,
                                 SIMULATOR, SLIPPERS, imu_topic, is_imu_topic, station_of)
 from .summary import sample_rate
 
@@ -35,6 +35,7 @@ class RecordedRun:
     # per sample topic, its samples against the run's stamp grid (completeness.TopicGaps.as_dict):
     # the recorder's record if the bag has one, else from the stamps; {} when they are off any grid
     gaps: dict = field(default_factory=dict)
+    faults: list = field(default_factory=list)  # the run's injected faults, from /sled/faults (FaultEvent.as_dict)
 
     @property
     def missing(self) -> int:
@@ -114,7 +115,7 @@ def read_run(path: str | Path) -> RecordedRun:
 
     bag = Bag(path)
     imu = [t for t in bag.topics if is_imu_topic(t)]
-    found = bag.arrays([SLIPPERS, ODOM, ACCEL, CONFIG, DIAGNOSTICS, *imu])
+    found = bag.arrays([SLIPPERS, ODOM, ACCEL, CONFIG, DIAGNOSTICS, FAULTS, *imu])
     raws = {topic: found[topic][1] if topic in found else [] for topic in (SLIPPERS, ODOM, ACCEL, *imu)}
     configs = []
     for stamp, raw in zip(*found.get(CONFIG, ([], []))):
@@ -163,5 +164,6 @@ def read_run(path: str | Path) -> RecordedRun:
         tel.pop(key, None)
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
+    faults = [json.loads(deserialize(bytes(raw), FAULTS).data) for raw in found.get(FAULTS, ([], []))[1]]
     return RecordedRun(bag.path, tel, configs, model, rate, bag.complete, stations, bag.custom_data,
-                       read_gaps(bag, stamps)[0])
+                       read_gaps(bag, stamps)[0], faults)

@@ -42,6 +42,8 @@ def analyze(run) -> dict[str, Any]:
               'configurations': len(run.configs), 'channels': summarize(tel, run.rate_hz),
               'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {},
               'missing': {topic: entry['missing'] for topic, entry in run.gaps.items() if entry['missing']}}
+    if run.faults:  # injected telemetry faults: what the bag's telemetry suffered (/sled/faults)
+        report['faults'] = fault_summary(run.faults)
     if INTERRUPTED_KEY in run.custom_data:  # the recording ended before the run: say how far it goes
         report['interrupted'] = {**json.loads(run.custom_data[INTERRUPTED_KEY]), 'run_s': _run_length(cfg)}
     if 'u' in tel:
@@ -103,6 +105,26 @@ def format_channels(channels: Mapping[str, Mapping[str, float]]) -> str:
     return '\n'.join(lines)
 
 
+def fault_summary(events) -> dict[str, dict[str, dict]]:
+    """{kind: {topic: {"count", "samples", "first_s"}}} of a run's /sled/faults events."""
+    out: dict[str, dict[str, dict]] = {}
+    for e in events:
+        entry = out.setdefault(e['kind'], {}).setdefault(e['topic'], {'count': 0, 'samples': 0, 'first_s': None})
+        entry['count'] += 1
+        entry['samples'] += e['samples']
+        first = e['start_ns'] / 1e9
+        entry['first_s'] = first if entry['first_s'] is None else min(entry['first_s'], first)
+    return out
+
+
+def format_faults(summary: Mapping[str, Mapping[str, Mapping]]) -> str:
+    """'faults injected (/sled/faults): dropout /sled/imu/nose 12 (340 samples, from 0.52 s); ...'"""
+    parts = [f'{kind} {topic} {e["count"]} ({e["samples"]} samples, from {e["first_s"]:.3f} s)'
+             for kind, by_topic in sorted(summary.items()) for topic, e in sorted(by_topic.items())]
+    return ('faults injected (/sled/faults): ' + '; '.join(parts) + '; every figure is over the samples the bag '
+            'holds, none bridged')
+
+
 def format_missing(missing: Mapping[str, int], samples: int) -> list[str]:
     """The line that says a recording has gaps, and what the statistics are over."""
     if not missing:
@@ -116,6 +138,8 @@ def format_report(report: Mapping[str, Any]) -> str:
     lines = [f'{report["bag"]}: {report["samples"]} samples, {report["duration_s"]:.2f} s at {report["rate_hz"]:g} Hz, '
              f'model {report["model"]}' + ('' if report['complete'] else ' (cut short: read as far as it goes)'),
              *format_missing(report.get('missing', {}), report['samples'])]
+    if 'faults' in report:
+        lines.append(format_faults(report['faults']))
     if 'interrupted' in report:
         lines.append(describe_interruption(report['interrupted'], report['interrupted']['run_s'])
                      + '; every figure below is of that part')

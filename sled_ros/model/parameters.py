@@ -150,7 +150,44 @@ SPECS: tuple[ParamSpec, ...] = (
        'tolerance; a play stays at least 0)', 0.0, 0.2, live=False),
     _p('ensemble.rails', 1, '', '1: each run on rails of its own (rail.seed drawn); 0: every run on the same rails',
        0, 1, live=False),
+    # telemetry faults (sled_ros.telemetry.faults): what the published and recorded telemetry
+    # suffers, never the physics; each recorded on /sled/faults. A station '' is none, '*' every one
+    _p('faults.seed', 0, '', 'random seed of the faults (the same seed: the same faults, bit for bit)', 0, 2**31 - 1),
+    _p('faults.dropout.rate', 0.0, '', 'fraction of the samples of faults.dropout.topics lost (0: none)', 0.0, 0.99),
+    _p('faults.dropout.mean_burst', 1.0, 'samples', 'mean length of a loss burst (a Gilbert-Elliott channel; 1: '
+       'each sample lost alone, independently)', 1.0, 1e6),
+    _p('faults.dropout.topics', ['/sled/imu/*'], '', 'the sample topics that lose samples (/sled/imu/*: every '
+       'station)'),
+    _p('faults.dead.station', '', '', 'a station that stops publishing at faults.dead.start_s'),
+    _p('faults.dead.start_s', 0.0, 's', 'run time the station dies', 0.0, 1e5),
+    _p('faults.dead.end_s', 0.0, 's', 'run time it comes back (0: never)', 0.0, 1e5),
+    _p('faults.stuck.station', '', '', 'a station whose output sticks at its value of faults.stuck.start_s'),
+    _p('faults.stuck.start_s', 0.0, 's', 'run time the station sticks', 0.0, 1e5),
+    _p('faults.stuck.end_s', 0.0, 's', 'run time it comes unstuck (0: never)', 0.0, 1e5),
+    _p('faults.saturation.station', '', '', 'a station that saturates below its range'),
+    _p('faults.saturation.level', 0.0, 'm/s^2', 'where it saturates: each axis clipped at +-level', 0.0, 1e7),
+    _p('faults.spikes.station', '', '', 'a station with spikes (impulses of one sample)'),
+    _p('faults.spikes.rate', 0.0, '1/s', 'spikes per second of run, a Poisson process', 0.0, 1e4),
+    _p('faults.spikes.size', 0.0, 'm/s^2', 'size of a spike on each axis (its sign drawn)', 0.0, 1e7),
+    _p('faults.noise_burst.station', '', '', 'a station with a burst of noise'),
+    _p('faults.noise_burst.density', 0.0, 'm/s^2/sqrt(Hz)', 'white noise added during the burst, one-sided density',
+       0.0, 1e4),
+    _p('faults.noise_burst.start_s', 0.0, 's', 'run time the burst begins', 0.0, 1e5),
+    _p('faults.noise_burst.end_s', 0.0, 's', 'run time it ends', 0.0, 1e5),
+    _p('faults.stamp_jump.offset_s', 0.0, 's', 'offset added to the stamps of faults.stamp_jump.topics from '
+       'faults.stamp_jump.at_s on (a recorder resynchronising; 0: none)', -1e5, 1e5),
+    _p('faults.stamp_jump.at_s', 0.0, 's', 'run time the stamps jump', 0.0, 1e5),
+    _p('faults.stamp_jump.topics', ['/sled/imu/*'], '', 'the sample topics whose stamps jump'),
+    _p('faults.latency.mean_s', 0.0, 's', 'delivery delay of faults.latency.topics, stamps true (paced runs)',
+       0.0, 10.0),
+    _p('faults.latency.jitter_s', 0.0, 's', 'a uniform 0 to jitter added to each delay (messages then arrive out of '
+       'order)', 0.0, 10.0),
+    _p('faults.latency.topics', ['/sled/imu/*'], '', 'the sample topics delivered late'),
 )
+FAULT_KEYS = tuple(s.name for s in SPECS if s.name.startswith('faults.'))
+FAULT_TOPIC_LISTS = ('faults.dropout.topics', 'faults.stamp_jump.topics', 'faults.latency.topics')
+FAULT_STATIONS = ('faults.dead.station', 'faults.stuck.station', 'faults.saturation.station', 'faults.spikes.station',
+                  'faults.noise_burst.station')
 # Where the default stations sit (x forward of the c.g., y left, z up [m]): at the nose, ahead
 # of the front slipper beam (l_front 1.33 m), and the payload under test just ahead of the c.g.
 DEFAULT_STATIONS = {'nose': (2.6, 0.0, 0.3), 'payload': (0.4, 0.0, 0.25)}
@@ -207,14 +244,34 @@ def _station_list_problem(value: Any) -> str | None:
     return None
 
 
+SAMPLE_TOPIC_NAMES = ('/sled/odom', '/sled/accel', '/sled/slippers', '/clock')  # (telemetry.topics.SAMPLE_TOPICS)
+
+
+def _topic_list_problem(value: Any) -> str | None:
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        return f'expected a list of topic names, got {type(value).__name__} {value!r}'
+    for topic in value:
+        station = topic[len('/sled/imu/'):] if topic.startswith('/sled/imu/') else None
+        if topic not in SAMPLE_TOPIC_NAMES and station != '*' and not (station and STATION_NAME.fullmatch(station)):
+            return (f'{topic!r}: not a sample topic ({", ".join(SAMPLE_TOPIC_NAMES)}, /sled/imu/<station> or '
+                    '/sled/imu/*)')
+    return None
+
+
 def check_value(name: str, value: Any) -> str | None:
     """Return why `value` cannot be the value of parameter `name`, or None if it can."""
     spec = spec_of(name)
     if spec is None:
         return f'unknown parameter {name!r}'
     kind = spec.kind
+    if kind is list and name in FAULT_TOPIC_LISTS:
+        return _topic_list_problem(value)
     if kind is list:
         return _station_list_problem(value)
+    if name in FAULT_STATIONS:
+        if not isinstance(value, str) or not (value in ('', '*') or STATION_NAME.fullmatch(value)):
+            return f'{value!r}: a station name, \'*\' (every station) or \'\' (none)'
+        return None
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f'expected a number, got {type(value).__name__} {value!r}'
@@ -257,7 +314,41 @@ def check_consistency(cfg: Mapping[str, Any]) -> list[str]:
         if abs(cfg[key]) >= cfg['limits.max_displacement']:
             reasons.append(f'{key} must be inside limits.max_displacement')
     reasons += _file_problems(cfg)
+    reasons += _fault_problems(cfg)
     return reasons
+
+
+def _fault_problems(cfg: Mapping[str, Any]) -> list[str]:
+    """Faults that name what the run does not have, or times it never reaches."""
+    problems = []
+    stations = set(cfg['instruments.stations'])
+    for key in FAULT_STATIONS:
+        if cfg[key] not in ('', '*') and cfg[key] not in stations:
+            problems.append(f'{key}: {cfg[key]!r} is not a station (instruments.stations: {", ".join(sorted(stations))})')
+    for key in FAULT_TOPIC_LISTS:
+        for topic in cfg[key]:
+            station = topic[len('/sled/imu/'):] if topic.startswith('/sled/imu/') else None
+            if station not in (None, '*') and station not in stations:
+                problems.append(f'{key}: {topic} names no station of this run ({", ".join(sorted(stations))})')
+    if cfg['faults.dropout.rate'] > 0 and cfg['faults.dropout.mean_burst'] > 1:
+        if cfg['faults.dropout.rate'] / (1 - cfg['faults.dropout.rate']) / cfg['faults.dropout.mean_burst'] > 1:
+            problems.append('faults.dropout.rate: this fraction lost cannot come in bursts this short '
+                            '(rate / (1 - rate) / mean_burst must be at most 1)')
+    try:
+        duration = VelocityProfile.from_config(cfg).duration
+    except (ConfigError, ValueError, OSError):
+        duration = None  # (the profile's own problem is named above)
+    for kind in ('dead', 'stuck', 'noise_burst'):
+        station, start, end = cfg[f'faults.{kind}.station'], cfg[f'faults.{kind}.start_s'], cfg[f'faults.{kind}.end_s']
+        if not station:
+            continue
+        if end and end <= start:
+            problems.append(f'faults.{kind}.end_s must be after faults.{kind}.start_s (or 0: never)')
+        if duration is not None and start >= duration:
+            problems.append(f'faults.{kind}.start_s: {start:g} s is after the run ({duration:.2f} s)')
+    if kind == 'noise_burst' and cfg['faults.noise_burst.station'] and not cfg['faults.noise_burst.end_s']:
+        problems.append('faults.noise_burst.end_s: a burst needs its end')
+    return problems
 
 
 def _file_problems(cfg: Mapping[str, Any]) -> list[str]:

@@ -67,6 +67,9 @@ class PlayerNode(wiring.SledNode):
         self.declare_parameter('start_paused', False, d(bool, 'wait for ~/resume before the first message', **fixed))
         self.declare_parameter('min_subscribers', 0, d(int, 'begin once this many nodes subscribe to the played '
                                                        'topics (so that they miss nothing)', 0, MAX_SUBSCRIBERS, **fixed))
+        self.declare_parameter('faults', '', d(str, 'a faults file (YAML of faults.* parameters, docs/interface.md): '
+                                              'the same telemetry faults as the simulator\'s, on the recorded run',
+                                              **fixed))
         self.declare_parameter('stall_s', 10.0, d(float, 'at rate 0, a playback that waits this long for an '
                                                   'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
         value = lambda name: self.get_parameter(name).value  # noqa: E731
@@ -99,6 +102,16 @@ class PlayerNode(wiring.SledNode):
             self._clock = self.create_publisher(Clock, topics.CLOCK, wiring.qos_profile(CLOCK_QOS))
         self._reliable = [pub for name, pub in self._pubs.items() if self.playback.topics[name].qos.reliable]
         self._latched = {name for name in self._pubs if self.playback.topics[name].qos.transient_local}
+        self._replay = None
+        if value('faults'):  # the recorded run played with telemetry faults, their ground truth on /sled/faults
+            from ..model.parameters import ConfigError
+            from ..telemetry.faults import read_faults, replay_of
+            try:
+                self._replay = replay_of(self.playback.bag, read_faults(value('faults')))
+            except ConfigError as exc:
+                raise ValueError(f'{topics.PLAYER}: {exc}') from None
+            self._pubs.setdefault(topics.FAULTS, self.create_publisher(
+                wiring.message_type(topics.FAULTS), topics.FAULTS, wiring.publisher_qos(topics.FAULTS)))
         self._diag = self._pubs.get(topics.DIAGNOSTICS)  # made at a first stall if the bag has none
         self._flow = FlowControl(self, lambda: value('stall_s'))
         self._cond = threading.Condition()  # guards the control state below
@@ -228,7 +241,11 @@ class PlayerNode(wiring.SledNode):
 
     def _play(self, offset_s: float) -> bool:
         """Publish from `offset_s`: True at the end of the bag, False on a seek or close."""
-        with ReadAhead(self.playback.messages(offset_s)) as messages:
+        messages = self.playback.messages(offset_s)
+        if self._replay is not None:
+            replay = self._replay = self._replay.again()
+            messages = (out for message in messages for out in replay.apply(*message))
+        with ReadAhead(messages) as messages:
             began = time.monotonic()
             try:
                 return self._publish_all(messages)

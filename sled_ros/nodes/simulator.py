@@ -36,6 +36,7 @@ from ..model import predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
 from ..model.simulation import MODELS, Simulation
+from ..telemetry.faults import Latency, fault_values
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
@@ -146,6 +147,7 @@ class SimulatorNode(wiring.SledNode):
         self._cfg: dict[str, Any] = defaults()
         self.config_source = 'reference'  # or sled_params, once it has been heard
         self._pending: dict[str, Any] = {}  # configuration changes for the next step
+        self._late, self._late_values = None, None  # the run's late delivery (faults.latency.*)
         self._running = False
         self._closing = False
         self._parked = threading.Event()  # the run loop waits for a start (publishes nothing)
@@ -174,6 +176,8 @@ class SimulatorNode(wiring.SledNode):
         self._reliable = [self._pubs[t] for t in topics.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
         self._diag = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
                                            wiring.publisher_qos(topics.DIAGNOSTICS))
+        self._faults = self.create_publisher(wiring.message_type(topics.FAULTS), topics.FAULTS,  # their ground truth
+                                             wiring.publisher_qos(topics.FAULTS))
         self._follower = config_follower.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self.create_service(Trigger, '~/start', self._srv_start)
         self.create_service(Trigger, '~/stop', self._srv_stop)
@@ -334,6 +338,8 @@ class SimulatorNode(wiring.SledNode):
         chaos = predictability.as_values(predictability.predictability(sim.cfg, sim.model, sim.rate_hz))
         stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos})  # checks the sensors
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
+        self._late = Latency(sim.cfg, sim.cfg['instruments.stations'])  # (a reset drops what was held)
+        self._late_values = fault_values(sim.cfg)
         self._run_source = self.config_source
         self._publish_static(sim.cfg)
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
@@ -455,6 +461,7 @@ class SimulatorNode(wiring.SledNode):
                 if ahead.done:
                     self._running = False
             if ahead.done:
+                self._deliver_late()
                 self.get_logger().info(f'{stream.run_id}: {sim.status}' + (f': {sim.reason}' if sim.reason else ''))
 
     def _paced_step(self, ahead: Lookahead, scale: float) -> None:
@@ -481,14 +488,26 @@ class SimulatorNode(wiring.SledNode):
         simulated second, 8 s apart at the analog pace), so that a recorder that missed the
         first status, or started late, soon learns the run id."""
         # (/tf only where tf2_msgs is installed: _live_transforms)
-        pubs = [(self._pubs[topic], rows) for topic, rows in chunk.messages.items() if topic in self._pubs]
+        pubs = [(self._pubs[topic], rows, chunk.kept.get(topic), topic) for topic, rows in chunk.messages.items()
+                if topic in self._pubs]
+        late = self._latency(stream)
         i = 0
         try:
-            for i in range(len(chunk.samples)):
-                for pub, rows in pubs:
-                    pub.publish(rows[i].tobytes())
-            for _, _, raw in chunk.events:
-                self._diag.publish(raw)
+            if late.topics:  # some topics delivered late (faults.latency.*)
+                now = time.monotonic()
+                for i in range(len(chunk.samples)):
+                    for pub, rows, keep, topic in pubs:
+                        if (keep is None or keep[i]) and not late.hold(topic, (pub, rows[i].tobytes()), now):
+                            pub.publish(rows[i].tobytes())
+                for pub, raw in late.due(time.monotonic()):
+                    pub.publish(raw)
+            else:
+                for i in range(len(chunk.samples)):
+                    for pub, rows, keep, _ in pubs:
+                        if keep is None or keep[i]:  # (a dropout's sample is not sent)
+                            pub.publish(rows[i].tobytes())
+            for topic, _, raw in chunk.events:
+                (self._faults if topic == topics.FAULTS else self._diag).publish(raw)
             now = time.monotonic()
             if chunk.events:
                 self._status_wall = now
@@ -503,6 +522,23 @@ class SimulatorNode(wiring.SledNode):
             return
         if acknowledged:
             self._wait_for_acknowledgements(stream, chunk)
+
+    def _latency(self, stream: TelemetryStream) -> Latency:
+        """The run's late delivery (faults.latency.*), anew when a faults.* parameter changed."""
+        values = fault_values(stream.sim.cfg)
+        if values != self._late_values:
+            held, self._late = self._late, Latency(stream.sim.cfg, stream.sim.cfg['instruments.stations'])
+            self._late_values = values
+            for pub, raw in held.due(float('inf')) if held is not None else ():  # what was held goes out now
+                pub.publish(raw)
+        return self._late
+
+    def _deliver_late(self) -> None:
+        """At the run's end: what is still held, each at its delivery time."""
+        while not self._closing and self._late is not None and self._late.next_due is not None:
+            time.sleep(max(0.0, min(0.05, self._late.next_due - time.monotonic())))
+            for pub, raw in self._late.due(time.monotonic()):
+                pub.publish(raw)
 
     def _wait_for_acknowledgements(self, stream: TelemetryStream, chunk: Chunk) -> None:
         """Until every reliable subscriber has acknowledged the chunk, or the run is stopped;

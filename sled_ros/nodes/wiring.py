@@ -32,25 +32,9 @@ class SledNode(Node):
 
 
 def message_type(topic: str):
-    """The rclpy message class of a project topic."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import AccelStamped
-    from nav_msgs.msg import Odometry
-    from rcl_interfaces.msg import ParameterEvent
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
-    if topics.is_imu_topic(topic):
-        from sensor_msgs.msg import Imu
-        return Imu
-    if topic in (topics.TF, topics.TF_STATIC):
-        from tf2_msgs.msg import TFMessage  # ImportError where tf2_msgs is not installed (no PyPI wheel)
-        return TFMessage
-    return {topics.ODOM: Odometry, topics.ACCEL: AccelStamped, topics.SLIPPERS: JointState, topics.CLOCK: Clock,
-            topics.DIAGNOSTICS: DiagnosticArray, topics.ANALYSIS: DiagnosticArray, topics.CONFIG: String,
-            topics.ROBOT_DESCRIPTION: String,
-            topics.IDENTIFICATION: DiagnosticArray,
-            topics.PARAMETER_EVENTS: ParameterEvent}[topic]
+    """The rclpy message class of a project topic (its type from telemetry.topics.TOPIC_TYPES;
+    ImportError for /tf where tf2_msgs is not installed: it has no PyPI wheel)."""
+    return message_class(topics.TOPIC_TYPES[topic])
 
 
 def qos_profile(qos: TopicQos) -> QoSProfile:

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 from ..model.channels import MAX_RATE_HZ
-from .topics import (ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, IDENTIFICATION, PARAMETER_EVENTS, ROBOT_DESCRIPTION,
+from .topics import (ANALYSIS, CLOCK, CONFIG, DIAGNOSTICS, FAULTS, IDENTIFICATION, PARAMETER_EVENTS, ROBOT_DESCRIPTION,
                      SAMPLE_TOPICS, TF, TF_STATIC, TopicTable)
 
 
@@ -33,6 +33,8 @@ CLOCK_QOS = TopicQos(reliable=False, depth=1)
 # The effective configuration: latched, so a late subscriber (or recorder) gets it at once.
 CONFIG_QOS = TopicQos(reliable=True, depth=1, transient_local=True)
 STATUS = TopicQos(reliable=True, depth=100)
+# /sled/faults: every fault of a run, for a test to check its node against (a burst of dropouts a second)
+FAULTS_QOS = TopicQos(reliable=True, depth=10000)
 # rclpy's qos_profile_parameter_events
 PARAMETER_EVENTS_QOS = TopicQos(reliable=True, depth=1000)
 # as tf2's broadcasters offer them: /tf reliable, depth 100; /tf_static latched (transient local)
@@ -42,4 +44,4 @@ TF_STATIC_QOS = TopicQos(reliable=True, depth=1, transient_local=True)
 TOPIC_QOS = TopicTable({topic: TELEMETRY for topic in SAMPLE_TOPICS}, imu=TELEMETRY)  # /sled/imu/* too
 TOPIC_QOS.update({CLOCK: CLOCK_QOS, CONFIG: CONFIG_QOS, IDENTIFICATION: CONFIG_QOS, DIAGNOSTICS: STATUS, ANALYSIS: STATUS,
                   PARAMETER_EVENTS: PARAMETER_EVENTS_QOS, TF: TF_QOS, TF_STATIC: TF_STATIC_QOS,
-                  ROBOT_DESCRIPTION: CONFIG_QOS})
+                  ROBOT_DESCRIPTION: CONFIG_QOS, FAULTS: FAULTS_QOS})

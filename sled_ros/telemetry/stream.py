@@ -5,7 +5,9 @@ Per sample: /sled/odom, /sled/accel, /sled/slippers and /clock, stamped t0 + k /
 /sled/imu/<station> for each of instruments.stations (sled_ros.model.instruments).
 Besides: /diagnostics (node health) at the start, at every phase change, when the sled
 leaves or re-enters the small-angle regime, once per simulated second, and at the end
-(OK when finished, ERROR with the reason when the run diverged).
+(OK when finished, ERROR with the reason when the run diverged). With telemetry faults
+(faults.*: sled_ros.telemetry.faults) the stations' outputs and the topics' stamps carry them,
+a chunk says which samples are sent (`kept`), and /sled/faults events name each fault.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from . import cdr, diagnostics as diag, topics
+from .faults import Faults, configured, fault_values
 from ..model.instruments import GYRO_INDEX, SensorModel, Station, body_rates, specific_force
 from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
@@ -29,6 +32,13 @@ class Chunk:
     stamps: np.ndarray  # int64 ns, one per sample
     messages: dict[str, np.ndarray]  # topic -> (samples, size) serialized messages
     events: list[tuple[str, int, bytes]] = field(default_factory=list)  # (topic, stamp, raw)
+    kept: dict[str, np.ndarray] = field(default_factory=dict)  # topic -> which samples are sent (faults; else all)
+
+    def sent(self, topic: str) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps, messages) of a topic's samples that are sent (a dropout's are not)."""
+        keep = self.kept.get(topic)
+        rows = self.messages[topic]
+        return (self.stamps, rows) if keep is None else (self.stamps[keep], rows[keep])
 
     def __len__(self):
         return len(self.samples)
@@ -41,7 +51,8 @@ class Chunk:
         lo = -np.inf if start == 0 else self.stamps[start - 1]
         return Chunk(Block(self.samples.k0 + start, self.samples.data[start:stop]), self.stamps[start:stop],
                      {topic: rows[start:stop] for topic, rows in self.messages.items()},
-                     [e for e in self.events if lo < e[1] <= hi])
+                     [e for e in self.events if lo < e[1] <= hi],
+                     {topic: keep[start:stop] for topic, keep in self.kept.items()})
 
 
 class TelemetryStream:
@@ -63,6 +74,8 @@ class TelemetryStream:
                       for index in range(len(self.stations))]
         self.imu = [cdr.ImuEncoder(station.name) for station in self.stations]
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
+        self._faults: Faults | None = None
+        self._fault_values = None
         self._phase = None
         self._small = False
         self._final_sent = False
@@ -73,12 +86,24 @@ class TelemetryStream:
         block = sim.advance(n)
         stamps = sim.stamp_ns(np.arange(block.k0, block.k0 + len(block)))
         chunk = Chunk(block, stamps, self.encoder.encode(block.data, stamps) if len(block) else {})
+        faults = self.faults()
         if len(block):
             t = stamps / 1e9
             rates = body_rates(block)
+            outputs = {}
             for station, sensor, gyro, imu in zip(self.stations, self.sensors, self.gyros, self.imu):
-                chunk.messages[imu.topic] = imu.encode(sensor(specific_force(block, station)), gyro(rates), block.data,
-                                                       stamps, sensor.variance(t), gyro.variance(t))
+                output = sensor(specific_force(block, station))
+                if faults is not None:
+                    output = outputs[station.name] = faults.sensor(station.name, block.k0, output)
+                chunk.messages[imu.topic] = imu.encode(output, gyro(rates), block.data, stamps, sensor.variance(t),
+                                                       gyro.variance(t))
+            if faults is not None:
+                for topic, rows in chunk.messages.items():
+                    chunk.messages[topic] = faults.restamp(topic, block.k0, rows, stamps)
+                    keep = faults.kept(topic, block.k0, len(block))
+                    if keep is not None:
+                        chunk.kept[topic] = keep
+                chunk.events += faults.events(block.k0, stamps, outputs)
         if len(block):
             phase = block['phase'].astype(int)
             small = block['small_angle'] > 0
@@ -96,15 +121,31 @@ class TelemetryStream:
             chunk.events.append((topics.DIAGNOSTICS, stamp, self.status(stamp, sim.k, STOPPED, self._small)))
         return chunk
 
+    def faults(self) -> Faults | None:
+        """The run's faults (sled_ros.telemetry.faults), planned again whenever a faults.*
+        parameter changes (a live change: the samples already sent keep theirs); None without."""
+        values = fault_values(self.sim.cfg)
+        if values != self._fault_values:
+            state = self._faults.snapshot() if self._faults is not None else None
+            self._fault_values = values
+            self._faults = (Faults(self.sim.cfg, self.sim.rate_hz, [s.name for s in self.stations], self.sim.n_samples)
+                            if configured(self.sim.cfg) else None)
+            if self._faults is not None and state is not None:
+                self._faults.restore(state)
+        return self._faults
+
     def snapshot(self) -> tuple:
         return (self.sim.snapshot(), (self._phase, self._small, self._final_sent),
-                [sensor.snapshot() for sensor in (*self.sensors, *self.gyros)])
+                [sensor.snapshot() for sensor in (*self.sensors, *self.gyros)],
+                self._faults.snapshot() if self._faults is not None else None)
 
     def restore(self, snapshot: tuple) -> None:
-        sim_state, (self._phase, self._small, self._final_sent), sensors = snapshot
+        sim_state, (self._phase, self._small, self._final_sent), sensors, faults = snapshot
         self.sim.restore(sim_state)
         for sensor, state in zip((*self.sensors, *self.gyros), sensors):
             sensor.restore(state)
+        if self._faults is not None and faults is not None:
+            self._faults.restore(faults)
 
     def status(self, stamp: int, sample: int, phase: int, small_angle: bool, state: str | None = None,
                problem: str = '') -> bytes:

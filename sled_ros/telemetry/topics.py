@@ -18,6 +18,7 @@ PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE, PLAYER = NODE_NAMES  # the node
 CLOCK, ODOM, ACCEL, SLIPPERS = '/clock', '/sled/odom', '/sled/accel', '/sled/slippers'
 CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS = '/sled/config', '/sled/analysis', '/diagnostics', '/parameter_events'
 IDENTIFICATION = '/sled/identification'
+FAULTS = '/sled/faults'  # the ground truth of injected telemetry faults (sled_ros.telemetry.faults)
 IMU_PREFIX, IMU_TYPE = '/sled/imu/', 'sensor_msgs/msg/Imu'
 TF, TF_STATIC, TF_TYPE = '/tf', '/tf_static', 'tf2_msgs/msg/TFMessage'
 ROBOT_DESCRIPTION = '/robot_description'  # the URDF, latched, as robot_state_publisher offers it
@@ -91,12 +92,13 @@ TOPIC_TYPES = TopicTable({
     TF: TF_TYPE,
     TF_STATIC: TF_TYPE,
     ROBOT_DESCRIPTION: 'std_msgs/msg/String',
+    FAULTS: 'std_msgs/msg/String',
 }, IMU_TYPE)
 SAMPLE_TOPICS = (ODOM, ACCEL, SLIPPERS, CLOCK)  # one message each per sample
 # what the recorder records and the Foxglove view offers by default (a trailing * takes in
 # every topic below it: each station's)
 DEFAULT_TOPICS = (CLOCK, ODOM, ACCEL, SLIPPERS, IMU_PREFIX + '*', CONFIG, ANALYSIS, DIAGNOSTICS, PARAMETER_EVENTS, TF,
-                  TF_STATIC, ROBOT_DESCRIPTION)
+                  TF_STATIC, ROBOT_DESCRIPTION, FAULTS)
 # what a recorder makes from the odometry and the configuration instead of taking it (tf2_msgs, which
 # rclpy would need for the transforms, has no PyPI wheel; the description is in every bag even
 # without sled_params): docs/nodes.md, "Transforms"

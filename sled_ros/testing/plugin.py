@@ -45,15 +45,18 @@ def sled_context(sled_domain_id):
 @pytest.fixture
 def sled_suite(sled_context, tmp_path):
     """A factory of the sled's four nodes in this process (sled_ros.testing.harness.SledSuite):
-    sled_suite(overrides or None, config_file=None, real_time=False, **simulator_parameters).
-    Bags go to the test's tmp_path. One suite a test."""
+    sled_suite(overrides or None, config_file=None, real_time=False, faults=None,
+    **simulator_parameters). `faults`: telemetry faults by their names without `faults.`
+    ({'dropout.rate': 0.05, 'dead.station': 'nose', ...}: docs/interface.md). Bags go to the
+    test's tmp_path. One suite a test."""
     from .harness import SledSuite
     made = []
 
-    def make(overrides=None, config_file=None, real_time=False, **simulator_parameters):
+    def make(overrides=None, config_file=None, real_time=False, faults=None, **simulator_parameters):
         if made:
             raise RuntimeError('one sled_suite a test: it owns the sled node names on the domain')
-        made.append(SledSuite(sled_context, tmp_path / 'bags', overrides, config_file, real_time,
+        overrides = {**(overrides or {}), **{f'faults.{name}': value for name, value in (faults or {}).items()}}
+        made.append(SledSuite(sled_context, tmp_path / 'bags', overrides or None, config_file, real_time,
                               simulator_parameters))
         return made[0]
 
