@@ -15,6 +15,7 @@ import time
 from typing import Any, Sequence
 
 from . import api
+from .exchange import FORMAT_NAMES
 from .interrupt import exit_status, signal_name, terminate_as_interrupt
 from .model.channels import DEFAULT_MODEL, MODELS
 
@@ -514,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument('--map', help='which channel is which station\'s axis, its unit and sign (YAML: '
                      'docs/interface.md); default: the channel names sled export writes')
     imp.add_argument('--config', help='the nominal parameter file, written as the bag\'s /sled/config')
-    imp.add_argument('--format', choices=('csv', 'hdf5', 'tdms', 'ch10'), help='default: from the suffix')
+    imp.add_argument('--format', choices=FORMAT_NAMES, help='default: from the suffix')
     imp.add_argument('--t0', type=float, help='the recording time [s] of the run\'s start (default: the first sample)')
     imp.add_argument('--resample', type=float, metavar='HZ', help='resample to this rate, band-limited '
                      '(scipy.signal.resample_poly); refused across gaps')
@@ -525,7 +526,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument('bag')
     exp.add_argument('--to', required=True, help='the file to create: .csv, .h5, .tdms or .ch10')
     exp.add_argument('--topics', nargs='+', help='/sled/imu/<station>, /sled/odom, /sled/slippers (default: all)')
-    exp.add_argument('--format', choices=('csv', 'hdf5', 'tdms', 'ch10'), help='default: from the suffix')
+    exp.add_argument('--format', choices=FORMAT_NAMES, help='default: from the suffix')
     exp.add_argument('--json', action='store_true', help='print the result as one JSON object')
     exp.set_defaults(func=cmd_export)
     bag = sub.add_parser('bag', help='inspect a bag, or complete one cut short by a crash')

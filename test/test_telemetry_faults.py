@@ -224,3 +224,22 @@ def test_late_messages_come_at_least_their_latency_after_the_samples_beside_them
     ros.wait_for(lambda: sim.finished and len(arrivals.at[NOSE]) == 1001, 30, 'the run and its late messages')
     earliest = {t: min(wall - stamp / 1e9 for wall, stamp in arrivals.at[t]) for t in arrivals.at}
     assert earliest[NOSE] - earliest[PAYLOAD] >= 0.05 - 0.005
+
+
+@pytest.mark.parametrize('values, fragment', [
+    ({'faults.dropout.rate': 1.5}, 'out of range'),
+    ({'faults.dead.station': 'tail'}, 'is not a station'),
+])
+def test_a_bad_fault_set_live_is_refused_with_its_reason(ros, values, fragment):
+    from sled_ros.nodes.params import ParamsNode
+    ros.start(ParamsNode)
+    with pytest.raises(ValueError, match=fragment):
+        ros.set_parameters(topics.PARAMS, values)
+
+
+def test_a_fault_set_mid_run_applies_from_the_next_sample():
+    stream = TelemetryStream(Simulation(resolve(SHORT_RUN), model='lateral', rate_hz=1000.0), 'live')
+    before = stream.next(500)
+    stream.sim.set_parameters({'faults.dead.station': 'nose', 'faults.dead.start_s': 0.0})
+    after = stream.next(500)
+    assert NOSE not in before.kept and not after.kept[NOSE].any()

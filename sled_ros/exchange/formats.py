@@ -31,8 +31,9 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from ..model.units import ConfigError
+from . import FORMAT_NAMES
 
-FORMATS = {'.csv': 'csv', '.h5': 'hdf5', '.hdf5': 'hdf5', '.tdms': 'tdms', '.ch10': 'ch10', '.c10': 'ch10'}
+FORMATS = {'.csv': 'csv', '.h5': 'hdf5', '.hdf5': 'hdf5', '.tdms': 'tdms', '.ch10': 'ch10', '.c10': 'ch10'}  # (FORMAT_NAMES)
 MAX_RECORDING_BYTES = 4 * 2**30  # a sled run at 20 kHz on 24 channels is about 0.5 GB as float64
 TIME_NAMES = ('t', 'time', 'Time', 'TIME')  # a time channel found without being named
 CH10_COUNT_BITS = 32
@@ -50,8 +51,8 @@ class Series:
 
 def format_of(path: str | Path, given: str | None = None) -> str:
     if given:
-        if given not in FORMATS.values():
-            raise ConfigError(f'--format {given}: one of {", ".join(sorted(set(FORMATS.values())))}')
+        if given not in FORMAT_NAMES:
+            raise ConfigError(f'--format {given}: one of {", ".join(FORMAT_NAMES)}')
         return given
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
