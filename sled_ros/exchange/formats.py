@@ -22,7 +22,6 @@ so a value comes back within half of it (5e-10 of the channel's peak).
 from __future__ import annotations
 
 import csv
-import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -129,18 +128,19 @@ def _number(text: str) -> bool:
 
 
 def _read_csv(path: Path, names, time) -> dict[str, Series]:
-    text = path.read_text(errors='replace')
-    head, at = [], 0  # the header and a units row, if any: the first lines that are not comments
-    while len(head) < 2 and at < len(text):
-        end = text.find('\n', at)
-        end = len(text) if end < 0 else end + 1
-        line = text[at:end].strip()
-        if line and not line.startswith('#'):
-            row = next(csv.reader([line]))
-            if head and any(_number(cell) for cell in row if cell.strip()):
-                break  # data: no units row
-            head.append(row)
-        at = end
+    head, skip = [], 0  # the header and a units row, if any: the first lines that are not comments
+    with path.open(errors='replace', newline='') as handle:
+        for line in handle:
+            text = line.strip()
+            if text and not text.startswith('#'):
+                row = next(csv.reader([text]))
+                if head and any(_number(cell) for cell in row if cell.strip()):
+                    break  # data: no units row
+                head.append(row)
+                if len(head) == 2:
+                    skip += 1
+                    break
+            skip += 1
     if not head or all(_number(cell) for cell in head[0]):
         raise ConfigError(f'{path}: no header row of channel names')
     columns = [_unit_of_header(cell) for cell in head[0]]
@@ -148,11 +148,10 @@ def _read_csv(path: Path, names, time) -> dict[str, Series]:
         columns = [(name, unit or (head[1][i].strip() if i < len(head[1]) and head[1][i].strip() else None))
                    for i, (name, unit) in enumerate(columns)]
     width = len(columns)
-    body = text[at:]
-    table, present = _fast_table(body, width)
+    table, present = _fast_table(path, skip, width)
     if table is None:  # empty cells, quotes or ragged rows: cell by cell
-        table, present = _cell_table(path, [line for line in body.splitlines()
-                                            if line.strip() and not line.lstrip().startswith('#')],
+        body = path.read_text(errors='replace').splitlines()[skip:]
+        table, present = _cell_table(path, [line for line in body if line.strip() and not line.lstrip().startswith('#')],
                                      width, [name for name, _ in columns])
     names_only = [name for name, _ in columns]
     time_name = time or next((n for n in TIME_NAMES if n in names_only), None)
@@ -171,11 +170,12 @@ def _read_csv(path: Path, names, time) -> dict[str, Series]:
     return out
 
 
-def _fast_table(body: str, width: int):
-    """(values, present) of rows of `width` numbers each, no cell empty: numpy's C reader over the
-    whole block; (None, None) for anything else (an empty cell, quotes, a ragged row)."""
+def _fast_table(path: Path, skip: int, width: int):
+    """(values, present) of the rows after the first `skip` lines, `width` numbers each, no cell
+    empty: numpy's C reader over the file; (None, None) for anything else (an empty cell,
+    quotes, a ragged row)."""
     try:
-        table = np.loadtxt(io.StringIO(body), delimiter=',', comments='#', dtype=float, ndmin=2)
+        table = np.loadtxt(path, delimiter=',', comments='#', skiprows=skip, dtype=float, ndmin=2)
     except ValueError:
         return None, None
     if table.shape[1:] != (width,) or not len(table):
