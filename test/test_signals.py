@@ -200,18 +200,23 @@ def test_sigterm_ends_a_player(start):
     assert 'interrupted (SIGTERM)' in play.err
 
 
-def test_a_player_whose_stderr_is_a_log_prints_a_progress_line_every_few_seconds(start):
-    play = start('play', REFERENCE_BAG)  # stderr a pipe, not a terminal
-    wait_for(lambda: sum('s playing' in line for line in play.stderr) >= 2 or play.proc.poll() is not None, 60,
-             'two progress lines')
-    play.signal(signal.SIGINT)
-    play.end()
-    assert sum('s playing' in line for line in play.stderr) >= 2, play.err
+@pytest.fixture(scope='module')
+def logged_player(tmp_path_factory):
+    """`sled play` with its stderr a pipe (not a terminal) until two progress lines: its stderr."""
+    play = Session('play', REFERENCE_BAG, cwd=tmp_path_factory.mktemp('play'))
+    try:
+        wait_for(lambda: sum('s playing' in line for line in play.stderr) >= 2 or play.proc.poll() is not None, 60,
+                 'two progress lines')
+        play.signal(signal.SIGINT)
+        play.end()
+        yield play.err
+    finally:
+        play.kill()
 
 
-def test_a_player_that_waits_for_nobody_does_not_say_it_waits(start):
-    play = start('play', REFERENCE_BAG)
-    wait_for(lambda: 's playing' in play.err or play.proc.poll() is not None, 60, 'a progress line')
-    play.signal(signal.SIGINT)
-    play.end()
-    assert 'waiting for 0' not in play.err
+def test_a_player_whose_stderr_is_a_log_prints_a_progress_line_every_few_seconds(logged_player):
+    assert logged_player.count('s playing') >= 2, logged_player
+
+
+def test_a_player_that_waits_for_nobody_does_not_say_it_waits(logged_player):
+    assert 'waiting for 0' not in logged_player
