@@ -243,3 +243,14 @@ def test_a_fault_set_mid_run_applies_from_the_next_sample():
     stream.sim.set_parameters({'faults.dead.station': 'nose', 'faults.dead.start_s': 0.0})
     after = stream.next(500)
     assert NOSE not in before.kept and not after.kept[NOSE].any()
+
+
+def test_every_fault_kind_names_itself_on_the_ground_truth():
+    from sled_ros.telemetry.faults import KINDS
+    chunks = streamed({'dropout.rate': 0.05, 'dead.station': 'nose', 'dead.start_s': 1.0, 'dead.end_s': 1.1,
+                       'stuck.station': 'payload', 'stuck.start_s': 0.5, 'stuck.end_s': 0.6,
+                       'saturation.station': 'nose', 'saturation.level': 12.0, 'spikes.station': 'payload',
+                       'spikes.rate': 5.0, 'spikes.size': 50.0, 'noise_burst.station': 'nose',
+                       'noise_burst.density': 0.1, 'noise_burst.start_s': 1.5, 'noise_burst.end_s': 1.6,
+                       'stamp_jump.offset_s': 0.5, 'stamp_jump.at_s': 1.8, 'latency.mean_s': 0.01, 'seed': 3})
+    assert {e.kind for e in events(chunks)} == set(KINDS)

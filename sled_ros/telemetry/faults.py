@@ -27,7 +27,7 @@ from ..model.parameters import FAULT_KEYS
 from . import topics
 from .diagnostics import string_message
 
-KINDS = ('dropout', 'dead', 'stuck', 'saturation', 'spike', 'noise_burst', 'stamp_jump', 'latency')
+KINDS = ('dropout', 'dead', 'stuck', 'saturation', 'spike', 'noise_burst', 'stamp_jump', 'latency')  # FaultEvent.kind
 
 
 @dataclass(frozen=True)
@@ -164,7 +164,6 @@ class Faults:
             planned += [(self.jump_k, self.jump_k, 'stamp_jump', t, {'offset_ns': self.jump_ns}) for t in self.jumped]
         self.planned = sorted(planned, key=lambda e: (e[1], e[0]))
         self._ends = np.array([e[1] for e in self.planned], dtype=np.int64)
-        self.active = configured(cfg)
         self._stuck_value: dict[str, np.ndarray] = {}
         self._open: dict[str, int] = {}  # station -> the first sample of a saturation still going on
 
