@@ -254,3 +254,9 @@ def test_every_fault_kind_names_itself_on_the_ground_truth():
                        'noise_burst.density': 0.1, 'noise_burst.start_s': 1.5, 'noise_burst.end_s': 1.6,
                        'stamp_jump.offset_s': 0.5, 'stamp_jump.at_s': 1.8, 'latency.mean_s': 0.01, 'seed': 3})
     assert {e.kind for e in events(chunks)} == set(KINDS)
+
+
+def test_the_topic_names_the_fault_parameters_take_are_the_wires():
+    """The model restates the sample topics' names for faults.*.topics (it sits below the wire)."""
+    from sled_ros.model import parameters
+    assert (parameters.SAMPLE_TOPIC_NAMES, parameters.IMU_PREFIX) == (topics.SAMPLE_TOPICS, topics.IMU_PREFIX)

@@ -23,6 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..analysis.summary import sample_rate
 from ..model.parameters import load_config, resolve, to_parameter_yaml
 from ..model.units import ConfigError
 from ..telemetry import topics
@@ -80,8 +81,12 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         raise ConfigError(f'{out}: exists already; a bag is never overwritten')
     _check_length(out, storage)
     kind = formats.format_of(source, fmt)
-    mapping = load_map(map_path) if map_path else default_map(list(formats.read(source, fmt=kind)))
-    channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind)
+    if map_path:
+        mapping = load_map(map_path)
+        channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind)
+    else:  # the names `sled export` writes: every channel read, the map made from their names
+        channels = formats.read(source, fmt=kind)
+        mapping = default_map(list(channels))
     cfg = resolve(load_config(config)) if config else None
     stations = {s.name: _station_series(s, channels, source) for s in mapping.stations}
     start = t0_s if t0_s is not None else min(float(t[0]) for t, _, _ in stations.values() if len(t))
@@ -117,7 +122,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         writer.set_custom_data(IMPORT_KEY, json.dumps(summary))
     return {'bag': str(out), 'format': kind, 'map': mapping.source, 't0_s': start, 'problems': problems,
             'config': str(config) if config else None,
-            'stations': {name: {'samples': len(t), 'rate_hz': _rate(t), 'duration_s': float(t[-1] - t[0])}
+            'stations': {name: {'samples': len(t), 'rate_hz': round(sample_rate(t), 6), 'duration_s': float(t[-1] - t[0])}
                          for name, (t, _) in stations.items()}}
 
 
@@ -145,10 +150,6 @@ def _station_series(station, channels: Mapping[str, Series], source) -> tuple[np
         if full_scale is not None:
             clipped[:, i] = np.abs(series[axis].values) >= full_scale
     return np.asarray(t, dtype=float), accel, clipped
-
-
-def _rate(t: np.ndarray) -> float:
-    return float(round(1.0 / np.median(np.diff(t)), 6)) if len(t) > 1 else 0.0
 
 
 def _problems(name: str, t: np.ndarray, accel: np.ndarray, clipped: np.ndarray) -> list[str]:

@@ -244,14 +244,22 @@ def _station_list_problem(value: Any) -> str | None:
     return None
 
 
+# the topic names a faults.*.topics list takes: telemetry.topics' own, restated here because the
+# model sits below the wire (test_telemetry_faults checks that they agree)
 SAMPLE_TOPIC_NAMES = ('/sled/odom', '/sled/accel', '/sled/slippers', '/clock')  # (telemetry.topics.SAMPLE_TOPICS)
+IMU_PREFIX = '/sled/imu/'  # (telemetry.topics.IMU_PREFIX)
+
+
+def _station_of_topic(topic: str) -> str | None:
+    """The station (or '*') a /sled/imu/<station> name names; None for any other topic."""
+    return topic[len(IMU_PREFIX):] if topic.startswith(IMU_PREFIX) else None
 
 
 def _topic_list_problem(value: Any) -> str | None:
     if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
         return f'expected a list of topic names, got {type(value).__name__} {value!r}'
     for topic in value:
-        station = topic[len('/sled/imu/'):] if topic.startswith('/sled/imu/') else None
+        station = _station_of_topic(topic)
         if topic not in SAMPLE_TOPIC_NAMES and station != '*' and not (station and STATION_NAME.fullmatch(station)):
             return (f'{topic!r}: not a sample topic ({", ".join(SAMPLE_TOPIC_NAMES)}, /sled/imu/<station> or '
                     '/sled/imu/*)')
@@ -327,7 +335,7 @@ def _fault_problems(cfg: Mapping[str, Any]) -> list[str]:
             problems.append(f'{key}: {cfg[key]!r} is not a station (instruments.stations: {", ".join(sorted(stations))})')
     for key in FAULT_TOPIC_LISTS:
         for topic in cfg[key]:
-            station = topic[len('/sled/imu/'):] if topic.startswith('/sled/imu/') else None
+            station = _station_of_topic(topic)
             if station not in (None, '*') and station not in stations:
                 problems.append(f'{key}: {topic} names no station of this run ({", ".join(sorted(stations))})')
     if cfg['faults.dropout.rate'] > 0 and cfg['faults.dropout.mean_burst'] > 1:

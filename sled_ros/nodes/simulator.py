@@ -36,7 +36,7 @@ from ..model import predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
 from ..model.simulation import MODELS, Simulation
-from ..telemetry.faults import Latency, fault_values
+from ..telemetry.faults import Latency
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
@@ -147,7 +147,7 @@ class SimulatorNode(wiring.SledNode):
         self._cfg: dict[str, Any] = defaults()
         self.config_source = 'reference'  # or sled_params, once it has been heard
         self._pending: dict[str, Any] = {}  # configuration changes for the next step
-        self._late, self._late_values = None, None  # the run's late delivery (faults.latency.*)
+        self._late, self._late_key = None, None  # the run's late delivery (faults.latency.*)
         self._running = False
         self._closing = False
         self._parked = threading.Event()  # the run loop waits for a start (publishes nothing)
@@ -338,8 +338,7 @@ class SimulatorNode(wiring.SledNode):
         chaos = predictability.as_values(predictability.predictability(sim.cfg, sim.model, sim.rate_hz))
         stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos})  # checks the sensors
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
-        self._late = Latency(sim.cfg, sim.cfg['instruments.stations'])  # (a reset drops what was held)
-        self._late_values = fault_values(sim.cfg)
+        self._late, self._late_key = None, None  # (a reset drops what was held: _latency makes it anew)
         self._run_source = self.config_source
         self._publish_static(sim.cfg)
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
@@ -524,11 +523,11 @@ class SimulatorNode(wiring.SledNode):
             self._wait_for_acknowledgements(stream, chunk)
 
     def _latency(self, stream: TelemetryStream) -> Latency:
-        """The run's late delivery (faults.latency.*), anew when a faults.* parameter changed."""
-        values = fault_values(stream.sim.cfg)
-        if values != self._late_values:
+        """The run's late delivery (faults.latency.*), anew when the stream planned its faults
+        anew (a faults.* parameter changed)."""
+        if self._late is None or stream.fault_key != self._late_key:
             held, self._late = self._late, Latency(stream.sim.cfg, stream.sim.cfg['instruments.stations'])
-            self._late_values = values
+            self._late_key = stream.fault_key
             for pub, raw in held.due(float('inf')) if held is not None else ():  # what was held goes out now
                 pub.publish(raw)
         return self._late

@@ -255,27 +255,27 @@ class ImuEncoder:
         """(n, size) messages: accel (n, 3) specific force and rates (n, 3) body rates, both in
         body axes, with each sample's error variance (n,) of each; data: the samples' CHANNELS
         (for the orientation)."""
-        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
-        qx, qy, qz, qw = orientation(data[:, CH['psi']], data[:, CH['theta']])
-        values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=qx, qy=qy, qz=qz, qw=qw,
-                      roll_rate=rates[:, 0], theta_rate=rates[:, 1], psi_rate=rates[:, 2],
-                      ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2],
-                      **{f'{name}_{axis}': var for name, var in (('accel_var', accel_var), ('gyro_var', gyro_var))
-                         for axis in 'xyz'})
-        return self.template.encode(values, len(data))
+        return self._encode(stamps_ns, orientation(data[:, CH['psi']], data[:, CH['theta']]), rates, accel, accel_var,
+                            gyro_var)
 
     def encode_measured(self, accel: np.ndarray, stamps_ns: np.ndarray) -> np.ndarray:
         """(n, size) messages of a measured accelerometer: specific force (n, 3) in body axes and
         nothing else known (REP-145: orientation and angular velocity covariance[0] -1; the
         acceleration's covariance 0, unknown)."""
-        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
         n = len(stamps_ns)
-        zero, one, none = np.zeros(n), np.ones(n), np.full(n, -1.0)
-        values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=zero, qy=zero, qz=zero,
-                      qw=one, roll_rate=zero, theta_rate=zero, psi_rate=zero,
+        zero = np.zeros(n)
+        return self._encode(stamps_ns, (zero, zero, zero, np.ones(n)), np.zeros((n, 3)), accel, zero,
+                            np.full(n, -1.0))
+
+    def _encode(self, stamps_ns, quaternion, rates, accel, accel_var, gyro_var) -> np.ndarray:
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        qx, qy, qz, qw = quaternion
+        values = dict(sec=stamps_ns // 1_000_000_000, nanosec=stamps_ns % 1_000_000_000, qx=qx, qy=qy, qz=qz, qw=qw,
+                      roll_rate=rates[:, 0], theta_rate=rates[:, 1], psi_rate=rates[:, 2],
                       ax=accel[:, 0], ay=accel[:, 1], az=accel[:, 2],
-                      **{f'accel_var_{axis}': zero for axis in 'xyz'}, **{f'gyro_var_{axis}': none for axis in 'xyz'})
-        return self.template.encode(values, n)
+                      **{f'{name}_{axis}': var for name, var in (('accel_var', accel_var), ('gyro_var', gyro_var))
+                         for axis in 'xyz'})
+        return self.template.encode(values, len(stamps_ns))
 
 
 def orientation(psi: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -16,6 +16,7 @@ or offset), published with the sample that ends it.
 
 from __future__ import annotations
 
+import heapq
 import json
 import zlib
 from dataclasses import dataclass, field
@@ -279,8 +280,6 @@ class Latency:
     `hold` and publishes what `due` gives back."""
 
     def __init__(self, cfg: Mapping[str, Any], stations: Sequence[str]):
-        import heapq
-        self._heapq = heapq
         self.mean, self.jitter = cfg['faults.latency.mean_s'], cfg['faults.latency.jitter_s']
         late = self.mean > 0 or self.jitter > 0
         self.topics = set(topics_of(cfg['faults.latency.topics'], stations)) if late else set()
@@ -293,7 +292,7 @@ class Latency:
         if topic not in self.topics:
             return False
         delay = self.mean + self.jitter * float(self._draws[topic].random())
-        self._heapq.heappush(self._held, (now + delay, self._seq, item))
+        heapq.heappush(self._held, (now + delay, self._seq, item))
         self._seq += 1
         return True
 
@@ -301,7 +300,7 @@ class Latency:
         """The items whose delivery time has come, in delivery order."""
         out = []
         while self._held and self._held[0][0] <= now:
-            out.append(self._heapq.heappop(self._held)[2])
+            out.append(heapq.heappop(self._held)[2])
         return out
 
     @property

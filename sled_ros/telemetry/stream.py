@@ -75,7 +75,7 @@ class TelemetryStream:
         self.imu = [cdr.ImuEncoder(station.name) for station in self.stations]
         self.status_every = max(1, int(round(status_period_s * sim.rate_hz)))
         self._faults: Faults | None = None
-        self._fault_values = None
+        self.fault_key = None  # the faults.* values the faults were planned from (a change: planned anew)
         self._phase = None
         self._small = False
         self._final_sent = False
@@ -125,9 +125,9 @@ class TelemetryStream:
         """The run's faults (sled_ros.telemetry.faults), planned again whenever a faults.*
         parameter changes (a live change: the samples already sent keep theirs); None without."""
         values = fault_values(self.sim.cfg)
-        if values != self._fault_values:
+        if values != self.fault_key:
             state = self._faults.snapshot() if self._faults is not None else None
-            self._fault_values = values
+            self.fault_key = values
             self._faults = (Faults(self.sim.cfg, self.sim.rate_hz, [s.name for s in self.stations], self.sim.n_samples)
                             if configured(self.sim.cfg) else None)
             if self._faults is not None and state is not None:
