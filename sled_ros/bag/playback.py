@@ -2,7 +2,7 @@
 
 Bag time is a message's log time, and messages play in its order, as rosbag2 plays them (a
 bag of `sled run` stores each topic in blocks of 5 s: Bag.time_ordered merges them, exactly
-by the chunk indexes of a complete mcap file, else through a window of REORDER_BYTES); offsets (the start, a seek) are seconds from the bag's first
+by the chunk indexes of a complete mcap file, else through a window of reader.REORDER_BYTES); offsets (the start, a seek) are seconds from the bag's first
 message, as rosbag2's `--start-offset`. The player node (sled_ros/nodes/player.py)
 paces and publishes what this yields.
 """
@@ -33,7 +33,6 @@ MAX_RATE = 1000.0  # bag seconds per wall second, at most
 MAX_SUBSCRIBERS = 100  # the most subscribing nodes a player waits for
 READ_AHEAD_BYTES = 64 * 2**20  # messages read ahead of the playback (a 1-kHz reference run whole)
 FIRST_FILL_BYTES = 4 * 2**20  # read before the first message is played (2 s of a 1-kHz run's topics)
-REORDER_BYTES = 32 * 2**20  # messages held to order a bag without chunk indexes (sled run's 5-s blocks at 1 kHz: 10 MB)
 
 
 class Playback:
@@ -98,7 +97,7 @@ class Playback:
         latched = {name for name, t in self.topics.items() if t.qos.transient_local}
         held: dict[str, tuple[str, int, bytes]] = {}
         started = False
-        ordered = self.bag.time_ordered(self.topics, since_ns=begin, keep=latched, window=REORDER_BYTES)
+        ordered = self.bag.time_ordered(self.topics, since_ns=begin, keep=latched)
         try:
             for topic, t, raw in ordered:
                 if not started:

@@ -31,6 +31,7 @@ RECORD = struct.Struct('<BQ')  # opcode, content length
 HEAD = struct.Struct('<BQHIQ')  # a message record's opcode, length, channel id, sequence, log time
 MESSAGE_DATA = 22  # where a message's data starts in its content (after the publish time)
 U16, U32, U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
+REORDER_BYTES = 32 * 2**20  # messages held to order a bag without chunk indexes (sled run's 5-s blocks at 1 kHz: 10 MB)
 SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's, where PyYAML has it
 
 
@@ -102,7 +103,7 @@ class Bag:
         return self._scan(None if topics is None else set(topics), with_data=True)
 
     def time_ordered(self, topics: Iterable[str], since_ns: int | None = None, keep: Iterable[str] = (),
-                     window: int = 32 * 2**20) -> Iterator[tuple[str, int, bytes]]:
+                     window: int = REORDER_BYTES) -> Iterator[tuple[str, int, bytes]]:
         """(topic, log time [ns], serialized message) in log-time order (recording order among
         equal times): those from `since_ns` on, and of the `keep` topics those before it too
         (a latched topic's last message before a seek).
