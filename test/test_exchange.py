@@ -127,6 +127,76 @@ def imported_with(tmp_path, station, t=T, channels=SOURCE, units=None, kind='csv
     return result, read_station(tmp_path / 'bag', 'nose')
 
 
+PCM_SYNC = (0xFE6B, 0x2840)  # a 32-bit frame sync pattern, two 16-bit words
+PCM_LSB = 1e-3  # g per count
+
+
+def write_ch10_pcm(path, t, channels, words=8, first_word=3, rtc0=123_456):
+    """A Chapter 10 file of PCM F1 packets built with pychapter10: a minor frame of `words`
+    16-bit words per sample time, the sync words first, then each channel's signed count in
+    turn from word `first_word`; a packet of 100 frames, each with its time stamp."""
+    from chapter10 import pcm
+    frames = np.zeros((len(t), words), dtype='<u2')
+    frames[:, :2] = PCM_SYNC
+    for k, values in enumerate(channels.values()):
+        frames[:, first_word - 1 + k] = np.rint(values / PCM_LSB).astype('<i2').view('<u2')
+    stamps = rtc0 + np.rint(t * 1e7).astype(np.int64)
+    packets = []
+    for start in range(0, len(t), 100):
+        p = pcm.PCMF1(channel_id=7, data_type=0x09, rtc=int(stamps[start]), iph=1, unpacked=1,
+                      minor_frame_indicator=1, major_frame_indicator=1)
+        for k in range(start, min(start + 100, len(t))):
+            p.append(pcm.PCMF1.Message(frames[k].tobytes(), parent=p, ipts=int(stamps[k]), lock_status=0xF))
+        packets.append(p)
+    path.write_bytes(b''.join(bytes(p) for p in packets))
+
+
+def pcm_map(tmp_path, words=8, **measurement):
+    """MAP with its channels read from word 3, 4, 5 of PCM channel 7."""
+    data = json.loads(json.dumps(MAP))
+    data['pcm'] = [{'channel_id': 7, 'frame_words': words, 'measurements': {
+        name: {'word': 3 + k, 'scale': PCM_LSB, 'unit': 'g', **measurement} for k, name in enumerate(SOURCE)}}]
+    return map_file(tmp_path, data)
+
+
+def test_chapter_10_pcm_words_come_in_through_the_maps_frame_layout(tmp_path):
+    write_ch10_pcm(tmp_path / 'pcm.ch10', T, SOURCE)
+    import_recording(tmp_path / 'pcm.ch10', tmp_path / 'bag', map_path=pcm_map(tmp_path))
+    _, accel = read_station(tmp_path / 'bag', 'nose')
+    assert np.max(np.abs(accel - EXPECTED)) <= 0.5 * PCM_LSB * G + 1e-12
+
+
+def test_chapter_10_pcm_samples_are_stamped_by_their_frames_time_stamps(tmp_path):
+    write_ch10_pcm(tmp_path / 'pcm.ch10', T, SOURCE)
+    import_recording(tmp_path / 'pcm.ch10', tmp_path / 'bag', map_path=pcm_map(tmp_path))
+    t, _ = read_station(tmp_path / 'bag', 'nose')
+    assert np.array_equal(np.rint(t * 1e9), np.arange(N) * 1e6)
+
+
+def test_a_pcm_count_read_unsigned_is_not_the_signed_value(tmp_path):
+    write_ch10_pcm(tmp_path / 'pcm.ch10', T, SOURCE)
+    import_recording(tmp_path / 'pcm.ch10', tmp_path / 'bag', map_path=pcm_map(tmp_path, signed=False))
+    _, accel = read_station(tmp_path / 'bag', 'nose')
+    assert np.max(np.abs(accel - EXPECTED)) > 1.0
+
+
+def test_a_supercommutated_pcm_word_gives_its_samples_at_their_place_in_the_frame(tmp_path):
+    from sled_ros.exchange import formats
+    layout = formats.PcmLayout(7, 8, {'both': formats.PcmWord(word=3, every=2, scale=PCM_LSB)})
+    write_ch10_pcm(tmp_path / 'pcm.ch10', T[:200], {'a': LATERAL[:200], 'b': VERTICAL[:200], 'c': -LATERAL[:200]})
+    series = formats.read(tmp_path / 'pcm.ch10', ['both'], pcm=[layout])['both']  # words 3, 5, 7 of 8
+    word_time = 1e-3 / 8
+    assert np.allclose(series.t[:3], [0.0, 2 * word_time, 4 * word_time], rtol=0, atol=1e-12)
+    assert np.allclose(series.values[:3], np.rint(np.array([LATERAL[0], -LATERAL[0], 0.0]) / PCM_LSB) * PCM_LSB)
+
+
+def test_a_pcm_layout_of_the_wrong_frame_length_is_one_line_and_status_2(tmp_path):
+    write_ch10_pcm(tmp_path / 'pcm.ch10', T[:300], {k: v[:300] for k, v in SOURCE.items()})
+    done = sled('import', tmp_path / 'pcm.ch10', '--out', tmp_path / 'bag', '--map', pcm_map(tmp_path, words=12))
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
+    assert 'not whole minor frames of 12 words' in done.stderr
+
+
 def test_an_ac_coupled_accelerometer_gets_the_level_sleds_gravity_added(tmp_path):
     station = {'gravity': 'added', 'x': {'channel': 'ch_c', 'unit': 'g'}, 'y': {'channel': 'ch_a', 'unit': 'g'},
                'z': {'channel': 'ch_b', 'unit': 'g'}}

@@ -83,7 +83,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     kind = formats.format_of(source, fmt)
     if map_path:
         mapping = load_map(map_path)
-        channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind)
+        channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind, pcm=mapping.pcm)
     else:  # the names `sled export` writes: every channel read, the map made from their names
         channels = formats.read(source, fmt=kind)
         mapping = default_map(list(channels))

@@ -5,8 +5,8 @@ CSV, HDF5 (h5py), NI TDMS (npTDMS), IRIG 106 Chapter 10 (pychapter10); no ROS.
     write(path, {name: Series(...)})                 # the format from the suffix
 
 A channel's name: CSV its column; HDF5 its dataset's path; TDMS `group/channel`; Chapter 10
-its TMATS data source name (R-1\\DSI-n) or its channel id. Each reader takes the time base the
-format carries: HDF5 a `t` dataset in the channel's group (or the `time` given, or the
+its TMATS data source name (R-1\\DSI-n) or its channel id, a PCM measurement its layout's
+name. Each reader takes the time base the format carries: HDF5 a `t` dataset in the channel's group (or the `time` given, or the
 `wf_start_offset` and `wf_increment` attributes), TDMS the waveform properties (or a `t`
 channel of the group), Chapter 10 each packet's relative time counter and the channel's
 sample rate (TMATS R-1\\ASR-n, else from the packets). No sample is invented: an empty CSV
@@ -17,6 +17,13 @@ its id, R-1\\DSI-n its name, R-1\\CDT-n ANAIN, R-1\\ASR-n its sample rate, R-1\\
 R-1\\ASF-n its units per count), then Analog F1 packets of 32-bit signed counts, a packet per
 channel and second (and at every gap); the count is the channel's largest |value| / (2^31 - 1),
 so a value comes back within half of it (5e-10 of the channel's peak).
+
+Chapter 10 PCM (PCM F1 packets, data type 0x09) is read where a PcmLayout says where each
+measurement sits in its minor frame (the import map's `pcm:`, sled_ros.exchange.maps): unpacked
+16-bit words, little-endian, an intra-packet header (time stamp and data header) before each
+minor frame, the frame as the packet stores it from its sync words on; a measurement's samples
+are its words at `word`, `word + every`, ... of each frame, timed by the frame's time stamp
+(the later words of a supercommutated one by their place after its first). Packed and throughput mode, and words of other lengths, are refused.
 """
 
 from __future__ import annotations
@@ -37,6 +44,28 @@ MAX_RECORDING_BYTES = 4 * 2**30  # a sled run at 20 kHz on 24 channels is about 
 TIME_NAMES = ('t', 'time', 'Time', 'TIME')  # a time channel found without being named
 CH10_COUNT_BITS = 32
 RTC_HZ = 10_000_000  # Chapter 10's relative time counter
+
+
+@dataclass(frozen=True)
+class PcmWord:
+    """A measurement in a PCM minor frame: the value at 1-based word `word` of the frame as
+    stored (its sync's first word is 1), and every `every` words after it (supercommutated; 0:
+    once a frame); value = offset + scale * count, the count signed (two's complement) or not."""
+    word: int
+    every: int = 0
+    signed: bool = True
+    scale: float = 1.0
+    offset: float = 0.0
+    unit: str | None = None
+
+
+@dataclass(frozen=True)
+class PcmLayout:
+    """The minor frames of one Chapter 10 PCM channel: `frame_words` 16-bit words each (the
+    sync words included), and the measurements in them by name."""
+    channel_id: int
+    frame_words: int
+    measurements: Mapping[str, PcmWord]
 
 
 @dataclass
@@ -77,14 +106,18 @@ def check_file(path: str | Path) -> Path:
 
 
 def read(path: str | Path, names: Iterable[str] | None = None, time: str | None = None,
-         fmt: str | None = None) -> dict[str, Series]:
+         fmt: str | None = None, pcm: Iterable[PcmLayout] = ()) -> dict[str, Series]:
     """The channels `names` (default every one) of a recording; ConfigError for a file that is
-    not of its format or lacks a channel (naming those it has)."""
+    not of its format or lacks a channel (naming those it has). `pcm`: where the measurements
+    sit in a Chapter 10 file's PCM frames."""
     path = check_file(path)
     kind = format_of(path, fmt)
     names = None if names is None else list(dict.fromkeys(names))
+    pcm = list(pcm)
+    if pcm and kind != 'ch10':
+        raise ConfigError(f'{path}: the map\'s pcm: describes Chapter 10 PCM frames; this is a {kind} file')
     try:
-        found = _READERS[kind](path, names, time)
+        found = _READERS[kind](path, names, time, pcm) if kind == 'ch10' else _READERS[kind](path, names, time)
     except ConfigError:
         raise
     except Exception as exc:  # noqa: BLE001 - each library's own errors for a file not of its format
@@ -342,11 +375,13 @@ def _tmats(text: str) -> dict[str, str]:
     return out
 
 
-def _read_ch10(path: Path, names, time) -> dict[str, Series]:
+def _read_ch10(path: Path, names, time, pcm=()) -> dict[str, Series]:
     from chapter10 import C10, analog, computer
+    from chapter10.pcm import PCMF1
     setup: dict[str, str] = {}
     packets: dict[int, list] = {}
     counts: dict[int, int] = {}
+    frames: dict[int, list] = {}  # PCM channel id: its packets' frame bytes
     with path.open('rb') as handle:
         if handle.read(2) != b'\x25\xeb':  # the packet sync pattern, little-endian
             raise ConfigError(f'{path}: not a Chapter 10 file (no packet sync pattern at its start)')
@@ -365,12 +400,15 @@ def _read_ch10(path: Path, names, time) -> dict[str, Series]:
             samples = np.frombuffer(raw[:len(raw) // (bits // 8) * (bits // 8)], dtype=f'<i{bits // 8}')
             packets.setdefault(packet.channel_id, []).append((packet.rtc, samples))
             counts[packet.channel_id] = bits
+        elif isinstance(packet, PCMF1):
+            frames.setdefault(packet.channel_id, []).append(_pcm_body(path, packet))
     by_id = {}
     for key, value in setup.items():  # R-1\TK1-n: the channel id of entry n
         if key.startswith('R-1\\TK1-'):
             by_id[int(value)] = key.split('-')[-1]
     out = {}
-    rtc0 = min((p[0][0] for p in packets.values()), default=0)
+    first_frames = [int.from_bytes(b[0][1][:8], 'little') for b in frames.values() if b and len(b[0][1]) >= 8]
+    rtc0 = min([*(p[0][0] for p in packets.values()), *first_frames], default=0)  # the recording's time 0
     for channel_id, chunks in packets.items():
         n = by_id.get(channel_id)
         name = setup.get(f'R-1\\DSI-{n}', str(channel_id)) if n else str(channel_id)
@@ -384,6 +422,64 @@ def _read_ch10(path: Path, names, time) -> dict[str, Series]:
         out[name] = series
         if name != str(channel_id):
             out.setdefault(str(channel_id), series)  # by its id too
+    for layout in pcm:
+        if layout.channel_id not in frames:
+            raise ConfigError(f'{path}: the map\'s pcm: channel {layout.channel_id}: no PCM packets of that channel id '
+                              f'(PCM channels here: {", ".join(map(str, sorted(frames))) or "none"})')
+        out.update(_pcm_measurements(path, layout, frames[layout.channel_id], rtc0))
+    unmapped = sorted(set(frames) - {layout.channel_id for layout in pcm})
+    if names is not None and unmapped and any(n not in out for n in names):
+        missing = next(n for n in names if n not in out)
+        raise ConfigError(f'{path}: no channel {missing!r}: PCM channel {", ".join(map(str, unmapped))} holds '
+                          'measurements only a layout can name (the map\'s pcm:, docs/interface.md)')
+    return out
+
+
+PCM_IPH_BYTES = 10  # a PCM minor frame's intra-packet header, 16-bit aligned: the 8-byte time stamp, 2 of data header
+
+
+def _pcm_body(path: Path, packet) -> tuple[bool, bytes]:
+    """(whether the packet starts at a minor frame, its minor frames with their headers) of a
+    PCM F1 packet in the one mode read here (unpacked, 16-bit aligned, a header per frame, time
+    stamps from the relative time counter)."""
+    where = f'{path}: PCM channel {packet.channel_id}'
+    if packet.throughput or packet.packed or not packet.unpacked:
+        raise ConfigError(f'{where}: {"throughput" if packet.throughput else "packed"} mode is not read (unpacked only)')
+    if packet.alignment or not packet.iph:
+        raise ConfigError(f'{where}: frames without an intra-packet header, or 32-bit aligned, are not read')
+    if packet.ipts_source:
+        raise ConfigError(f'{where}: time stamps in the secondary header\'s time are not read (the relative time counter '
+                          'only)')
+    packet.buffer.seek((36 if packet.secondary_header else 24) + 4)
+    return bool(packet.minor_frame_indicator), packet.buffer.read(packet.data_length - 4)
+
+
+def _pcm_measurements(path: Path, layout: PcmLayout, bodies, rtc0: int) -> dict[str, Series]:
+    """The measurements of `layout` from its channel's packets: each frame's words, timed by the
+    frame's time stamp, as a decommutator tags a minor frame (so the measurements of one frame
+    share their stamps), a supercommutated one's later words by their place after its first at
+    the frames' median period."""
+    n = layout.frame_words
+    record = np.dtype([('ipts', '<u8'), ('ipdh', '<u2'), ('words', '<u2', (n,))])
+    chunks = []
+    for starts_frame, body in bodies:
+        if not starts_frame or len(body) % record.itemsize:
+            raise ConfigError(f'{path}: PCM channel {layout.channel_id}: a packet of {len(body)} bytes is not whole '
+                              f'minor frames of {n} words (frame_words in the map\'s pcm:)')
+        chunks.append(np.frombuffer(body, dtype=record))
+    table = np.concatenate(chunks) if chunks else np.zeros(0, dtype=record)
+    if len(table) < 2:
+        raise ConfigError(f'{path}: PCM channel {layout.channel_id}: {len(table)} minor frame: too few to time')
+    frame_t = (table['ipts'].astype(np.int64) - rtc0) / RTC_HZ
+    period = float(np.median(np.diff(frame_t)))
+    out = {}
+    for name, m in layout.measurements.items():
+        at = np.arange(m.word - 1, n, m.every) if m.every else np.array([m.word - 1])
+        counts = table['words'][:, at]
+        counts = counts.view(np.int16) if m.signed else counts
+        t = (frame_t[:, None] + (at - at[0])[None, :] * (period / n)).ravel()
+        out[name] = Series(t, m.offset + m.scale * counts.astype(float).ravel(), m.unit,
+                           {'channel_id': layout.channel_id, 'word': m.word})
     return out
 
 

@@ -8,6 +8,11 @@ and sign, and whether gravity is in the signal (YAML; no ROS).
         x: {channel: ch_3, unit: g, sign: -1, range: 50}  # along the track (REP-103 x, forward); full scale 50 g
         y: {channel: ch_1, unit: m/s^2}                   # lateral (y, left)
         z: {channel: ch_2, unit: mV, sensitivity: 10.0}   # vertical (z, up); mV with mV/g
+    pcm:                           # Chapter 10 PCM channels: where each measurement sits in a minor frame
+      - channel_id: 3
+        frame_words: 64            # 16-bit words a minor frame, its sync words included
+        measurements:              # a word 1-based from the frame's first (sync) word; every: supercommutated
+          ch_1: {word: 5, every: 16, scale: 0.01, offset: 0.0, signed: true, unit: g}  # words 5, 21, 37, 53
 
 The body axes are REP-103's (x forward, y left, z up) and the values specific force, as
 REP-145's sensor_msgs/Imu carries them (+9.80665 m/s^2 on z at rest). An AC-coupled
@@ -26,6 +31,7 @@ import numpy as np
 
 from ..model.parameters import STATION_NAME, load_yaml, read_text
 from ..model.units import FT, G, ConfigError
+from .formats import PcmLayout, PcmWord
 
 AXES = ('x', 'y', 'z')  # body axes (REP-103): along, lateral, vertical
 # a unit's factor to m/s^2; mV and V also need the accelerometer's sensitivity [mV/g]
@@ -64,6 +70,7 @@ class ImportMap:
     stations: list[StationMap]
     time: str | None = None  # the time channel, where the format does not carry its own
     source: str = 'the default map'
+    pcm: tuple[PcmLayout, ...] = ()  # where Chapter 10 PCM frames hold the measurements
 
     @property
     def channels(self) -> list[str]:
@@ -83,13 +90,55 @@ def load_map(path: str | Path) -> ImportMap:
 def parse_map(data: Any, where: str = 'the map') -> ImportMap:
     if not isinstance(data, Mapping) or not isinstance(data.get('stations'), Mapping) or not data['stations']:
         raise ConfigError(f'{where}: expected `stations:` with at least one station (docs/interface.md, sled import)')
-    unknown = set(data) - {'time', 'stations'}
+    unknown = set(data) - {'time', 'stations', 'pcm'}
     if unknown:
-        raise ConfigError(f'{where}: unknown key {sorted(unknown)[0]!r} (time, stations)')
+        raise ConfigError(f'{where}: unknown key {sorted(unknown)[0]!r} (time, stations, pcm)')
     time = data.get('time')
     if time is not None and not isinstance(time, str):
         raise ConfigError(f'{where}: time: the name of the time channel')
-    return ImportMap([_station(name, spec, where) for name, spec in data['stations'].items()], time, where)
+    layouts = data.get('pcm', [])
+    if not isinstance(layouts, list):
+        raise ConfigError(f'{where}: pcm: a list of PCM channels ({{channel_id, frame_words, measurements}})')
+    return ImportMap([_station(name, spec, where) for name, spec in data['stations'].items()], time, where,
+                     tuple(_pcm(spec, f'{where}: pcm[{i}]') for i, spec in enumerate(layouts)))
+
+
+def _whole(value: Any, at: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(f'{at}: {value!r}: a whole number from {low} to {high}')
+    return value
+
+
+def _pcm(spec: Any, at: str) -> PcmLayout:
+    if not isinstance(spec, Mapping) or not isinstance(spec.get('measurements'), Mapping) or not spec['measurements']:
+        raise ConfigError(f'{at}: expected {{channel_id: ID, frame_words: N, measurements: {{NAME: {{word: W}}}}}}')
+    unknown = set(spec) - {'channel_id', 'frame_words', 'measurements'}
+    if unknown:
+        raise ConfigError(f'{at}: unknown key {sorted(unknown)[0]!r} (channel_id, frame_words, measurements)')
+    channel_id = _whole(spec.get('channel_id'), f'{at}.channel_id', 1, 0xFFFF)
+    frame_words = _whole(spec.get('frame_words'), f'{at}.frame_words', 2, 8192)
+    measurements = {}
+    for name, m in spec['measurements'].items():
+        where = f'{at}.measurements.{name}'
+        if not isinstance(m, Mapping):
+            raise ConfigError(f'{where}: expected {{word: W, every: E, scale: S, offset: O, signed: true, unit: U}}')
+        unknown = set(m) - {'word', 'every', 'scale', 'offset', 'signed', 'unit'}
+        if unknown:
+            raise ConfigError(f'{where}: unknown key {sorted(unknown)[0]!r} (word, every, scale, offset, signed, unit)')
+        word = _whole(m.get('word'), f'{where}.word', 1, frame_words)
+        every = _whole(m.get('every', 0), f'{where}.every', 0, frame_words)
+        numbers = {key: m.get(key, default) for key, default in (('scale', 1.0), ('offset', 0.0))}
+        for key, value in numbers.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                raise ConfigError(f'{where}.{key}: {value!r}: a number (value = offset + scale * count)')
+        signed = m.get('signed', True)
+        if not isinstance(signed, bool):
+            raise ConfigError(f'{where}.signed: true (two\'s complement) or false')
+        unit = m.get('unit')
+        if unit is not None and not isinstance(unit, str):
+            raise ConfigError(f'{where}.unit: a unit\'s name')
+        measurements[str(name)] = PcmWord(word, every, signed, float(numbers['scale']), float(numbers['offset']), unit)
+    return PcmLayout(channel_id, frame_words, measurements)
 
 
 def _station(name: str, spec: Any, where: str) -> StationMap:
