@@ -4,13 +4,13 @@ CSV, HDF5 (h5py), NI TDMS (npTDMS), IRIG 106 Chapter 10 (pychapter10); no ROS.
     channels = read(path, names, time='t')          # {name: Series(t [s], values, unit)}
     write(path, {name: Series(...)})                 # the format from the suffix
 
-A channel's name: CSV its column; HDF5 its dataset's path; TDMS `group/channel`; Chapter 10
-its TMATS data source name (R-1\\DSI-n) or its channel id, a PCM measurement its layout's
-name. Each reader takes the time base the format carries: HDF5 a `t` dataset in the channel's group (or the `time` given, or the
-`wf_start_offset` and `wf_increment` attributes), TDMS the waveform properties (or a `t`
-channel of the group), Chapter 10 each packet's relative time counter and the channel's
-sample rate (TMATS R-1\\ASR-n, else from the packets). No sample is invented: an empty CSV
-cell is a sample that is not there.
+A channel's name: CSV its column; HDF5 its dataset's path; TDMS `group/channel`; Chapter 10 its
+TMATS data source name (R-1\\DSI-n) or its channel id, a PCM measurement its layout's name.
+Each reader takes the time base the format carries: HDF5 a `t` dataset in the channel's group
+(or the `time` given, or the `wf_start_offset` and `wf_increment` attributes), TDMS the
+waveform properties (or a `t` channel of the group), Chapter 10 each packet's relative time
+counter and the channel's sample rate (TMATS R-1\\ASR-n, else from the packets). No sample is
+invented: an empty CSV cell is a sample that is not there.
 
 Chapter 10 as written here: a TMATS setup record (Computer F1) naming each channel (R-1\\TK1-n
 its id, R-1\\DSI-n its name, R-1\\CDT-n ANAIN, R-1\\ASR-n its sample rate, R-1\\AMN-n its unit,
@@ -23,7 +23,9 @@ measurement sits in its minor frame (the import map's `pcm:`, sled_ros.exchange.
 16-bit words, little-endian, an intra-packet header (time stamp and data header) before each
 minor frame, the frame as the packet stores it from its sync words on; a measurement's samples
 are its words at `word`, `word + every`, ... of each frame, timed by the frame's time stamp
-(the later words of a supercommutated one by their place after its first). Packed and throughput mode, and words of other lengths, are refused.
+(the later words of a supercommutated one by their place after its first). Packed and
+throughput mode and 32-bit alignment are refused; each 16-bit field is read whole (words of
+fewer bits, padded, are not unpadded).
 """
 
 from __future__ import annotations
