@@ -20,7 +20,8 @@ stations' records and the nominal file alone. Three kinds:
       times the nominal RMS: (c)'s targets;
   (e) a surveyed rail with survey error (the identifier given the survey: the run's rail plus
       white error of 10 % of its RMS and a 200-m drift of 30 %): (c)'s targets;
-and in each, the share of 95 % intervals that contain the true value (target >= 90 %). Then
+and in each, the share of 95 % intervals that contain the true value (target >= 90 %), and
+the plays' sum (Identification.derived) with its interval, for information. Then
 the time of one identification of the reference run itself (target <= 60 s on 2 cores), on
 the local pool and on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
 --quick: 3 cases of each kind.
@@ -156,6 +157,7 @@ def main():
     cases = 3 if args.quick else args.cases
     from sled_ros.analysis.recorded import read_station
     from sled_ros.identify import identify
+    from sled_ros.identify.result import PLAY_SUM
     from sled_ros.model.units import ConfigError
     rows = []
     print(f'sled_ros identification benchmark (bench/identify.py): {cases} cases of each kind, 2 stations')
@@ -165,6 +167,7 @@ def main():
             worst = {'play': 0.0, 'stiffness': 0.0}
             within = {'play': 0, 'stiffness': 0}
             covered = total = refused = 0
+            sum_worst, sum_covered = 0.0, 0  # the plays' sum (result.derived), which unknown rails leave determined
             seconds = []
             for i in range(cases):
                 nominal, true, bag = make_case(kind, i, tmp)
@@ -186,8 +189,14 @@ def main():
                     low, high = result.parameters[name].ci95
                     covered += low <= true[name] <= high
                     total += 1
+                both = result.derived[PLAY_SUM]
+                true_sum = true[FIT[0]] + true[FIT[1]]
+                sum_error = 100.0 * (both.value / true_sum - 1.0)
+                sum_worst = max(sum_worst, abs(sum_error))
+                sum_covered += both.ci95[0] <= true_sum <= both.ci95[1]
                 print(f'  {kind} {i}: ' + ', '.join(f'{n.split(".")[-1] if "play" in n else n.split(".")[1]} '
                                                    f'{err[n]:+.2f} %' for n in FIT)
+                      + f'; sum {sum_error:+.2f} %'
                       + f'; {sum(result.parameters[n].ci95[0] <= true[n] <= result.parameters[n].ci95[1] for n in FIT)}'
                       f'/4 covered; NRMSE {result.nrmse:.3f}; {result.seconds:.1f} s', flush=True)
                 for path in bag.iterdir():
@@ -199,6 +208,8 @@ def main():
                       f'{within["play"]} of {fitted}', f'all within {play_t:g} %', within['play'] == fitted),
                      (f'  stiffness error, worst of {fitted}', f'{worst["stiffness"]:.2f} %; within {stiff_t:g} %: '
                       f'{within["stiffness"]} of {fitted}', f'all within {stiff_t:g} %', within['stiffness'] == fitted),
+                     ('  the plays\' sum: error, worst', f'{sum_worst:.2f} %; its 95 % interval holding the true sum: '
+                      f'{sum_covered} of {fitted}', '(info)', None),
                      ('  cases refused: no slipper touched the rail', f'{refused} of {cases}', '(info)', None),
                      ('  95 % intervals containing the truth', f'{covered} of {total} ({100 * covered / total:.0f} %)',
                       '>= 90 %', covered >= 0.9 * total),

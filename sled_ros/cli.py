@@ -358,7 +358,7 @@ def cmd_identify(args) -> int:
         return status
     if fit['explains']:
         print(f'{"parameter":<26} {"estimate":>12} {"95 % interval":>27} {"nominal":>12}')
-        for name, p in result['parameters'].items():
+        for name, p in [*result['parameters'].items(), *result['derived'].items()]:
             unit = f' {p["unit"]}' if p['unit'] else ''
             print(f'{name:<26} {p["value"]:>12.5g} [{p["ci95"][0]:>11.5g}, {p["ci95"][1]:>11.5g}] {p["nominal"]:>12.5g}{unit}')
     print(f'fit: NRMSE {fit["nrmse"]:.3g} over {len(fit["windows_s"])} windows from {fit["windows_s"][0]:.2f} s, '

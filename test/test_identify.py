@@ -143,6 +143,18 @@ def test_on_an_unknown_rough_rail_the_two_plays_come_back_as_a_pair_within_15_pe
     assert estimated == pytest.approx(sorted(true[name] for name in FIT[:2]), rel=0.15)
 
 
+def test_on_an_unknown_rough_rail_the_plays_sum_comes_back_within_5_percent(unknown_rail):
+    """The split is what the unknown rails blur; the sum of the plays they leave (docs/identification.md)."""
+    result, true = unknown_rail
+    assert result['derived']['play_inner + play_outer']['value'] == pytest.approx(true[FIT[0]] + true[FIT[1]], rel=0.05)
+
+
+def test_on_an_unknown_rough_rail_the_plays_sums_interval_contains_the_true_sum(unknown_rail):
+    result, true = unknown_rail
+    low, high = result['derived']['play_inner + play_outer']['ci95']
+    assert low <= true[FIT[0]] + true[FIT[1]] <= high
+
+
 @pytest.mark.parametrize('name', FIT)
 def test_on_an_unknown_rough_rail_each_interval_contains_the_true_value(unknown_rail, name):
     result, true = unknown_rail
@@ -181,7 +193,8 @@ def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy
     result = sled('identify', bag, '--config', nominal, '--fit', 'slipper.front.stiffness', '--json', '--workers', '1')
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
-    assert set(out) == {'parameters', 'fit', 'warnings'}
+    assert set(out) == {'parameters', 'derived', 'fit', 'warnings'}
+    assert out['derived'] == {}  # the plays' sum only where both plays are fitted
     assert set(out['parameters']['slipper.front.stiffness']) == {'value', 'ci95', 'nominal', 'unit'}
     assert {'nrmse', 'seconds', 'evaluations'} <= set(out['fit'])
 

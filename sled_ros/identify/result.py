@@ -10,9 +10,11 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import spec_of
-from .intervals import CHI2_95, MAX_LOG_REACH, Z95, intervals_at
+from .intervals import CHI2_95, MAX_LOG_REACH, Z95, intervals_at, sd_along
 from .rails import straight
 
+PLAYS = ('slipper.play_inner', 'slipper.play_outer')
+PLAY_SUM = 'play_inner + play_outer'  # derived: on rails not known the fit pins the sum down, not the split
 NOISE_EXCESS = 4.0  # a fit whose residual variance passes the noise's by this factor is suspect
 LOOSE = 0.5  # a 95 % interval wider than this fraction of the estimate: not constrained
 
@@ -39,6 +41,7 @@ class Identification:
     evaluations: int  # model evaluations (every window once), all starts together
     warnings: list[str] = field(default_factory=list)
     windows: list[float] = field(default_factory=list)  # the fitted windows' start times [s]
+    derived: dict[str, Estimate] = field(default_factory=dict)  # PLAY_SUM where both plays are fitted
     fitted: dict = field(default_factory=dict, repr=False)  # the problem and the best fit, for plot_data
 
     @property
@@ -48,8 +51,10 @@ class Identification:
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON of `sled identify --json`."""
-        return {'parameters': {name: {'value': e.value, 'ci95': list(e.ci95), 'nominal': e.nominal, 'unit': e.unit}
-                               for name, e in self.parameters.items()},
+        def entry(e: Estimate) -> dict[str, Any]:
+            return {'value': e.value, 'ci95': list(e.ci95), 'nominal': e.nominal, 'unit': e.unit}
+        return {'parameters': {name: entry(e) for name, e in self.parameters.items()},
+                'derived': {name: entry(e) for name, e in self.derived.items()},
                 'fit': {'nrmse': self.nrmse, 'nrmse_limit': NRMSE_LIMIT, 'explains': self.explains,
                         'seconds': self.seconds, 'evaluations': self.evaluations, 'windows_s': self.windows},
                 'warnings': list(self.warnings)}
@@ -76,7 +81,7 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
         high = np.maximum(high, nominal * np.exp(theta[:p] + reach))
     for k, (lo, hi) in profiled.items():
         low[k], high[k] = nominal[k] * np.exp(lo), nominal[k] * np.exp(hi)
-    plays_trade = straight(cfg) and {'slipper.play_inner', 'slipper.play_outer'} <= set(fit)
+    plays_trade = straight(cfg) and set(PLAYS) <= set(fit)
     if plays_trade:
         # on straight rails (the model's, so on rails not known too) a beam's two slippers see one
         # displacement, and the plays exchanged explain the run as well: only the yaw's (D/2) sin psi
@@ -103,7 +108,8 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
     if problem['unknown_rail']:
         warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
                         'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
-                        'as a disturbance; a survey of the rails (rail.file) would pin the plays down')
+                        'as a disturbance; such a fit pins the sum of the plays down better than their '
+                        'split, and a survey of the rails (rail.file) would pin each play down')
     if problem.get('nonfinite'):
         warnings.append(f'{problem["nonfinite"]}: left out of the fit with the windows that hold them')
     excess = float(np.mean(residual**2)) / problem['noise_variance']
@@ -113,5 +119,25 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
                         'be off by more than their intervals')
     signal = problem['measured'][np.concatenate([np.arange(k, k + problem['length']) for k in problem['starts']])]
     nrmse = float(np.sqrt(np.mean(residual**2)) / np.sqrt(np.mean(signal**2)))
+    derived = {PLAY_SUM: play_sum(problem, best, plausible, variance)} if set(PLAYS) <= set(fit) else {}
     return Identification(estimates, nrmse, seconds, sum(f['evaluations'] for f in fits), warnings,
-                          [k / problem['rate_hz'] for k in problem['starts']], {'problem': problem, 'best': best})
+                          [k / problem['rate_hz'] for k in problem['starts']], derived,
+                          {'problem': problem, 'best': best})
+
+
+def play_sum(problem, best, plausible, variance) -> Estimate:
+    """The two plays' sum with its 95 % interval, spanning every plausible optimum's as the
+    parameters' do. Exchanging the plays leaves it as it is, and on rails not known it is far
+    better determined than the split (docs/identification.md, unknown rails)."""
+    fit, cfg = problem['fit'], problem['cfg']
+    at = [fit.index(name) for name in PLAYS]
+    nominal = np.array([cfg[name] for name in PLAYS])
+    low, high = math.inf, -math.inf
+    for f in plausible:
+        plays = nominal * np.exp(f['x'][at])
+        direction = np.zeros((1, len(f['x'])))
+        direction[0, at] = plays / plays.sum()  # d log(sum) / d theta
+        reach = min(Z95 * float(sd_along(f, variance, len(problem['starts']), direction)[0]), MAX_LOG_REACH)
+        low, high = min(low, plays.sum() * math.exp(-reach)), max(high, plays.sum() * math.exp(reach))
+    value = float((nominal * np.exp(best['x'][at])).sum())
+    return Estimate(PLAY_SUM, value, (low, high), float(nominal.sum()), spec_of(PLAYS[0]).unit)

@@ -285,7 +285,7 @@ def identification_array(result: dict) -> bytes:
                             'identified' + (' (see the warnings)' if name in warned else ''),
                             {'value': p['value'], 'ci95_low': p['ci95'][0], 'ci95_high': p['ci95'][1],
                              'nominal': p['nominal'], 'unit': p['unit']})
-                for name, p in result['parameters'].items()]
+                for name, p in [*result['parameters'].items(), *result.get('derived', {}).items()]]
     fit = result['fit']
     explains = fit.get('explains', True)
     statuses.append(diag.status('identification', diag.ERROR if not explains else diag.WARN if result['warnings'] else diag.OK,
