@@ -437,9 +437,6 @@ def _read_ch10(path: Path, names, time, pcm=()) -> dict[str, Series]:
     return out
 
 
-PCM_IPH_BYTES = 10  # a PCM minor frame's intra-packet header, 16-bit aligned: the 8-byte time stamp, 2 of data header
-
-
 def _pcm_body(path: Path, packet) -> tuple[bool, bytes]:
     """(whether the packet starts at a minor frame, its minor frames with their headers) of a
     PCM F1 packet in the one mode read here (unpacked, 16-bit aligned, a header per frame, time
@@ -462,6 +459,7 @@ def _pcm_measurements(path: Path, layout: PcmLayout, bodies, rtc0: int) -> dict[
     share their stamps), a supercommutated one's later words by their place after its first at
     the frames' median period."""
     n = layout.frame_words
+    # a frame's intra-packet header, 16-bit aligned (its time stamp, 8 bytes; its data header, 2), then its words
     record = np.dtype([('ipts', '<u8'), ('ipdh', '<u2'), ('words', '<u2', (n,))])
     chunks = []
     for starts_frame, body in bodies:
