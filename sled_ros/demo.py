@@ -70,7 +70,7 @@ def wait_identification(analyzer) -> str:
 def format_identification(result: dict) -> str:
     """The identification as `sled identify` prints it, shorter."""
     lines = [f'identification of the run from its stations (/sled/identification, {result["fit"].get("seconds", 0):.1f} s):']
-    for name, p in result['parameters'].items():
+    for name, p in [*result['parameters'].items(), *result.get('derived', {}).items()]:
         lines.append(f'  {name:<26} {p["value"]:.5g} {p["unit"]} (95 % {p["ci95"][0]:.5g} to {p["ci95"][1]:.5g}; '
                      f'nominal {p["nominal"]:.5g})')
     lines += [f'  warning: {w}' for w in result['warnings']]
