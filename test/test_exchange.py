@@ -190,6 +190,14 @@ def test_a_supercommutated_pcm_word_gives_its_samples_at_their_place_in_the_fram
     assert np.allclose(series.values[:3], np.rint(np.array([LATERAL[0], -LATERAL[0], 0.0]) / PCM_LSB) * PCM_LSB)
 
 
+def test_a_channel_asked_of_pcm_frames_without_a_layout_is_refused_naming_the_pcm_channel(tmp_path):
+    from sled_ros.exchange import formats
+    from sled_ros.model.units import ConfigError
+    write_ch10_pcm(tmp_path / 'pcm.ch10', T[:300], {k: v[:300] for k, v in SOURCE.items()})
+    with pytest.raises(ConfigError, match="no channel 'ch_a': PCM channel 7 holds measurements only a layout"):
+        formats.read(tmp_path / 'pcm.ch10', ['ch_a'])
+
+
 def test_a_pcm_layout_of_the_wrong_frame_length_is_one_line_and_status_2(tmp_path):
     write_ch10_pcm(tmp_path / 'pcm.ch10', T[:300], {k: v[:300] for k, v in SOURCE.items()})
     done = sled('import', tmp_path / 'pcm.ch10', '--out', tmp_path / 'bag', '--map', pcm_map(tmp_path, words=12))
