@@ -386,4 +386,4 @@ def test_the_analyzer_identifies_a_finished_run_on_sled_identification(ros):
     late = ros.probe(topics.IDENTIFICATION)
     (array,) = late.wait_for_messages(topics.IDENTIFICATION, 1)
     names = {status.name for status in array.status}
-    assert names == {*FIT, 'identification'}
+    assert names == {*FIT, 'play_inner + play_outer', 'identification'}  # the parameters, the plays' sum, the fit
