@@ -467,7 +467,7 @@ def _pcm_measurements(path: Path, layout: PcmLayout, bodies, rtc0: int) -> dict[
             raise ConfigError(f'{path}: PCM channel {layout.channel_id}: a packet of {len(body)} bytes is not whole '
                               f'minor frames of {n} words (frame_words in the map\'s pcm:)')
         chunks.append(np.frombuffer(body, dtype=record))
-    table = np.concatenate(chunks) if chunks else np.zeros(0, dtype=record)
+    table = np.concatenate(chunks)  # (a layout's channel has a packet: _read_ch10 checks)
     if len(table) < 2:
         raise ConfigError(f'{path}: PCM channel {layout.channel_id}: {len(table)} minor frame: too few to time')
     frame_t = (table['ipts'].astype(np.int64) - rtc0) / RTC_HZ

@@ -9,7 +9,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .starts import JOINT_NFEV
-from .windows import model_of
+from .windows import PLAYS, model_of
 
 PROFILE_STEP = 0.02  # a profiled interval's first step from the optimum, in theta (2 %)
 PROFILE_HALVINGS = 3
@@ -80,9 +80,9 @@ def even_split(problem: Mapping[str, Any], best: Mapping[str, Any], variance: fl
     changes nothing), so the cost is flat there to first order and the curvature interval
     means nothing; the plays' intervals are then profiled (profile_bound)."""
     fit = problem['fit']
-    if not {'slipper.play_inner', 'slipper.play_outer'} <= set(fit):
+    if not set(PLAYS) <= set(fit):
         return None
-    i, o = fit.index('slipper.play_inner'), fit.index('slipper.play_outer')
+    i, o = (fit.index(name) for name in PLAYS)
     direction = np.zeros(len(best['x']))
     direction[i], direction[o] = 0.5, -0.5
     split = float(direction @ best['x'])

@@ -12,8 +12,8 @@ import numpy as np
 from ..model.parameters import spec_of
 from .intervals import CHI2_95, MAX_LOG_REACH, Z95, intervals_at, sd_along
 from .rails import straight
+from .windows import PLAYS
 
-PLAYS = ('slipper.play_inner', 'slipper.play_outer')
 PLAY_SUM = 'play_inner + play_outer'  # derived: on rails not known the fit pins the sum down, not the split
 NOISE_EXCESS = 4.0  # a fit whose residual variance passes the noise's by this factor is suspect
 LOOSE = 0.5  # a 95 % interval wider than this fraction of the estimate: not constrained
@@ -87,7 +87,7 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
         # displacement, and the plays exchanged explain the run as well: only the yaw's (D/2) sin psi
         # terms tell them apart, far below the noise, or on unknown rails the rails' spread, which
         # the run's own realisation may tell the other way. Each play's interval spans both plays'.
-        i, o = fit.index('slipper.play_inner'), fit.index('slipper.play_outer')
+        i, o = (fit.index(name) for name in PLAYS)
         low[i] = low[o] = min(low[i], low[o])
         high[i] = high[o] = max(high[i], high[o])
     warnings = []

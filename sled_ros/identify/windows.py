@@ -12,7 +12,8 @@ from ..model.parameters import ConfigError, resolve, spec_of
 from ..model.simulation import Simulation
 from .rails import rail_blur, rail_unknown, straight
 
-FIT_DEFAULT = ('slipper.play_inner', 'slipper.play_outer', 'slipper.front.stiffness', 'slipper.rear.stiffness')
+PLAYS = ('slipper.play_inner', 'slipper.play_outer')  # the two gaps, which trade places without the rails
+FIT_DEFAULT = (*PLAYS, 'slipper.front.stiffness', 'slipper.rear.stiffness')
 WINDOW_S = 0.1  # length of a fitted window [s]
 SETTLE_S = 0.01  # the start of each window left out of the residual: the sensor filter settling [s]
 MAX_WINDOWS = 24  # consecutive windows fitted: the 2.4 s of the run with the most motion
