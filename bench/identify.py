@@ -6,7 +6,7 @@
 Each case is the reference run (27.43 s, model both, 1 kHz) with the four fitted parameters
 drawn between 0.6 and 1.4 times the nominal file's, two stations with noise density
 0.02 m/s^2/sqrt(Hz) and a 200-Hz band limit, identified by `sled_ros.identify` from the
-stations' records and the nominal file alone. Three kinds:
+stations' records and the nominal file alone. Six kinds:
   (a) straight rails, a steady side wind of 1500 N and a 3000-N gust at 8 s: targets play
       within 3 % (as a pair: on straight rails the two plays can trade places, docs/identification.md),
       stiffness within 5 %;
@@ -20,10 +20,14 @@ stations' records and the nominal file alone. Three kinds:
       times the nominal RMS: (c)'s targets;
   (e) a surveyed rail with survey error (the identifier given the survey: the run's rail plus
       white error of 10 % of its RMS and a 200-m drift of 30 %): (c)'s targets;
-and in each, the share of 95 % intervals that contain the true value (target >= 90 %), and
-the plays' sum (Identification.derived) with its interval, for information. Then
-the time of one identification of the reference run itself (target <= 60 s on 2 cores), on
-the local pool and on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
+  (f) (d)'s cases, their rails surveyed with (e)'s errors and the survey given: (c)'s targets;
+and in (d) and (f) the plays' worst error in metres over the run's gauge RMS (the right rail
+less the left: a constant gauge offset is exactly a shift of the plays' split, so no record
+of accelerometers tells the split from a gauge that varies); in each kind the share of 95 %
+intervals that contain the true value (target >= 90 %), and the plays' sum
+(Identification.derived) with its interval, for information. Then the time of one
+identification of the reference run itself (target <= 60 s on 2 cores), on the local pool and
+on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
 --quick: 3 cases of each kind.
 """
 
@@ -40,9 +44,11 @@ FIT = ('slipper.play_inner', 'slipper.play_outer', 'slipper.front.stiffness', 's
 SENSORS = {'instruments.noise_density': 0.02, 'instruments.bandwidth_hz': 200.0}
 WIND = {'rail.amplitude': 0.0, 'wind.force': 1500.0, 'wind.gust.amplitude': 3000.0, 'wind.gust.start': 8.0,
         'wind.gust.duration': 0.5}
-TARGETS = {'a': (3.0, 5.0), 'b': (5.0, 10.0), 'c': (15.0, 20.0), 'd': (15.0, 20.0), 'e': (15.0, 20.0)}
+TARGETS = {'a': (3.0, 5.0), 'b': (5.0, 10.0), 'c': (15.0, 20.0), 'd': (15.0, 20.0), 'e': (15.0, 20.0),
+           'f': (15.0, 20.0)}
 NAMES = {'a': '(a) straight rails, wind and gust', 'b': '(b) rough rail, surveyed', 'c': '(c) rough rail, unknown',
-         'd': '(d) unknown rails of other spectra', 'e': '(e) surveyed rail, survey error'}
+         'd': '(d) unknown rails of other spectra', 'e': '(e) surveyed rail, survey error',
+         'f': '(f) (d)\'s rails, surveyed with (e)\'s error'}
 
 
 def rail_file(cfg, path: Path) -> Path:
@@ -91,19 +97,17 @@ def other_rails(index: int, rms: float, x_max: float) -> tuple[np.ndarray, np.nd
     return x, scale * draws[0], scale * right_ratio * draws[1]
 
 
-def surveyed_with_error(cfg, index: int, path: Path) -> Path:
-    """The run's rails (kind e) as a survey would give them: plus white error of 10 % of their
-    RMS and a 200-m drift of 30 %."""
-    from sled_ros.model.simulation import Simulation
+def surveyed_with_error(x, left, right, vertical, index: int, path: Path) -> Path:
+    """The run's rails (kinds e, f), sampled at x [m], as a survey would give them: plus white
+    error of 10 % of their RMS at each point and a 200-m drift of 30 %."""
     rng = np.random.default_rng([1866, index])
-    rail = Simulation(cfg, model='lateral').rail
     columns = []
-    for profile in (rail.left, rail.right):
+    for profile in (left, right):
         rms = float(np.sqrt(np.mean(profile ** 2)))
-        drift = 0.3 * rms * np.sqrt(2) * np.sin(2 * np.pi * rail.x / 200.0 + rng.uniform(0, 2 * np.pi))
+        drift = 0.3 * rms * np.sqrt(2) * np.sin(2 * np.pi * x / 200.0 + rng.uniform(0, 2 * np.pi))
         columns.append(profile + 0.1 * rms * rng.normal(size=len(profile)) + drift)
-    np.savetxt(path, np.column_stack([rail.x, *columns, rail.vertical]), delimiter=',',
-               header='x,left,right,vertical', comments='')
+    np.savetxt(path, np.column_stack([x, *columns, vertical]), delimiter=',', header='x,left,right,vertical',
+               comments='')
     return path
 
 
@@ -111,7 +115,7 @@ def make_case(kind: str, index: int, tmp: Path):
     """(nominal configuration, true configuration, bag) of case `index` of a kind."""
     from sled_ros import api
     from sled_ros.model.parameters import resolve
-    rng = np.random.default_rng([ord(kind), index])
+    rng = np.random.default_rng([ord('d' if kind == 'f' else kind), index])  # (f): (d)'s cases
     base = {**SENSORS, 'instruments.seed': index}
     if kind == 'a':
         base.update(WIND)
@@ -122,19 +126,32 @@ def make_case(kind: str, index: int, tmp: Path):
     nominal = resolve(base)
     factors = rng.uniform(0.6, 1.4, len(FIT))
     true = resolve({**base, **{name: nominal[name] * f for name, f in zip(FIT, factors)}})
-    if kind in 'cd':
+    if kind in 'cdf':
         nominal = resolve({**base, 'rail.seed': 7})  # the nominal file's rail: its statistics, not the run's
-    if kind == 'd':  # the run on rails of another kind, in a file the identifier is not given
+    survey = tmp / f'survey_{index}.csv'
+    if kind in 'df':  # the run on rails of another kind, in a file the identifier is not given
         x, left, right = other_rails(index, nominal['rail.amplitude'], 12_100.0)  # the 12-km run
         path = tmp / f'other_{index}.csv'
         np.savetxt(path, np.column_stack([x, left, right, np.zeros_like(x)]), delimiter=',',
                    header='x,left,right,vertical', comments='')
         true = resolve({**true, 'rail.file': str(path)})
+        if kind == 'f':  # (d)'s rails surveyed at their file's points
+            nominal = resolve({**nominal, 'rail.file': str(surveyed_with_error(x, left, right, 0 * x, index, survey))})
     if kind == 'e':  # the identifier given a survey of the run's rails, with its errors
-        nominal = resolve({**nominal, 'rail.file': str(surveyed_with_error(true, index, tmp / f'survey_{index}.csv'))})
+        from sled_ros.model.simulation import Simulation
+        rail = Simulation(true, model='lateral').rail
+        nominal = resolve({**nominal, 'rail.file': str(surveyed_with_error(rail.x, rail.left, rail.right,
+                                                                           rail.vertical, index, survey))})
     bag = tmp / f'{kind}_{index}'
     api.run(true, bag)
     return nominal, true, bag
+
+
+def gauge_rms(true) -> float:
+    """The RMS of the right rail less the left over the run's track [m]."""
+    from sled_ros.model.simulation import Simulation
+    rail = Simulation(true, model='lateral').rail
+    return float(np.sqrt(np.mean((rail.right - rail.left) ** 2)))
 
 
 def errors(kind: str, result, true) -> dict[str, float]:
@@ -169,6 +186,7 @@ def main():
             covered = total = refused = 0
             sum_worst, sum_covered = 0.0, 0  # the plays' sum (result.derived), which unknown rails leave determined
             seconds = []
+            in_gauge = 0.0  # (d), (f): the plays' worst error [m] over the gauge's RMS
             for i in range(cases):
                 nominal, true, bag = make_case(kind, i, tmp)
                 records = {s: read_station(bag, s) for s in nominal['instruments.stations']}
@@ -194,11 +212,18 @@ def main():
                 sum_error = 100.0 * (both.value / true_sum - 1.0)
                 sum_worst = max(sum_worst, abs(sum_error))
                 sum_covered += both.ci95[0] <= true_sum <= both.ci95[1]
+                gauge = gauge_rms(true) if kind in 'df' else None
+                if gauge:
+                    truths = sorted(true[n] for n in FIT[:2]) if kind == 'd' else [true[n] for n in FIT[:2]]
+                    play_m = max(abs(err[n]) / 100 * t for n, t in zip(FIT[:2], truths))  # as errors() pairs them
+                    in_gauge = max(in_gauge, play_m / gauge)
                 print(f'  {kind} {i}: ' + ', '.join(f'{n.split(".")[-1] if "play" in n else n.split(".")[1]} '
                                                    f'{err[n]:+.2f} %' for n in FIT)
                       + f'; sum {sum_error:+.2f} %'
                       + f'; {sum(result.parameters[n].ci95[0] <= true[n] <= result.parameters[n].ci95[1] for n in FIT)}'
-                      f'/4 covered; NRMSE {result.nrmse:.3f}; {result.seconds:.1f} s', flush=True)
+                      f'/4 covered; NRMSE {result.nrmse:.3f}; {result.seconds:.1f} s'
+                      + (f'; gauge RMS {1e3 * gauge:.3f} mm, the plays within {play_m / gauge:.2f} of it' if gauge
+                         else ''), flush=True)
                 for path in bag.iterdir():
                     path.unlink()
                 bag.rmdir()
@@ -208,6 +233,8 @@ def main():
                       f'{within["play"]} of {fitted}', f'all within {play_t:g} %', within['play'] == fitted),
                      (f'  stiffness error, worst of {fitted}', f'{worst["stiffness"]:.2f} %; within {stiff_t:g} %: '
                       f'{within["stiffness"]} of {fitted}', f'all within {stiff_t:g} %', within['stiffness'] == fitted),
+                     *([('  play error over the gauge\'s RMS, worst', f'{in_gauge:.2f}', '(info)', None)]
+                       if kind in 'df' else []),
                      ('  the plays\' sum: error, worst', f'{sum_worst:.2f} %; its 95 % interval holding the true sum: '
                       f'{sum_covered} of {fitted}', '(info)', None),
                      ('  cases refused: no slipper touched the rail', f'{refused} of {cases}', '(info)', None),

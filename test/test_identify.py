@@ -167,6 +167,12 @@ def test_a_generated_rail_is_not_taken_for_the_tracks_and_the_warning_says_so(un
     assert any('rail.seed' in w and 'straight rails' in w for w in result['warnings'])
 
 
+def test_on_unknown_rails_the_warning_gives_the_gauge_rms_the_split_is_known_to(unknown_rail):
+    """The nominal rails, 0.127 and 0.254 mm RMS drawn apart: their difference 0.284 mm RMS."""
+    result, _ = unknown_rail
+    assert any('gauge\'s RMS (0.284 mm' in w for w in result['warnings'])
+
+
 @pytest.mark.parametrize('side, sigma', [(0, 2e-4), (1, 3e-4)])
 def test_on_unknown_rails_each_slipper_is_blurred_by_its_rails_rms(side, sigma):
     """Left: rail.amplitude; right: right_ratio times it (the generated rails' RMS)."""
@@ -339,6 +345,16 @@ def test_windows_states_fitted_again_from_poor_ones_are_as_good_as_from_the_runs
     poor = chained + np.array([2e-3, 0.0, 0.0, 0.0])
     assert _cost(model, theta, model.fit_states(theta, poor)) <= 1.001 * _cost(model, theta, chained)
 
+
+def test_a_start_that_wanders_past_a_plays_range_is_held_at_its_edge(window_model):
+    """A play of 3e8 m, where a start on rails it cannot explain wandered (no gap closes, the
+    cost is flat), is the play at the range's end (0.05 m), not an invalid configuration."""
+    model, theta = window_model
+    states = model.fit_states(theta)
+    wandered, edge = theta.copy(), theta.copy()
+    wandered[0] = theta[0] + 30.0
+    edge[0] = np.log(0.05 / model.nominal[0])
+    assert _cost(model, wandered, states) == _cost(model, edge, states)
 
 def _line_fit(rng, windows, rows, offset_sd):
     """A least-squares fit's Jacobian and residual for a line through noise of sd 1 plus an

@@ -209,6 +209,26 @@ def test_mirror_image_run_mirrors_every_channel(tmp_path):
         assert np.abs(b[theirs][window] + a[ours][window]).max() < 1e-9 * scale, ours
 
 
+
+def test_a_constant_gauge_offset_cannot_be_told_from_a_shift_of_the_plays_split(tmp_path):
+    """Right rail 2a to the right of the left one, the inner play a larger, the outer a smaller,
+    the sled started a to the right: every gap closes where it did on straight rails, a to the
+    right, so the motion is the same but for that shift and no accelerometer can tell the two
+    runs apart. What the split costs on rails nobody surveyed (docs/identification.md)."""
+    a = 2e-4
+    base = dict(STRAIGHT, **{'slipper.play_inner': 6e-4, 'slipper.play_outer': 9e-4, 'initial.y': 1e-4,
+                             'initial.psi': -2e-4, 'wind.force': 3000.0, 'wind.x_cp': 0.4})
+    x = np.array([-100.0, 20_000.0])
+    np.savetxt(tmp_path / 'gauge.csv', np.c_[x, [0.0, 0.0], [-2 * a, -2 * a], [0.0, 0.0]], delimiter=',',
+               header='x,left,right,vertical', comments='')
+    _, straight = run(base)
+    _, gauge = run(dict(base, **{'rail.file': str(tmp_path / 'gauge.csv'), 'slipper.play_inner': 6e-4 + a,
+                                 'slipper.play_outer': 9e-4 - a, 'initial.y': 1e-4 - a}))
+    assert np.abs(straight['s_front']).max() > 1000  # the slippers touch
+    assert np.abs(gauge['y'] + a - straight['y']).max() < 1e-9 * np.abs(straight['y']).max()
+    for channel in ('psi', 'y_accel', 's_front', 's_rear'):
+        assert np.abs(gauge[channel] - straight[channel]).max() < 1e-9 * np.abs(straight[channel]).max(), channel
+
 def test_the_inner_play_closes_first_when_the_wind_pushes_toward_it():
     """Inner play 0.4 mm, outer 1.2 mm, a wind to the left (+y): the right slippers move
     toward the track centre, so they touch first, when the c.g. is 0.4 mm left of the middle."""

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..model.parameters import ConfigError, resolve, spec_of
 from ..model.simulation import Simulation
-from .rails import rail_blur, rail_unknown, straight
+from .rails import gauge_rms, rail_blur, rail_unknown, straight
 
 PLAYS = ('slipper.play_inner', 'slipper.play_outer')  # the two gaps, which trade places without the rails
 FIT_DEFAULT = (*PLAYS, 'slipper.front.stiffness', 'slipper.rear.stiffness')
@@ -41,6 +41,11 @@ class WindowModel:
         # of a run on straight rails (there a common shift of y and both plays changes nothing else)
         self.anchored = bool(self.starts) and self.starts[0] == 0
         self.nominal = np.array([self.cfg[name] for name in self.fit])
+        # each fitted parameter's valid range: a start that wanders (where no gap closes the cost
+        # is flat) is held at its edge, not refused as an invalid configuration
+        specs = [spec_of(name) for name in self.fit]
+        self.value_low = np.array([np.nextafter(max(s.low or 0.0, 0.0), math.inf) for s in specs])
+        self.value_high = np.array([math.inf if s.high is None else s.high for s in specs])
         self.evaluations = 0
         bandwidth = self.cfg['instruments.bandwidth_hz']
         self._sos = self._zi = None
@@ -51,8 +56,10 @@ class WindowModel:
             self._zi = sosfilt_zi(self._sos)[:, :, None]
 
     def set_parameters(self, theta: np.ndarray) -> None:
-        """theta: log of each fitted parameter over its nominal value."""
-        self.sim.set_parameters({name: float(v) for name, v in zip(self.fit, self.nominal * np.exp(theta))})
+        """theta: log of each fitted parameter over its nominal value (held in its valid range)."""
+        with np.errstate(over='ignore'):
+            values = np.clip(self.nominal * np.exp(theta), self.value_low, self.value_high)
+        self.sim.set_parameters({name: float(v) for name, v in zip(self.fit, values)})
 
     def block(self, k0: int, state: np.ndarray):
         """The model's samples over the window from sample k0, from `state` (y, psi, rates)."""
@@ -208,6 +215,7 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
     unknown_rail = rail_unknown(cfg, rail_from_seed)
     model_cfg = resolve({**cfg, 'rail.amplitude': 0.0}) if unknown_rail else dict(cfg)
     return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'blur': rail_blur(cfg) if unknown_rail else (0.0, 0.0),
+            'gauge_rms': gauge_rms(cfg) if unknown_rail else 0.0,
             'fit': list(fit), 'measured': measured,
             'positions': positions, 'rate_hz': rate_hz,
             'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance,
