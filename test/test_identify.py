@@ -347,14 +347,15 @@ def test_windows_states_fitted_again_from_poor_ones_are_as_good_as_from_the_runs
 
 
 def test_a_start_that_wanders_past_a_plays_range_is_held_at_its_edge(window_model):
-    """A play of 3e8 m, where a start on rails it cannot explain wandered (no gap closes, the
-    cost is flat), is the play at the range's end (0.05 m), not an invalid configuration."""
+    """A play of 1e10 m, where a start on rails it cannot explain may wander (no gap closes: the
+    cost is flat), is the play at its range's end (0.05 m), not an invalid configuration."""
     model, theta = window_model
     states = model.fit_states(theta)
     wandered, edge = theta.copy(), theta.copy()
     wandered[0] = theta[0] + 30.0
     edge[0] = np.log(0.05 / model.nominal[0])
     assert _cost(model, wandered, states) == _cost(model, edge, states)
+
 
 def _line_fit(rng, windows, rows, offset_sd):
     """A least-squares fit's Jacobian and residual for a line through noise of sd 1 plus an

@@ -209,7 +209,6 @@ def test_mirror_image_run_mirrors_every_channel(tmp_path):
         assert np.abs(b[theirs][window] + a[ours][window]).max() < 1e-9 * scale, ours
 
 
-
 def test_a_constant_gauge_offset_cannot_be_told_from_a_shift_of_the_plays_split(tmp_path):
     """Right rail 2a to the right of the left one, the inner play a larger, the outer a smaller,
     the sled started a to the right: every gap closes where it did on straight rails, a to the
@@ -228,6 +227,7 @@ def test_a_constant_gauge_offset_cannot_be_told_from_a_shift_of_the_plays_split(
     assert np.abs(gauge['y'] + a - straight['y']).max() < 1e-9 * np.abs(straight['y']).max()
     for channel in ('psi', 'y_accel', 's_front', 's_rear'):
         assert np.abs(gauge[channel] - straight[channel]).max() < 1e-9 * np.abs(straight[channel]).max(), channel
+
 
 def test_the_inner_play_closes_first_when_the_wind_pushes_toward_it():
     """Inner play 0.4 mm, outer 1.2 mm, a wind to the left (+y): the right slippers move
