@@ -21,10 +21,10 @@ stations' records and the nominal file alone. Six kinds:
   (e) a surveyed rail with survey error (the identifier given the survey: the run's rail plus
       white error of 10 % of its RMS and a 200-m drift of 30 %): (c)'s targets;
   (f) (d)'s cases, their rails surveyed with (e)'s errors and the survey given: (c)'s targets;
-and in (d) and (f) the plays' worst error in metres over the run's gauge RMS (the right rail
-less the left: a constant gauge offset is exactly a shift of the plays' split, so no record
-of accelerometers tells the split from a gauge that varies); in each kind the share of 95 %
-intervals that contain the true value (target >= 90 %), and the plays' sum
+and in (d) and (f) the plays' worst error in metres over the RMS of the run's gauge
+variation (the right rail less the left: a constant gauge offset is exactly a shift of the
+plays' split, so no record of accelerometers tells the split from a gauge that varies); in
+each kind the share of 95 % intervals that contain the true value (target >= 90 %), and the plays' sum
 (Identification.derived) with its interval, for information. Then the time of one
 identification of the reference run itself (target <= 60 s on 2 cores), on the local pool and
 on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
@@ -147,8 +147,8 @@ def make_case(kind: str, index: int, tmp: Path):
     return nominal, true, bag
 
 
-def gauge_rms(true) -> float:
-    """The RMS of the right rail less the left over the run's track [m]."""
+def gauge_variation(true) -> float:
+    """The RMS of the gauge's variation, the right rail less the left, over the run's track [m]."""
     from sled_ros.model.simulation import Simulation
     rail = Simulation(true, model='lateral').rail
     return float(np.sqrt(np.mean((rail.right - rail.left) ** 2)))
@@ -186,7 +186,7 @@ def main():
             covered = total = refused = 0
             sum_worst, sum_covered = 0.0, 0  # the plays' sum (result.derived), which unknown rails leave determined
             seconds = []
-            in_gauge = 0.0  # (d), (f): the plays' worst error [m] over the gauge's RMS
+            in_gauge = 0.0  # (d), (f): the plays' worst error [m] over the gauge variation's RMS
             for i in range(cases):
                 nominal, true, bag = make_case(kind, i, tmp)
                 records = {s: read_station(bag, s) for s in nominal['instruments.stations']}
@@ -212,7 +212,7 @@ def main():
                 sum_error = 100.0 * (both.value / true_sum - 1.0)
                 sum_worst = max(sum_worst, abs(sum_error))
                 sum_covered += both.ci95[0] <= true_sum <= both.ci95[1]
-                gauge = gauge_rms(true) if kind in 'df' else None
+                gauge = gauge_variation(true) if kind in 'df' else None
                 if gauge:
                     truths = sorted(true[n] for n in FIT[:2]) if kind == 'd' else [true[n] for n in FIT[:2]]
                     play_m = max(abs(err[n]) / 100 * t for n, t in zip(FIT[:2], truths))  # as errors() pairs them
@@ -222,7 +222,7 @@ def main():
                       + f'; sum {sum_error:+.2f} %'
                       + f'; {sum(result.parameters[n].ci95[0] <= true[n] <= result.parameters[n].ci95[1] for n in FIT)}'
                       f'/4 covered; NRMSE {result.nrmse:.3f}; {result.seconds:.1f} s'
-                      + (f'; gauge RMS {1e3 * gauge:.3f} mm, the plays within {play_m / gauge:.2f} of it' if gauge
+                      + (f'; gauge variation {1e3 * gauge:.3f} mm RMS, the plays within {play_m / gauge:.2f} of it' if gauge
                          else ''), flush=True)
                 for path in bag.iterdir():
                     path.unlink()
@@ -233,7 +233,7 @@ def main():
                       f'{within["play"]} of {fitted}', f'all within {play_t:g} %', within['play'] == fitted),
                      (f'  stiffness error, worst of {fitted}', f'{worst["stiffness"]:.2f} %; within {stiff_t:g} %: '
                       f'{within["stiffness"]} of {fitted}', f'all within {stiff_t:g} %', within['stiffness'] == fitted),
-                     *([('  play error over the gauge\'s RMS, worst', f'{in_gauge:.2f}', '(info)', None)]
+                     *([('  play error over the gauge variation\'s RMS, worst', f'{in_gauge:.2f}', '(info)', None)]
                        if kind in 'df' else []),
                      ('  the plays\' sum: error, worst', f'{sum_worst:.2f} %; its 95 % interval holding the true sum: '
                       f'{sum_covered} of {fitted}', '(info)', None),

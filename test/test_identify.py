@@ -167,10 +167,10 @@ def test_a_generated_rail_is_not_taken_for_the_tracks_and_the_warning_says_so(un
     assert any('rail.seed' in w and 'straight rails' in w for w in result['warnings'])
 
 
-def test_on_unknown_rails_the_warning_gives_the_gauge_rms_the_split_is_known_to(unknown_rail):
+def test_on_unknown_rails_the_warning_gives_the_gauge_variation_the_split_is_known_to(unknown_rail):
     """The nominal rails, 0.127 and 0.254 mm RMS drawn apart: their difference 0.284 mm RMS."""
     result, _ = unknown_rail
-    assert any('gauge\'s RMS (0.284 mm' in w for w in result['warnings'])
+    assert any('gauge\'s variation (0.284 mm RMS' in w for w in result['warnings'])
 
 
 @pytest.mark.parametrize('side, sigma', [(0, 2e-4), (1, 3e-4)])

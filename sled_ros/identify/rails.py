@@ -23,9 +23,10 @@ def rail_blur(cfg: Mapping[str, Any]) -> tuple[float, float]:
     return cfg['rail.amplitude'], cfg['rail.amplitude'] * cfg['rail.right_ratio']
 
 
-def gauge_rms(cfg: Mapping[str, Any]) -> float:
-    """The RMS of the right rail's offset less the left's on the nominal file's rails (generated
-    independently) [m]: a constant gauge offset is exactly a shift of the plays' split, so on
-    rails not known the split is not told apart from a gauge that varies this much."""
+def gauge_variation(cfg: Mapping[str, Any]) -> float:
+    """The RMS of the gauge's variation (the right rail's offset less the left's) on the nominal
+    file's rails, generated independently [m]: a constant gauge offset is exactly a shift of
+    the plays' split, so on rails not known the split is not told apart from a gauge that
+    varies this much."""
     left, right = rail_blur(cfg)
     return float((left ** 2 + right ** 2) ** 0.5)

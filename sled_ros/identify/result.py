@@ -109,8 +109,8 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
         warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
                         'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
                         'as a disturbance; such a fit pins the sum of the plays down, their split only to about '
-                        f'the gauge\'s RMS ({1e3 * problem["gauge_rms"]:.3g} mm on the nominal file\'s '
-                        'rails: a gauge offset and a shift of the split look the same), and a survey of the rails '
+                        f'the gauge\'s variation ({1e3 * problem["gauge_variation"]:.3g} mm RMS on the nominal '
+                        'file\'s rails: a gauge offset and a shift of the split look the same), and a survey of the rails '
                         '(rail.file) would pin each play down')
     if problem.get('nonfinite'):
         warnings.append(f'{problem["nonfinite"]}: left out of the fit with the windows that hold them')
