@@ -21,10 +21,10 @@ stations' records and the nominal file alone. Six kinds:
   (e) a surveyed rail with survey error (the identifier given the survey: the run's rail plus
       white error of 10 % of its RMS and a 200-m drift of 30 %): (c)'s targets;
   (f) (d)'s cases, their rails surveyed with (e)'s errors and the survey given: (c)'s targets;
-and in (d) and (f) the plays' worst error in metres over the RMS of the run's gauge
-variation (the right rail less the left: a constant gauge offset is exactly a shift of the
-plays' split, so no record of accelerometers tells the split from a gauge that varies); in
-each kind the share of 95 % intervals that contain the true value (target >= 90 %), and the plays' sum
+and in (d) and (f) the plays' worst error in metres over the RMS of the run's gauge variation
+(the right rail less the left: a constant gauge offset is exactly a shift of the plays' split,
+so no record of accelerometers tells the split from a gauge that varies); in each kind the
+share of 95 % intervals that contain the true value (target >= 90 %), and the plays' sum
 (Identification.derived) with its interval, for information. Then the time of one
 identification of the reference run itself (target <= 60 s on 2 cores), on the local pool and
 on a Dask cluster of this machine's cores (target: 0.8 of the pool's speed).
