@@ -147,21 +147,29 @@ def make_case(kind: str, index: int, tmp: Path):
     return nominal, true, bag
 
 
-def gauge_variation(true) -> float:
-    """The RMS of the gauge's variation, the right rail less the left, over the run's track [m]."""
+def run_gauge_variation(true) -> float:
+    """The RMS of the gauge's variation, the right rail less the left, over the run's own track
+    [m] (the identifier's rails.gauge_variation is the nominal file's)."""
     from sled_ros.model.simulation import Simulation
     rail = Simulation(true, model='lateral').rail
     return float(np.sqrt(np.mean((rail.right - rail.left) ** 2)))
 
 
-def errors(kind: str, result, true) -> dict[str, float]:
-    """Each parameter's error [%]; on straight or unknown rails the plays as a pair (the smaller to the smaller)."""
+def paired(kind: str, result, true) -> tuple[dict[str, float], dict[str, float]]:
+    """(each estimate, its true value); on straight or unknown rails the plays as a pair (the
+    smaller to the smaller)."""
     value = {name: result.parameters[name].value for name in FIT}
     truth = {name: true[name] for name in FIT}
     if kind in 'acd':
         inner, outer = sorted((value[FIT[0]], value[FIT[1]])), sorted((truth[FIT[0]], truth[FIT[1]]))
         value[FIT[0]], value[FIT[1]] = inner
         truth[FIT[0]], truth[FIT[1]] = outer
+    return value, truth
+
+
+def errors(kind: str, result, true) -> dict[str, float]:
+    """Each parameter's error [%], paired as `paired` pairs them."""
+    value, truth = paired(kind, result, true)
     return {name: 100.0 * (value[name] / truth[name] - 1.0) for name in FIT}
 
 
@@ -203,27 +211,25 @@ def main():
                     e = max(abs(err[n]) for n in names)
                     worst[group] = max(worst[group], e)
                     within[group] += e <= TARGETS[kind][group == 'stiffness']
-                for name in FIT:
-                    low, high = result.parameters[name].ci95
-                    covered += low <= true[name] <= high
-                    total += 1
+                case_covered = sum(result.parameters[n].ci95[0] <= true[n] <= result.parameters[n].ci95[1] for n in FIT)
+                covered += case_covered
+                total += len(FIT)
                 both = result.derived[PLAY_SUM]
                 true_sum = true[FIT[0]] + true[FIT[1]]
                 sum_error = 100.0 * (both.value / true_sum - 1.0)
                 sum_worst = max(sum_worst, abs(sum_error))
                 sum_covered += both.ci95[0] <= true_sum <= both.ci95[1]
-                gauge = gauge_variation(true) if kind in 'df' else None
+                gauge = run_gauge_variation(true) if kind in 'df' else None
                 if gauge:
-                    truths = sorted(true[n] for n in FIT[:2]) if kind == 'd' else [true[n] for n in FIT[:2]]
-                    play_m = max(abs(err[n]) / 100 * t for n, t in zip(FIT[:2], truths))  # as errors() pairs them
+                    value, truth = paired(kind, result, true)
+                    play_m = max(abs(value[n] - truth[n]) for n in FIT[:2])
                     in_gauge = max(in_gauge, play_m / gauge)
                 print(f'  {kind} {i}: ' + ', '.join(f'{n.split(".")[-1] if "play" in n else n.split(".")[1]} '
                                                    f'{err[n]:+.2f} %' for n in FIT)
                       + f'; sum {sum_error:+.2f} %'
-                      + f'; {sum(result.parameters[n].ci95[0] <= true[n] <= result.parameters[n].ci95[1] for n in FIT)}'
-                      f'/4 covered; NRMSE {result.nrmse:.3f}; {result.seconds:.1f} s'
-                      + (f'; gauge variation {1e3 * gauge:.3f} mm RMS, the plays within {play_m / gauge:.2f} of it' if gauge
-                         else ''), flush=True)
+                      + f'; {case_covered}/{len(FIT)} covered; NRMSE {result.nrmse:.3f}; {result.seconds:.1f} s'
+                      + (f'; gauge variation {1e3 * gauge:.3f} mm RMS, the plays within {play_m / gauge:.2f} of it'
+                         if gauge else ''), flush=True)
                 for path in bag.iterdir():
                     path.unlink()
                 bag.rmdir()

@@ -3,6 +3,7 @@ one), or straight rails with the slipper forces blurred by the nominal rails' RM
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 
@@ -23,10 +24,9 @@ def rail_blur(cfg: Mapping[str, Any]) -> tuple[float, float]:
     return cfg['rail.amplitude'], cfg['rail.amplitude'] * cfg['rail.right_ratio']
 
 
-def gauge_variation(cfg: Mapping[str, Any]) -> float:
-    """The RMS of the gauge's variation (the right rail's offset less the left's) on the nominal
-    file's rails, generated independently [m]: a constant gauge offset is exactly a shift of
-    the plays' split, so on rails not known the split is not told apart from a gauge that
-    varies this much."""
-    left, right = rail_blur(cfg)
-    return float((left ** 2 + right ** 2) ** 0.5)
+def gauge_variation(blur: tuple[float, float]) -> float:
+    """The RMS of the gauge's variation (the right rail's offset less the left's) of rails drawn
+    independently with the RMS offsets `blur` (rail_blur) [m]: a constant gauge offset is
+    exactly a shift of the plays' split, so on rails not known the split is not told apart
+    from a gauge that varies this much."""
+    return math.hypot(*blur)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..model.parameters import spec_of
 from .intervals import CHI2_95, MAX_LOG_REACH, Z95, intervals_at, sd_along
-from .rails import straight
+from .rails import gauge_variation, straight
 from .windows import PLAYS
 
 PLAY_SUM = 'play_inner + play_outer'  # derived: on rails not known the fit pins the sum down, not the split
@@ -109,9 +109,9 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
         warnings.append('the nominal file\'s rail is generated (rail.seed), not this track\'s: fitted on straight '
                         'rails with the slipper forces averaged over the rails\' RMS, the rest of the roughness left '
                         'as a disturbance; such a fit pins the sum of the plays down, their split only to about '
-                        f'the gauge\'s variation ({1e3 * problem["gauge_variation"]:.3g} mm RMS on the nominal '
-                        'file\'s rails: a gauge offset and a shift of the split look the same), and a survey of the rails '
-                        '(rail.file) would pin each play down')
+                        f'the gauge\'s variation ({1e3 * gauge_variation(problem["blur"]):.3g} mm RMS on the nominal '
+                        'file\'s rails: a gauge offset and a shift of the split look the same), and a survey of the '
+                        'rails (rail.file) would pin each play down')
     if problem.get('nonfinite'):
         warnings.append(f'{problem["nonfinite"]}: left out of the fit with the windows that hold them')
     excess = float(np.mean(residual**2)) / problem['noise_variance']

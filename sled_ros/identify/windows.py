@@ -10,7 +10,7 @@ import numpy as np
 
 from ..model.parameters import ConfigError, resolve, spec_of
 from ..model.simulation import Simulation
-from .rails import gauge_variation, rail_blur, rail_unknown, straight
+from .rails import rail_blur, rail_unknown, straight
 
 PLAYS = ('slipper.play_inner', 'slipper.play_outer')  # the two gaps, which trade places without the rails
 FIT_DEFAULT = (*PLAYS, 'slipper.front.stiffness', 'slipper.rear.stiffness')
@@ -215,7 +215,6 @@ def problem_of(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mappin
     unknown_rail = rail_unknown(cfg, rail_from_seed)
     model_cfg = resolve({**cfg, 'rail.amplitude': 0.0}) if unknown_rail else dict(cfg)
     return {'cfg': model_cfg, 'unknown_rail': unknown_rail, 'blur': rail_blur(cfg) if unknown_rail else (0.0, 0.0),
-            'gauge_variation': gauge_variation(cfg) if unknown_rail else 0.0,
             'fit': list(fit), 'measured': measured,
             'positions': positions, 'rate_hz': rate_hz,
             'starts': windows, 'stations': stations, 'length': length, 'noise_variance': noise_variance,
