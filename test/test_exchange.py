@@ -201,7 +201,8 @@ def test_a_channel_asked_of_pcm_frames_without_a_layout_is_refused_naming_the_pc
 def test_a_pcm_layout_of_the_wrong_frame_length_is_one_line_and_status_2(tmp_path):
     write_ch10_pcm(tmp_path / 'pcm.ch10', T[:300], {k: v[:300] for k, v in SOURCE.items()})
     done = sled('import', tmp_path / 'pcm.ch10', '--out', tmp_path / 'bag', '--map', pcm_map(tmp_path, words=12))
-    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
+    assert done.returncode == 2
+    assert len(done.stderr.strip().splitlines()) == 1
     assert 'not whole minor frames of 12 words' in done.stderr
 
 
