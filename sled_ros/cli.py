@@ -17,6 +17,7 @@ from typing import Any, Sequence
 from . import api
 from .exchange import FORMAT_NAMES
 from .interrupt import exit_status, signal_name, terminate_as_interrupt
+from .ros_env import clean_stale_shared_memory
 from .model.channels import DEFAULT_MODEL, MODELS
 
 EXIT_BAD_INPUT = 2
@@ -599,6 +600,7 @@ def _interrupted(exc: KeyboardInterrupt) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     terminate_as_interrupt()
+    clean_stale_shared_memory()  # what a killed process of DDS left, whatever the command
     try:
         args = build_parser().parse_args(argv)
         _refuse_empty(args)

@@ -15,7 +15,6 @@ import re
 import signal
 import subprocess
 import tempfile
-import time
 from pathlib import Path
 
 FASTDDS_PROFILE = Path(__file__).with_name('dds') / 'fastdds.xml'
@@ -54,29 +53,33 @@ def loopback_profile() -> Path:
     return path
 
 
-def clean_stale_shared_memory(directory: Path = SHM_DIR, min_age_s: float = 10.0) -> int:
-    """Remove the shared-memory files (Fast DDS segments and ports in /dev/shm) that no live
-    process holds, as `fastdds shm clean` does: a segment's or port's owner holds a lock on
-    its `_el` file while it lives, so a lock that can be taken marks a dead owner (a killed
-    process). Only this user's files, none younger than min_age_s (a process that is just
-    creating its own). Returns the number of files removed."""
+def clean_stale_shared_memory(directory: Path = SHM_DIR) -> int:
+    """Remove the shared-memory files (Fast DDS segments and ports in /dev/shm) of processes
+    that are gone, whatever their age, as `fastdds shm clean` does: a segment's or port's owner
+    holds a lock on its `_el` file while it lives, so a lock that can be taken marks a dead
+    owner (a killed process), unless a live process has the files open or mapped (one that is
+    just making its own and has not locked it yet). Only this user's files. Returns the number
+    of files removed."""
     try:
         names = os.listdir(directory)
     except OSError:
         return 0
-    removed, now = 0, time.time()
+    removed, in_use = 0, None
     for name in names:
         if not SHM_LOCK_FILE.fullmatch(name):
             continue
         lock = directory / name
+        base = name[:-len('_el')]
         try:
-            info = lock.stat()
-            if info.st_uid != os.getuid() or now - info.st_mtime < min_age_s:
+            if lock.stat().st_uid != os.getuid():
                 continue
             with open(lock, 'rb') as handle:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises while the owner lives
-                base = name[:-len('_el')]
-                for victim in (base, f'sem.{base}_mutex', name):
+                in_use = open_shared_memory(directory) if in_use is None else in_use
+                victims = (base, f'sem.{base}_mutex', name)
+                if any(str(directory / victim) in in_use for victim in victims):
+                    continue
+                for victim in victims:
                     try:
                         (directory / victim).unlink()
                         removed += 1
@@ -85,6 +88,28 @@ def clean_stale_shared_memory(directory: Path = SHM_DIR, min_age_s: float = 10.0
         except OSError:  # held (BlockingIOError), gone meanwhile, or not ours to remove
             continue
     return removed
+
+
+def open_shared_memory(directory: Path = SHM_DIR) -> set[str]:
+    """The paths under `directory` that a live process other than this one has open or mapped
+    (those this user may see: its own processes, every process for root)."""
+    prefix, found, me = f'{directory}/', set(), str(os.getpid())
+    for pid in os.listdir('/proc'):
+        if not pid.isdigit() or pid == me:
+            continue
+        try:
+            for fd in os.listdir(f'/proc/{pid}/fd'):
+                try:
+                    target = os.readlink(f'/proc/{pid}/fd/{fd}')
+                except OSError:
+                    continue
+                if target.startswith(prefix):
+                    found.add(target.removesuffix(' (deleted)'))
+            with open(f'/proc/{pid}/maps') as maps:
+                found.update(line.split(None, 5)[5].strip() for line in maps if prefix in line)
+        except (OSError, IndexError):
+            continue
+    return found
 
 
 def end_processes(*procs: subprocess.Popen, timeout_s: float = 10.0) -> None:

@@ -91,8 +91,12 @@ def lock_files() -> set[str]:
     return {name for name in os.listdir(SHM) if ros_env.SHM_LOCK_FILE.fullmatch(name)}
 
 
-def test_the_shared_memory_of_a_killed_demo_is_removed(tmp_path, params_node):
-    before = lock_files()
+def fast_dds_files() -> set[str]:
+    return {name for name in os.listdir(SHM) if 'fastdds_' in name}
+
+
+def test_the_shared_memory_of_a_killed_demo_is_gone_after_one_more_start(tmp_path, params_node):
+    before = fast_dds_files()  # the params node's among them, live throughout
     demo = start_sled('demo', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # it leases a domain
     try:
         deadline = time.monotonic() + 60
@@ -104,9 +108,14 @@ def test_the_shared_memory_of_a_killed_demo_is_removed(tmp_path, params_node):
         demo.wait()
     finally:
         ros_env.end_processes(demo)
-    left = lock_files() - before  # the demo's, and any a live process (the params node) made
-    ros_env.clean_stale_shared_memory(min_age_s=0.0)
-    assert not (left & lock_files()) - live_locks()
+    assert fast_dds_files() - before  # what the kill left
+    started = start_sled('modes', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # at once, young files or not
+    try:
+        started.communicate(timeout=60)
+    finally:
+        ros_env.end_processes(started)
+    assert started.returncode == 0
+    assert fast_dds_files() == before
     assert live_locks()  # the params node's are still there
 
 

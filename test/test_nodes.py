@@ -9,6 +9,7 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from sled_ros.telemetry import cdr, diagnostics as diag, topics
@@ -16,6 +17,7 @@ from sled_ros.model import resolve
 from sled_ros.model.parameters import parse_parameters
 from sled_ros.model.units import LB_PER_FT
 from sled_ros.nodes.analyzer import AnalyzerNode
+from sled_ros.nodes.flow_control import DISCOVERY_S
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode
 from sled_ros.nodes.simulator import SimulatorNode
@@ -69,23 +71,31 @@ def test_real_time_samples_arrive_at_the_rate_with_contiguous_stamps_and_clock(r
     assert sim.dropped == 0
 
 
-def test_ros_args_remap_topics_and_set_a_namespace(ros, tmp_path):
-    remap = ['--ros-args', '-r', '/sled/slippers:=/track2/slippers']
-    probe = ros.probe(topics.SLIPPERS, cli_args=remap)
-    ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
-    recorder = ros.start(RecorderNode, cli_args=remap, root=str(tmp_path / 'bags'))
-    sim = ros.start(SimulatorNode, cli_args=[*remap, '-r', '__ns:=/track2'], autostart=False, time_scale=0.0,
-                    min_subscribers=2)
-    assert sim.get_namespace() == '/track2'
-    ros.wait_for(lambda: sim.config_source == 'sled_params', 10, 'sled_params (outside the namespace) to be heard')
+def test_a_namespace_moves_the_topics_the_services_and_the_parameter_node(ros, tmp_path):
+    space = ['--ros-args', '-r', '__ns:=/track2']
+    probe = ros.probe(topics.SLIPPERS, cli_args=space)
+    ros.start(ParamsNode, cli_args=space, config_file=params_file(tmp_path, SHORT))
+    recorder = ros.start(RecorderNode, cli_args=space, root=str(tmp_path / 'bags'))
+    sim = ros.start(SimulatorNode, cli_args=space, autostart=False, time_scale=0.0, min_subscribers=2)
+    ros.wait_for(lambda: sim.config_source == 'sled_params', 10, 'sled_params of /track2 to be heard')
     assert ros.call('/track2/sled_simulator/start', Trigger).success  # ~/start inside the namespace
-    ros.wait_for(lambda: sim.finished and len(probe.received[topics.SLIPPERS]) == 1001, 20, 'the run on the new name')
+    ros.wait_for(lambda: sim.finished and len(probe.received[topics.SLIPPERS]) == 1001, 20, 'the run')
     assert list(stamps(probe)) == [k * 1_000_000 for k in range(1001)]
-    assert sim.count_publishers('/track2/slippers') == 1
-    assert sim.count_publishers('/sled/slippers') == 0
+    assert sim.count_publishers('/track2/sled/slippers') == 1
+    assert sim.count_publishers(topics.SLIPPERS) == 0
+    assert sim.count_publishers(topics.DIAGNOSTICS) >= 1  # /diagnostics stays absolute
     ros.wait_for(lambda: recorder.closed, 10, 'the bag')
     from sled_ros.bag import Bag
-    assert Bag(recorder.closed[0]).topics[topics.SLIPPERS].count == 1001  # kept under the interface's name
+    assert Bag(recorder.closed[0]).topics[topics.SLIPPERS].count == 1001  # kept under the suite's own name
+
+
+def test_a_remap_renames_a_topic_of_a_node(ros, tmp_path):
+    remap = ['--ros-args', '-r', '/sled/slippers:=/track2/slippers']
+    probe = ros.probe(('/track2/slippers', JointState))
+    sim = ros.start(SimulatorNode, cli_args=remap, config_wait_s=0.0, time_scale=0.0, rate_hz=100.0)
+    ros.wait_for(lambda: sim.finished, 20, 'the run on the new name')
+    assert sim.count_publishers(topics.SLIPPERS) == 0
+    assert len(probe.received['/track2/slippers']) == sim.progress.n_samples
 
 
 def test_float_parameters_take_integers_at_start_up_but_live_types_stay_strict(ros, tmp_path):
@@ -263,11 +273,21 @@ def test_services_start_stop_reset(ros, tmp_path):
 
 
 def test_without_sled_params_the_reference_configuration_runs(ros):
-    probe = ros.probe(topics.DIAGNOSTICS)
+    probe = ros.probe(topics.DIAGNOSTICS, topics.SLIPPERS)
     sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=0.2)
     ros.wait_for(lambda: sim.position_s > 1.0, 10, 'the run')
     assert sim.config_source == 'reference'
     ros.wait_for(lambda: any(d.get('config_source') == 'reference' for d in diagnostics(probe)), 5, 'diagnostics')
+
+
+def test_a_run_at_time_scale_0_waits_for_a_first_subscriber_and_gives_it_every_sample(ros):
+    sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=0.0, rate_hz=100.0)
+    ros.wait_for(lambda: sim.run_id, 10, 'the run to be made')
+    time.sleep(2 * DISCOVERY_S)
+    assert sim.samples_published == 0
+    probe = ros.probe(topics.SLIPPERS)
+    ros.wait_for(lambda: sim.finished, 20, 'the run')
+    assert len(probe.received[topics.SLIPPERS]) == sim.progress.n_samples
 
 
 class SlowWarmUp(SimulatorNode):

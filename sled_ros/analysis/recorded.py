@@ -18,7 +18,7 @@ from ..model.parameters import ConfigError, defaults, from_parameter_yaml
 from ..telemetry import completeness
 from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps, recorded_axes
 from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FAULTS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, INTERRUPTED_KEY, ODOM,
-                                SIMULATOR, SLIPPERS, imu_topic, is_imu_topic, station_of)
+                                SIMULATOR, SLIPPERS, imu_topic, is_imu_topic, is_status_of, station_of)
 from .summary import sample_rate
 
 
@@ -81,7 +81,7 @@ def body_frames(statuses) -> bool:
     for raw in statuses:
         for status in deserialize(bytes(raw), DIAGNOSTICS).status:
             values = {kv.key: kv.value for kv in status.values}
-            if status.name == SIMULATOR and values.get('run_id'):
+            if is_status_of(status.name, SIMULATOR) and values.get('run_id'):
                 if values.get(FRAMES_KEY) == FRAMES_BODY:
                     return True
                 seen = True

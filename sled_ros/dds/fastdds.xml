@@ -22,15 +22,18 @@
     </transport_descriptors>
     <!-- A participant that is gone without saying so (a SIGKILLed subscriber) is dropped when
          its lease runs out, and only then is its reader no longer waited for: 5 s instead of
-         the default 20 s, announced every second, so that a killed subscriber holds a
-         time_scale-0 run for at most about 5 s, less than the simulator's stall_s (10 s). -->
+         the default 20 s, so that a killed subscriber holds a time_scale-0 run for at most
+         about 5 s, less than the simulator's stall_s (10 s). Announced every 0.1 s instead of
+         every 3 s: a new process whose first announcements went unanswered is found at the next
+         one, so that it matches the subscribers already running within about 0.25 s
+         (bench/discovery.py), the bound the nodes' start waits on (docs/nodes.md, "Start order"). -->
     <participant profile_name="sled_ros_participant" is_default_profile="true">
       <rtps>
         <!-- sled_ros: loopback transports -->
         <builtin>
           <discovery_config>
             <leaseDuration><sec>5</sec><nanosec>0</nanosec></leaseDuration>
-            <leaseAnnouncement><sec>1</sec><nanosec>0</nanosec></leaseAnnouncement>
+            <leaseAnnouncement><sec>0</sec><nanosec>100000000</nanosec></leaseAnnouncement>
           </discovery_config>
         </builtin>
       </rtps>

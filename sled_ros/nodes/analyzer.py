@@ -57,7 +57,7 @@ class AnalyzerNode(wiring.SledNode):
         self._next_hop: int | None = None  # stamp [ns] of the next analysis
         self._run_start: int | None = None
         self.published = 0
-        self._pub = self.create_publisher(wiring.message_type(topics.ANALYSIS), topics.ANALYSIS, wiring.publisher_qos(topics.ANALYSIS))
+        self._pub = wiring.publisher(self, topics.ANALYSIS)
         self._follower = config_follower.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self._modes_msg = self._vertical_status()
         for topic in STREAMS:
@@ -69,10 +69,8 @@ class AnalyzerNode(wiring.SledNode):
         self._identified: set[str] = set()  # run ids whose identification has begun
         self._predictability = None  # the current run's, from the simulator's status
         if self.get_parameter('identify').value:
-            self._id_pub = self.create_publisher(wiring.message_type(topics.IDENTIFICATION), topics.IDENTIFICATION,
-                                                 wiring.publisher_qos(topics.IDENTIFICATION))
-        self.create_subscription(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS, self._on_status,
-                                 wiring.subscriber_qos(topics.DIAGNOSTICS))
+            self._id_pub = wiring.publisher(self, topics.IDENTIFICATION)
+        wiring.subscription(self, topics.DIAGNOSTICS, self._on_status)
         # The analysis runs on a thread of its own: the executor only keeps the bytes, so
         # the stream is taken at full speed while windows are analysed (in one process with
         # the simulator at time_scale 0, a slow callback would throttle the whole run).
@@ -83,8 +81,7 @@ class AnalyzerNode(wiring.SledNode):
     def _take(self, topic: str) -> None:
         """Subscribe to a telemetry topic: its serialized messages go to the inbox."""
         self._inbox[topic] = inbox = collections.deque()
-        self.create_subscription(wiring.message_type(topic), topic, lambda raw: inbox.append(raw),  # rclpy reads its signature
-                                 wiring.subscriber_qos(topic), raw=True)
+        wiring.subscription(self, topic, lambda raw: inbox.append(raw), raw=True)  # rclpy reads its signature
 
     def _follow_stations(self) -> None:
         """Subscribe to each configured station's /sled/imu topic (on the executor thread)."""
@@ -213,7 +210,7 @@ class AnalyzerNode(wiring.SledNode):
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             run_id = values.get('run_id', '')
-            if status.name != topics.SIMULATOR:
+            if status.name != self.peer_status(topics.SIMULATOR):
                 continue
             if run_id:  # a run's status says which axes its twist is in (a played old bag's: track axes)
                 self._body_frames = values.get(topics.FRAMES_KEY) == topics.FRAMES_BODY

@@ -13,7 +13,7 @@ from rclpy.parameter import parameter_value_to_python
 
 from ..model.parameters import ConfigError, defaults, from_parameter_yaml, spec_of
 from ..telemetry import topics
-from .wiring import message_type, subscriber_qos
+from .wiring import subscription
 
 
 
@@ -45,10 +45,9 @@ class ConfigFollower:
         self.config = defaults()
         self.heard = False  # True once sled_params has been heard from
         self._on_change = on_change
-        self._names = (qualified(params_node), qualified(params_node, node.get_namespace()))
-        node.create_subscription(message_type(topics.CONFIG), topics.CONFIG, self._on_config, subscriber_qos(topics.CONFIG))
-        node.create_subscription(message_type(topics.PARAMETER_EVENTS), topics.PARAMETER_EVENTS, self._on_event,
-                                 subscriber_qos(topics.PARAMETER_EVENTS))
+        self._names = (qualified(params_node, node.get_namespace()),)  # sled_params of the same namespace
+        subscription(node, topics.CONFIG, self._on_config)
+        subscription(node, topics.PARAMETER_EVENTS, self._on_event)
 
     def _on_config(self, msg) -> None:
         try:

@@ -1,5 +1,6 @@
 """Flow control "as fast as the subscribers take it", for the simulator and the player: wait
-until every reliable subscriber has acknowledged what was published, and say when that stalls.
+until every reliable subscriber has acknowledged what was published, and say when that stalls;
+and the start gate: no first message before the subscribers already running have matched.
 
 DDS reliability is the flow control (the module docstring of spinner.py): a reader acknowledges
 a sample once it is in the reader's history, so a slow subscriber holds the publisher back
@@ -19,6 +20,12 @@ from .config_follower import qualified
 
 ACK_POLL_S = 0.0005
 NO_WAIT = Duration(nanoseconds=0)
+# Discovery is not instant: a subscriber already running matches a new process's publisher
+# within DISCOVERY_S of its creation (the project's profile announces every 0.1 s;
+# bench/discovery.py: p99 0.25 s), and nothing tells the new process sooner that it exists.
+DISCOVERY_S = 0.5
+SETTLE_S = 0.25  # after a new match, the quiet that says matching has settled [s]
+SETTLE_MAX_S = 3.0  # matching that keeps changing is not waited for longer than this [s]
 
 
 class FlowControl:
@@ -63,3 +70,43 @@ class FlowControl:
                         if i.qos_profile.reliability == ReliabilityPolicy.RELIABLE})
         return (f'stalled: no progress for {waited_s:.1f} s; {topic} waits for an acknowledgement from its reliable '
                 f'subscriptions ({", ".join(names) or "none listed"}): one of them does not take the data')
+
+
+class StartGate:
+    """When a node's first message may go out: DISCOVERY_S after its publishers were made (the
+    subscribers already running have matched them by then), and SETTLE_S after the last new
+    match (the subscriber's side matches a little after the publisher's: a message sent before
+    it waits for a repair, then arrives in a burst), SETTLE_MAX_S at the most. `publishers()`:
+    those whose matches count; `needed()`: matches without which it stays shut (0: none)."""
+
+    def __init__(self, publishers: Callable[[], Sequence], needed: Callable[[], int] = lambda: 0):
+        self.publishers, self.needed = publishers, needed
+        self.made = time.monotonic()
+        self.opened_at: float | None = None  # when it opened (None: shut)
+        self._count, self._changed, self._ready = 0, self.made, None
+
+    @property
+    def matched(self) -> int:
+        """Subscriptions matched to the publishers now."""
+        return sum(pub.get_subscription_count() for pub in self.publishers())
+
+    def open(self) -> bool:
+        """Whether the first message may go out now (once open, it stays open)."""
+        if self.opened_at is not None:
+            return True
+        now, count = time.monotonic(), self.matched
+        if count != self._count:
+            self._count, self._changed = count, now
+        if count < self.needed() or now - self.made < DISCOVERY_S:
+            self._ready = None
+            return False
+        self._ready = self._ready or now
+        if now - self._changed < SETTLE_S and now - self._ready < SETTLE_MAX_S:
+            return False
+        self.opened_at = now
+        return True
+
+    def said(self) -> str:
+        """What the gate waited for, for the log once it is open."""
+        return (f'{self._count} subscription(s) matched, settled {self.opened_at - self.made:.2f} s after the '
+                'publishers were made')

@@ -157,7 +157,7 @@ class FoxgloveNode(wiring.SledNode):
             def take(raw):  # the odometry's pose as the transform track -> sled
                 log(tf_of(raw))
                 count[0] += 1
-            return self.create_subscription(cls, topics.ODOM, take, profile, raw=True)
+            return wiring.subscription(self, topics.ODOM, take, profile, cls, raw=True)
         if topic in LATCHED:
             def take(raw):
                 latest[topic] = raw
@@ -167,7 +167,7 @@ class FoxgloveNode(wiring.SledNode):
             def take(raw):  # the hot path: the bytes as they came (the server stamps their arrival)
                 log(raw)
                 count[0] += 1
-        return self.create_subscription(cls, topic, take, profile, raw=True)
+        return wiring.subscription(self, topic, take, profile, cls, raw=True)  # (a project topic in the namespace)
 
     # ---- the server's callbacks (its own thread): only counted here ----------------------
     def _on_subscribe(self, topic: str) -> None:

@@ -41,9 +41,8 @@ class ParamsNode(wiring.SledNode):
         self._declaring = True
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
-        self._pub = self.create_publisher(String, CONFIG, wiring.publisher_qos(CONFIG))
-        self._description = self.create_publisher(String, topics.ROBOT_DESCRIPTION,
-                                                  wiring.publisher_qos(topics.ROBOT_DESCRIPTION))
+        self._pub = wiring.publisher(self, CONFIG, cls=String)
+        self._description = wiring.publisher(self, topics.ROBOT_DESCRIPTION, cls=String)
         self._described = ''
         for spec in SPECS:
             self.declare_parameter(spec.name, base[spec.name], wiring.descriptor(spec))

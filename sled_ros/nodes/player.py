@@ -33,14 +33,14 @@ from ..telemetry import diagnostics as diag, topics
 from ..telemetry.qos import CLOCK_QOS
 from . import spinner, wiring
 from .config_follower import qualified
-from .flow_control import FlowControl
+from .flow_control import FlowControl, StartGate
 
 BLOCK_MESSAGES = 250  # at rate 0, messages of one topic published before waiting for acknowledgements
 # (the simulator's block: 250 samples of each topic; a topic's history keeps 1000)
 CLOCK_PERIOD_NS = 10_000_000  # /clock made from the recorded time: every 10 ms of it
 LATE_WARNING_S = 0.1  # a paced message published this late is reported
 END_ACK_S = 5.0  # at the end, how long reliable subscribers are given to acknowledge [s]
-SETTLE_S = 1.0  # min_subscribers met: how long to wait for their subscriptions to match [s]
+MATCH_WAIT_S = 1.0  # min_subscribers met: how long to wait for their subscriptions to match [s]
 STATUS_PERIOD_S = 1.0
 
 
@@ -88,7 +88,7 @@ class PlayerNode(wiring.SledNode):
             except (ImportError, AttributeError, ValueError):
                 skipped.append(name)
                 continue
-            self._pubs[name] = self.create_publisher(cls, name, wiring.qos_profile(topic.qos))
+            self._pubs[name] = wiring.publisher(self, name, wiring.qos_profile(topic.qos), cls)  # in the namespace
         if skipped:
             self.get_logger().warning('not played, their message types are not installed here: ' + ', '.join(
                 f'{name} ({self.playback.topics[name].msgtype})' for name in skipped))
@@ -99,7 +99,7 @@ class PlayerNode(wiring.SledNode):
                              + (f' (message types not installed here: {", ".join(skipped)})' if skipped else ''))
         self._clock = None
         if value('clock') and topics.CLOCK not in self._pubs:
-            self._clock = self.create_publisher(Clock, topics.CLOCK, wiring.qos_profile(CLOCK_QOS))
+            self._clock = wiring.publisher(self, topics.CLOCK, wiring.qos_profile(CLOCK_QOS), Clock)
         self._reliable = [pub for name, pub in self._pubs.items() if self.playback.topics[name].qos.reliable]
         self._latched = {name for name in self._pubs if self.playback.topics[name].qos.transient_local}
         self._replay = None
@@ -110,10 +110,10 @@ class PlayerNode(wiring.SledNode):
                 self._replay = replay_of(self.playback.bag, read_faults(value('faults')))
             except ConfigError as exc:
                 raise ValueError(f'{topics.PLAYER}: {exc}') from None
-            self._pubs.setdefault(topics.FAULTS, self.create_publisher(
-                wiring.message_type(topics.FAULTS), topics.FAULTS, wiring.publisher_qos(topics.FAULTS)))
+            self._pubs.setdefault(topics.FAULTS, wiring.publisher(self, topics.FAULTS))
         self._diag = self._pubs.get(topics.DIAGNOSTICS)  # made at a first stall if the bag has none
         self._flow = FlowControl(self, lambda: value('stall_s'))
+        self._gate = StartGate(lambda: self._pubs.values())  # the subscribers already running first
         self._cond = threading.Condition()  # guards the control state below
         self._paused = bool(value('start_paused'))
         self._seek_to: float | None = None
@@ -193,20 +193,20 @@ class PlayerNode(wiring.SledNode):
 
     def _subscribed(self) -> bool:
         """min_subscribers nodes subscribe to the played topics (every subscription of theirs
-        matched, or SETTLE_S given for it: one whose QoS cannot match is not waited for)."""
+        matched, or MATCH_WAIT_S given for it: one whose QoS cannot match is not waited for)."""
         wanted = self.get_parameter('min_subscribers').value
         if not wanted:
             return True
         nodes, matched = set(), True
         for name, pub in self._pubs.items():
-            infos = self.get_subscriptions_info_by_topic(name)
+            infos = self.get_subscriptions_info_by_topic(pub.topic_name)
             nodes.update(qualified(i.node_name, i.node_namespace) for i in infos)
             matched = matched and pub.get_subscription_count() >= len(infos)
         if len(nodes) < wanted:
             self._met_at = None
             return False
         self._met_at = self._met_at or time.monotonic()
-        return matched or time.monotonic() - self._met_at > SETTLE_S
+        return matched or time.monotonic() - self._met_at > MATCH_WAIT_S
 
     def subscription_count(self, topic: str) -> int:
         """The subscriptions matched to a played topic's publisher."""
@@ -222,8 +222,10 @@ class PlayerNode(wiring.SledNode):
     # ---- the playback, on its own thread ---------------------------------------------------
     def _loop(self) -> None:
         with self._cond:
-            while not self._closing and not self._subscribed():
-                self._cond.wait(0.05)
+            while not self._closing and not (self._subscribed() and self._gate.open()):
+                self._cond.wait(0.01)
+        if self._gate.opened_at is not None:
+            self.get_logger().info(f'first message: {self._gate.said()}')
         offset = self.get_parameter('start').value
         while True:
             ended = self._play(offset)
@@ -302,10 +304,9 @@ class PlayerNode(wiring.SledNode):
             now = time.monotonic()
             if now - self._status_wall >= STATUS_PERIOD_S:
                 if self._diag is None:
-                    self._diag = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
-                                                       wiring.publisher_qos(topics.DIAGNOSTICS))
+                    self._diag = wiring.publisher(self, topics.DIAGNOSTICS)
                 self._diag.publish(diag.diagnostic_array(time.time_ns(), [diag.status(
-                    topics.PLAYER, diag.ERROR, reason, {'bag': str(self.playback.bag.path),
+                    self.status_name, diag.ERROR, reason, {'bag': str(self.playback.bag.path),
                                                         'offset_s': round(self.progress.offset_s, 6)})]))
                 self._status_wall = now
 

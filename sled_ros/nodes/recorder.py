@@ -116,8 +116,8 @@ class RecorderNode(wiring.SledNode):
         self._derived: set[str] = set()  # /tf, /tf_static, when listed: written from the odometry and configuration
         self._tf_of_odometry = cdr.TransformsOfOdometry()
         self._subscribed: set[str] = set()
-        self._status = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
-                                             wiring.publisher_qos(topics.DIAGNOSTICS))
+        self._own_statuses = {self.peer_status(node) for node in topics.NODE_NAMES}
+        self._status = wiring.publisher(self, topics.DIAGNOSTICS)
         self.create_service(Trigger, '~/stop', self._srv_stop)
         self.create_service(Trigger, '~/start', self._srv_start)
         # the listed topics ending in * stand for every topic below them (topics is read-only)
@@ -180,7 +180,7 @@ class RecorderNode(wiring.SledNode):
         else:
             def take(raw, topic=topic):  # the hot path: just keep the bytes and the time
                 inbox.append((topic, clock(), raw))
-        self.create_subscription(cls, topic, take, profile, raw=True)
+        wiring.subscription(self, topic, take, profile, cls, raw=True)  # (a project topic in the namespace)
         self._subscribed.add(topic)
 
     def inject(self, topic: str, t: int, raw: bytes) -> None:
@@ -221,7 +221,7 @@ class RecorderNode(wiring.SledNode):
             self._config = (t, raw)
         ending = self._end_stamp is not None  # the run's end was announced before this message
         status_of = self._on_status(raw, t) if topic == topics.DIAGNOSTICS else None
-        if not self._recording:
+        if not self._recording or (topic == topics.DIAGNOSTICS and self._other_suite(raw)):
             return
         stamp = cdr.header_stamp(raw) if topics.is_sample_topic(topic) else None
         if self._bag is not None:
@@ -257,7 +257,7 @@ class RecorderNode(wiring.SledNode):
         the message speaks of (None for other nodes' statuses)."""
         named = None
         for status in cdr.deserialize(raw, topics.DIAGNOSTICS).status:
-            if status.name != topics.SIMULATOR:
+            if status.name != self.peer_status(topics.SIMULATOR):
                 continue
             values = {kv.key: kv.value for kv in status.values}
             run_id, state = values.get('run_id'), values.get('state')
@@ -279,6 +279,13 @@ class RecorderNode(wiring.SledNode):
             if chaos is not None and run_id == self._run_id and self._bag is not None:  # for the bag's metadata
                 self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
         return named
+
+    def _other_suite(self, raw: bytes) -> bool:
+        """Statuses of another namespace's sled nodes only (/diagnostics is shared by every
+        suite in the graph; each recorder keeps its own suite's)."""
+        names = [status.name for status in cdr.deserialize(raw, topics.DIAGNOSTICS).status]
+        return bool(names) and all(any(topics.is_status_of(name, node) for node in topics.NODE_NAMES)
+                                   and name not in self._own_statuses for name in names)
 
     def _close_if_whole(self) -> None:
         """Close the bag of a run that has ended once every reliable sample topic in it has the
@@ -470,7 +477,7 @@ class RecorderNode(wiring.SledNode):
                   'missing': self.missing + (complete.missing if complete is not None else 0),
                   'error': self.error}
         level = diag.ERROR if self.error else diag.OK
-        raw = diag.diagnostic_array(time.time_ns(), [diag.status(topics.RECORDER, level, self.error or state, values)])
+        raw = diag.diagnostic_array(time.time_ns(), [diag.status(self.status_name, level, self.error or state, values)])
         try:
             self._status.publish(raw)
         except Exception:  # noqa: BLE001 - at shutdown

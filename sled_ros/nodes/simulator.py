@@ -40,7 +40,7 @@ from ..telemetry.faults import Latency
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
-from .flow_control import FlowControl
+from .flow_control import FlowControl, StartGate
 
 # Paced runs publish each sample at its time: past this many samples per wall second this
 # machine's simulator no longer keeps up (bench/stream.py: 20 % of a core at 1000 /s), and
@@ -50,6 +50,7 @@ LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
 CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
 LATE_WARNING_S = 0.1  # a paced sample published this late is reported
 STATUS_PERIOD_S = 1.0  # /diagnostics at least this often during a run [s of wall time]
+WAIT_WARNING_S = 2.0  # a first sample shut out by the start gate this long is reported [s]
 
 
 class RunProgress(NamedTuple):
@@ -157,6 +158,7 @@ class SimulatorNode(wiring.SledNode):
         self._ahead: Lookahead | None = None
         self.progress = IDLE  # for every other thread (the concurrency model of spinner.py)
         self._flow = FlowControl(self, lambda: self.get_parameter('stall_s').value)
+        self._waited_since: float | None = None  # the gate shut a run's first sample out since then
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
         self._autostart = bool(self.get_parameter('autostart').value)
@@ -169,15 +171,17 @@ class SimulatorNode(wiring.SledNode):
         self.late_max_s = 0.0  # the most any paced sample of the run was late
         self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
-        self._pubs = {t: self.create_publisher(wiring.message_type(t), t, wiring.publisher_qos(t)) for t in topics.SAMPLE_TOPICS}
+        self._pubs = {t: wiring.publisher(self, t) for t in topics.SAMPLE_TOPICS}
         self._static = self._live_transforms()
+        self._made = dict(self._pubs)  # the node's own publishers (wrap_publisher may stand in for one)
         self._station_publishers(self._cfg)
         # flow control at time_scale 0 waits on these (a best-effort writer is never acknowledged)
         self._reliable = [self._pubs[t] for t in topics.SAMPLE_TOPICS if TOPIC_QOS[t].reliable]
-        self._diag = self.create_publisher(wiring.message_type(topics.DIAGNOSTICS), topics.DIAGNOSTICS,
-                                           wiring.publisher_qos(topics.DIAGNOSTICS))
-        self._faults = self.create_publisher(wiring.message_type(topics.FAULTS), topics.FAULTS,  # their ground truth
-                                             wiring.publisher_qos(topics.FAULTS))
+        # the first sample waits for the subscribers already running; at time_scale 0 for one at least
+        self._gate = StartGate(lambda: [self._made[t] for t in self._made if TOPIC_QOS[t].reliable],
+                               lambda: int(self.get_parameter('time_scale').value <= 0))
+        self._diag = wiring.publisher(self, topics.DIAGNOSTICS)
+        self._faults = wiring.publisher(self, topics.FAULTS)  # their ground truth
         self._follower = config_follower.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self.create_service(Trigger, '~/start', self._srv_start)
         self.create_service(Trigger, '~/stop', self._srv_stop)
@@ -246,8 +250,8 @@ class SimulatorNode(wiring.SledNode):
             tf, static = (wiring.message_type(t) for t in (topics.TF, topics.TF_STATIC))
         except ImportError:
             return None
-        self._pubs[topics.TF] = self.create_publisher(tf, topics.TF, wiring.publisher_qos(topics.TF))
-        return self.create_publisher(static, topics.TF_STATIC, wiring.publisher_qos(topics.TF_STATIC))
+        self._pubs[topics.TF] = wiring.publisher(self, topics.TF, cls=tf)
+        return wiring.publisher(self, topics.TF_STATIC, cls=static)
 
     def _publish_static(self, cfg) -> None:
         """/tf_static of a configuration (latched: the last one is what a late subscriber gets)."""
@@ -261,7 +265,7 @@ class SimulatorNode(wiring.SledNode):
         stations = topics.station_topics(cfg)
         for topic in stations:
             if topic not in self._pubs:
-                self._pubs[topic] = self.create_publisher(wiring.message_type(topic), topic, wiring.publisher_qos(topic))
+                self._pubs[topic] = self._made[topic] = wiring.publisher(self, topic)
         return stations
 
     def _subscribed(self) -> bool:
@@ -314,7 +318,7 @@ class SimulatorNode(wiring.SledNode):
         if not started:
             self.get_logger().error(message)
             self._diag.publish(diag.diagnostic_array(0, [diag.status(
-                topics.SIMULATOR, diag.ERROR, message, {'run_id': '', 'state': 'idle', **self._node_values()})]))
+                self.status_name, diag.ERROR, message, {'run_id': '', 'state': 'idle', **self._node_values()})]))
         return started
 
     def _start(self) -> tuple[bool, str]:
@@ -336,7 +340,8 @@ class SimulatorNode(wiring.SledNode):
         # the run's predictability, as configured at its start (live changes are not in it):
         # the run and its twin integrated here, before the first sample (bench/stream.py)
         chaos = predictability.as_values(predictability.predictability(sim.cfg, sim.model, sim.rate_hz))
-        stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos})  # checks the sensors
+        stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos},  # checks the sensors
+                                 status_name=self.status_name)
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
         self._late, self._late_key = None, None  # (a reset drops what was held: _latency makes it anew)
         self._run_source = self.config_source
@@ -435,6 +440,9 @@ class SimulatorNode(wiring.SledNode):
                     except (ConfigError, ValueError) as exc:
                         self._run_source = self.config_source
                         self.get_logger().error(f'cannot run the configuration of {topics.PARAMS}: {exc}')
+                if not self._gate_open():
+                    self._cond.wait(timeout=0.01)
+                    continue
                 sim, stream, ahead = self._sim, self._stream, self._ahead
                 scale = self.get_parameter('time_scale').value
                 if self._pending:
@@ -462,6 +470,24 @@ class SimulatorNode(wiring.SledNode):
             if ahead.done:
                 self._deliver_late()
                 self.get_logger().info(f'{stream.run_id}: {sim.status}' + (f': {sim.reason}' if sim.reason else ''))
+
+    def _gate_open(self) -> bool:
+        """The node's first sample waits at the start gate (flow_control.StartGate), and is
+        paced from when it opens (the lock is held)."""
+        if self._gate.opened_at is not None:
+            return True
+        now = time.monotonic()
+        self._waited_since = self._waited_since or now
+        if self._gate.open():
+            self._reanchor = True
+            self.get_logger().info(f'{self._stream.run_id}: first sample: {self._gate.said()}')
+            return True
+        if (now - self._waited_since > WAIT_WARNING_S and self.get_parameter('time_scale').value <= 0
+                and not self._gate.matched):
+            self.get_logger().warning('time_scale 0 and no subscriber of the telemetry: the run waits for one (it goes '
+                                      'as fast as its subscribers take it); start a recorder, or set time_scale > 0',
+                                      throttle_duration_sec=10.0)
+        return False
 
     def _paced_step(self, ahead: Lookahead, scale: float) -> None:
         """Publish every sample that is due, then sleep until the next one is."""
@@ -584,7 +610,7 @@ class SimulatorNode(wiring.SledNode):
             sim, stream, running, progress = self._sim, self._stream, self._running, self.progress
         if stream is None:
             values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self.config_source}
-            raw = diag.diagnostic_array(0, [diag.status(topics.SIMULATOR, diag.OK, 'idle: no run', values)])
+            raw = diag.diagnostic_array(0, [diag.status(self.status_name, diag.OK, 'idle: no run', values)])
         else:
             state = 'running' if running else ('paused' if not progress.done else progress.status)
             k = progress.next_k

@@ -24,6 +24,15 @@ class SledNode(Node):
     `play_inner: 0` in a --params-file), as a user would expect, instead of refusing to start.
     Live changes keep ROS's strict types (`ros2 param set ... 0` is refused with a reason)."""
 
+    @property
+    def status_name(self) -> str:
+        """This node's name in its /diagnostics statuses (topics.status_name)."""
+        return topics.status_name(self.get_name(), self.get_namespace())
+
+    def peer_status(self, node: str) -> str:
+        """The status name of another sled node in this node's namespace."""
+        return topics.status_name(node, self.get_namespace())
+
     def declare_parameter(self, name, value=None, descriptor=None, ignore_override=False):
         override = self._parameter_overrides.get(name)  # rclpy keeps the --ros-args overrides here
         if isinstance(value, float) and override is not None and override.type_ == Parameter.Type.INTEGER:
@@ -35,6 +44,18 @@ def message_type(topic: str):
     """The rclpy message class of a project topic (its type from telemetry.topics.TOPIC_TYPES;
     ImportError for /tf where tf2_msgs is not installed: it has no PyPI wheel)."""
     return message_class(topics.TOPIC_TYPES[topic])
+
+
+def publisher(node: Node, topic: str, qos: QoSProfile | None = None, cls=None):
+    """A node's publisher of a project topic, named relative to the node's namespace
+    (topics.relative), with the topic's QoS unless `qos` says otherwise."""
+    return node.create_publisher(cls or message_type(topic), topics.relative(topic), qos or publisher_qos(topic))
+
+
+def subscription(node: Node, topic: str, callback, qos: QoSProfile | None = None, cls=None, raw: bool = False):
+    """A node's subscription to a project topic in its namespace (as `publisher`)."""
+    return node.create_subscription(cls or message_type(topic), topics.relative(topic), callback,
+                                    qos or subscriber_qos(topic), raw=raw)
 
 
 def qos_profile(qos: TopicQos) -> QoSProfile:

@@ -23,7 +23,6 @@ from ..model.instruments import GYRO_INDEX, SensorModel, Station, body_rates, sp
 from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
 
-NODE = 'sled_simulator'
 
 
 @dataclass
@@ -57,10 +56,11 @@ class Chunk:
 
 class TelemetryStream:
     def __init__(self, sim: Simulation, run_id: str, status_period_s: float = 1.0,
-                 extra_values: Callable[[], dict] | None = None):
+                 extra_values: Callable[[], dict] | None = None, status_name: str = topics.SIMULATOR):
         self.sim = sim
         self.run_id = run_id
         self.extra_values = extra_values  # more values for /diagnostics (the node's own)
+        self.status_name = status_name  # topics.status_name of the node in its namespace
         self.encoder = cdr.TelemetryEncoder(sim.model)
         cfg = sim.cfg
         self.stations = [Station(name, *(cfg[f'instruments.{name}.{axis}'] for axis in 'xyz'))
@@ -172,4 +172,4 @@ class TelemetryStream:
         if state in (Status.FINISHED, Status.DIVERGED, 'reset'):  # the run's last sample: a recorder waits for it
             last = sim.k - 1 if state != 'reset' else sample - 1  # (a reset names the next unpublished one)
             values['last_t_s'] = last / sim.rate_hz
-        return diag.diagnostic_array(stamp, [diag.status(NODE, level, text, values)])
+        return diag.diagnostic_array(stamp, [diag.status(self.status_name, level, text, values)])

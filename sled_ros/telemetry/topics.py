@@ -10,7 +10,7 @@ import secrets
 from datetime import datetime
 from typing import Sequence
 
-from ..model.parameters import NODE_NAMES
+from ..model.parameters import NODE_NAMES  # noqa: F401 - the nodes' names, with the topics
 from ..model.parameters import STATION_NAME
 
 PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE, PLAYER = NODE_NAMES  # the nodes' names
@@ -30,6 +30,33 @@ FRAMES_KEY, FRAMES_BODY = 'frames', 'rep103'
 PREDICTABILITY_KEY, ENSEMBLE_KEY = 'sled_ros.predictability', 'sled_ros.ensemble'
 GAPS_KEY = 'sled_ros.gaps'  # the samples a recorder did not get, per topic
 INTERRUPTED_KEY = 'sled_ros.interrupted'  # the recording ended before its run (completeness.interruption)
+
+
+# ROS's conventions keep these absolute: a namespace moves every other topic of the suite
+ABSOLUTE = (CLOCK, TF, TF_STATIC, DIAGNOSTICS, PARAMETER_EVENTS)
+
+
+def relative(topic: str) -> str:
+    """The name a node gives ROS for a project topic: relative, so that ROS resolves it in the
+    node's namespace (/sled/odom in /, /track2/sled/odom in /track2), but the ABSOLUTE ones."""
+    return topic if topic in ABSOLUTE or not topic.startswith('/') else topic[1:]
+
+
+def in_namespace(topic: str, namespace: str) -> str:
+    """Where a project topic is in `namespace` (what relative(topic) resolves to there)."""
+    return topic if topic in ABSOLUTE else namespace.rstrip('/') + topic
+
+
+def status_name(node: str, namespace: str = '/') -> str:
+    """A node's name in its /diagnostics statuses: qualified outside the root namespace
+    (track2/sled_simulator), since /diagnostics is absolute and two suites share it."""
+    space = namespace.strip('/')
+    return f'{space}/{node}' if space else node
+
+
+def is_status_of(name: str, node: str) -> bool:
+    """A status name is `node`'s, in any namespace."""
+    return name == node or name.endswith('/' + node)
 
 
 def timestamp() -> str:

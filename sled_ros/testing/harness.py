@@ -33,8 +33,8 @@ from ..telemetry import cdr, topics
 
 class Probe(Node):
     """Collects every message of some topics (serialized, as they arrived). A topic is a sled
-    topic's name (its type and the sled's subscriber QoS) or (name, message class) for any
-    other (reliable, the last 1000 kept)."""
+    topic's name (its type and the sled's subscriber QoS, in the probe's namespace) or (name,
+    message class) for any other (reliable, the last 1000 kept)."""
 
     def __init__(self, topic_names, context, name='probe', cli_args=None):
         super().__init__(name, context=context, cli_args=cli_args)
@@ -44,11 +44,13 @@ class Probe(Node):
             if isinstance(topic, str):  # a sled topic
                 name_, msg_type, qos = topic, wiring.message_type(topic), wiring.subscriber_qos(topic)
                 self._decode[name_] = lambda raw, name_=name_: cdr.deserialize(raw, name_)
+                ros_name = topics.relative(name_)
             else:
                 (name_, msg_type), qos = topic, QoSProfile(depth=1000)
                 self._decode[name_] = lambda raw, msg_type=msg_type: deserialize_message(raw, msg_type)
+                ros_name = name_
             self.received[name_] = []
-            self.create_subscription(msg_type, name_, self.received[name_].append, qos, raw=True)
+            self.create_subscription(msg_type, ros_name, self.received[name_].append, qos, raw=True)
 
     def decoded(self, topic):
         """The messages of `topic` received so far, as message objects (a sled topic's as
