@@ -116,7 +116,9 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
         ``bag``, ``storage``, ``model``, ``rate_hz`` [Hz], ``samples``, ``messages``, ``sim_s``
         and ``wall_s`` [s], ``realtime_factor``, ``integration_wall_s`` [s] (integrating and
         serializing, without the bag), ``status`` ('finished' or 'diverged'), ``reason`` and
-        ``channels`` ({channel: {dominant_hz [Hz], peak, rms}}, forces in N, angles in rad).
+        ``channels`` ({channel: {dominant_hz [Hz], peak, rms}}, forces in N, angles in rad),
+        ``gaps`` (each sample topic's missing samples: telemetry faults' dropouts; as a
+        recorder's, sled_ros.telemetry.completeness).
     """
     import json
 
@@ -132,7 +134,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     from .model.urdf import robot_description
     from .interrupt import deferred, signal_name
     from .telemetry.cdr import static_transforms
-    from .telemetry.completeness import interruption
+    from .telemetry.completeness import grid_gaps, interruption
     from .telemetry.stream import TelemetryStream
 
     cfg = configuration(config, overrides)
@@ -146,7 +148,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
         raise ConfigError(f'{config if named else "configuration"}: {exc}') from None
     check_room(out, estimated_bytes(stream, compress))
     start = time.perf_counter()
-    blocks, integration = [], 0.0
+    blocks, integration, sent = [], 0.0, {}
     last_t_s, writer = None, None
     with contextlib.ExitStack() as bag_open:
         try:
@@ -162,7 +164,9 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
                 chunk = stream.next(BLOCK_SAMPLES)
                 integration += time.perf_counter() - tick
                 for topic in chunk.messages:
-                    writer.write_many(topic, *chunk.sent(topic))  # (a dropout's samples are not sent)
+                    stamps, rows = chunk.sent(topic)  # (a dropout's samples are not sent)
+                    writer.write_many(topic, stamps, rows)
+                    sent.setdefault(topic, []).append(stamps)
                 for topic, stamp, raw in chunk.events:
                     writer.write(topic, stamp, raw)
                 blocks.append(chunk.samples.data)
@@ -183,7 +187,8 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
             'samples': len(block), 'messages': writer.count, 'sim_s': sim_s, 'wall_s': wall,
             'realtime_factor': sim_s / wall if wall > 0 else float('inf'), 'integration_wall_s': integration,
             'predictability_wall_s': predictability_s, 'status': sim.status, 'reason': sim.reason,
-            'channels': channels, 'predictability': chaos.as_dict()}
+            'channels': channels, 'predictability': chaos.as_dict(),
+            'gaps': grid_gaps({topic: np.concatenate(parts) for topic, parts in sent.items()}, rate_hz)}
 
 
 def modes(config: PathLike | Mapping[str, Any], speed: float | None = None, thrust: float | None = None,

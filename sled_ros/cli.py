@@ -67,6 +67,7 @@ def _bad_input():
 # ---- sled run --------------------------------------------------------------------------
 def cmd_run(args) -> int:
     from .analysis.report import format_channels, format_predictability
+    from .telemetry.completeness import verdict
     with _bad_input():
         result = api.run(args.config, args.out, model=args.model, rate_hz=args.rate_hz, overrides=_parse_set(args.set),
                          storage=args.storage, compress=args.compress)
@@ -76,7 +77,7 @@ def cmd_run(args) -> int:
         sim_s, wall, integration = result['sim_s'], result['wall_s'], result['integration_wall_s']
         print(f'sled run: {args.config} (model {result["model"]}, {result["rate_hz"]:g} Hz)')
         print(f'  bag      {result["bag"]} ({result["storage"]}, {result["samples"]} samples, '
-              f'{result["messages"]} messages)')
+              f'{result["messages"]} messages): {verdict(result["gaps"])}')
         print(f'  run      {sim_s:.2f} s simulated in {wall:.2f} s with the bag: {result["realtime_factor"]:.1f} x real time'
               f' ({integration:.2f} s integrating and serializing: {sim_s / max(integration, 1e-9):.0f} x)')
         if result['reason']:

@@ -92,7 +92,9 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
 
     from . import api
     from .analysis.report import format_report
-    from .bag import add_custom_data
+    from .analysis.recorded import read_gaps
+    from .bag import Bag, add_custom_data
+    from .telemetry.completeness import verdict
     from .model.parameters import ConfigError, read_parameter_file
 
     from .nodes.spinner import Spinner
@@ -176,6 +178,8 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         print('error: nothing was recorded', file=sys.stderr)
         return 1
     bag = recorder.closed[-1]
+    gaps, _ = read_gaps(Bag(bag))
+    whole, missing = verdict(gaps), sum(entry['missing'] for entry in gaps.values())
     print(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration to set it beside (sled ensemble)', file=sys.stderr)
     report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS, workers=1)
     add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(api.json_safe(report['ensemble']))})
@@ -187,6 +191,8 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         print(format_report(report))
         if identify:
             print(format_identification(analyzer.identification))
-        print(f'bag:  {bag}')
+        print(f'bag:  {bag}: {whole}')
         print(f'plot: {report["plot"]}')
-    return 0 if sim.run_status == 'finished' else 1
+    if missing:
+        print(f'error: {bag}: {whole}', file=sys.stderr)
+    return 0 if sim.run_status == 'finished' and not missing else 1

@@ -129,7 +129,8 @@ def live(tmp_path_factory):
         harness.start(AnalyzerNode)
         harness.start(FoxgloveNode, port=0)  # a free port on 127.0.0.1
         sim = harness.start(SimulatorNode, time_scale=1.0, min_subscribers=2)
-        harness.wait_for(lambda: recorder.recording_run is not None and sim.position_s > 0.2, 20, 'the run and its bag')
+        # (generous: without a build ahead of time the integrator's first compile takes a minute or more)
+        harness.wait_for(lambda: recorder.recording_run is not None and sim.position_s > 0.2, 180, 'the run and its bag')
         client_node = Node('bad_input_client', context=harness.context)
         clients = {name: client_node.create_client(SetParameters, f'/{name}/set_parameters')
                    for name in ('sled_params', 'sled_simulator', 'sled_analyzer', 'sled_recorder', 'sled_foxglove')}

@@ -96,6 +96,7 @@ def fast_dds_files() -> set[str]:
 
 
 def test_the_shared_memory_of_a_killed_demo_is_gone_after_one_more_start(tmp_path, params_node):
+    ros_env.clean_stale_shared_memory()  # what earlier tests' killed processes left
     before = fast_dds_files()  # the params node's among them, live throughout
     demo = start_sled('demo', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # it leases a domain
     try:

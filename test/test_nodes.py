@@ -89,6 +89,41 @@ def test_a_namespace_moves_the_topics_the_services_and_the_parameter_node(ros, t
     assert Bag(recorder.closed[0]).topics[topics.SLIPPERS].count == 1001  # kept under the suite's own name
 
 
+def test_two_namespaced_suites_side_by_side_each_record_their_own_whole_run(ros, tmp_path):
+    """Two sleds in one domain: /track1 runs 1 s, /track2 2 s; each bag has its own run, every
+    sample of it, and its own suite's statuses only (read with the mcap package)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    holds = {'/track1': 1.0, '/track2': 2.0}
+    sims, recorders = {}, {}
+    for space, hold in holds.items():
+        args = ['--ros-args', '-r', f'__ns:={space}']
+        folder = tmp_path / space.strip('/')
+        folder.mkdir()
+        ros.start(ParamsNode, cli_args=args, config_file=params_file(folder, dict(SHORT, **{'profile.hold_s': hold})))
+        recorders[space] = ros.start(RecorderNode, cli_args=args, root=str(folder / 'bags'))
+        ros.start(AnalyzerNode, cli_args=args)
+    for space in holds:  # each waits for its own recorder and analyzer
+        sims[space] = ros.start(SimulatorNode, cli_args=['--ros-args', '-r', f'__ns:={space}'], time_scale=0.0,
+                                min_subscribers=2, min_station_subscribers=2, config_wait_s=10.0)
+    ros.wait_for(lambda: all(r.closed for r in recorders.values()), 60, 'both bags')
+    for space, hold in holds.items():
+        counts, statuses, clock = {}, set(), []
+        with open(next(recorders[space].closed[0].glob('*.mcap')), 'rb') as handle:
+            for _, channel, _, message in make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                if channel.topic == topics.DIAGNOSTICS:
+                    statuses.update(status.name for status in message.status)
+                elif channel.topic == topics.CLOCK:
+                    clock.append(message.clock.sec * 1_000_000_000 + message.clock.nanosec)
+        n = round(hold * 1000) + 1
+        assert counts[topics.SLIPPERS] == n, space
+        assert counts['/sled/imu/payload'] == n, space
+        assert clock == [k * 1_000_000 for k in range(n)], space  # its own sled's clock, not the other's
+        assert f'{space[1:]}/sled_simulator' in statuses
+        assert all(name.startswith(space[1:] + '/') for name in statuses), statuses
+
+
 def test_a_remap_renames_a_topic_of_a_node(ros, tmp_path):
     remap = ['--ros-args', '-r', '/sled/slippers:=/track2/slippers']
     probe = ros.probe(('/track2/slippers', JointState))

@@ -51,6 +51,13 @@ def test_wildcard_section_and_node_section_merge(tmp_path):
     assert cfg['slipper.play_inner'] == 2e-3
 
 
+def test_a_section_for_the_node_in_any_namespace_is_read_as_rcl_reads_it(tmp_path):
+    """`/**/sled_params` configures sled_params in every namespace (a namespaced suite's file)."""
+    path = tmp_path / 'p.yaml'
+    path.write_text(yaml.safe_dump({'/**/sled_params': {'ros__parameters': {'slipper': {'play_inner': 2e-3}}}}))
+    assert load_config(path)['slipper.play_inner'] == 2e-3
+
+
 @pytest.mark.parametrize('value, fragment', [
     (float('nan'), 'not a finite number'), (math.inf, 'not a finite number'), (-math.inf, 'not a finite number'),
     (-1e-3, 'out of range'), (1e300, 'out of range'), ('soft', 'expected a number'), (True, 'expected a number'),

@@ -108,18 +108,33 @@ def ahead_of_time_module() -> tuple[str, Path]:
     return name, folder / (name + importlib.machinery.EXTENSION_SUFFIXES[0])
 
 
+def built_file() -> Path | None:
+    """The ahead-of-time build of this source to load: its own (ahead_of_time_module), else an
+    installed copy's of the same name on sys.path (its name says it is of this very source:
+    `colcon test` imports the source tree, whose build is in the installed package). None
+    without one, or with SLED_ROS_JIT set."""
+    if os.environ.get(JIT_ONLY):
+        return None
+    name, own = ahead_of_time_module()
+    if own.is_file() or os.environ.get('NUMBA_CACHE_DIR'):
+        return own if own.is_file() else None
+    for entry in sys.path:
+        found = Path(entry or '.') / 'sled_ros' / 'model' / '__pycache__' / own.name
+        if found.is_file():
+            return found
+    return None
+
+
 def built_ahead_of_time() -> bool:
     """Whether this process will load `advance` built ahead of time (else numba compiles it)."""
-    return not os.environ.get(JIT_ONLY) and ahead_of_time_module()[1].is_file()
+    return built_file() is not None
 
 
 def _ahead_of_time():
     """The built `advance`, put in place of the kernel, or None (no build of this source, one
     that does not load, or SLED_ROS_JIT set)."""
-    if os.environ.get(JIT_ONLY):
-        return None
-    name, path = ahead_of_time_module()
-    if not path.is_file():
+    name, path = ahead_of_time_module()[0], built_file()
+    if path is None:
         return None
     loader = importlib.machinery.ExtensionFileLoader(name, str(path))
     try:

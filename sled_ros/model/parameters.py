@@ -467,9 +467,9 @@ def read_text(path: str | Path, max_bytes: int = MAX_PARAMETER_FILE_BYTES) -> st
 def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     """The flattened `ros__parameters` of `node` in a ROS 2 parameter file.
 
-    Sections for `node`, `/node` and the wildcard `/**` are merged (the node's own win),
-    as rcl does. Missing file, empty file, invalid YAML, a key given twice: ConfigError naming
-    the file.
+    Sections for `node`, `/node`, `/**/node` (the node in any namespace) and the wildcard `/**`
+    are merged (the node's own win), as rcl does. Missing file, empty file, invalid YAML, a key
+    given twice: ConfigError naming the file.
     """
     return parse_parameters(read_text(path), node, str(path))
 
@@ -530,7 +530,7 @@ def parse_parameters(text: str, node: str, source: str = 'configuration') -> dic
         raise ConfigError(f'{source}: expected a mapping of node names to ros__parameters')
     merged: dict[str, Any] = {}
     found = False
-    for section in ('/**', node, f'/{node}'):
+    for section in ('/**', f'/**/{node}', node, f'/{node}'):  # the node's own last: they win
         body = doc.get(section)
         if body is None:
             continue
@@ -556,13 +556,13 @@ def check_sections(path: str | Path) -> None:
         return  # read_parameter_file says what is wrong with it
     if not isinstance(doc, Mapping):
         return
-    known = {*NODE_NAMES, *(f'/{n}' for n in NODE_NAMES), '/**'}
+    known = {*NODE_NAMES, *(f'/{n}' for n in NODE_NAMES), *(f'/**/{n}' for n in NODE_NAMES), '/**'}
     sections = ', '.join(map(str, doc)) or 'none'
     unknown = [str(s) for s in doc if s not in known]
     if unknown:
         raise ConfigError(f'{path}: unknown section {unknown[0]!r}: a parameter file configures '
-                          f'{", ".join(NODE_NAMES)} or /** (it has {sections})')
-    if not {NODE_NAME, f'/{NODE_NAME}', '/**'} & set(doc):
+                          f'{", ".join(NODE_NAMES)} (as NODE, /NODE or /**/NODE) or /** (it has {sections})')
+    if not {NODE_NAME, f'/{NODE_NAME}', f'/**/{NODE_NAME}', '/**'} & set(doc):
         raise ConfigError(f'{path}: no {NODE_NAME} section (it has {sections})')
 
 

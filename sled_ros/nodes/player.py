@@ -319,11 +319,13 @@ class PlayerNode(wiring.SledNode):
 
     def _finish(self) -> None:
         deadline = time.monotonic() + END_ACK_S  # at rate 0 everything is acknowledged already
-        self._acknowledged(lambda: not self._closing and time.monotonic() < deadline)
+        acked = self._acknowledged(lambda: not self._closing and time.monotonic() < deadline)
         progress = self.progress
         self.summary = (f'{self.playback.bag.path}: played {_count(progress.messages, "message")} of '
                         f'{_count(len(self.played), "topic")}, to {progress.offset_s:.3f} s of '
-                        f'{self.playback.duration_s:.3f} s')
+                        f'{self.playback.duration_s:.3f} s; '
+                        + ('every message acknowledged by every reliable subscriber' if acked else
+                           f'INCOMPLETE: not every reliable subscriber acknowledged every message within {END_ACK_S:g} s'))
         if self.playback.cut_at:
             self.summary += f'; the bag is cut short ({self.playback.cut_at}): played to where it is whole'
         if self.playback.out_of_order:

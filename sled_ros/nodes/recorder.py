@@ -142,8 +142,11 @@ class RecorderNode(wiring.SledNode):
 
     # ---- subscriptions: serialized messages into the inbox ---------------------------------
     def _subscribe_known(self) -> None:
+        # /clock is absolute, so every suite's simulator publishes on it: outside / a recorder makes its
+        # suite's own from the odometry's stamps (the same messages: one a sample, the sample's stamp)
+        derived = (*topics.DERIVED_TOPICS, *((topics.CLOCK,) if self.get_namespace() != '/' else ()))
         for topic in self.get_parameter('topics').value:
-            if topic in topics.DERIVED_TOPICS:  # made here from /sled/odom and /sled/config (_write)
+            if topic in derived:  # made here from /sled/odom and /sled/config (_write)
                 self._types[topic] = (topics.TOPIC_TYPES[topic], TOPIC_QOS[topic])
                 self._subscribed.add(topic)
                 self._derived.add(topic)
@@ -226,6 +229,8 @@ class RecorderNode(wiring.SledNode):
         stamp = cdr.header_stamp(raw) if topics.is_sample_topic(topic) else None
         if self._bag is not None:
             going_back = stamp is not None and stamp < self._last_stamp.get(topic, -1)  # another run's
+            if going_back and topic == topics.CLOCK:
+                return  # another suite's /clock (it is absolute), or a straggler: the other topics tell runs apart
             if ending and stamp is None and status_of == self._run_id:
                 return  # the run is over: its bag ends with it (no repeated statuses after it)
             if ending and topic == topics.CONFIG:  # the configuration it ran with, come late (from another host):
@@ -368,6 +373,8 @@ class RecorderNode(wiring.SledNode):
         self._bag.write(topic, t, raw)
         if topic == topics.ODOM and topics.TF in self._derived:
             self._bag.write(topics.TF, t, self._tf_of_odometry(raw))
+        if topic == topics.ODOM and topics.CLOCK in self._derived:
+            self._bag.write(topics.CLOCK, t, cdr.clock_of_odometry(raw))
         elif topic == topics.CONFIG:
             self._write_static(t, raw)
 
@@ -419,10 +426,9 @@ class RecorderNode(wiring.SledNode):
             self.closed.append(bag.path)
             lost = complete.missing if complete is not None else 0
             self.missing += lost
-            self.get_logger().info(f'closed {bag.path} ({bag.count} messages, {bag.bytes / 1e6:.1f} MB): {why}'
-                                   + ('' if complete is None or lost else '; every sample of every topic'))
-            for line in completeness.describe(complete.as_dict()) if lost else ():
-                self.get_logger().warning(f'{bag.path}: {line}')
+            said = completeness.verdict(complete.as_dict() if complete is not None else {})
+            (self.get_logger().warning if lost else self.get_logger().info)(
+                f'closed {bag.path} ({bag.count} messages, {bag.bytes / 1e6:.1f} MB): {why}; {said}')
         if self._next_run is not None:  # the run that began meanwhile: its bag, with what was held for it
             (run_id, t, rate_hz), self._next_run = self._next_run, None
             self._open_bag(run_id, t, rate_hz)

@@ -159,6 +159,7 @@ class SimulatorNode(wiring.SledNode):
         self.progress = IDLE  # for every other thread (the concurrency model of spinner.py)
         self._flow = FlowControl(self, lambda: self.get_parameter('stall_s').value)
         self._waited_since: float | None = None  # the gate shut a run's first sample out since then
+        self._awaited_said = False  # the log said what autostart waits for
         self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
         self._reanchor = True
         self._autostart = bool(self.get_parameter('autostart').value)
@@ -269,11 +270,17 @@ class SimulatorNode(wiring.SledNode):
         return stations
 
     def _subscribed(self) -> bool:
-        """min_subscribers on /sled/slippers, min_station_subscribers on every station's topic."""
-        stations = self.get_parameter('min_station_subscribers').value
-        return (self._pubs[topics.SLIPPERS].get_subscription_count() >= self.get_parameter('min_subscribers').value
-                and all(self._pubs[topics.imu_topic(name)].get_subscription_count() >= stations
-                        for name in self._cfg['instruments.stations']))
+        """min_subscribers on /sled/slippers, min_station_subscribers on every station's topic
+        (said once in the log, when either is asked for)."""
+        wanted, stations = (self.get_parameter(name).value for name in ('min_subscribers', 'min_station_subscribers'))
+        met = (self._made[topics.SLIPPERS].get_subscription_count() >= wanted
+               and all(self._made[topics.imu_topic(name)].get_subscription_count() >= stations
+                       for name in self._cfg['instruments.stations']))
+        if (wanted or stations) and not self._awaited_said:
+            self._awaited_said = True
+            self.get_logger().info(f'autostart waits for {wanted} subscribers of {self._made[topics.SLIPPERS].topic_name} '
+                                   f'and {stations} of each station\'s topic (min_subscribers, min_station_subscribers)')
+        return met
 
     # ---- services ----------------------------------------------------------------------
     def _srv_start(self, request, response):

@@ -321,6 +321,12 @@ class TelemetryEncoder:
                 TF: self.templates[TF].encode(pose, n)}
 
 
+def clock_of_odometry(raw: bytes) -> bytes:
+    """The /clock message of a /sled/odom sample: its stamp. A serialized Odometry begins with the
+    CDR header and its header's stamp (sec, nanosec), which is the whole of a serialized Clock."""
+    return bytes(raw[:12])
+
+
 class TransformsOfOdometry:
     """/tf messages made from /sled/odom messages (the pose is the transform track -> sled), for a
     recorder or a view that has the odometry and not /tf (no tf2_msgs in this Python)."""

@@ -152,6 +152,16 @@ def describe(report: dict) -> list[str]:
     return lines
 
 
+def verdict(report: dict) -> str:
+    """A recording's completeness in one clause, the same wherever it is said (the recorder's
+    closing line, sled run, sled play, the demo): 'every sample of every topic', or 'INCOMPLETE:
+    ' and describe()'s lines; 'completeness not checked' without a report."""
+    if not report:
+        return 'completeness not checked (no stamp grid: no run named its rate)'
+    lines = describe(report)
+    return '; '.join(['INCOMPLETE: ' + lines[0], *lines[1:]]) if lines else 'every sample of every topic'
+
+
 def interruption(why: str, last_t_s: float | None) -> str:
     """The INTERRUPTED_KEY entry: why the recording ended before the run, and the run time of
     its last sample [s] (None: no sample)."""
