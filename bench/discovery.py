@@ -10,7 +10,10 @@ subscription matches the new publisher (the reader's side: a sample sent before 
 reader to take it until the writer's heartbeat repairs it). Times from the publisher's
 creation, with the project's Fast DDS profile and with Fast DDS's defaults. Prints the
 median, p99 and max of each side (target: p99 <= 0.5 s with the project's profile).
-DDS stays on loopback, on a domain id leased for the run.
+Then what each start order costs (docs/nodes.md, "Start order"): from the simulator's
+process start to its first sample (the log's line), median and max over 5 starts each, for
+a recorder already running, for the simulator first with min_subscribers (from the
+recorder's start), and for both started together. DDS stays on loopback, on a leased domain.
 """
 
 import argparse
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 MATCH_TIMEOUT_S = 10.0
+ORDERS = ('recorder first', 'simulator first, min_subscribers 1', 'together')
 
 
 def publisher() -> None:
@@ -90,6 +94,39 @@ def starts(n: int, env: dict) -> tuple[list[float], list[float], int]:
     return writer, reader, missed
 
 
+def first_sample_after(order: str, env: dict, tmp: Path) -> float:
+    """Seconds from the start of the simulator's process (of the recorder's, the simulator
+    first) to the simulator's first sample, from its log's time stamps."""
+    import re
+    node = [sys.executable, '-P', '-m']
+    log = tmp / 'simulator.log'
+    recorder = [*node, 'sled_ros.nodes.recorder', '--ros-args', '-p', f'root:={tmp}']
+    simulator = [*node, 'sled_ros.nodes.simulator', '--ros-args', '-p', 'time_scale:=0.0', '-p', 'config_wait_s:=0.0',
+                 '-p', 'rate_hz:=100.0', *(['-p', 'min_subscribers:=1'] if order.startswith('simulator') else [])]
+    procs = []
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with open(log, 'w') as out:
+            if order == 'recorder first':
+                procs.append(subprocess.Popen(recorder, env=env, **quiet))
+                time.sleep(3.0)  # long up: its subscriptions are there before the simulator starts
+            began = time.time()
+            procs.append(subprocess.Popen(simulator, env=env, stdout=out, stderr=subprocess.STDOUT))
+            if order != 'recorder first':
+                if order.startswith('simulator'):
+                    time.sleep(3.0)  # the simulator waits for it
+                    began = time.time()
+                procs.append(subprocess.Popen(recorder, env=env, **quiet))
+            deadline = time.monotonic() + 60
+            while 'first sample' not in log.read_text() and time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        from sled_ros import ros_env
+        ros_env.end_processes(*procs)
+    line = next(line for line in log.read_text().splitlines() if 'first sample' in line)
+    return float(re.search(r'\[(\d+\.\d+)\]', line).group(1)) - began
+
+
 def figures(name: str, values: list[float], missed: int, target: bool) -> tuple:
     p50, p99 = np.percentile(values, [50, 99])
     text = (f'median {1e3 * p50:.0f} ms, p99 {1e3 * p99:.0f} ms, max {1e3 * max(values):.0f} ms over {len(values)}'
@@ -129,6 +166,12 @@ def main():
             own = profile is None
             rows.append(figures(f'{label}: the new publisher matches', writer, missed, own))
             rows.append(figures(f'  the running subscriber matches it', reader, 0, False))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+        env.pop('FASTDDS_DEFAULT_PROFILES_FILE', None)
+        for order in ORDERS:
+            times = [first_sample_after(order, env, Path(tmp)) for _ in range(5)]
+            rows.append((f'start order, {order}: to the first sample', f'median {np.median(times):.2f} s, max '
+                         f'{max(times):.2f} s over {len(times)}', '(info)', None))
     from sled_ros.bench_lines import print_figures
     print_figures(rows)
 

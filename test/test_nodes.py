@@ -165,6 +165,20 @@ def test_a_paced_run_is_never_ahead_of_the_wall_clock(ros, tmp_path):
     assert seen_end - max(starts) >= 3.0e9 - 1e6
 
 
+def test_a_paced_run_is_anchored_no_sooner_than_the_start_gate_opens(ros, tmp_path):
+    """Its first sample is due DISCOVERY_S after its publishers were made at the soonest, so
+    that a subscriber in another process, already running, is matched before it."""
+    import time
+    probe = ros.probe(topics.DIAGNOSTICS, topics.SLIPPERS)
+    ros.start(ParamsNode, config_file=params_file(tmp_path, SHORT))
+    made = time.time_ns()
+    sim = ros.start(SimulatorNode, time_scale=1.0)
+    ros.wait_for(finished(sim), 20, 'the run')
+    starts = {int(d['wall_start_ns']) for d in diagnostics(probe) if int(d.get('wall_start_ns', 0))}
+    assert min(starts) - made >= DISCOVERY_S * 1e9
+    assert len(probe.received[topics.SLIPPERS]) == 1001
+
+
 def test_a_live_play_change_shows_in_config_and_in_the_slipper_forces(ros, tmp_path):
     probe = ros.probe(topics.SLIPPERS, topics.CONFIG)
     cfg = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 4.0, 'rail.amplitude': 0.0, 'wind.force': 3000.0}

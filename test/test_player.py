@@ -227,6 +227,17 @@ def domain_env(sled_domain_id):
     return {**os.environ, 'ROS_DOMAIN_ID': str(sled_domain_id)}
 
 
+def test_sled_play_gives_a_subscriber_already_running_every_message(ros, original):
+    """The subscriber first, then `sled play` in a process of its own, at the recorded pace."""
+    from sled_ros.bag import Bag
+    probe = ros.probe(topics.SLIPPERS)
+    result = sled('play', original, '--rate', '1', env={**os.environ, 'ROS_DOMAIN_ID': str(ros.context.get_domain_id())},
+                  timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'every message acknowledged by every reliable subscriber' in result.stdout
+    assert len(probe.received[topics.SLIPPERS]) == Bag(original).topics[topics.SLIPPERS].count
+
+
 def test_sled_play_of_a_truncated_bag_ends_with_status_0_and_says_where_it_stopped(tmp_path, domain_env):
     result = sled('play', truncated(tmp_path), '--rate', '0', env=domain_env, timeout=120)
     assert result.returncode == 0, result.stderr

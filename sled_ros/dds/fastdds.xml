@@ -25,7 +25,7 @@
          the default 20 s, so that a killed subscriber holds a time_scale-0 run for at most
          about 5 s, less than the simulator's stall_s (10 s). Announced every 0.1 s instead of
          every 3 s: a new process whose first announcements went unanswered is found at the next
-         one, so that it matches the subscribers already running within about 0.25 s
+         one, so that it matches the subscribers already running within a fraction of a second
          (bench/discovery.py), the bound the nodes' start waits on (docs/nodes.md, "Start order"). -->
     <participant profile_name="sled_ros_participant" is_default_profile="true">
       <rtps>

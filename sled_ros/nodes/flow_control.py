@@ -21,9 +21,10 @@ from .config_follower import qualified
 ACK_POLL_S = 0.0005
 NO_WAIT = Duration(nanoseconds=0)
 # Discovery is not instant: a subscriber already running matches a new process's publisher
-# within DISCOVERY_S of its creation (the project's profile announces every 0.1 s;
-# bench/discovery.py: p99 0.25 s), and nothing tells the new process sooner that it exists.
-DISCOVERY_S = 0.5
+# within DISCOVERY_S of its creation (the project's profile announces every 0.1 s; the worst
+# of bench/discovery.py's starts is in docs/performance.md), and nothing tells the new process
+# sooner that it exists.
+DISCOVERY_S = 0.75
 SETTLE_S = 0.25  # after a new match, the quiet that says matching has settled [s]
 SETTLE_MAX_S = 3.0  # matching that keeps changing is not waited for longer than this [s]
 
