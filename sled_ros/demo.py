@@ -191,7 +191,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
         print(format_report(report))
         if identify:
             print(format_identification(analyzer.identification))
-        print(f'bag:  {bag}: {whole}')
+        print(f'bag:  {bag}')
         print(f'plot: {report["plot"]}')
     if missing:
         print(f'error: {bag}: {whole}', file=sys.stderr)

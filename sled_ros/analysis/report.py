@@ -9,7 +9,7 @@ import numpy as np
 import json
 
 from ..model.profile import COAST_THRESHOLD, PHASE_NAMES, VelocityProfile, thrust_surplus
-from ..telemetry.completeness import describe_interruption
+from ..telemetry.completeness import WHOLE, describe_interruption
 from ..telemetry.topics import INTERRUPTED_KEY
 from .linear import lateral_analysis
 from .modal import vertical_modes
@@ -41,7 +41,8 @@ def analyze(run) -> dict[str, Any]:
               'samples': len(tel['t']), 'duration_s': float(tel['t'][-1] - tel['t'][0]) if len(tel['t']) else 0.0,
               'configurations': len(run.configs), 'channels': summarize(tel, run.rate_hz),
               'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {},
-              'missing': {topic: entry['missing'] for topic, entry in run.gaps.items() if entry['missing']}}
+              'missing': {topic: entry['missing'] for topic, entry in run.gaps.items() if entry['missing']},
+              'gaps_checked': bool(run.gaps)}
     if run.faults:  # injected telemetry faults: what the bag's telemetry suffered (/sled/faults)
         report['faults'] = fault_summary(run.faults)
     if INTERRUPTED_KEY in run.custom_data:  # the recording ended before the run: say how far it goes
@@ -125,10 +126,11 @@ def format_faults(summary: Mapping[str, Mapping[str, Mapping]]) -> str:
             'holds, none bridged')
 
 
-def format_missing(missing: Mapping[str, int], samples: int) -> list[str]:
-    """The line that says a recording has gaps, and what the statistics are over."""
+def format_missing(missing: Mapping[str, int], samples: int, checked: bool = False) -> list[str]:
+    """The line that says a recording has gaps, and what the statistics are over; or, where its
+    stamps were checked, that it is whole (completeness.verdict's words)."""
     if not missing:
-        return []
+        return [f'recorded: {WHOLE}'] if checked else []
     counts = ', '.join(f'{n} on {topic}' for topic, n in sorted(missing.items()))
     return [f'missing samples: {counts} (of {samples}); every figure below is over the samples present '
             '(sled bag info lists the gaps)']
@@ -137,7 +139,7 @@ def format_missing(missing: Mapping[str, int], samples: int) -> list[str]:
 def format_report(report: Mapping[str, Any]) -> str:
     lines = [f'{report["bag"]}: {report["samples"]} samples, {report["duration_s"]:.2f} s at {report["rate_hz"]:g} Hz, '
              f'model {report["model"]}' + ('' if report['complete'] else ' (cut short: read as far as it goes)'),
-             *format_missing(report.get('missing', {}), report['samples'])]
+             *format_missing(report.get('missing', {}), report['samples'], report.get('gaps_checked', False))]
     if 'faults' in report:
         lines.append(format_faults(report['faults']))
     if 'interrupted' in report:

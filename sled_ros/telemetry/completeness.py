@@ -19,6 +19,7 @@ import numpy as np
 from . import topics
 
 MAX_GAPS = 100  # gaps located per topic; past that they are only counted
+WHOLE = 'every sample of every topic'  # a recording's verdict when nothing is missing
 
 
 def checked(topic: str) -> bool:
@@ -159,7 +160,7 @@ def verdict(report: dict) -> str:
     if not report:
         return 'completeness not checked (no stamp grid: no run named its rate)'
     lines = describe(report)
-    return '; '.join(['INCOMPLETE: ' + lines[0], *lines[1:]]) if lines else 'every sample of every topic'
+    return '; '.join(['INCOMPLETE: ' + lines[0], *lines[1:]]) if lines else WHOLE
 
 
 def interruption(why: str, last_t_s: float | None) -> str:
