@@ -115,7 +115,7 @@ def built_file() -> Path | None:
     without one, or with SLED_ROS_JIT set."""
     if os.environ.get(JIT_ONLY):
         return None
-    name, own = ahead_of_time_module()
+    own = ahead_of_time_module()[1]
     if own.is_file() or os.environ.get('NUMBA_CACHE_DIR'):
         return own if own.is_file() else None
     for entry in sys.path:

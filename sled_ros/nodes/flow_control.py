@@ -76,9 +76,10 @@ class FlowControl:
 class StartGate:
     """When a node's first message may go out: DISCOVERY_S after its publishers were made (the
     subscribers already running have matched them by then), and SETTLE_S after the last new
-    match (the subscriber's side matches a little after the publisher's: a message sent before
-    it waits for a repair, then arrives in a burst), SETTLE_MAX_S at the most. `publishers()`:
-    those whose matches count; `needed()`: matches without which it stays shut (0: none)."""
+    match (subscribers of several processes are found one by one, and the two sides of a match
+    learn of it at different moments: a message sent in between reaches the subscriber only by
+    a repair, late and in a burst), SETTLE_MAX_S at the most. `publishers()`: those whose
+    matches count; `needed()`: matches without which it stays shut (0: none)."""
 
     def __init__(self, publishers: Callable[[], Sequence], needed: Callable[[], int] = lambda: 0):
         self.publishers, self.needed = publishers, needed
