@@ -9,7 +9,6 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from sled_ros.telemetry import cdr, diagnostics as diag, topics
@@ -126,11 +125,12 @@ def test_two_namespaced_suites_side_by_side_each_record_their_own_whole_run(ros,
 
 def test_a_remap_renames_a_topic_of_a_node(ros, tmp_path):
     remap = ['--ros-args', '-r', '/sled/slippers:=/track2/slippers']
-    probe = ros.probe(('/track2/slippers', JointState))
+    probe = ros.probe(topics.SLIPPERS, cli_args=remap)  # (the sled's subscriber QoS, on the new name)
     sim = ros.start(SimulatorNode, cli_args=remap, config_wait_s=0.0, time_scale=0.0, rate_hz=100.0)
     ros.wait_for(lambda: sim.finished, 20, 'the run on the new name')
+    assert sim.count_publishers('/track2/slippers') == 1
     assert sim.count_publishers(topics.SLIPPERS) == 0
-    assert len(probe.received['/track2/slippers']) == sim.progress.n_samples
+    assert len(probe.received[topics.SLIPPERS]) == sim.progress.n_samples
 
 
 def test_float_parameters_take_integers_at_start_up_but_live_types_stay_strict(ros, tmp_path):

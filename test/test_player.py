@@ -238,6 +238,17 @@ def test_sled_play_gives_a_subscriber_already_running_every_message(ros, origina
     assert len(probe.received[topics.SLIPPERS]) == Bag(original).topics[topics.SLIPPERS].count
 
 
+def test_a_player_in_a_namespace_plays_into_that_namespace(ros, original):
+    space = ['--ros-args', '-r', '__ns:=/track2']
+    from sled_ros.bag import Bag
+    probe = ros.probe(topics.SLIPPERS, cli_args=space)  # /track2/sled/slippers
+    elsewhere = ros.probe(topics.SLIPPERS, name='probe_root')  # /sled/slippers
+    player = ros.start(PlayerNode, cli_args=space, bag=str(original), rate=0.0, topics=[topics.SLIPPERS])
+    ros.wait_for(lambda: player.finished.is_set(), 60, 'the end of the bag')
+    assert len(probe.received[topics.SLIPPERS]) == Bag(original).topics[topics.SLIPPERS].count
+    assert elsewhere.received[topics.SLIPPERS] == []
+
+
 def test_sled_play_of_a_truncated_bag_ends_with_status_0_and_says_where_it_stopped(tmp_path, domain_env):
     result = sled('play', truncated(tmp_path), '--rate', '0', env=domain_env, timeout=120)
     assert result.returncode == 0, result.stderr
