@@ -72,12 +72,17 @@ def starts(n: int, env: dict) -> tuple[list[float], list[float], int]:
             proc = subprocess.Popen([sys.executable, '-P', __file__, '--publisher'], env=env, stdout=subprocess.PIPE,
                                     text=True)
             seen = None
-            deadline = time.monotonic() + MATCH_TIMEOUT_S + 15
-            while seen is None and time.monotonic() < deadline and proc.poll() is None:
-                if sub.get_publisher_count() >= 1:
-                    seen = time.time_ns()
-                time.sleep(0.001)
-            out, _ = proc.communicate(timeout=30)
+            try:
+                deadline = time.monotonic() + MATCH_TIMEOUT_S + 15
+                while seen is None and time.monotonic() < deadline and proc.poll() is None:
+                    if sub.get_publisher_count() >= 1:
+                        seen = time.time_ns()
+                    time.sleep(0.001)
+                out, _ = proc.communicate(timeout=30)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
             times = json.loads(out.strip().splitlines()[-1])
             if times['matched'] is None:
                 missed += 1
