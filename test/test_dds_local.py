@@ -95,9 +95,20 @@ def fast_dds_files() -> set[str]:
     return {name for name in os.listdir(SHM) if 'fastdds_' in name}
 
 
+def shared_memory_of(pid: int) -> set[str]:
+    """The Fast DDS files in /dev/shm a process has open or mapped (read from /proc here, not by
+    the code under test)."""
+    names = {os.path.basename(os.readlink(f'/proc/{pid}/fd/{fd}')) for fd in os.listdir(f'/proc/{pid}/fd')
+             if os.readlink(f'/proc/{pid}/fd/{fd}').startswith(f'{SHM}/')}
+    with open(f'/proc/{pid}/maps') as maps:
+        names |= {os.path.basename(line.split()[-1]) for line in maps if f'{SHM}/' in line}
+    return {name.removesuffix(' (deleted)') for name in names if 'fastdds_' in name}
+
+
 def test_the_shared_memory_of_a_killed_demo_is_gone_after_one_more_start(tmp_path, params_node):
-    ros_env.clean_stale_shared_memory()  # what earlier tests' killed processes left
-    before = fast_dds_files()  # the params node's among them, live throughout
+    """The demo's own files (those it had open, less what was there before it: another live
+    process's) are gone after one more command; the live params node's are kept."""
+    before = fast_dds_files()
     demo = start_sled('demo', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # it leases a domain
     try:
         deadline = time.monotonic() + 60
@@ -105,19 +116,21 @@ def test_the_shared_memory_of_a_killed_demo_is_gone_after_one_more_start(tmp_pat
             assert demo.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         time.sleep(0.5)
+        own = shared_memory_of(demo.pid) - before
         demo.send_signal(signal.SIGKILL)
         demo.wait()
     finally:
         ros_env.end_processes(demo)
-    assert fast_dds_files() - before  # what the kill left
+    kept = shared_memory_of(params_node.pid)
+    assert own & fast_dds_files()  # what the kill left
     started = start_sled('modes', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # at once, young files or not
     try:
         started.communicate(timeout=60)
     finally:
         ros_env.end_processes(started)
     assert started.returncode == 0
-    assert fast_dds_files() == before
-    assert live_locks()  # the params node's are still there
+    assert not own & fast_dds_files()
+    assert kept and kept <= fast_dds_files()
 
 
 def live_locks() -> set[str]:
