@@ -10,7 +10,7 @@ import secrets
 from datetime import datetime
 from typing import Sequence
 
-from ..model.parameters import NODE_NAMES  # noqa: F401 - the nodes' names, with the topics
+from ..model.parameters import NODE_NAMES
 from ..model.parameters import STATION_NAME
 
 PARAMS, SIMULATOR, ANALYZER, RECORDER, FOXGLOVE, PLAYER = NODE_NAMES  # the nodes' names
@@ -40,11 +40,6 @@ def relative(topic: str) -> str:
     """The name a node gives ROS for a project topic: relative, so that ROS resolves it in the
     node's namespace (/sled/odom in /, /track2/sled/odom in /track2), but the ABSOLUTE ones."""
     return topic if topic in ABSOLUTE or not topic.startswith('/') else topic[1:]
-
-
-def in_namespace(topic: str, namespace: str) -> str:
-    """Where a project topic is in `namespace` (what relative(topic) resolves to there)."""
-    return topic if topic in ABSOLUTE else namespace.rstrip('/') + topic
 
 
 def status_name(node: str, namespace: str = '/') -> str:
