@@ -106,8 +106,8 @@ def shared_memory_of(pid: int) -> set[str]:
 
 
 def test_the_shared_memory_of_a_killed_demo_is_gone_after_one_more_start(tmp_path, params_node):
-    """The demo's own files (those it had open, less what was there before it: another live
-    process's) are gone after one more command; the live params node's are kept."""
+    """The files the demo had open or mapped, but the live params node's, are gone after one
+    more command; the params node's are kept."""
     before = fast_dds_files()
     demo = start_sled('demo', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # it leases a domain
     try:
@@ -116,12 +116,12 @@ def test_the_shared_memory_of_a_killed_demo_is_gone_after_one_more_start(tmp_pat
             assert demo.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         time.sleep(0.5)
-        own = shared_memory_of(demo.pid) - before
+        kept = shared_memory_of(params_node.pid)
+        own = shared_memory_of(demo.pid) - kept
         demo.send_signal(signal.SIGKILL)
         demo.wait()
     finally:
         ros_env.end_processes(demo)
-    kept = shared_memory_of(params_node.pid)
     assert own & fast_dds_files()  # what the kill left
     started = start_sled('modes', '--config', REFERENCE, cwd=tmp_path, env=node_env())  # at once, young files or not
     try:
