@@ -223,8 +223,9 @@ class RecorderNode(wiring.SledNode):
         if topic == topics.CONFIG:
             self._config = (t, raw)
         ending = self._end_stamp is not None  # the run's end was announced before this message
-        status_of = self._on_status(raw, t) if topic == topics.DIAGNOSTICS else None
-        if not self._recording or (topic == topics.DIAGNOSTICS and self._other_suite(raw)):
+        statuses = cdr.deserialize(raw, topics.DIAGNOSTICS).status if topic == topics.DIAGNOSTICS else None
+        status_of = self._on_status(statuses, t) if statuses is not None else None
+        if not self._recording or (statuses is not None and self._other_suite(statuses)):
             return
         stamp = cdr.header_stamp(raw) if topics.is_sample_topic(topic) else None
         if self._bag is not None:
@@ -257,11 +258,11 @@ class RecorderNode(wiring.SledNode):
             self.get_logger().error(f'{MAX_PENDING} messages held while no run names a bag: {topic} messages are '
                                     'dropped until one does', throttle_duration_sec=5.0)
 
-    def _on_status(self, raw: bytes, t: int) -> str | None:
+    def _on_status(self, statuses, t: int) -> str | None:
         """Follow the simulator's statuses: a run begins, ends, is reset. Returns the run id
         the message speaks of (None for other nodes' statuses)."""
         named = None
-        for status in cdr.deserialize(raw, topics.DIAGNOSTICS).status:
+        for status in statuses:
             if status.name != self.peer_status(topics.SIMULATOR):
                 continue
             values = {kv.key: kv.value for kv in status.values}
@@ -285,10 +286,10 @@ class RecorderNode(wiring.SledNode):
                 self._bag.set_custom_data(topics.PREDICTABILITY_KEY, json.dumps(chaos.as_dict()))
         return named
 
-    def _other_suite(self, raw: bytes) -> bool:
+    def _other_suite(self, statuses) -> bool:
         """Statuses of another namespace's sled nodes only (/diagnostics is shared by every
         suite in the graph; each recorder keeps its own suite's)."""
-        names = [status.name for status in cdr.deserialize(raw, topics.DIAGNOSTICS).status]
+        names = [status.name for status in statuses]
         return bool(names) and all(any(topics.is_status_of(name, node) for node in topics.NODE_NAMES)
                                    and name not in self._own_statuses for name in names)
 
