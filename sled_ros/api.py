@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ, MODELS
 from .model.units import ConfigError
+from .outputs import PLOT_SUFFIXES, check_name, check_output, writing
 
 PathLike = str | Path
 BLOCK_SAMPLES = 5000  # samples integrated, serialized and written at a time by run()
@@ -78,14 +79,14 @@ def estimated_bytes(stream, compress: bool = False) -> int:
     return total // 3 if compress else total
 
 
-def check_room(out: Path, needed: int) -> None:
-    """ConfigError when the bag would not fit in the free space of the disk it goes to."""
+def check_room(out: Path, needed: int, what: str = 'the bag') -> None:
+    """ConfigError when `what` would not fit in the free space of the disk it goes to."""
     import shutil
     folder = next((p for p in (out.parent, *out.parent.parents) if p.exists()), Path('.'))
     free = shutil.disk_usage(folder).free
     if needed > free:
-        raise ConfigError(f'{out}: the bag would take about {needed / 1e6:.0f} MB and {folder} has '
-                          f'{free / 1e6:.0f} MB free')
+        raise ConfigError(f'{out}: {what} would take about {needed / 1e6:.2g} MB and {folder} has '
+                          f'{free / 1e6:.2g} MB free')
 
 
 def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, model: str | None = None,
@@ -126,6 +127,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
 
     from .analysis.summary import summarize, telemetry_from_block
     from .bag import BagWriter
+    from .bag.writer import check_bag_path
     from .model.parameters import to_parameter_yaml
     from .model.predictability import analysed_channels, predictability
     from .model.simulation import Block, Simulation
@@ -141,6 +143,7 @@ def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, mo
     model, rate_hz = simulator_settings(config, model, rate_hz)
     named = not isinstance(config, Mapping)
     out = Path(out) if out else default_bag_path(Path(config).stem if named else 'run')
+    check_bag_path(out, storage)
     try:  # before the bag: a run or a sensor that cannot be leaves none
         sim = Simulation(cfg, model=model, rate_hz=rate_hz)
         stream = TelemetryStream(sim, out.name)
@@ -271,6 +274,8 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
 
     if not 0 <= ensemble:
         raise ConfigError(f'ensemble {ensemble}: must be 0 or more runs')
+    if plot:
+        check_output(plot, PLOT_SUFFIXES, 'plot')
     recorded = read_run(bag)
     report = analyze_run(recorded)
     custom = recorded.custom_data
@@ -329,12 +334,16 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         ``frequencies_hz`` [Hz], ``maximax``, ``positive``, ``negative`` [m/s^2] (and
         ``pseudo_velocity``, ``plot``).
     """
+    import numpy as np
+
     from .analysis.recorded import read_station, recorded_model
     from .analysis.srs import octave_frequencies, shock_response_spectrum
     from .analysis.summary import sample_rate
 
     if axis not in SRS_AXES:
         raise ConfigError(f'axis must be one of {", ".join(SRS_AXES)}, not {axis!r}')
+    if plot:
+        check_output(plot, PLOT_SUFFIXES, 'plot')
     t, accel = read_station(bag, station)
     model = recorded_model(bag)
     if (axis, model) in (('vertical', 'lateral'), ('lateral', 'vertical')):
@@ -349,9 +358,15 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         raise ConfigError(f'q must be more than 0.5, not {q:g}')
     if not 1 <= per_octave <= MAX_PER_OCTAVE:
         raise ConfigError(f'per_octave must be from 1 to {MAX_PER_OCTAVE}, not {per_octave}')
+    bad = ~np.isfinite(accel[:, SRS_AXES.index(axis)])
+    if bad.any():  # a filter's response carries a NaN into every later output
+        raise ConfigError(f'{bag}: /sled/imu/{station}: {int(bad.sum())} of {len(t)} {axis} samples are NaN or inf (the '
+                          f'first at {t[np.argmax(bad)]:.6f} s): an SRS needs every sample')
     spectrum = shock_response_spectrum(accel[:, SRS_AXES.index(axis)], fs, octave_frequencies(fmin, fmax, per_octave), q,
                                        keep_static=keep_static)
+    from .bag import Bag
     result = {'station': station, 'axis': axis, 'q': q, 'samples': len(t), 'rate_hz': fs, 'keep_static': keep_static,
+              'cut_short': Bag(bag).cut_short(),
               'frequencies_hz': spectrum.frequencies_hz.tolist(), 'maximax': spectrum.maximax.tolist(),
               'positive': spectrum.positive.tolist(), 'negative': spectrum.negative.tolist()}
     if pseudo_velocity:
@@ -534,8 +549,7 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     cfg = configuration(config)
     check_engine(workers, scheduler)
     if plot:
-        from .analysis.plot import check_folder
-        check_folder(plot)
+        check_output(plot, PLOT_SUFFIXES, 'plot')
     in_bag = sorted(station_of(t) for t, info in Bag(bag).topics.items() if is_imu_topic(t) and info.count)
     if not in_bag:
         raise ConfigError(f'{bag}: no /sled/imu/<station> messages: nothing to identify the sled from')
@@ -644,13 +658,13 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
     from .telemetry.topics import timestamp
     stem = 'ensemble' if isinstance(config, Mapping) else Path(config).stem
     folder = Path(out) if out else Path('ensembles') / f'{stem}_{timestamp()}'
+    check_name(folder, 'runs.envelope.f4')
     if not resume and folder.exists():
         raise ConfigError(f'{folder}: exists already; an ensemble is never overwritten (--resume continues it)')
     if resume and not folder.is_dir():
         raise ConfigError(f'--resume {folder}: no such ensemble folder')
     if plot is not None:
-        from .analysis.plot import check_folder
-        check_folder(plot)
+        check_output(plot, PLOT_SUFFIXES, 'plot')
     try:  # a configuration that cannot run at this rate (its sensors, say) is refused before any file
         from .model.simulation import Simulation
         Simulation(cfg, model=model, rate_hz=rate_hz)
@@ -662,7 +676,7 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
         check_reachable(scheduler)
     if not resume:
         folder.parent.mkdir(parents=True, exist_ok=True)
-        check_room(folder / 'runs.csv', n * (record_bytes + 1000))  # a CSV row is under 1 kB
+        check_room(folder / 'runs.csv', n * (record_bytes + 1000), 'the ensemble\'s records')  # a CSV row: under 1 kB
     perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
                     'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
                                                               'standard deviation',
@@ -695,9 +709,11 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
                 while True:
                     for row in run_grid(cfg, cases[:target], model=model, rate_hz=rate_hz, workers=workers,
                                         scheduler=scheduler, first=done, progress=progress, task=run_member):
-                        envelopes.write(row.pop('_envelope').tobytes())
-                        envelopes.flush()
-                        append(row)
+                        with writing(envelope_path):
+                            envelopes.write(row.pop('_envelope').tobytes())
+                            envelopes.flush()
+                        with writing(record.path):
+                            append(row)
                         done += 1
                     if until_p95 is None or done >= n:
                         break
@@ -715,7 +731,12 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
                **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
     summary_path = folder / 'summary.json'
     tmp = summary_path.with_suffix('.json.part')
-    tmp.write_text(json.dumps(json_safe(summary), indent=1) + '\n')
+    try:
+        with writing(tmp):
+            tmp.write_text(json.dumps(json_safe(summary), indent=1) + '\n')
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # no part of a summary left beside the runs
+        raise
     tmp.replace(summary_path)
     result = {'dir': str(folder), 'csv': str(record.path), 'summary': str(summary_path), 'first': first,
               'seconds': time.monotonic() - start, **summary}

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import json
 import os
 import sys
@@ -17,6 +18,7 @@ from typing import Any, Sequence
 from . import api
 from .exchange import FORMAT_NAMES
 from .interrupt import exit_status, signal_name, terminate_as_interrupt
+from .outputs import printable
 from .ros_env import clean_stale_shared_memory
 from .model.channels import DEFAULT_MODEL, MODELS
 
@@ -51,6 +53,12 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
 
 def _emit_json(obj) -> None:
     print(json.dumps(api.json_safe(obj), indent=2))
+
+
+def _warn_cut(result) -> None:
+    """A bag read that ends before its run did says so, whatever else is printed."""
+    if result.get('cut_short'):
+        print(f'warning: {result["cut_short"]}: what follows is of that part', file=sys.stderr)
 
 
 @contextlib.contextmanager
@@ -113,6 +121,7 @@ def cmd_analyze(args) -> int:
     from .analysis.report import format_report
     with _bad_input():
         report = api.analyze(args.bag, args.plot, ensemble=args.ensemble)
+    _warn_cut(report)
     if args.json:
         _emit_json(report)
     else:
@@ -127,6 +136,7 @@ def cmd_srs(args) -> int:
     with _bad_input():
         result = api.srs(args.bag, args.station, args.axis, args.q, args.fmin, args.fmax, args.per_octave, args.plot,
                          keep_static=args.keep_static, pseudo_velocity=args.pseudo_velocity)
+    _warn_cut(result)
     if args.json:
         _emit_json({k: v for k, v in result.items() if k not in ('samples', 'rate_hz')})
         return 0
@@ -262,6 +272,8 @@ def cmd_bag(args) -> int:
     try:
         if args.action == 'repair':
             bag = Bag(args.bag)
+            if bag.complete and bag.cut_short():
+                raise BagError(f'{bag.cut_short()}; its metadata.yaml is there: move it away, then sled bag repair')
             if bag.complete:
                 print(f'{args.bag}: complete already (metadata.yaml present); nothing to do')
                 return 0
@@ -273,8 +285,10 @@ def cmd_bag(args) -> int:
             from .telemetry.completeness import describe, describe_interruption
             from .telemetry.topics import INTERRUPTED_KEY
             bag = Bag(args.bag)
-            print(f'{args.bag}: {"closed" if bag.complete else "cut short (no metadata.yaml): sled bag repair"}; '
-                  f'files {", ".join(f.name for f in bag.files)}')
+            bag.arrays(bag.topics)  # every chunk read: one that fails its CRC is damage, said here
+            cut = bag.cut_short()
+            state = cut.partition(': ')[2] if cut else 'closed' if bag.complete else 'cut short (no metadata.yaml): sled bag repair'
+            print(f'{args.bag}: {state}; files {", ".join(f.name for f in bag.files)}')
             for topic in bag.topics.values():
                 print(f'  {topic.name:<20} {topic.msgtype:<40} {topic.count}')
             if INTERRUPTED_KEY in bag.custom_data:
@@ -292,9 +306,13 @@ def cmd_bag(args) -> int:
 
 # ---- sled import, sled export ------------------------------------------------------------
 def cmd_import(args) -> int:
-    with _bad_input():
-        result = api.import_recording(args.file, args.out, map_path=args.map, config=args.config, fmt=args.format,
-                                      t0_s=args.t0, resample_hz=args.resample)
+    try:
+        with _bad_input():
+            result = api.import_recording(args.file, args.out, map_path=args.map, config=args.config, fmt=args.format,
+                                          t0_s=args.t0, resample_hz=args.resample)
+    except KeyboardInterrupt as exc:
+        print(f'sled import: {_interrupted(exc)}: no bag left at {args.out}', file=sys.stderr)
+        return exit_status(exc)
     if args.json:
         _emit_json(result)
         return 0
@@ -311,6 +329,7 @@ def cmd_import(args) -> int:
 def cmd_export(args) -> int:
     with _bad_input():
         result = api.export_bag(args.bag, args.to, topics=args.topics, fmt=args.format)
+    _warn_cut(result)
     if args.json:
         _emit_json(result)
         return 0
@@ -600,6 +619,10 @@ def _interrupted(exc: KeyboardInterrupt) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # a file name that is not UTF-8 prints as its bytes, as ls prints it, instead of raising
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, 'reconfigure'):
+            stream.reconfigure(errors='surrogateescape' if stream is sys.stdout else 'backslashreplace')
     terminate_as_interrupt()
     clean_stale_shared_memory()  # what a killed process of DDS left, whatever the command
     try:
@@ -620,9 +643,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, as a shell reports a tool ended by the pipe
     except OSError as exc:  # the machine, not the input: a full disk, a folder gone
-        where = f'{exc.filename}: ' if exc.filename else ''
-        print(f'error: {where}{exc.strerror or exc}', file=sys.stderr)
-        return 1
+        name = printable(exc.filename) if exc.filename else ''
+        where = f'{name[:80]}{"..." if len(name) > 80 else ""}: ' if name else ''
+        what = (exc.strerror or str(exc)).splitlines()[0]  # (h5py's errors: its internals on the lines after)
+        if isinstance(exc, FileExistsError):  # made by another command in the meantime: the input's
+            print(f'error: {where}exists already; nothing is overwritten', file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f'error: {where}{what}', file=sys.stderr)
+        return EXIT_BAD_INPUT if exc.errno == errno.ENAMETOOLONG else 1
 
 
 if __name__ == '__main__':

@@ -190,7 +190,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], model: str, seed: int, within: 
         ``channels``: {channel: {quantity: {statistic: value, statistic_ci95: [lo, hi], ...}}}
         for the quantities peak, rms and (beams, yaw, pitch) dominant_hz, STATISTICS each;
         the peak's also ``p95_runs_needed``, the runs still needed for its p95's interval to
-        come within +-`within` of it (0: it is; -1: it cannot, the p95 being 0).
+        come within +-`within` of it (0: it is; -1: it cannot, the p95 being 0; None: too few
+        runs for an interval).
     """
     finished = [r for r in rows if r['status'] == 'finished']
     out: dict[str, Any] = {'runs': len(rows), 'finished': len(finished), 'failed': len(rows) - len(finished),
@@ -218,6 +219,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], model: str, seed: int, within: 
 def still_needed(summary: Mapping[str, Any]) -> int:
     """The most runs any channel's peak p95 still needs (its interval within the asked width)."""
     needs = [c['peak']['p95_runs_needed'] for c in summary['channels'].values()]
+    if any(n is None for n in needs):  # too few runs for an interval at all
+        return FIRST_ROUND
     return max([n for n in needs if n >= 0], default=0)
 
 

@@ -55,5 +55,9 @@ def run_play(bag: str, rate: float, start: float, topics: Sequence[str], loop: b
         if node is not None:
             node.destroy_node()
         context.try_shutdown()
+    if node.failure is not None:
+        from .bag import BagError
+        print(f'error: {node.summary}', file=sys.stderr)
+        return 2 if isinstance(node.failure, BagError) else 1  # a damaged bag is the input's
     print(node.summary)
     return 0

@@ -22,6 +22,7 @@ import json
 import math
 import multiprocessing
 import os
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -206,13 +207,47 @@ def _worker_start(parent: int) -> None:
         os._exit(1)
 
 
+_SPAWNING = threading.Lock()
+
+
+class _WorkerProcess(multiprocessing.context.SpawnProcess):
+    """A spawned worker that does not run the caller's script. Spawning runs a script's top
+    level again in every worker (as `__mp_main__`), so a script calling sled_ros.ensemble
+    without an `if __name__ == '__main__':` guard would start its whole work again in each one
+    (and fail there); sled_ros's own tasks need nothing of the script."""
+
+    @staticmethod
+    def _Popen(process_obj):
+        from multiprocessing import spawn
+        with _SPAWNING:  # (the one hook: the preparation data the child starts from)
+            prepared = spawn.get_preparation_data
+
+            def without_main(name):
+                data = prepared(name)
+                data.pop('init_main_from_path', None)
+                data.pop('init_main_from_name', None)
+                return data
+
+            spawn.get_preparation_data = without_main
+            try:
+                return multiprocessing.context.SpawnProcess._Popen(process_obj)
+            finally:
+                spawn.get_preparation_data = prepared
+
+
+class _WithoutMain(multiprocessing.context.SpawnContext):
+    Process = _WorkerProcess
+
+
 class _LocalPool:
     """This machine's cores: a process pool (spawned: workers must not inherit threads, a DDS
-    participant of the caller, say)."""
+    participant of the caller, say). Its workers skip the caller's script unless a task was
+    defined there (`keep_main`)."""
 
-    def __init__(self, workers: int | None):
+    def __init__(self, workers: int | None, keep_main: bool = False):
         self.slots = workers or os.cpu_count() or 1
-        self._pool = ProcessPoolExecutor(max_workers=self.slots, mp_context=multiprocessing.get_context('spawn'),
+        context = multiprocessing.get_context('spawn') if keep_main else _WithoutMain()
+        self._pool = ProcessPoolExecutor(max_workers=self.slots, mp_context=context,
                                          initializer=_worker_start, initargs=(os.getpid(),))
 
     def submit(self, fn, *args):
@@ -372,7 +407,7 @@ def run_grid(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model:
                 progress(i + 1, total)
             yield row
         return
-    engine = _DaskCluster(scheduler, base) if scheduler else _LocalPool(workers)
+    engine = _DaskCluster(scheduler, base) if scheduler else _LocalPool(workers, task.__module__ == '__main__')
     running: dict = {}  # future -> its first case
     try:
         yield from _ordered(engine, base, cases, first, model, rate_hz, progress, task, running)
@@ -433,7 +468,7 @@ class TaskRounds:
             return results
         if self._engine is None:
             self._engine = (_DaskCluster(self.scheduler, resolve(self.base or {})) if self.scheduler
-                            else _LocalPool(self.workers))
+                            else _LocalPool(self.workers, fn.__module__ == '__main__'))
         running: dict = {}
         try:
             running.update((self._engine.submit(fn, *task), i) for i, task in enumerate(tasks))

@@ -30,7 +30,8 @@ def test_the_rosbags_internals_the_fast_storages_use_are_there(tmp_path, storage
 @pytest.mark.parametrize('storage', STORAGE_NAMES)
 def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_path, monkeypatch, storage):
     """write_many writes numpy rows, not message by message: the file must not differ by a
-    byte from rosbags' own writing (its close_chunk for the reference), across chunk limits."""
+    byte from rosbags' own writing (its close_chunk for the reference, which writes no chunk
+    CRC: ours is left out here), across chunk limits."""
     rng = np.random.default_rng(3)
     blocks = [(topics.ODOM, np.arange(9000) * 1_000_000, rng.integers(0, 256, (9000, 300), dtype=np.uint8)),
               (topics.SLIPPERS, np.arange(3000) * 1_000_000 + 5, rng.integers(0, 256, (3000, 90), dtype=np.uint8)),
@@ -39,6 +40,8 @@ def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_
     for name in ('one', 'all'):  # equal lengths: the bag's name is inside its file
         if name == 'one':
             monkeypatch.setattr(fast_storage.McapStorage, 'close_chunk', McapWriter.close_chunk)
+        else:
+            monkeypatch.setattr(fast_storage.zlib, 'crc32', lambda data: 0)
         # no timed flush: when a sqlite3 transaction commits must not depend on the machine's speed
         with BagWriter(tmp_path / name, storage=storage, flush_interval_s=float('inf')) as bag:
             bag.write(topics.CONFIG, 0, diag.string_message('cfg'))
@@ -135,6 +138,20 @@ def test_a_complete_bag_read_through_its_indexes_is_what_the_mcap_library_reads(
     from sled_ros.bag import Bag
     (file,) = short_bag.glob('*.mcap')
     assert list(Bag(short_bag).messages()) == _mcap_library_messages(file)
+
+
+def test_every_chunk_carries_the_crc_of_its_records_as_the_mcap_library_checks_it(short_bag):
+    import io
+
+    from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    (file,) = short_bag.glob('*.mcap')
+    chunks = [r for r in StreamReader(io.BytesIO(file.read_bytes()), emit_chunks=True).records if isinstance(r, Chunk)]
+    assert chunks and all(chunk.uncompressed_crc for chunk in chunks)
+    with file.open('rb') as f:  # (the library checks a chunk's CRC where it is not 0)
+        reader = make_reader(f, validate_crcs=True)
+        assert sum(1 for _ in reader.iter_messages()) == sum(reader.get_summary().statistics.channel_message_counts.values())
 
 
 def test_one_topic_of_a_complete_bag_is_that_topics_messages_of_the_whole(short_bag):

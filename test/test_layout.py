@@ -9,9 +9,9 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['interrupt', 'model', 'telemetry', 'bag', 'analysis', 'exchange', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
+ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
-NO_ROS = {'interrupt', 'model', 'telemetry', 'bag', 'analysis', 'exchange', 'sweep', 'ensemble', 'identify', 'api'}
+NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'sweep', 'ensemble', 'identify', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
 
 

@@ -18,6 +18,7 @@ under about 600), its interval reaches the largest run and says so (`open`).
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -40,26 +41,33 @@ def statistic(name: str, values: np.ndarray, axis: int = -1) -> np.ndarray:
 def describe(values, seed: int = 0) -> dict[str, dict[str, Any]]:
     """{statistic: {'value', 'ci95': [lo, hi], 'se'}} of the finite values, for STATISTICS.
 
-    With fewer than two finite values, or all of them equal, an interval is the value itself
-    and its standard error 0 (nothing varies to resample).
+    With one finite value nothing is bounded: every interval is [nan, nan], `open`, and the
+    standard deviation nan. With all values equal, an interval is the value itself and its
+    standard error 0 (nothing varies to resample). Where the bootstrap cannot make an interval
+    of a few runs, it is [nan, nan].
     """
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
-    if len(x) == 0:
-        return {name: {'value': math.nan, 'ci95': [math.nan, math.nan], 'se': math.nan} for name in STATISTICS}
+    if len(x) < 2:
+        value = float(x[0]) if len(x) else math.nan
+        return {name: {'value': math.nan if name == 'std' else value, 'ci95': [math.nan, math.nan], 'se': math.nan,
+                       'open': True} for name in STATISTICS}
     out = {}
     rng = np.random.default_rng(seed)
-    degenerate = len(x) < 2 or float(np.ptp(x)) == 0.0
+    degenerate = float(np.ptp(x)) == 0.0
     for name in STATISTICS:
-        value = float(statistic(name, x)) if len(x) > 1 or name != 'std' else 0.0
+        value = float(statistic(name, x))
         if degenerate:
             out[name] = {'value': value, 'ci95': [value, value], 'se': 0.0}
         elif name in QUANTILES:
             out[name] = {'value': value, **quantile_interval(np.sort(x), QUANTILES[name])}
         else:
             from scipy.stats import bootstrap
-            res = bootstrap((x,), lambda v, axis=-1, n=name: statistic(n, v, axis), n_resamples=BOOTSTRAP_RESAMPLES,
-                            confidence_level=CONFIDENCE, method='BCa', rng=rng, vectorized=True)
+            with warnings.catch_warnings(), np.errstate(all='ignore'):  # a few runs: nan, said as such
+                warnings.simplefilter('ignore')
+                res = bootstrap((x,), lambda v, axis=-1, n=name: statistic(n, v, axis),
+                                n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=CONFIDENCE, method='BCa', rng=rng,
+                                vectorized=True)
             out[name] = {'value': value, 'ci95': [float(res.confidence_interval.low),
                                                   float(res.confidence_interval.high)],
                          'se': float(res.standard_error)}
@@ -88,9 +96,12 @@ def relative_half_width(stat: dict[str, Any]) -> float:
     return half / abs(stat['value']) if stat['value'] else math.inf
 
 
-def runs_needed(stat: dict[str, Any], runs: int, within: float) -> int:
+def runs_needed(stat: dict[str, Any], runs: int, within: float) -> int | None:
     """Runs still needed, beyond `runs`, for the interval to come within +-`within` (relative)
-    of its value, the interval narrowing as 1 / sqrt(runs)."""
+    of its value, the interval narrowing as 1 / sqrt(runs); None where there is no interval
+    to narrow (too few runs)."""
+    if not all(math.isfinite(v) for v in stat['ci95']):
+        return None
     width = relative_half_width(stat)
     if not math.isfinite(width):
         return -1 if runs else 0  # -1: no number of runs brings a width around 0 within a fraction of it

@@ -16,18 +16,11 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: 
 
 from ..model.profile import PHASE_NAMES  # noqa: E402
 from ..model.units import MACHINE_ERRORS, ConfigError  # noqa: E402
+from ..outputs import PLOT_SUFFIXES, check_output, writing  # noqa: E402
 from .report import phases_from_accel  # noqa: E402
 from .spectrum import spectrogram  # noqa: E402
 
 PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
-
-
-
-
-def check_folder(path: str | Path) -> None:
-    """ConfigError unless the plot's folder exists (checked before long work, and at the write)."""
-    if not Path(path).parent.is_dir():
-        raise ConfigError(f'{path}: no folder {Path(path).parent} to write the plot into')
 
 
 def _plain_log_labels(axis) -> None:
@@ -57,9 +50,10 @@ def save(fig, path: str | Path) -> Path:
                 _plain_log_labels(axis)
     existed = path.exists()
     try:
-        check_folder(path)
-        # zlib level 1: 0.1 s less a run's plot than the default 6, for a file 8 % larger
-        fig.savefig(path, dpi=110, pil_kwargs={'compress_level': 1})
+        check_output(path, PLOT_SUFFIXES, 'plot')
+        with writing(path):
+            # zlib level 1: 0.1 s less a run's plot than the default 6, for a file 8 % larger
+            fig.savefig(path, dpi=110, pil_kwargs={'compress_level': 1})
     except OSError as exc:
         if not existed:
             path.unlink(missing_ok=True)  # no half-written plot left behind
@@ -69,6 +63,7 @@ def save(fig, path: str | Path) -> Path:
     finally:
         plt.close(fig)
     return path
+
 
 # Fig. 11, top to bottom: (telemetry key, label, unit, scale from SI)
 LATERAL_TRACES = [

@@ -6,6 +6,7 @@ telemetry codecs, and gives the analysis (`report.py`, `srs.py`) arrays.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,13 +30,14 @@ class RecordedRun:
     configs: list[tuple[int, dict]]  # (log time, configuration) of every /sled/config
     model: str  # lateral, vertical or both, from the recorded joints
     rate_hz: float
-    complete: bool  # the bag was closed cleanly (else: cut short, read as far as it goes)
+    complete: bool  # the bag was closed cleanly and holds what its metadata lists (else: read as far as it goes)
     stations: dict = field(default_factory=dict)  # station -> (t [s], acceleration (n, 3) in body axes)
     custom_data: dict = field(default_factory=dict)  # the bag metadata's (sled_ros.bag.Bag.custom_data)
     # per sample topic, its samples against the run's stamp grid (completeness.TopicGaps.as_dict):
     # the recorder's record if the bag has one, else from the stamps; {} when they are off any grid
     gaps: dict = field(default_factory=dict)
     faults: list = field(default_factory=list)  # the run's injected faults, from /sled/faults (FaultEvent.as_dict)
+    cut_short: str | None = None  # where the bag ends before its run did (Bag.cut_short), in one line
 
     @property
     def missing(self) -> int:
@@ -57,7 +59,20 @@ def read_station(path: str | Path, station: str) -> tuple[np.ndarray, np.ndarray
         have = sorted(station_of(t) for t in bag.topics if is_imu_topic(t))
         raise BagError(f'{path}: no station {station!r} (/sled/imu/{station}); it has '
                        f'{", ".join(have) if have else "no stations"}')
-    return _station_series(bag.arrays([topic]).get(topic, ((), []))[1], station)
+    with decoding(path):
+        return _station_series(bag.arrays([topic]).get(topic, ((), []))[1], station)
+
+
+@contextlib.contextmanager
+def decoding(path):
+    """A message that does not decode (the bytes of a damaged file without chunk CRCs) as a
+    BagError naming the bag, not the codec's own error."""
+    try:
+        yield
+    except (BagError, ConfigError):
+        raise
+    except Exception as exc:  # noqa: BLE001 - rosbags', struct's and numpy's errors alike
+        raise BagError(f'{path}: damaged: a message does not decode ({type(exc).__name__}: {str(exc)[:80]})') from None
 
 
 def model_of(joints) -> str:
@@ -69,7 +84,8 @@ def model_of(joints) -> str:
 def recorded_model(path: str | Path) -> str | None:
     """The model of a bag's run (from its first /sled/slippers message), None without one."""
     for _, _, raw in Bag(path).messages([SLIPPERS]):
-        return model_of(list(deserialize(bytes(raw), SLIPPERS).name))
+        with decoding(path):
+            return model_of(list(deserialize(bytes(raw), SLIPPERS).name))
     return None
 
 
@@ -112,7 +128,11 @@ def read_gaps(bag: Bag, stamps: dict[str, np.ndarray] | None = None) -> tuple[di
 
 def read_run(path: str | Path) -> RecordedRun:
     """The telemetry of a bag made by `sled run` or by the recorder, samples aligned by stamp."""
+    with decoding(path):
+        return _read_run(path)
 
+
+def _read_run(path: str | Path) -> RecordedRun:
     bag = Bag(path)
     imu = [t for t in bag.topics if is_imu_topic(t)]
     found = bag.arrays([SLIPPERS, ODOM, ACCEL, CONFIG, DIAGNOSTICS, FAULTS, *imu])
@@ -165,5 +185,6 @@ def read_run(path: str | Path) -> RecordedRun:
     for key in ('z', 'z_rate', 'theta', 'theta_rate', 'z_accel', 'theta_accel') if model == 'lateral' else ():
         tel.pop(key, None)
     faults = [json.loads(deserialize(bytes(raw), FAULTS).data) for raw in found.get(FAULTS, ([], []))[1]]
-    return RecordedRun(bag.path, tel, configs, model, rate, bag.complete, stations, bag.custom_data,
-                       read_gaps(bag, stamps)[0], faults)
+    cut = bag.cut_short()
+    return RecordedRun(bag.path, tel, configs, model, rate, bag.complete and cut is None, stations, bag.custom_data,
+                       read_gaps(bag, stamps)[0], faults, cut)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -42,7 +43,7 @@ def analyze(run) -> dict[str, Any]:
               'configurations': len(run.configs), 'channels': summarize(tel, run.rate_hz),
               'phases': summarize_by_phase(tel, phase, run.rate_hz), 'predicted': {},
               'missing': {topic: entry['missing'] for topic, entry in run.gaps.items() if entry['missing']},
-              'gaps_checked': bool(run.gaps)}
+              'gaps_checked': bool(run.gaps), 'cut_short': run.cut_short}
     if run.faults:  # injected telemetry faults: what the bag's telemetry suffered (/sled/faults)
         report['faults'] = fault_summary(run.faults)
     if INTERRUPTED_KEY in run.custom_data:  # the recording ended before the run: say how far it goes
@@ -177,6 +178,8 @@ def _unit(channel: str) -> str:
 
 def _interval(entry: Mapping[str, Any], name: str) -> str:
     lo, hi = entry[f'{name}_ci95']
+    if math.isnan(lo) or math.isnan(hi):
+        return f' {entry[name]:.4g} [no interval]'
     return f' {entry[name]:.4g} [{lo:.4g}, {hi:.4g}{"+" if entry.get(f"{name}_ci95_open") else ""}]'
 
 
@@ -190,7 +193,8 @@ def format_ensemble(result: Mapping[str, Any]) -> str:
     for channel, per in result['channels'].items():
         peak = per['peak']
         needs = peak['p95_runs_needed']
-        needs_text = 'yes' if needs == 0 else (f'{needs} more runs' if needs > 0 else 'p95 is 0')
+        needs_text = ('too few runs' if needs is None else 'yes' if needs == 0 else
+                      f'{needs} more runs' if needs > 0 else 'p95 is 0')
         freq = f'{per["dominant_hz"]["p50"]:>11.2f}' if 'dominant_hz' in per else f'{"":>11}'
         lines.append(f'  {channel:<15}{_interval(peak, "p50"):>32}{_interval(peak, "p95"):>32}'
                      f'{_interval(peak, "p99"):>32}{peak["mean"]:>11.4g}{peak["std"]:>11.4g}'

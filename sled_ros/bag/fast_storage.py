@@ -16,6 +16,7 @@ message_start_time, message_end_time), McapWriter.bio, .chunks, .compressor, .co
 from __future__ import annotations
 
 import io
+import zlib
 from collections import defaultdict
 
 import numpy as np
@@ -78,8 +79,9 @@ class McapStorage(McapWriter):
         rec = io.BytesIO()
         for value in (chunk.message_start_time, chunk.message_end_time, chunk.bio.tell()):
             write_uint64(rec, value)
-        write_uint32(rec, 0)  # no CRC
-        compressed = self.compressor(chunk.bio.getvalue())
+        records = chunk.bio.getvalue()
+        write_uint32(rec, zlib.crc32(records))  # the records' CRC: a reader tells damage from data
+        compressed = self.compressor(records)
         write_string(rec, self.compression)
         write_uint64(rec, len(compressed))
         rec.write(compressed)

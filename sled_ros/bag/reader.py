@@ -14,6 +14,7 @@ import heapq
 import re
 import sqlite3
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
@@ -58,6 +59,7 @@ class Bag:
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag')
         self.custom_data: dict[str, str] = {}  # the metadata's custom_data (none in a cut-short bag)
+        self._meta_messages = self._meta_duration_ns = 0  # what the metadata says the bag holds
         if self.path.is_file():  # a bare storage file
             self.files = [self.path]
             self.complete = False
@@ -71,7 +73,9 @@ class Bag:
                     info = yaml.load(meta.read_text(), Loader=SAFE_LOADER)['rosbag2_bagfile_information']
                     listed = [self.path / name for name in info.get('relative_file_paths') or []]
                     self.custom_data = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
-                except (yaml.YAMLError, KeyError, TypeError):
+                    self._meta_messages = int(info.get('message_count') or 0)
+                    self._meta_duration_ns = int((info.get('duration') or {}).get('nanoseconds') or 0)
+                except (yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError, UnicodeDecodeError):
                     raise BagError(f'{meta}: not rosbag2 metadata') from None
                 self.files = [f for f in listed if f.exists()] or self.files
         if not self.files:
@@ -97,6 +101,21 @@ class Bag:
             self._topics = {name: Topic(name, msgtype, counts.get(name, 0), qos)
                             for name, (msgtype, qos) in self._channels.items()}
         return self._topics
+
+    def cut_short(self) -> str | None:
+        """Where the bag ends before its run did, in one line ('cut short at 15.00 s of the
+        run's 27.43 s ...'), from its files (one ending inside a record, or without its
+        closing records) and its metadata (fewer messages than it lists); None for a whole bag."""
+        counts = self.topics
+        held = sum(t.count for t in counts.values())
+        span = (self.end_ns - self.start_ns) / 1e9 if held else 0.0
+        if self.cut_at is None and self._meta_messages <= held:
+            return None
+        if self._meta_messages > held:
+            of = f' of the run\'s {self._meta_duration_ns / 1e9:.2f} s' if self._meta_duration_ns else ''
+            return (f'{self.path}: cut short at {span:.2f} s{of} ({held} of the {self._meta_messages} messages its '
+                    'metadata lists)')
+        return f'{self.path}: cut short at {span:.2f} s ({self.cut_at.partition(": ")[2]}; sled bag repair closes it)'
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
         """(topic, log time [ns], serialized message) in recording order."""
@@ -264,8 +283,8 @@ class Bag:
                             yield topic, np.array([t], dtype=np.int64), [raw]
                     else:
                         yield from self._records(head + content, channels, schemas, wanted, with_data)
-            except (struct.error, KeyError, UnicodeDecodeError, ValueError) as exc:
-                raise BagError(f'{file}: unreadable mcap file near byte {at}: {exc!r}') from None
+            except (struct.error, KeyError, UnicodeDecodeError, ValueError, IndexError, OverflowError) as exc:
+                raise BagError(f'{file}: damaged near byte {at}: {type(exc).__name__}: {exc}') from None
 
     @staticmethod
     def _picked(indexes: list, channels: dict, wanted) -> list:
@@ -355,18 +374,28 @@ class Bag:
 
     @staticmethod
     def _chunk_records(file: Path, content: bytes) -> bytes:
-        """A chunk's records, decompressed."""
+        """A chunk's records, decompressed, checked against the chunk's CRC where it has one
+        (BagError: a damaged file, not data)."""
         compression, at = _string(content, 28)  # after start and end time, uncompressed size and crc
         size, = U64.unpack_from(content, at)
         data = content[at + 8:at + 8 + size]
-        if compression == 'zstd':
-            import zstandard
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=U64.unpack_from(content, 16)[0])
-        if compression == 'lz4':
-            import lz4.frame
-            return lz4.frame.decompress(data)
-        if compression:
-            raise BagError(f'{file}: unreadable mcap file: chunk compression {compression!r}')
+        start_ns, crc = U64.unpack_from(content, 0)[0], U32.unpack_from(content, 24)[0]
+        try:
+            if compression == 'zstd':
+                import zstandard
+                data = zstandard.ZstdDecompressor().decompress(data, max_output_size=U64.unpack_from(content, 16)[0])
+            elif compression == 'lz4':
+                import lz4.frame
+                data = lz4.frame.decompress(data)
+            elif compression:
+                raise BagError(f'{file}: unreadable mcap file: chunk compression {compression!r}')
+        except BagError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - each decompressor's own error for bytes that are not its
+            raise BagError(f'{file}: damaged: the chunk of messages from {start_ns / 1e9:.3f} s does not decompress '
+                           f'({type(exc).__name__})') from None
+        if crc and zlib.crc32(data) != crc:
+            raise BagError(f'{file}: damaged: the chunk of messages from {start_ns / 1e9:.3f} s fails its CRC')
         return data
 
     def _mcap_summary(self) -> tuple[dict[str, int], int, int] | None:

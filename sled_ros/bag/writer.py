@@ -8,7 +8,6 @@ lacks only its last fraction of a second and its metadata.yaml (`repair.py` rest
 
 from __future__ import annotations
 
-import os
 import sqlite3
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
+from ..outputs import check_name
 from ..telemetry.typestore import for_type
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from ..telemetry.topics import TOPIC_TYPES
@@ -38,21 +38,10 @@ def rosbag_qos(qos: TopicQos) -> list[Qos]:
                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)]
 
 
-def _check_length(path: Path, storage: str) -> None:
+def check_bag_path(path: Path, storage: str) -> None:
     """BagError, before anything is made, for a path whose folder or files the file system would
-    refuse as too long (a bag's files are named after its folder: <name>_<n>.<ext>)."""
-    absolute = path.absolute()
-    existing = next((p for p in absolute.parents if p.exists()), Path('/'))
-    name_max = os.pathconf(existing, 'PC_NAME_MAX')
-    path_max = os.pathconf(existing, 'PC_PATH_MAX')
-    longest = f'{path.name}_9999.{"db3" if storage == "sqlite3" else storage}'  # a split bag's files
-    for part in (*absolute.parts[1:], longest):
-        if len(part.encode()) > name_max:
-            raise BagError(f'{path}: a name of {len(part.encode())} bytes ({part[:24]}...): the file system takes '
-                           f'{name_max} at most (the bag\'s files add {len(longest) - len(path.name)} to its name)')
-    if len(str(absolute / longest).encode()) >= path_max:
-        raise BagError(f'{path}: a path of {len(str(absolute / longest))} characters with its files: the file system '
-                       f'takes {path_max - 1} at most')
+    refuse (a bag's files are named after its folder: <name>_<n>.<ext>)."""
+    check_name(path, f'{path.name}_9999.{"db3" if storage == "sqlite3" else storage}', BagError)
 
 
 class BagWriter:
@@ -71,7 +60,7 @@ class BagWriter:
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {", ".join(STORAGES)}, not {storage!r}')
         self.path = Path(path)
-        _check_length(self.path, storage)  # (exists() itself fails on a name too long)
+        check_bag_path(self.path, storage)  # (exists() itself fails on a name too long)
         if self.path.exists() or self.path.is_symlink():  # a dangling link too: it names something
             raise BagError(f'{self.path}: exists already; a bag is never overwritten')
         if compress and storage != 'mcap':
@@ -134,6 +123,8 @@ class BagWriter:
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         timestamp_ns = int(timestamp_ns)
+        if not 0 <= timestamp_ns < 2**63:
+            raise BagError(f'{self.path}: {topic}: a stamp of {timestamp_ns} ns: a bag\'s log times are 0 to 2^63 ns')
         if self.splitting:
             self._maybe_split(timestamp_ns)
         connection = self._connections.get(topic) or self.add_topic(topic)
@@ -156,6 +147,8 @@ class BagWriter:
             return
         if not len(stamps):
             return
+        if stamps.min() < 0:
+            raise BagError(f'{self.path}: {topic}: a stamp of {stamps.min()} ns: a bag\'s log times are 0 to 2^63 ns')
         connection = self._connections.get(topic) or self.add_topic(topic)
         try:
             self._writer.write_block(connection, stamps, messages)

@@ -17,6 +17,7 @@ and identification leaves such samples out.
 from __future__ import annotations
 
 import json
+import shutil
 from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -26,6 +27,7 @@ import numpy as np
 from ..analysis.summary import sample_rate
 from ..model.parameters import load_config, resolve, to_parameter_yaml
 from ..model.units import ConfigError
+from ..outputs import check_output, writing
 from ..telemetry import topics
 from ..telemetry.qos import TELEMETRY
 from . import formats
@@ -71,15 +73,13 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         ``config``. ConfigError for anything that cannot be imported, before anything is written.
     """
     from ..bag import BagWriter
-    from ..bag.writer import _check_length
+    from ..bag.writer import check_bag_path
     from ..interrupt import deferred
-    from ..telemetry.cdr import ImuEncoder
-    from ..telemetry.diagnostics import string_message
 
     out = Path(out)
+    check_bag_path(out, storage)
     if out.exists() or out.is_symlink():
         raise ConfigError(f'{out}: exists already; a bag is never overwritten')
-    _check_length(out, storage)
     kind = formats.format_of(source, fmt)
     if map_path:
         mapping = load_map(map_path)
@@ -89,6 +89,12 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         mapping = default_map(list(channels))
     cfg = resolve(load_config(config)) if config else None
     stations = {s.name: _station_series(s, channels, source) for s in mapping.stations}
+    for station in mapping.stations:
+        if not len(stations[station.name][0]):
+            raise ConfigError(f'{source}: station {station.name}: its channels hold no samples '
+                              f'({", ".join(station.axes[axis].channel for axis in AXES)})')
+    cut = [s.name for s in mapping.stations if any(channels[s.axes[axis].channel].properties.get('cut_short')
+                                                    for axis in AXES)]
     start = t0_s if t0_s is not None else min(float(t[0]) for t, _, _ in stations.values() if len(t))
     problems: list[str] = []
     for name, (t, accel, clipped) in list(stations.items()):
@@ -98,7 +104,12 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         t, accel, clipped = t[keep] - start, accel[keep], clipped[keep]
         if not len(t):
             raise ConfigError(f'{source}: station {name}: no sample at or after t0 {start:g} s')
+        if t[-1] > formats.MAX_TIME_S:
+            raise ConfigError(f'{source}: station {name}: {t[-1]:.3g} s from t0: more than a ROS stamp holds '
+                              f'({formats.MAX_TIME_S:.4g} s)')
         problems += _problems(name, t, accel, clipped)
+        if name in cut:
+            problems.append(f'station {name}: the file is cut short: its samples end at {t[-1]:.6f} s')
         accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
         if resample_hz:
             t, accel = _resampled(name, t, accel, resample_hz)
@@ -108,6 +119,21 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
             raise ConfigError(f'{source}: station {name}: {len(t)} sample: too little to be a run')
     with deferred():
         writer = BagWriter(out, storage=storage)
+    try:
+        _write_import(writer, cfg, stations, {'source': str(source), 'format': kind, 'map': mapping.source,
+                                              't0_s': start, 'problems': problems})
+    except BaseException:  # Ctrl-C, SIGTERM, a full disk: no bag that would read as the whole recording
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    return {'bag': str(out), 'format': kind, 'map': mapping.source, 't0_s': start, 'problems': problems,
+            'config': str(config) if config else None,
+            'stations': {name: {'samples': len(t), 'rate_hz': round(sample_rate(t), 6), 'duration_s': float(t[-1] - t[0])}
+                         for name, (t, _) in stations.items()}}
+
+
+def _write_import(writer, cfg, stations: Mapping[str, tuple], summary: Mapping[str, Any]) -> None:
+    from ..telemetry.cdr import ImuEncoder
+    from ..telemetry.diagnostics import string_message
     with writer:
         if cfg is not None:
             writer.add_topic(topics.CONFIG)
@@ -117,13 +143,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
             writer.add_topic(topic, topics.IMU_TYPE, TELEMETRY)
             stamps = np.rint(t * 1e9).astype(np.int64)
             writer.write_many(topic, stamps, ImuEncoder(name).encode_measured(accel, stamps))
-        summary = {'source': str(source), 'format': kind, 'map': mapping.source, 't0_s': start,
-                   'problems': problems}
         writer.set_custom_data(IMPORT_KEY, json.dumps(summary))
-    return {'bag': str(out), 'format': kind, 'map': mapping.source, 't0_s': start, 'problems': problems,
-            'config': str(config) if config else None,
-            'stations': {name: {'samples': len(t), 'rate_hz': round(sample_rate(t), 6), 'duration_s': float(t[-1] - t[0])}
-                         for name, (t, _) in stations.items()}}
 
 
 def _station_series(station, channels: Mapping[str, Series], source) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -212,12 +232,8 @@ def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | No
     from ..analysis.recorded import read_run, read_station
     from ..bag import Bag
 
-    out = Path(out)
+    out = check_output(out, what='recording', fresh=True)
     kind = formats.format_of(out, fmt)
-    if out.exists() or out.is_symlink():
-        raise ConfigError(f'{out}: exists already; nothing is overwritten')
-    if not out.parent.is_dir():
-        raise ConfigError(f'{out}: no folder {out.parent} to write into')
     recorded = Bag(bag)
     present = set(recorded.topics)
     wanted = set(topic_names) if topic_names else present
@@ -240,10 +256,11 @@ def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | No
     if not groups:
         raise ConfigError(f'{bag}: nothing to export (no /sled/imu/<station>, /sled/odom or /sled/slippers)')
     try:
-        formats.write(out, groups, kind)
+        with writing(out):
+            formats.write(out, groups, kind)
     except BaseException:
         out.unlink(missing_ok=True)  # no half-written file
         raise
-    return {'file': str(out), 'format': kind,
+    return {'file': str(out), 'format': kind, 'cut_short': recorded.cut_short(),
             'channels': {name: s.unit for channels in groups.values() for name, s in channels.items()},
             'samples': sum(len(s.t) for channels in groups.values() for s in channels.values())}

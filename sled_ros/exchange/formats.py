@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -44,8 +45,11 @@ from . import FORMAT_NAMES
 FORMATS = {'.csv': 'csv', '.h5': 'hdf5', '.hdf5': 'hdf5', '.tdms': 'tdms', '.ch10': 'ch10', '.c10': 'ch10'}  # (FORMAT_NAMES)
 MAX_RECORDING_BYTES = 4 * 2**30  # a sled run at 20 kHz on 24 channels is about 0.5 GB as float64
 TIME_NAMES = ('t', 'time', 'Time', 'TIME')  # a time channel found without being named
+MAX_TIME_S = 2**31 - 1  # a ROS stamp (builtin_interfaces/Time: int32 seconds) holds 68 years
+MAX_COLUMNS = 4096  # a CSV header of more is not a recording's (and would take minutes to refuse)
 CH10_COUNT_BITS = 32
 RTC_HZ = 10_000_000  # Chapter 10's relative time counter
+RTC_LIMIT_S = 2**48 / RTC_HZ  # its 48 bits: 325 days
 
 
 @dataclass(frozen=True)
@@ -138,6 +142,9 @@ def read(path: str | Path, names: Iterable[str] | None = None, time: str | None 
 def _check_time(path: Path, name: str, t: np.ndarray) -> None:
     if len(t) and not np.all(np.isfinite(t)):
         raise ConfigError(f'{path}: {name}: its time holds a value that is not a number')
+    if len(t) and float(np.max(np.abs(t))) > MAX_TIME_S:
+        raise ConfigError(f'{path}: {name}: its time reaches {float(np.max(np.abs(t))):.3g} s: more than a ROS stamp '
+                          f'holds ({MAX_TIME_S:.4g} s, 68 years): give its time in seconds')
     back = np.nonzero(np.diff(t) <= 0)[0]
     if len(back):
         raise ConfigError(f'{path}: {name}: its time goes back or repeats at sample {back[0] + 1} '
@@ -164,7 +171,7 @@ def _number(text: str) -> bool:
 
 def _read_csv(path: Path, names, time) -> dict[str, Series]:
     head, skip = [], 0  # the header and a units row, if any: the first lines that are not comments
-    with path.open(errors='replace', newline='') as handle:
+    with path.open(encoding='utf-8-sig', errors='replace', newline='') as handle:  # (a BOM is not the header's)
         for line in handle:
             text = line.strip()
             if text and not text.startswith('#'):
@@ -178,7 +185,14 @@ def _read_csv(path: Path, names, time) -> dict[str, Series]:
             skip += 1
     if not head or all(_number(cell) for cell in head[0]):
         raise ConfigError(f'{path}: no header row of channel names')
+    if len(head[0]) > MAX_COLUMNS:
+        raise ConfigError(f'{path}: a header of {len(head[0])} columns: more than a recording has ({MAX_COLUMNS} at most)')
     columns = [_unit_of_header(cell) for cell in head[0]]
+    seen: dict[str, int] = {}
+    for i, (name, _) in enumerate(columns):
+        if name in seen:
+            raise ConfigError(f'{path}: column {name!r} is given twice (columns {seen[name] + 1} and {i + 1})')
+        seen[name] = i
     if len(head) > 1:  # a units row
         columns = [(name, unit or (head[1][i].strip() if i < len(head[1]) and head[1][i].strip() else None))
                    for i, (name, unit) in enumerate(columns)]
@@ -210,7 +224,9 @@ def _fast_table(path: Path, skip: int, width: int):
     empty: numpy's C reader over the file; (None, None) for anything else (an empty cell,
     quotes, a ragged row)."""
     try:
-        table = np.loadtxt(path, delimiter=',', comments='#', skiprows=skip, dtype=float, ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')  # (a header without data: said by the caller, in its words)
+            table = np.loadtxt(path, delimiter=',', comments='#', skiprows=skip, dtype=float, ndmin=2)
     except ValueError:
         return None, None
     if table.shape[1:] != (width,) or not len(table):
@@ -306,7 +322,42 @@ def write_hdf5(path: Path, groups: Mapping[str, Mapping[str, Series]]) -> None:
 
 
 # ---- TDMS --------------------------------------------------------------------------------
+class _Warnings:
+    """npTDMS's warnings, kept instead of printed (its console handler's records, while open)."""
+
+    def __init__(self):
+        from nptdms.log import log_manager
+        self.handler, self.messages = log_manager.console_handler, []
+
+    def filter(self, record) -> bool:
+        self.messages.append(record.getMessage())
+        return False
+
+    def __enter__(self):
+        self.handler.addFilter(self)
+        return self
+
+    def __exit__(self, *exc):
+        self.handler.removeFilter(self)
+
+
 def _read_tdms(path: Path, names, time) -> dict[str, Series]:
+    with _Warnings() as warned:
+        out = _read_tdms_channels(path, names, time)
+    if any('less data than expected' in m for m in warned.messages):
+        # a file cut in its last segment: its channels are read to the end of the file, each as
+        # far as it goes; what every channel of a group has (to the earliest end) is kept, marked
+        ends: dict[str, float] = {}
+        for name, series in out.items():
+            group, end = name.rpartition('/')[0], float(series.t[-1]) if len(series.t) else -math.inf
+            ends[group] = min(ends.get(group, end), end)
+        for name, series in out.items():
+            keep = series.t <= ends[name.rpartition('/')[0]]
+            out[name] = Series(series.t[keep], series.values[keep], series.unit, {**series.properties, 'cut_short': True})
+    return out
+
+
+def _read_tdms_channels(path: Path, names, time) -> dict[str, Series]:
     from nptdms import TdmsFile
     out = {}
     with TdmsFile.open(path) as f:
@@ -497,10 +548,12 @@ def write_ch10(path: Path, channels: Mapping[str, Series]) -> None:
     channel and second of samples, split at every gap (a packet's samples are evenly spaced;
     its time, the 10-MHz relative time counter: 100 ns)."""
     from chapter10 import analog, computer
+    for name, series in channels.items():
+        _check_ch10(path, name, series)
     entries, body = [], []
     for n, (name, series) in enumerate(channels.items(), 1):
         step = _median_step(series.t)
-        rate = round(1.0 / step, 6)  # (a rate of whole microhertz: 200, not 200.00000000000426)
+        rate = round(1.0 / step, 6) or 1.0 / step  # (whole microhertz: 200, not 200.00000000000426)
         peak = float(np.max(np.abs(series.values))) if len(series.values) else 0.0
         lsb = peak / (2**(CH10_COUNT_BITS - 1) - 1) if peak > 0 else 1.0
         entries += [f'R-1\\TK1-{n}:{n};', f'R-1\\DSI-{n}:{name};', f'R-1\\CDT-{n}:ANAIN;',
@@ -519,6 +572,21 @@ def write_ch10(path: Path, channels: Mapping[str, Series]) -> None:
         handle.write(bytes(setup))
         for raw in body:
             handle.write(raw)
+
+
+def _check_ch10(path: Path, name: str, series: Series) -> None:
+    """ConfigError for what Chapter 10's analog packets cannot carry: a NaN or an inf (integer
+    counts), a time before 0 or past the 48-bit relative time counter, samples at one time."""
+    bad = ~np.isfinite(series.values)
+    if bad.any():
+        raise ConfigError(f'{path}: channel {name}: {int(bad.sum())} of {len(bad)} samples are NaN or inf (the first at '
+                          f'{series.t[np.argmax(bad)]:.6f} s): Chapter 10\'s integer counts cannot carry them (.csv, '
+                          '.h5 and .tdms keep them)')
+    if len(series.t) and not (0 <= series.t[0] and series.t[-1] < RTC_LIMIT_S):
+        raise ConfigError(f'{path}: channel {name}: times from {series.t[0]:.6g} to {series.t[-1]:.6g} s: Chapter 10\'s '
+                          f'relative time counter holds 0 to {RTC_LIMIT_S:.6g} s')
+    if len(series.t) > 1 and not _median_step(series.t) > 0:
+        raise ConfigError(f'{path}: channel {name}: most of its samples share a time: no sample rate to write')
 
 
 def _median_step(t: np.ndarray) -> float:

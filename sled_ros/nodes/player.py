@@ -124,6 +124,7 @@ class PlayerNode(wiring.SledNode):
         self.progress = PlayProgress(offset_s=value('start'))
         self.finished = threading.Event()
         self.summary = ''  # what was played, once finished
+        self.failure: Exception | None = None  # what ended the playback before the bag's end (a damaged bag, say)
         self.play_seconds = 0.0  # wall time spent publishing (each pass's first read of the bag not counted)
         self.late_s = 0.0  # how long after its due time the last paced message was published
         self._met_at: float | None = None  # when min_subscribers was first met
@@ -221,6 +222,16 @@ class PlayerNode(wiring.SledNode):
 
     # ---- the playback, on its own thread ---------------------------------------------------
     def _loop(self) -> None:
+        try:
+            self._play_all()
+        except Exception as exc:  # noqa: BLE001 - a damaged bag, a stamp ROS cannot carry: said, and the node ends
+            self.failure = exc
+            self.summary = f'{self.playback.bag.path}: playback stopped at {self.progress.offset_s:.3f} s: {exc}'
+            self.get_logger().error(self.summary)
+            self.progress = self.progress._replace(state='finished')
+            self.finished.set()
+
+    def _play_all(self) -> None:
         with self._cond:
             while not self._closing and not (self._subscribed() and self._gate.open()):
                 self._cond.wait(0.01)
@@ -341,7 +352,8 @@ def _count(n: int, noun: str) -> str:
 
 
 def main(args=None):
-    return spinner.run([PlayerNode], args, done=lambda nodes: all(node.finished.is_set() for node in nodes))
+    return spinner.run([PlayerNode], args, done=lambda nodes: all(node.finished.is_set() for node in nodes),
+                       status=lambda nodes: 1 if any(node.failure for node in nodes) else 0)
 
 
 if __name__ == '__main__':

@@ -202,9 +202,10 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
 
 
 def run(node_factories: Sequence[Callable[[], Node]], args=None,
-        done: Callable[[Sequence[Node]], bool] = lambda nodes: False) -> int:
+        done: Callable[[Sequence[Node]], bool] = lambda nodes: False,
+        status: Callable[[Sequence[Node]], int] = lambda nodes: 0) -> int:
     """The body of every executable: create the nodes and spin until SIGINT, SIGTERM or
-    done(nodes) (the player at the end of its bag), then
+    done(nodes) (the player at the end of its bag; its exit status: status(nodes)), then
     shut down in the order of the module's model while the context is still valid (so that
     the nodes' last log lines still reach /rosout): close every node (a recorder closes its
     bag), stop the executor, destroy the nodes, end the context. A second signal while that
@@ -251,4 +252,4 @@ def run(node_factories: Sequence[Callable[[], Node]], args=None,
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status(nodes)
