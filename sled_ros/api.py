@@ -462,6 +462,7 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
     stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
     from .telemetry.topics import timestamp
     out = Path(out) if out else Path('sweeps') / f'{stem}_{timestamp()}.csv'
+    check_name(out)
     record = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
                              'axes': [[list(a.parameters), list(a.values)] for a in parsed], 'cases': len(cases),
                              'configuration': dict(sorted(cfg.items()))},

@@ -347,14 +347,16 @@ def cmd_identify(args) -> int:
     began = time.monotonic()
 
     def show(done: int, total: int, number: int, rounds: int) -> None:
+        if not began_fitting and not args.json:  # (bad input is refused before: one line, no header)
+            print(f'sled identify: {args.bag} against {args.config}, {where}', file=sys.stderr)
+        began_fitting.append(True)
         line.show(f'  round {number} of at most {rounds} ({ROUNDS[number - 1]}): {done}/{total} fits, '
                   f'{time.monotonic() - began:.1f} s', final=done == total)
 
     names = [n.strip() for n in args.fit.split(',') if n.strip()] if args.fit else None
     stations = [s.strip() for s in args.stations.split(',') if s.strip()] if args.stations else None
     where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
-    if not args.json:
-        print(f'sled identify: {args.bag} against {args.config}, {where}', file=sys.stderr)
+    began_fitting: list = []
     try:
         with _bad_input():
             result = api.identify(args.bag, args.config, fit=names, stations=stations, workers=args.workers,
@@ -644,7 +646,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 141  # 128 + SIGPIPE, as a shell reports a tool ended by the pipe
     except OSError as exc:  # the machine, not the input: a full disk, a folder gone
         name = printable(exc.filename) if exc.filename else ''
-        where = f'{name[:80]}{"..." if len(name) > 80 else ""}: ' if name else ''
+        where = f'{name[:240]}{"..." if len(name) > 240 else ""}: ' if name else ''
         what = (exc.strerror or str(exc)).splitlines()[0]  # (h5py's errors: its internals on the lines after)
         if isinstance(exc, FileExistsError):  # made by another command in the meantime: the input's
             print(f'error: {where}exists already; nothing is overwritten', file=sys.stderr)

@@ -25,3 +25,18 @@ def ros(sled_context):
     """Nodes in this process on a domain of the test's own; all ended at teardown (the
     package's pytest plugin, sled_ros.testing: docs/testing.md)."""
     return sled_context
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MB filesystem of the test's own (tmpfs), unmounted afterwards."""
+    import subprocess
+    mount = tmp_path / 'disk'
+    mount.mkdir()
+    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=3m', 'tmpfs', str(mount)], capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f'cannot mount a small filesystem here: {done.stderr.strip()}')
+    try:
+        yield mount
+    finally:
+        subprocess.run(['umount', '-l', str(mount)], capture_output=True)

@@ -56,3 +56,24 @@ def sled(*args, cwd=None, timeout: float = 300, **kwargs) -> subprocess.Complete
 def start_sled(*args, **kwargs) -> subprocess.Popen:
     """Start `sled ARGS` (the caller ends it)."""
     return subprocess.Popen(sled_command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def sled_here(*args, cwd) -> subprocess.CompletedProcess:
+    """`sled ARGS` run in this process (sled_ros.cli.main, in `cwd`): what a refusal costs is the
+    refusal, not a Python's start. SIGTERM's handler and the working folder are put back."""
+    import contextlib
+    import io
+    import os
+    import signal
+
+    from sled_ros import cli
+    out, err = io.StringIO(), io.StringIO()
+    handler, here = signal.getsignal(signal.SIGTERM), os.getcwd()
+    try:
+        os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            status = cli.main([str(a) for a in args])
+    finally:
+        os.chdir(here)
+        signal.signal(signal.SIGTERM, handler)
+    return subprocess.CompletedProcess(list(args), status, out.getvalue(), err.getvalue())

@@ -93,20 +93,6 @@ def readable_slippers(path) -> int:
         return 0
 
 
-@pytest.fixture
-def small_disk(tmp_path):
-    """A 3 MB filesystem of the test's own (tmpfs), unmounted afterwards."""
-    mount = tmp_path / 'disk'
-    mount.mkdir()
-    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=3m', 'tmpfs', str(mount)], capture_output=True, text=True)
-    if done.returncode != 0:
-        pytest.skip(f'cannot mount a small filesystem here: {done.stderr.strip()}')
-    try:
-        yield mount
-    finally:
-        subprocess.run(['umount', '-l', str(mount)], capture_output=True)
-
-
 def test_a_full_disk_is_reported_and_recording_stops_cleanly(ros, tmp_path, small_disk):
     ros.start(ParamsNode, config_file=str(config_file(tmp_path, LONG)))
     probe = ros.probe(topics.DIAGNOSTICS)

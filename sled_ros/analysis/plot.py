@@ -53,7 +53,7 @@ def save(fig, path: str | Path) -> Path:
         check_output(path, PLOT_SUFFIXES, 'plot')
         with writing(path):
             # zlib level 1: 0.1 s less a run's plot than the default 6, for a file 8 % larger
-            fig.savefig(path, dpi=110, pil_kwargs={'compress_level': 1})
+            fig.savefig(path, dpi=110, **({'pil_kwargs': {'compress_level': 1}} if path.suffix.lower() == '.png' else {}))
     except OSError as exc:
         if not existed:
             path.unlink(missing_ok=True)  # no half-written plot left behind

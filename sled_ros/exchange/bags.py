@@ -86,7 +86,10 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind, pcm=mapping.pcm)
     else:  # the names `sled export` writes: every channel read, the map made from their names
         channels = formats.read(source, fmt=kind)
-        mapping = default_map(list(channels))
+        try:
+            mapping = default_map(list(channels))
+        except ConfigError as exc:
+            raise ConfigError(f'{source}: {exc}') from None
     cfg = resolve(load_config(config)) if config else None
     stations = {s.name: _station_series(s, channels, source) for s in mapping.stations}
     for station in mapping.stations:

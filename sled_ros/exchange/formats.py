@@ -31,7 +31,9 @@ fewer bits, padded, are not unpadded).
 from __future__ import annotations
 
 import csv
+import errno
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -309,7 +311,25 @@ def _hdf5_time(path, datasets, name, of):
 
 
 def write_hdf5(path: Path, groups: Mapping[str, Mapping[str, Series]]) -> None:
-    """A group per time base: its `t` [s] and a dataset per channel (attribute `unit`)."""
+    """A group per time base: its `t` [s] and a dataset per channel (attribute `unit`). A write
+    that fails (a full disk) is an OSError of the file: HDF5's own report is a page of its
+    internals, and its clean-up's, printed as it goes."""
+    import contextlib
+    import gc
+    import io
+    code = 0
+    with contextlib.redirect_stderr(io.StringIO()):  # (h5py prints its objects' failed clean-up there)
+        try:
+            _write_hdf5(path, groups)
+        except (OSError, RuntimeError) as exc:
+            code = errno.ENOSPC if 'errno = 28' in str(exc) else getattr(exc, 'errno', None) or errno.EIO
+        finally:
+            gc.collect()  # h5py's objects of a failed write end here, their reports unprinted
+    if code:
+        raise OSError(code, os.strerror(code), str(path))
+
+
+def _write_hdf5(path: Path, groups: Mapping[str, Mapping[str, Series]]) -> None:
     import h5py
     with h5py.File(path, 'w') as f:
         f.attrs['description'] = 'sled_ros export: specific force in body axes (REP-103, REP-145)'

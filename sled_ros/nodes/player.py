@@ -337,8 +337,9 @@ class PlayerNode(wiring.SledNode):
                         f'{self.playback.duration_s:.3f} s; '
                         + ('every message acknowledged by every reliable subscriber' if acked else
                            f'INCOMPLETE: not every reliable subscriber acknowledged every message within {END_ACK_S:g} s'))
-        if self.playback.cut_at:
-            self.summary += f'; the bag is cut short ({self.playback.cut_at}): played to where it is whole'
+        cut = self.playback.bag.cut_short()
+        if cut:
+            self.summary += f'; {cut.partition(": ")[2]}: played to where it is whole'
         if self.playback.out_of_order:
             self.summary += (f'; {self.playback.out_of_order} messages played out of log-time order (the bag is '
                              'more out of order than the player\'s reorder window)')
