@@ -541,7 +541,8 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     -------
     dict
         ``{"parameters": {NAME: {"value", "ci95": [LO, HI], "nominal", "unit"}}, "fit":
-        {"nrmse", "seconds", "evaluations", "windows_s"}, "warnings": [...]}``, SI units.
+        {"nrmse", "seconds", "evaluations", "windows_s"}, "warnings": [...], "cut_short"}``, SI
+        units (``cut_short``: where a bag that ends before its run ends, else None).
     """
     from .analysis.recorded import read_station
     from .bag import Bag
@@ -551,7 +552,8 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     check_engine(workers, scheduler)
     if plot:
         check_output(plot, PLOT_SUFFIXES, 'plot')
-    in_bag = sorted(station_of(t) for t, info in Bag(bag).topics.items() if is_imu_topic(t) and info.count)
+    recorded = Bag(bag)
+    in_bag = sorted(station_of(t) for t, info in recorded.topics.items() if is_imu_topic(t) and info.count)
     if not in_bag:
         raise ConfigError(f'{bag}: no /sled/imu/<station> messages: nothing to identify the sled from')
     chosen = list(stations) if stations else in_bag
@@ -561,7 +563,7 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     records = {name: read_station(bag, name) for name in chosen}
     result = fit_records(records, cfg, list(fit or FIT_DEFAULT), workers=workers, scheduler=scheduler,
                          progress=progress, rail_from_seed=rail_from_seed)
-    out = result.as_dict()
+    out = {**result.as_dict(), 'cut_short': recorded.cut_short()}
     if plot:
         from .analysis.plot import plot_identification
         from .identify import plot_data

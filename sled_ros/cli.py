@@ -281,11 +281,13 @@ def cmd_bag(args) -> int:
             print(f'{args.bag}: repaired ({sum(t.count for t in Bag(args.bag).topics.values())} messages); '
                   f'the original is kept at {original}')
         else:
-            from .analysis.recorded import read_gaps
+            from .analysis.recorded import decoding, read_gaps
             from .telemetry.completeness import describe, describe_interruption
             from .telemetry.topics import INTERRUPTED_KEY
             bag = Bag(args.bag)
             bag.arrays(bag.topics)  # every chunk read: one that fails its CRC is damage, said here
+            with decoding(args.bag):
+                gaps, source = read_gaps(bag)
             cut = bag.cut_short()
             state = cut.partition(': ')[2] if cut else 'closed' if bag.complete else 'cut short (no metadata.yaml): sled bag repair'
             print(f'{args.bag}: {state}; files {", ".join(f.name for f in bag.files)}')
@@ -293,7 +295,6 @@ def cmd_bag(args) -> int:
                 print(f'  {topic.name:<20} {topic.msgtype:<40} {topic.count}')
             if INTERRUPTED_KEY in bag.custom_data:
                 print(describe_interruption(json.loads(bag.custom_data[INTERRUPTED_KEY])))
-            gaps, source = read_gaps(bag)
             lines = describe(gaps)
             if gaps and not lines:
                 print(f'every sample on every sample topic ({source}; /clock is best effort)')
@@ -372,6 +373,7 @@ def cmd_identify(args) -> int:
               'it again)', file=sys.stderr)
         return exit_status(exc)
     line.end()
+    _warn_cut(result)
     fit = result['fit']
     # a fit that does not explain the record is a failed one; a plot the machine could not write
     # is the machine's problem (docs/interface.md), the estimates stand

@@ -1,7 +1,8 @@
 """A user's node tested against sled telemetry with the sled_ros pytest plugin (docs/testing.md).
 
 SlipperAlarm raises an alarm on /alarm when a slipper's force passes a limit. The test runs
-a 4-s sled run at time_scale 0 (a few seconds of wall time) with the alarm node beside it.
+a 2-s sled run (2001 samples) at time_scale 0, paced by its subscribers, with the alarm node
+beside it.
 """
 
 from rclpy.node import Node

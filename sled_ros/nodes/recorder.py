@@ -238,6 +238,8 @@ class RecorderNode(wiring.SledNode):
                 self._write(topic, min(t, self._end_logged), raw)  # in its bag, which still ends with the run
                 self._close_if_whole()
                 return
+            if ending and not going_back and stamp is not None and 0 <= self._end_stamp < stamp:
+                return  # published after the status that ended the run (a reset amid a block): not the run's
             if going_back and not ending:
                 self._close_bag('its stamps went back: another run')  # the new run's first samples
             elif not going_back and not (ending and stamp is None):  # (the rest waits for the next run)
