@@ -487,13 +487,15 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
 
 def import_recording(source: PathLike, out: PathLike, *, map_path: PathLike | None = None,
                      config: PathLike | None = None, fmt: str | None = None, t0_s: float | None = None,
-                     resample_hz: float | None = None) -> dict[str, Any]:
+                     resample_hz: float | None = None, compress: bool = False,
+                     skip_bad_packets: bool = False) -> dict[str, Any]:
     """A measured recording (CSV, HDF5, TDMS, Chapter 10) as a bag of /sled/imu/<station>
     topics: sled_ros.exchange.bags.import_recording (its parameters and result)."""
     from .exchange.bags import import_recording as run_import
     if resample_hz is not None and not (math.isfinite(resample_hz) and 0 < resample_hz <= MAX_RATE_HZ):
         raise ConfigError(f'--resample {resample_hz!r}: a rate above 0 and at most {MAX_RATE_HZ:g} Hz')
-    return run_import(source, out, map_path=map_path, config=config, fmt=fmt, t0_s=t0_s, resample_hz=resample_hz)
+    return run_import(source, out, map_path=map_path, config=config, fmt=fmt, t0_s=t0_s, resample_hz=resample_hz,
+                      compress=compress, skip_bad_packets=skip_bad_packets)
 
 
 def export_bag(bag: PathLike, out: PathLike, *, topics: Sequence[str] | None = None,

@@ -283,6 +283,7 @@ def cmd_bag(args) -> int:
         else:
             from .analysis.recorded import decoding, read_gaps
             from .telemetry.completeness import describe, describe_interruption
+            from .exchange.bags import IMPORT_KEY
             from .telemetry.topics import INTERRUPTED_KEY
             bag = Bag(args.bag)
             bag.arrays(bag.topics)  # every chunk read: one that fails its CRC is damage, said here
@@ -295,6 +296,13 @@ def cmd_bag(args) -> int:
                 print(f'  {topic.name:<20} {topic.msgtype:<40} {topic.count}')
             if INTERRUPTED_KEY in bag.custom_data:
                 print(describe_interruption(json.loads(bag.custom_data[INTERRUPTED_KEY])))
+            imported = json.loads(bag.custom_data.get(IMPORT_KEY, '{}'))
+            if imported:
+                print(f'imported from {imported.get("source")} ({imported.get("format")})'
+                      + (f'; t = 0 at {imported["start_time"]}' if imported.get('start_time') else '')
+                      + ('; the stamps are that absolute time' if imported.get('absolute_stamps') else '')
+                      + (f'; the file was {imported["cut_short"]}' if imported.get('cut_short') else '')
+                      + (f'; {len(imported["skipped"])} packet(s) left out' if imported.get('skipped') else ''))
             lines = describe(gaps)
             if gaps and not lines:
                 print(f'every sample on every sample topic ({source}; /clock is best effort)')
@@ -310,7 +318,8 @@ def cmd_import(args) -> int:
     try:
         with _bad_input():
             result = api.import_recording(args.file, args.out, map_path=args.map, config=args.config, fmt=args.format,
-                                          t0_s=args.t0, resample_hz=args.resample)
+                                          t0_s=args.t0, resample_hz=args.resample, compress=args.compress,
+                                          skip_bad_packets=args.skip_bad_packets)
     except KeyboardInterrupt as exc:
         print(f'sled import: {_interrupted(exc)}: no bag left at {args.out}', file=sys.stderr)
         return exit_status(exc)
@@ -320,6 +329,10 @@ def cmd_import(args) -> int:
     print(f'sled import: {args.file} ({result["format"]}, {result["map"]}) -> {result["bag"]}')
     for name, s in result['stations'].items():
         print(f'  station {name:<12} {s["samples"]} samples, {s["rate_hz"]:g} Hz, {s["duration_s"]:.3f} s')
+    if result['run_topics']:
+        print(f'  the run\'s {", ".join(result["run_topics"])}')
+    if result['start_time']:
+        print(f'  t = 0 at {result["start_time"]}')
     if result['config']:
         print(f'  /sled/config from {result["config"]}')
     for line in result['problems']:
@@ -544,6 +557,9 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument('--t0', type=float, help='the recording time [s] of the run\'s start (default: the first sample)')
     imp.add_argument('--resample', type=float, metavar='HZ', help='resample to this rate, band-limited '
                      '(scipy.signal.resample_poly); refused across gaps')
+    imp.add_argument('--compress', action='store_true', help='zstd-compressed mcap chunks')
+    imp.add_argument('--skip-bad-packets', action='store_true', help='Chapter 10: leave out the packets that fail a '
+                     'checksum, and count them (default: refuse the file)')
     imp.add_argument('--json', action='store_true', help='print the result as one JSON object')
     imp.set_defaults(func=cmd_import)
     exp = sub.add_parser('export', help="a bag's stations, odometry and slipper forces as CSV, HDF5, TDMS or "

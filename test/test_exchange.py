@@ -182,9 +182,10 @@ def test_a_pcm_count_read_unsigned_is_not_the_signed_value(tmp_path):
 
 def test_a_supercommutated_pcm_word_gives_its_samples_at_their_place_in_the_frame(tmp_path):
     from sled_ros.exchange import formats
-    layout = formats.PcmLayout(7, 8, {'both': formats.PcmWord(word=3, every=2, scale=PCM_LSB)})
+    from sled_ros.exchange.chapter10 import PcmLayout, PcmWord
+    layout = PcmLayout(7, 8, {'both': PcmWord(word=3, every=2, scale=PCM_LSB)})
     write_ch10_pcm(tmp_path / 'pcm.ch10', T[:200], {'a': LATERAL[:200], 'b': VERTICAL[:200], 'c': -LATERAL[:200]})
-    series = formats.read(tmp_path / 'pcm.ch10', ['both'], pcm=[layout])['both']  # words 3, 5, 7 of 8
+    series = formats.read(tmp_path / 'pcm.ch10', ['both'], pcm=[layout]).channels['both']  # words 3, 5, 7 of 8
     word_time = 1e-3 / 8
     assert np.allclose(series.t[:3], [0.0, 2 * word_time, 4 * word_time], rtol=0, atol=1e-12)
     assert np.allclose(series.values[:3], np.rint(np.array([LATERAL[0], -LATERAL[0], 0.0]) / PCM_LSB) * PCM_LSB)

@@ -31,19 +31,17 @@ from ..outputs import check_output, writing
 from ..telemetry import topics
 from ..telemetry.qos import TELEMETRY
 from . import formats
-from .formats import Series
 from .maps import AXES, default_map, load_map
+from .series import MAX_TIME_S, Series, even_step, iso_utc
 
 GAP_FACTOR = 1.5  # a step this many times the median is a gap
 IMPORT_KEY = 'sled_ros.import'  # the bag's custom data: where it came from
-# what `sled export` writes of a run besides its stations: (telemetry key, unit)
-RUN_CHANNELS = (('x', 'm'), ('y', 'm'), ('z', 'm'), ('u', 'm/s'), ('psi', 'rad'), ('theta', 'rad'),
-                ('vx', 'm/s'), ('vy', 'm/s'), ('vz', 'm/s'), ('wx', 'rad/s'), ('wy', 'rad/s'), ('wz', 'rad/s'))
 
 
 def import_recording(source: str | Path, out: str | Path, map_path: str | Path | None = None,
                      config: str | Path | None = None, fmt: str | None = None, t0_s: float | None = None,
-                     resample_hz: float | None = None, storage: str = 'mcap') -> dict[str, Any]:
+                     resample_hz: float | None = None, storage: str = 'mcap', compress: bool = False,
+                     skip_bad_packets: bool = False) -> dict[str, Any]:
     """A measured recording as a bag.
 
     Parameters
@@ -54,7 +52,9 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     out : path
         The bag folder to create (never an existing path).
     map_path : path, optional
-        The import map (sled_ros.exchange.maps); default: the channel names `sled export` writes.
+        The import map (sled_ros.exchange.maps); default: the channel names `sled export` writes,
+        and then a run's `run.*` channels (sled_ros.exchange.run_channels) come back as its
+        /sled/odom, /sled/accel and /sled/slippers.
     config : path, optional
         The nominal parameter file, written as the bag's /sled/config.
     t0_s : float, optional
@@ -64,17 +64,25 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         Resample every station to this rate, band-limited (scipy.signal.resample_poly: a
         Kaiser-windowed FIR low-pass at the lower Nyquist frequency); refused across gaps or
         non-finite samples.
+    compress : bool
+        zstd-compressed mcap chunks.
+    skip_bad_packets : bool
+        Chapter 10 packets that fail a checksum are left out and counted, not refused.
 
     Returns
     -------
     dict
-        ``bag``, ``format``, ``map``, ``t0_s``, ``stations`` ({name: {"samples", "rate_hz",
-        "duration_s"}}), ``problems`` (one line each: gaps, NaN or inf, saturation) and
-        ``config``. ConfigError for anything that cannot be imported, before anything is written.
+        ``bag``, ``format``, ``map``, ``t0_s``, ``start_time`` (the absolute time of the bag's
+        t = 0, ISO-8601 UTC, where the file gives one), ``cut_short`` (where the file ends early),
+        ``skipped`` (packets left out), ``stations`` ({name: {"samples", "rate_hz",
+        "duration_s"}}), ``run_topics`` (the run's topics brought back), ``problems`` (one line
+        each: gaps, NaN or inf, saturation, a cut, skipped packets) and ``config``. ConfigError for
+        anything that cannot be imported, before anything is written.
     """
     from ..bag import BagWriter
     from ..bag.writer import check_bag_path
     from ..interrupt import deferred
+    from .run_channels import messages_of_run
 
     out = Path(out)
     check_bag_path(out, storage)
@@ -83,21 +91,21 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     kind = formats.format_of(source, fmt)
     if map_path:
         mapping = load_map(map_path)
-        channels = formats.read(source, mapping.channels, time=mapping.time, fmt=kind, pcm=mapping.pcm)
+        recording = formats.read(source, mapping.channels, time=mapping.time, fmt=kind, pcm=mapping.pcm,
+                                 csv=mapping.layout, skip_bad=skip_bad_packets)
     else:  # the names `sled export` writes: every channel read, the map made from their names
-        channels = formats.read(source, fmt=kind)
+        recording = formats.read(source, fmt=kind, skip_bad=skip_bad_packets)
         try:
-            mapping = default_map(list(channels))
+            mapping = default_map(list(recording.channels))
         except ConfigError as exc:
             raise ConfigError(f'{source}: {exc}') from None
+    channels = recording.channels
     cfg = resolve(load_config(config)) if config else None
     stations = {s.name: _station_series(s, channels, source) for s in mapping.stations}
     for station in mapping.stations:
         if not len(stations[station.name][0]):
             raise ConfigError(f'{source}: station {station.name}: its channels hold no samples '
                               f'({", ".join(station.axes[axis].channel for axis in AXES)})')
-    cut = [s.name for s in mapping.stations if any(channels[s.axes[axis].channel].properties.get('cut_short')
-                                                    for axis in AXES)]
     start = t0_s if t0_s is not None else min(float(t[0]) for t, _, _ in stations.values() if len(t))
     problems: list[str] = []
     for name, (t, accel, clipped) in list(stations.items()):
@@ -107,12 +115,10 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         t, accel, clipped = t[keep] - start, accel[keep], clipped[keep]
         if not len(t):
             raise ConfigError(f'{source}: station {name}: no sample at or after t0 {start:g} s')
-        if t[-1] > formats.MAX_TIME_S:
+        if t[-1] > MAX_TIME_S:
             raise ConfigError(f'{source}: station {name}: {t[-1]:.3g} s from t0: more than a ROS stamp holds '
-                              f'({formats.MAX_TIME_S:.4g} s)')
+                              f'({MAX_TIME_S:.4g} s)')
         problems += _problems(name, t, accel, clipped)
-        if name in cut:
-            problems.append(f'station {name}: the file is cut short: its samples end at {t[-1]:.6f} s')
         accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
         if resample_hz:
             t, accel = _resampled(name, t, accel, resample_hz)
@@ -120,32 +126,59 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     for name, (t, accel) in stations.items():
         if len(t) < 2:
             raise ConfigError(f'{source}: station {name}: {len(t)} sample: too little to be a run')
+    if recording.cut_short:
+        problems.append(f'the file is {recording.cut_short}: imported to where it is whole')
+    if recording.skipped:
+        problems.append(f'{len(recording.skipped)} packet(s) left out, failing a checksum (the first: '
+                        f'{recording.skipped[0]})')
+    start_ns = None if recording.start_ns is None else recording.start_ns + round(start * 1e9)
+    offset_ns = start_ns if mapping.absolute_stamps and start_ns is not None else 0
+    if mapping.absolute_stamps and start_ns is None:
+        raise ConfigError(f'{source}: the map asks for absolute stamps, and the file gives no absolute time')
+    start_time = None if start_ns is None else iso_utc(start_ns)
+    run = {} if map_path else messages_of_run(_from(channels, start), source, offset_ns)
+    summary = {'source': str(source), 'format': kind, 'map': mapping.source, 't0_s': start, 'start_time': start_time,
+               'absolute_stamps': bool(offset_ns), 'cut_short': recording.cut_short, 'skipped': recording.skipped,
+               'problems': problems}
     with deferred():
-        writer = BagWriter(out, storage=storage)
+        writer = BagWriter(out, storage=storage, compress=compress)
     try:
-        _write_import(writer, cfg, stations, {'source': str(source), 'format': kind, 'map': mapping.source,
-                                              't0_s': start, 'problems': problems})
+        _write_import(writer, cfg, stations, run, offset_ns, summary)
     except BaseException:  # Ctrl-C, SIGTERM, a full disk: no bag that would read as the whole recording
         shutil.rmtree(out, ignore_errors=True)
         raise
-    return {'bag': str(out), 'format': kind, 'map': mapping.source, 't0_s': start, 'problems': problems,
-            'config': str(config) if config else None,
+    return {'bag': str(out), 'format': kind, 'map': mapping.source, 't0_s': start, 'start_time': start_time,
+            'cut_short': recording.cut_short, 'skipped': recording.skipped, 'problems': problems,
+            'config': str(config) if config else None, 'run_topics': sorted(run),
             'stations': {name: {'samples': len(t), 'rate_hz': round(sample_rate(t), 6), 'duration_s': float(t[-1] - t[0])}
                          for name, (t, _) in stations.items()}}
 
 
-def _write_import(writer, cfg, stations: Mapping[str, tuple], summary: Mapping[str, Any]) -> None:
+def _from(channels: Mapping[str, Series], start: float) -> dict[str, Series]:
+    """The channels from recording time `start` on, their times from it."""
+    out = {}
+    for name, s in channels.items():
+        keep = s.t >= start - 1e-12
+        out[name] = Series(s.t[keep] - start, s.values[keep], s.unit, s.properties)
+    return out
+
+
+def _write_import(writer, cfg, stations: Mapping[str, tuple], run: Mapping[str, tuple], offset_ns: int,
+                  summary: Mapping[str, Any]) -> None:
     from ..telemetry.cdr import ImuEncoder
     from ..telemetry.diagnostics import string_message
     with writer:
         if cfg is not None:
             writer.add_topic(topics.CONFIG)
-            writer.write(topics.CONFIG, 0, string_message(to_parameter_yaml(cfg)))
+            writer.write(topics.CONFIG, offset_ns, string_message(to_parameter_yaml(cfg)))
         for name, (t, accel) in stations.items():
             topic = topics.imu_topic(name)
             writer.add_topic(topic, topics.IMU_TYPE, TELEMETRY)
-            stamps = np.rint(t * 1e9).astype(np.int64)
+            stamps = np.rint(t * 1e9).astype(np.int64) + offset_ns
             writer.write_many(topic, stamps, ImuEncoder(name).encode_measured(accel, stamps))
+        for topic, (stamps, rows) in run.items():
+            writer.add_topic(topic)
+            writer.write_many(topic, stamps, rows)
         writer.set_custom_data(IMPORT_KEY, json.dumps(summary))
 
 
@@ -201,7 +234,7 @@ def _resampled(name: str, t: np.ndarray, accel: np.ndarray, rate_hz: float) -> t
     if not np.all(np.isfinite(accel)):
         raise ConfigError(f'--resample: station {name} has NaN or inf samples: a band-limited resampling would '
                           'spread them')
-    step = formats.even_step(t)
+    step = even_step(t)
     if step is None:
         raise ConfigError(f'--resample: station {name}\'s samples are not evenly spaced (a gap): resampling would '
                           'invent the samples of the gap')
@@ -223,17 +256,21 @@ def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | No
     out : path
         The file to create (.csv, .h5, .tdms, .ch10; never an existing path).
     topic_names : sequence of str, optional
-        /sled/imu/<station>, /sled/odom and /sled/slippers to export (default: each the bag has).
+        /sled/imu/<station>, /sled/odom, /sled/accel and /sled/slippers to export (default: each
+        the bag has).
 
     Returns
     -------
     dict
-        ``file``, ``format``, ``channels`` ({name: unit}), ``samples``. Channels: `<station>.ax`,
-        `.ay`, `.az` [m/s^2] (specific force, body axes), and of a run `run.x`, `run.u`, ...,
-        `run.<joint>.effort` [N], each with its unit.
+        ``file``, ``format``, ``cut_short``, ``start_time`` (the absolute time of t = 0 written,
+        where the bag has one: an import's), ``channels`` ({name: unit}), ``samples``. Channels:
+        `<station>.ax`, `.ay`, `.az` [m/s^2] (specific force, body axes), and of a run its
+        odometry, acceleration and slipper states (sled_ros.exchange.run_channels), each with
+        its unit.
     """
-    from ..analysis.recorded import read_run, read_station
+    from ..analysis.recorded import read_station
     from ..bag import Bag
+    from .run_channels import channels_of_run
 
     out = check_output(out, what='recording', fresh=True)
     kind = formats.format_of(out, fmt)
@@ -248,22 +285,19 @@ def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | No
         station = topics.station_of(topic)
         t, accel = read_station(bag, station)
         groups[station] = {f'{station}.a{axis}': Series(t, accel[:, i], 'm/s^2') for i, axis in enumerate(AXES)}
-    if wanted & {topics.ODOM, topics.SLIPPERS} and topics.SLIPPERS in present:
-        run = read_run(bag)
-        tel = run.telemetry
-        keys = [(k, u) for k, u in RUN_CHANNELS if k in tel and topics.ODOM in wanted]
-        if topics.SLIPPERS in wanted:
-            keys += [(k, 'N') for k in sorted(tel) if k.endswith('.effort')]
-        groups['run'] = {f'run.{k}': Series(tel['t'], np.asarray(tel[k], dtype=float), unit) for k, unit in keys}
+    for topic, group in channels_of_run(recorded, wanted).items():  # a group, a time base, a topic each
+        groups[f'run_{topic.rsplit("/", 1)[-1]}'] = group
     groups = {g: c for g, c in groups.items() if c}
     if not groups:
-        raise ConfigError(f'{bag}: nothing to export (no /sled/imu/<station>, /sled/odom or /sled/slippers)')
+        raise ConfigError(f'{bag}: nothing to export (no /sled/imu/<station>, /sled/odom, /sled/accel or '
+                          '/sled/slippers)')
+    imported = json.loads(recorded.custom_data.get(IMPORT_KEY, '{}'))
     try:
         with writing(out):
-            formats.write(out, groups, kind)
+            formats.write(out, groups, kind, start_time=imported.get('start_time'))
     except BaseException:
         out.unlink(missing_ok=True)  # no half-written file
         raise
-    return {'file': str(out), 'format': kind, 'cut_short': recorded.cut_short(),
+    return {'file': str(out), 'format': kind, 'cut_short': recorded.cut_short(), 'start_time': imported.get('start_time'),
             'channels': {name: s.unit for channels in groups.values() for name, s in channels.items()},
             'samples': sum(len(s.t) for channels in groups.values() for s in channels.values())}

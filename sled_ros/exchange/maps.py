@@ -1,7 +1,11 @@
 """Import maps: which channel of a measured recording is which station's body axis, in what unit
 and sign, and whether gravity is in the signal (YAML; no ROS).
 
-    time: t                        # the time channel [s] (CSV, HDF5; TDMS and Chapter 10 carry their own)
+    time: t                        # the time channel (CSV, HDF5; TDMS and Chapter 10 carry their own)
+    time_format: iso8601           # seconds (default), iso8601, epoch_s, epoch_ms, epoch_us, epoch_ns
+    timezone: UTC                  # of ISO-8601 stamps without a zone of their own (UTC, +02:00, ...)
+    absolute_stamps: false         # true: the bag's stamps are the absolute time (default: from t0)
+    csv: {delimiter: ';', decimal: ',', preamble: 12}   # or preamble_until: '[Data]'; default: detected
     stations:
       nose:
         gravity: included          # DC-coupled: the signal holds gravity; `added`: AC-coupled
@@ -31,7 +35,9 @@ import numpy as np
 
 from ..model.parameters import STATION_NAME, load_yaml, read_text
 from ..model.units import FT, G, ConfigError
-from .formats import PcmLayout, PcmWord
+from .chapter10 import PcmLayout, PcmWord
+from .csv import DELIMITERS, CsvLayout
+from .series import TIME_FORMATS, zone_offset_ns
 
 AXES = ('x', 'y', 'z')  # body axes (REP-103): along, lateral, vertical
 # a unit's factor to m/s^2; mV and V also need the accelerometer's sensitivity [mV/g]
@@ -71,6 +77,8 @@ class ImportMap:
     time: str | None = None  # the time channel, where the format does not carry its own
     source: str = 'the default map'
     pcm: tuple[PcmLayout, ...] = ()  # where Chapter 10 PCM frames hold the measurements
+    layout: CsvLayout = CsvLayout()  # a CSV file's layout, and every format's time format
+    absolute_stamps: bool = False  # the bag's stamps: the recording's absolute time (else from t0)
 
     @property
     def channels(self) -> list[str]:
@@ -90,17 +98,59 @@ def load_map(path: str | Path) -> ImportMap:
 def parse_map(data: Any, where: str = 'the map') -> ImportMap:
     if not isinstance(data, Mapping) or not isinstance(data.get('stations'), Mapping) or not data['stations']:
         raise ConfigError(f'{where}: expected `stations:` with at least one station (docs/interface.md, sled import)')
-    unknown = set(data) - {'time', 'stations', 'pcm'}
+    keys = ('time', 'time_format', 'timezone', 'absolute_stamps', 'csv', 'stations', 'pcm')
+    unknown = set(data) - set(keys)
     if unknown:
-        raise ConfigError(f'{where}: unknown key {sorted(unknown)[0]!r} (time, stations, pcm)')
+        raise ConfigError(f'{where}: unknown key {sorted(unknown)[0]!r} ({", ".join(keys)})')
     time = data.get('time')
     if time is not None and not isinstance(time, str):
         raise ConfigError(f'{where}: time: the name of the time channel')
     layouts = data.get('pcm', [])
     if not isinstance(layouts, list):
         raise ConfigError(f'{where}: pcm: a list of PCM channels ({{channel_id, frame_words, measurements}})')
+    absolute = data.get('absolute_stamps', False)
+    if not isinstance(absolute, bool):
+        raise ConfigError(f'{where}: absolute_stamps: true or false')
     return ImportMap([_station(name, spec, where) for name, spec in data['stations'].items()], time, where,
-                     tuple(_pcm(spec, f'{where}: pcm[{i}]') for i, spec in enumerate(layouts)))
+                     tuple(_pcm(spec, f'{where}: pcm[{i}]') for i, spec in enumerate(layouts)),
+                     _layout(data, where), absolute)
+
+
+def _layout(data: Mapping, where: str) -> CsvLayout:
+    """The map's `csv:` section, `time_format` and `timezone`."""
+    fmt = data.get('time_format', 'seconds')
+    if fmt not in TIME_FORMATS:
+        raise ConfigError(f'{where}: time_format: {fmt!r}: one of {", ".join(TIME_FORMATS)}')
+    zone = data.get('timezone')
+    if zone is not None:
+        if not isinstance(zone, str):
+            raise ConfigError(f'{where}: timezone: UTC or an offset such as +02:00')
+        try:
+            zone_offset_ns(zone)
+        except ConfigError as exc:
+            raise ConfigError(f'{where}: {exc}') from None
+    spec = data.get('csv', {}) or {}
+    if not isinstance(spec, Mapping):
+        raise ConfigError(f'{where}: csv: {{delimiter, decimal, preamble or preamble_until}}')
+    unknown = set(spec) - {'delimiter', 'decimal', 'preamble', 'preamble_until'}
+    if unknown:
+        raise ConfigError(f'{where}: csv: unknown key {sorted(unknown)[0]!r} (delimiter, decimal, preamble, '
+                          'preamble_until)')
+    delimiter = spec.get('delimiter')
+    if delimiter == 'tab':
+        delimiter = '\t'
+    if delimiter is not None and delimiter not in DELIMITERS:
+        raise ConfigError(f'{where}: csv.delimiter: {delimiter!r}: one of ",", ";", tab')
+    decimal = spec.get('decimal')
+    if decimal is not None and (decimal not in ('.', ',') or decimal == delimiter):
+        raise ConfigError(f'{where}: csv.decimal: {decimal!r}: "." or "," (not the delimiter)')
+    preamble, until = spec.get('preamble'), spec.get('preamble_until')
+    if preamble is not None:
+        _whole(preamble, f'{where}: csv.preamble', 0, 10_000)
+    if until is not None and (not isinstance(until, str) or not until.strip() or preamble is not None):
+        raise ConfigError(f'{where}: csv.preamble_until: the text the line before the header starts with (not with '
+                          'preamble)')
+    return CsvLayout(delimiter, decimal, preamble, until, fmt, zone)
 
 
 def _whole(value: Any, at: str, low: int, high: int) -> int:
@@ -194,6 +244,8 @@ def default_map(channels: Sequence[str]) -> ImportMap:
     found = {}
     for name in channels:
         base = name.rsplit('/', 1)[-1]
+        if base.endswith(']') and '[' in base:  # a column of a 2-D or compound HDF5 dataset: data[nose.ax]
+            base = base[base.rindex('[') + 1:-1]
         station, _, axis = base.rpartition('.')
         if axis in ('ax', 'ay', 'az') and STATION_NAME.fullmatch(station):
             found.setdefault(station, {})[axis[1]] = name

@@ -321,6 +321,22 @@ class TelemetryEncoder:
                 TF: self.templates[TF].encode(pose, n)}
 
 
+def encode_fields(topic: str, fields: Mapping[str, np.ndarray], joints: Sequence[str] = ()) -> np.ndarray:
+    """/sled/odom, /sled/accel or /sled/slippers messages ((n, size) uint8) from the fields
+    TelemetryDecoder.decode gives back ('stamp' [ns]; the odometry's psi and theta for its
+    orientation; `joints` the slippers' names in order): the decoder's inverse."""
+    stamps = np.asarray(fields['stamp'], dtype=np.int64)
+    values = {**fields, 'sec': stamps // 1_000_000_000, 'nanosec': stamps % 1_000_000_000}
+    if topic == ODOM:
+        values['qx'], values['qy'], values['qz'], values['qw'] = orientation(fields['psi'], fields['theta'])
+        template = Template(TOPIC_TYPES[ODOM], _odometry)
+    elif topic == ACCEL:
+        template = Template(TOPIC_TYPES[ACCEL], _accel)
+    else:
+        template = Template(TOPIC_TYPES[SLIPPERS], _joint_state(list(joints)))
+    return template.encode(values, len(stamps))
+
+
 def clock_of_odometry(raw: bytes) -> bytes:
     """The /clock message of a /sled/odom sample: its stamp. A serialized Odometry begins with the
     CDR header and its header's stamp (sec, nanosec), which is the whole of a serialized Clock."""

@@ -1,0 +1,254 @@
+"""CSV recordings, as loggers write them: the delimiter and decimal mark (detected, or the map's),
+a preamble (key,value lines, a block up to a marker, `#` comments), a header of channel names
+with units (`name [unit]`, or a units row), time in seconds, ISO-8601 or epoch stamps; and the
+table `sled export` writes. No ROS; numpy and the csv module.
+
+    recording = read(path, names=None, time=None, layout=CsvLayout(delimiter=';', decimal=','))
+    write(path, {name: Series(...)})
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..model.units import ConfigError
+from .series import TIME_FORMATS, TIME_NAMES, Recording, Series, absolute_times, check_time
+
+DELIMITERS = (',', ';', '\t')
+MAX_COLUMNS = 4096  # a CSV header of more is not a recording's (and would take minutes to refuse)
+HEAD_LINES = 200  # where the header is looked for: the first lines that are not its data
+ISO = re.compile(r'^\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?$')
+
+
+@dataclass(frozen=True)
+class CsvLayout:
+    """How a CSV file is laid out, where it is not the default (`,` and `.`, the header the last
+    line of names before the data, time in seconds): the map's `csv:` section and its
+    `time_format` and `timezone`."""
+    delimiter: str | None = None  # None: detected
+    decimal: str | None = None  # '.' or ','; None: detected
+    preamble: int | None = None  # lines before the header (None: found)
+    preamble_until: str | None = None  # or: the header is the line after the first that starts with this
+    time_format: str = 'seconds'  # series.TIME_FORMATS
+    timezone: str | None = None  # of ISO-8601 stamps without a zone of their own
+
+
+def _unit_of_header(text: str) -> tuple[str, str | None]:
+    """'nose.ax [m/s^2]' -> ('nose.ax', 'm/s^2')."""
+    text = text.strip()
+    if text.endswith(']') and ' [' in text:
+        name, unit = text[:-1].rsplit(' [', 1)
+        return name.strip(), unit
+    return text, None
+
+
+def _is_value(cell: str, decimal: str) -> bool:
+    cell = cell.strip()
+    if ISO.match(cell):
+        return True
+    try:
+        float(cell.replace(decimal, '.') if decimal == ',' else cell)
+        return True
+    except ValueError:
+        return False
+
+
+def _split(line: str, delimiter: str) -> list[str]:
+    return next(csv.reader([line], delimiter=delimiter))
+
+
+def _detect(path: Path, lines: list[str], layout: CsvLayout) -> tuple[str, str]:
+    """(delimiter, decimal mark): the map's, else the delimiter that splits the last lines read
+    into the same number of cells (at least two), most of them, and a decimal comma where that
+    delimiter is not a comma and the cells hold numbers written with one."""
+    body = [line for line in lines if line.strip() and not line.lstrip().startswith('#')][-20:]
+    delimiter = layout.delimiter
+    if delimiter is None:
+        widths = {d: {len(_split(line, d)) for line in body} for d in DELIMITERS}
+        steady = [d for d in DELIMITERS if len(widths[d]) == 1 and next(iter(widths[d])) > 1]
+        if not steady:
+            raise ConfigError(f'{path}: cannot tell its delimiter (, ; or tab: give the map\'s csv: delimiter)')
+        delimiter = max(steady, key=lambda d: next(iter(widths[d])))
+    decimal = layout.decimal
+    if decimal is None:
+        commas = delimiter != ',' and any(re.fullmatch(r'[+-]?\d+,\d+([eE][+-]?\d+)?', cell.strip())
+                                          for line in body for cell in _split(line, delimiter))
+        decimal = ',' if commas else '.'
+    return delimiter, decimal
+
+
+def read(path: Path, names=None, time: str | None = None, layout: CsvLayout = CsvLayout()) -> Recording:
+    with path.open(encoding='utf-8-sig', errors='replace', newline='') as handle:  # (a BOM is not the header's)
+        lines = []
+        for line in handle:
+            lines.append(line)
+            if len(lines) >= HEAD_LINES:
+                break
+    if not lines:
+        raise ConfigError(f'{path}: empty')
+    delimiter, decimal = _detect(path, lines, layout)
+    header_at, units_at, data_at = _header(path, lines, delimiter, decimal, layout)
+    header = _split(lines[header_at], delimiter)
+    if len(header) > MAX_COLUMNS:
+        raise ConfigError(f'{path}: a header of {len(header)} columns: more than a recording has ({MAX_COLUMNS} at most)')
+    columns = [_unit_of_header(cell) for cell in header]
+    if units_at is not None:
+        units = _split(lines[units_at], delimiter)
+        columns = [(name, unit or (units[i].strip() if i < len(units) and units[i].strip() else None))
+                   for i, (name, unit) in enumerate(columns)]
+    seen: dict[str, int] = {}
+    for i, (name, _) in enumerate(columns):
+        if name in seen:
+            raise ConfigError(f'{path}: column {name!r} is given twice (columns {seen[name] + 1} and {i + 1})')
+        seen[name] = i
+    names_only = [name for name, _ in columns]
+    time_name = time or next((n for n in TIME_NAMES if n in names_only), None)
+    if time_name is None or time_name not in names_only:
+        raise ConfigError(f'{path}: no time column {time!r} (it has {", ".join(names_only[:12])})' if time else
+                          f'{path}: no time column (t or time; name it with the map\'s `time:`; it has '
+                          f'{", ".join(names_only[:12])})')
+    k = names_only.index(time_name)
+    table, present, times = _table(path, data_at, len(columns), names_only, delimiter, decimal,
+                                   k if layout.time_format == 'iso8601' else None)
+    if not present[:, k].all():
+        raise ConfigError(f'{path}: the time column {time_name!r} has an empty cell (row '
+                          f'{int(np.argmin(present[:, k])) + 1} of the data)')
+    start_ns = None
+    if layout.time_format == 'seconds':
+        t = table[:, k]
+        start_ns = _exported_start(lines)
+    else:
+        t, start_ns = absolute_times(path, f'time column {time_name!r}', times if times is not None else table[:, k],
+                                     layout.time_format, layout.timezone)
+    check_time(path, f'time column {time_name!r}', t)
+    out = {}
+    for c, (name, unit) in enumerate(columns):
+        if c != k and (names is None or name in names):
+            keep = present[:, c]  # an empty cell: no sample there (a gap), not a NaN
+            out[name] = Series(t[keep], table[keep, c], unit)
+    return Recording(out, start_ns)
+
+
+def _exported_start(lines: list[str]) -> int | None:
+    """The absolute time of t = 0 that `write` puts in its comment line, where there is one."""
+    for line in lines:
+        match = re.search(r'#.*t = 0 at (\S+Z)', line)
+        if match:
+            return int(np.datetime64(match.group(1).rstrip('Z'), 'ns').astype(np.int64))
+    return None
+
+
+def _header(path: Path, lines: list[str], delimiter: str, decimal: str, layout: CsvLayout):
+    """(the header's line, the units row's or None, the first data line) among `lines`: the
+    map's preamble, else the last line of names before the first line of values that has as
+    many cells (a `key,value` preamble and `#` comments before it are passed over)."""
+    def is_data(i):
+        cells = _split(lines[i], delimiter)
+        return len(cells) > 1 and all(_is_value(c, decimal) for c in cells if c.strip())
+
+    content = [i for i, line in enumerate(lines) if line.strip() and not line.lstrip().startswith('#')]
+    if layout.preamble_until is not None:
+        marker = next((i for i in content if lines[i].strip().startswith(layout.preamble_until)), None)
+        if marker is None:
+            raise ConfigError(f'{path}: no line starting with {layout.preamble_until!r} (the map\'s preamble_until) '
+                              f'in its first {len(lines)} lines')
+        content = [i for i in content if i > marker]
+    elif layout.preamble is not None:
+        content = [i for i in content if i >= layout.preamble]
+    if layout.preamble is not None or layout.preamble_until is not None:
+        if not content or is_data(content[0]):
+            raise ConfigError(f'{path}: no header row of channel names after the preamble')
+        header = content[0]
+    else:
+        first_data = next((i for i in content if is_data(i)), None)
+        if first_data is None:
+            first_data = len(lines)  # a header without data (refused later, as no samples)
+        width = len(_split(lines[first_data], delimiter)) if first_data < len(lines) else None
+        names = [i for i in content if i < first_data and not is_data(i)
+                 and (width is None or len(_split(lines[i], delimiter)) == width)]
+        if not names:
+            raise ConfigError(f'{path}: no header row of channel names')
+        header = names[-2] if len(names) > 1 and _units_row(lines[names[-1]], delimiter) else names[-1]
+    after = [i for i in content if i > header]
+    units = after[0] if after and not is_data(after[0]) and _units_row(lines[after[0]], delimiter) else None
+    data = next((i for i in after if i != units), len(lines))
+    return header, units, data
+
+
+def _units_row(line: str, delimiter: str) -> bool:
+    """A row of units under the header: short cells of unit characters, not names."""
+    cells = [c.strip() for c in _split(line, delimiter)]
+    return any(cells) and all(re.fullmatch(r'[A-Za-z%°µ/^*0-9.\-² ()]{0,12}', c) for c in cells) and \
+        any(re.search(r'[/^%°²]|^(s|g|V|mV|m|N|rad|Hz)$', c) for c in cells)
+
+
+def _table(path: Path, data_at: int, width: int, names: list[str], delimiter: str, decimal: str, iso_column):
+    """(values, present, the ISO time column's text or None) of the data lines: numpy's C reader
+    where every cell holds a number, else cell by cell (empty cells, quotes, ragged rows)."""
+    text = path.read_text(encoding='utf-8-sig', errors='replace')
+    body = text.splitlines()[data_at:]
+    body = [line for line in body if line.strip() and not line.lstrip().startswith('#')]
+    if iso_column is None:
+        block = '\n'.join(body)
+        if decimal == ',':
+            block = block.replace(',', '.')
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter('ignore')  # (a header without data: said by the caller, in its words)
+                table = np.loadtxt(io.StringIO(block), delimiter=delimiter, dtype=float, ndmin=2)
+            if table.shape[1:] == (width,) and len(table):
+                return table, np.ones(table.shape, dtype=bool), None
+        except ValueError:
+            pass
+    return _cell_table(path, body, width, names, delimiter, decimal, iso_column)
+
+
+def _cell_table(path: Path, body: list[str], width: int, names: list[str], delimiter: str, decimal: str, iso_column):
+    table = np.full((len(body), width), np.nan)
+    present = np.zeros((len(body), width), dtype=bool)
+    times = np.full(len(body), '', dtype=object) if iso_column is not None else None
+    for r, row in enumerate(csv.reader(body, delimiter=delimiter)):
+        for c, cell in enumerate(row[:width]):
+            cell = cell.strip()
+            if not cell:
+                continue
+            present[r, c] = True
+            if c == iso_column:
+                times[r] = cell
+                continue
+            try:
+                table[r, c] = float(cell.replace(',', '.') if decimal == ',' else cell)
+            except ValueError:
+                raise ConfigError(f'{path}: row {r + 1} of the data, column {names[c]!r}: {cell[:40]!r} is '
+                                  'not a number') from None
+    return table, present, None if times is None else times.astype(str)
+
+
+def write(path: Path, channels: Mapping[str, Series], start_time: str | None = None) -> None:
+    """One table: a `t [s]` column over every channel's times, each channel `name [unit]`, a cell
+    left empty where a channel has no sample; values as Python writes floats (repr: exact). The
+    recording's absolute start, where known, in the comment line."""
+    stamps = np.unique(np.concatenate([s.t for s in channels.values()])) if channels else np.zeros(0)
+    columns = []
+    for series in channels.values():
+        column = np.full(len(stamps), None, dtype=object)
+        column[np.searchsorted(stamps, series.t)] = [repr(float(v)) for v in series.values]
+        columns.append(column)
+    with path.open('w', newline='') as handle:
+        handle.write('# sled_ros export: specific force in body axes (REP-103, REP-145); an empty cell: no sample'
+                     + (f'; t = 0 at {start_time}' if start_time else '') + '\n')
+        out = csv.writer(handle)
+        out.writerow(['t [s]', *(f'{name} [{s.unit}]' if s.unit else name for name, s in channels.items())])
+        for i, t in enumerate(stamps.tolist()):
+            out.writerow([repr(t), *('' if col[i] is None else col[i] for col in columns)])
+
+
+__all__ = ['CsvLayout', 'read', 'write', 'TIME_FORMATS']

@@ -1,0 +1,136 @@
+"""NI TDMS recordings (npTDMS), as LabVIEW writes them: groups of channels with waveform properties
+(`wf_start_time`, `wf_start_offset`, `wf_increment`) or a `t` channel, in any number of segments,
+cut short or not; and the groups `sled export` writes. No ROS.
+
+A channel's name: `group/channel`.
+
+    recording = read(path, names=None, time=None)
+    write(path, {group: {name: Series(...)}}, start_time='2026-12-25T08:00:00.000000000Z')
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..model.units import ConfigError
+from .series import TIME_NAMES, Recording, Series, even_step, text
+
+
+class _Warnings:
+    """npTDMS's warnings, kept instead of printed (its console handler's records, while open)."""
+
+    def __init__(self):
+        from nptdms.log import log_manager
+        self.handler, self.messages = log_manager.console_handler, []
+
+    def filter(self, record) -> bool:
+        self.messages.append(record.getMessage())
+        return False
+
+    def __enter__(self):
+        self.handler.addFilter(self)
+        return self
+
+    def __exit__(self, *exc):
+        self.handler.removeFilter(self)
+
+
+def read(path: Path, names=None, time: str | None = None) -> Recording:
+    with _Warnings() as warned:
+        out, start_ns = _channels(path, names, time)
+    cut = next((m for m in warned.messages if 'less data than expected' in m or 'metadata is incomplete' in m), None)
+    if cut is None:
+        return Recording(out, start_ns)
+    # a file cut in its last segment: its channels are read to the end of the file, each as far
+    # as it goes; what every channel of a group has (to the earliest end) is kept, marked
+    ends: dict[str, float] = {}
+    for name, series in out.items():
+        group, end = name.rpartition('/')[0], float(series.t[-1]) if len(series.t) else -math.inf
+        ends[group] = min(ends.get(group, end), end)
+    for name, series in out.items():
+        keep = series.t <= ends[name.rpartition('/')[0]]
+        out[name] = Series(series.t[keep], series.values[keep], series.unit, {**series.properties, 'cut_short': True})
+    where = 'in its last segment\'s metadata' if 'metadata' in cut else 'in its last segment\'s data'
+    last = max((float(s.t[-1]) for s in out.values() if len(s.t)), default=None)
+    said = f'cut short {where}' + (f': its samples end at {last:.6f} s' if last is not None else ': no whole channel')
+    return Recording(out, start_ns, cut_short=said)
+
+
+def available(path: Path) -> list[str]:
+    """The channel names of a file, as read() names them."""
+    from nptdms import TdmsFile
+    with _Warnings(), TdmsFile.open(path) as f:
+        return sorted(f'{g.name}/{c.name}' for g in f.groups() for c in g.channels())
+
+
+def _channels(path: Path, names, time) -> tuple[dict[str, Series], int | None]:
+    from nptdms import TdmsFile
+    out, start_ns = {}, None
+    with TdmsFile.open(path) as f:
+        for group in f.groups():
+            channels = {c.name: c for c in group.channels()}
+            for channel in channels.values():
+                name = f'{group.name}/{channel.name}'
+                if (names is not None and name not in names) or (names is None and channel.name in TIME_NAMES):
+                    continue
+                values = np.asarray(channel[:], dtype=float)
+                props = channel.properties
+                if time:
+                    t_group, _, t_name = time.rpartition('/')
+                    try:
+                        source = f[t_group or group.name][t_name]
+                    except KeyError:
+                        raise ConfigError(f'{path}: no time channel {time!r} for {name}') from None
+                    t = np.asarray(source[:], dtype=float)
+                elif 'wf_increment' in props:
+                    t = float(props.get('wf_start_offset', 0.0)) + np.arange(len(values)) * float(props['wf_increment'])
+                    if start_ns is None and 'wf_start_time' in props:
+                        start_ns = _ns(props['wf_start_time'])
+                else:
+                    found = next((channels[n] for n in TIME_NAMES if n in channels), None)
+                    if found is None:
+                        raise ConfigError(f'{path}: {name}: no time base (wf_increment, a `t` channel of its group, '
+                                          'or the map\'s `time:`)')
+                    t = np.asarray(found[:], dtype=float)
+                if len(t) != len(values):
+                    raise ConfigError(f'{path}: {name}: {len(values)} samples, its time {len(t)}')
+                out[name] = Series(t, values, text(props.get('unit_string')))
+    return out, start_ns
+
+
+def _ns(value) -> int | None:
+    """A TDMS timestamp (numpy datetime64, UTC) as ns since 1970; None for LabVIEW's zero time."""
+    try:
+        ns = int(np.datetime64(value, 'ns').astype(np.int64))
+    except (ValueError, TypeError):
+        return None
+    return ns if ns > -2082844800 * 10**9 else None  # (1904-01-01, LabVIEW's epoch: no time set)
+
+
+def write(path: Path, groups: Mapping[str, Mapping[str, Series]], start_time: str | None = None) -> None:
+    """A group per time base; each channel with `unit_string` and, when its samples are evenly
+    spaced, the waveform properties (`wf_start_offset`, `wf_increment`, and `wf_start_time`
+    where the recording's absolute start is known: never a made-up one), else a `t` channel [s]
+    beside it."""
+    from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
+    objects = [RootObject(properties={'description': 'sled_ros export: specific force in body axes (REP-103, '
+                                                     'REP-145)'})]
+    for group_name, channels in groups.items():
+        objects.append(GroupObject(group_name))
+        t = next(iter(channels.values())).t
+        step = even_step(t)
+        if step is None:
+            objects.append(ChannelObject(group_name, 't', t, properties={'unit_string': 's'}))
+        for name, series in channels.items():
+            props = {'unit_string': series.unit or ''}
+            if step is not None:
+                props.update(wf_start_offset=float(t[0]), wf_increment=step)
+                if start_time:
+                    props['wf_start_time'] = np.datetime64(start_time.rstrip('Z'), 'ns')
+            objects.append(ChannelObject(group_name, name, series.values, properties=props))
+    with TdmsWriter(path) as writer:
+        writer.write_segment(objects)
