@@ -101,7 +101,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
             raise ConfigError(f'{source}: {exc}') from None
     channels = recording.channels
     cfg = resolve(load_config(config)) if config else None
-    stations = {s.name: _station_series(s, channels, source) for s in mapping.stations}
+    stations = {s.name: _station_series(s, channels, source, common=bool(recording.skipped)) for s in mapping.stations}
     for station in mapping.stations:
         if not len(stations[station.name][0]):
             raise ConfigError(f'{source}: station {station.name}: its channels hold no samples '
@@ -182,10 +182,19 @@ def _write_import(writer, cfg, stations: Mapping[str, tuple], run: Mapping[str, 
         writer.set_custom_data(IMPORT_KEY, json.dumps(summary))
 
 
-def _station_series(station, channels: Mapping[str, Series], source) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _station_series(station, channels: Mapping[str, Series], source,
+                    common: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t [s], specific force (n, 3) [m/s^2] in body axes, which samples are saturated) of a
-    station, from its map."""
+    station, from its map; with `common`, at the times all three axes have (the packets left
+    out of a Chapter 10 file take some samples of one channel: a gap of the station)."""
     series = {axis: channels[station.axes[axis].channel] for axis in AXES}
+    if common:
+        stamps = {axis: np.rint(s.t * 1e9).astype(np.int64) for axis, s in series.items()}
+        shared = stamps['x']
+        for axis in AXES[1:]:
+            shared = np.intersect1d(shared, stamps[axis])
+        series = {axis: Series(s.t[np.isin(stamps[axis], shared)], s.values[np.isin(stamps[axis], shared)], s.unit)
+                  for axis, s in series.items()}
     t = series['x'].t
     for axis in AXES[1:]:
         other = series[axis].t

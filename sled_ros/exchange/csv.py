@@ -72,11 +72,15 @@ def _detect(path: Path, lines: list[str], layout: CsvLayout) -> tuple[str, str]:
     body = [line for line in lines if line.strip() and not line.lstrip().startswith('#')][-20:]
     delimiter = layout.delimiter
     if delimiter is None:
-        widths = {d: {len(_split(line, d)) for line in body} for d in DELIMITERS}
-        steady = [d for d in DELIMITERS if len(widths[d]) == 1 and next(iter(widths[d])) > 1]
+        def fits(d):  # every data line splits into as many cells, each a value (a decimal comma where d is not ,)
+            rows = [_split(line, d) for line in body]
+            marks = ('.',) if d == ',' else ('.', ',')
+            return len({len(r) for r in rows}) == 1 and len(rows[0]) > 1 and all(
+                any(_is_value(c, m) for m in marks) for r in rows for c in r if c.strip())
+        steady = [d for d in DELIMITERS if fits(d)]
         if not steady:
             raise ConfigError(f'{path}: cannot tell its delimiter (, ; or tab: give the map\'s csv: delimiter)')
-        delimiter = max(steady, key=lambda d: next(iter(widths[d])))
+        delimiter = max(steady, key=lambda d: len(_split(body[0], d)))
     decimal = layout.decimal
     if decimal is None:
         commas = delimiter != ',' and any(re.fullmatch(r'[+-]?\d+,\d+([eE][+-]?\d+)?', cell.strip())

@@ -108,7 +108,9 @@ def absolute_times(path, name: str, cells: np.ndarray, fmt: str, zone: str | Non
         values = np.asarray(cells, dtype=float)
         if not np.all(np.isfinite(values)):
             raise ConfigError(f'{path}: {name}: a time that is not a number (at sample {int(np.argmin(np.isfinite(values))) + 1})')
-        ns = np.rint(values * _EPOCH_NS[fmt]).astype(np.int64) if fmt != 'epoch_ns' else values.astype(np.int64)
+        scale = _EPOCH_NS[fmt]
+        whole = np.floor(values)  # (whole units exactly, then the fraction: 1.8e18 ns is past a float's 2^53)
+        ns = whole.astype(np.int64) * scale + np.rint((values - whole) * scale).astype(np.int64)
     else:
         ns = _iso_ns(path, name, np.asarray(cells, dtype=str), zone_offset_ns(zone))
     start = int(ns[0]) if len(ns) else 0

@@ -63,14 +63,14 @@ def read(path: Path, names=None, time: str | None = None) -> Recording:
 def available(path: Path) -> list[str]:
     """The channel names of a file, as read() names them."""
     from nptdms import TdmsFile
-    with _Warnings(), TdmsFile.open(path) as f:
+    with _Warnings(), TdmsFile.open(path, raw_timestamps=True) as f:
         return sorted(f'{g.name}/{c.name}' for g in f.groups() for c in g.channels())
 
 
 def _channels(path: Path, names, time) -> tuple[dict[str, Series], int | None]:
     from nptdms import TdmsFile
     out, start_ns = {}, None
-    with TdmsFile.open(path) as f:
+    with TdmsFile.open(path, raw_timestamps=True) as f:  # (its 2^-64 s fractions: to the ns, not the us)
         for group in f.groups():
             channels = {c.name: c for c in group.channels()}
             for channel in channels.values():
@@ -102,13 +102,23 @@ def _channels(path: Path, names, time) -> tuple[dict[str, Series], int | None]:
     return out, start_ns
 
 
-def _ns(value) -> int | None:
-    """A TDMS timestamp (numpy datetime64, UTC) as ns since 1970; None for LabVIEW's zero time."""
-    try:
-        ns = int(np.datetime64(value, 'ns').astype(np.int64))
-    except (ValueError, TypeError):
+LABVIEW_EPOCH_S = 2082844800  # 1904-01-01 to 1970-01-01 (TDMS timestamps count from 1904, UTC)
+
+
+def _ns(stamp) -> int | None:
+    """A TDMS timestamp (seconds since 1904 and 2^-64 fractions) as ns since 1970 (UTC); None for
+    LabVIEW's zero time (no time set)."""
+    seconds, fractions = getattr(stamp, 'seconds', None), getattr(stamp, 'second_fractions', 0)
+    if not seconds:
         return None
-    return ns if ns > -2082844800 * 10**9 else None  # (1904-01-01, LabVIEW's epoch: no time set)
+    return (seconds - LABVIEW_EPOCH_S) * 10**9 + (fractions * 10**9 + 2**63) // 2**64
+
+
+def _stamp(iso: str):
+    """ISO-8601 UTC as a TDMS timestamp, to the ns (npTDMS writes a datetime64 to the us)."""
+    from nptdms.timestamp import TdmsTimestamp
+    seconds, rest = divmod(int(np.datetime64(iso.rstrip('Z'), 'ns').astype(np.int64)), 10**9)
+    return TdmsTimestamp(seconds + LABVIEW_EPOCH_S, (rest * 2**64 + 5 * 10**8) // 10**9)
 
 
 def write(path: Path, groups: Mapping[str, Mapping[str, Series]], start_time: str | None = None) -> None:
@@ -130,7 +140,7 @@ def write(path: Path, groups: Mapping[str, Mapping[str, Series]], start_time: st
             if step is not None:
                 props.update(wf_start_offset=float(t[0]), wf_increment=step)
                 if start_time:
-                    props['wf_start_time'] = np.datetime64(start_time.rstrip('Z'), 'ns')
+                    props['wf_start_time'] = _stamp(start_time)
             objects.append(ChannelObject(group_name, name, series.values, properties=props))
     with TdmsWriter(path) as writer:
         writer.write_segment(objects)
