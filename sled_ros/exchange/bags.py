@@ -254,6 +254,20 @@ def _resampled(name: str, t: np.ndarray, accel: np.ndarray, rate_hz: float) -> t
     return t[0] + np.arange(len(out)) / rate_hz, out
 
 
+EXPORT_BYTES = {'csv': 26, 'hdf5': 8, 'tdms': 8, 'ch10': 4}  # a value's bytes in each format (CSV: repr and a comma)
+
+
+def _check_room(out: Path, kind: str, groups: Mapping[str, Mapping[str, Series]]) -> None:
+    """OSError (ENOSPC, naming the file) where the export would not fit on its disk: found before
+    the write, not amid it (a failed HDF5 write leaves its library's state unsound in the process)."""
+    import errno
+    import os
+    values = sum(len(s.values) + len(s.t) for channels in groups.values() for s in channels.values())
+    needed = values * EXPORT_BYTES[kind] + 2**16
+    if needed > shutil.disk_usage(out.parent).free:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out))
+
+
 def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | None = None,
                fmt: str | None = None) -> dict[str, Any]:
     """A bag's stations (and, for a run of this emulator, its odometry and slipper forces) as a
@@ -301,6 +315,7 @@ def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | No
         raise ConfigError(f'{bag}: nothing to export (no /sled/imu/<station>, /sled/odom, /sled/accel or '
                           '/sled/slippers)')
     imported = json.loads(recorded.custom_data.get(IMPORT_KEY, '{}'))
+    _check_room(out, kind, groups)
     try:
         with writing(out):
             formats.write(out, groups, kind, start_time=imported.get('start_time'))

@@ -72,15 +72,18 @@ def _detect(path: Path, lines: list[str], layout: CsvLayout) -> tuple[str, str]:
     body = [line for line in lines if line.strip() and not line.lstrip().startswith('#')][-20:]
     delimiter = layout.delimiter
     if delimiter is None:
-        def fits(d):  # every data line splits into as many cells, each a value (a decimal comma where d is not ,)
-            rows = [_split(line, d) for line in body]
+        def rows_of_values(d):  # the lines d splits into cells that are all values (a decimal comma where d is not ,)
             marks = ('.',) if d == ',' else ('.', ',')
-            return len({len(r) for r in rows}) == 1 and len(rows[0]) > 1 and all(
-                any(_is_value(c, m) for m in marks) for r in rows for c in r if c.strip())
-        steady = [d for d in DELIMITERS if fits(d)]
-        if not steady:
+            rows = [_split(line, d) for line in body]
+            return [r for r in rows if len(r) > 1 and all(any(_is_value(c, m) for m in marks) for c in r if c.strip())]
+        data = {d: rows_of_values(d) for d in DELIMITERS}
+        steady = [d for d in DELIMITERS if data[d] and len({len(r) for r in data[d]}) == 1]
+        if steady:
+            delimiter = max(steady, key=lambda d: (len(data[d]), len(data[d][0])))
+        elif not any(data.values()) and body:  # a header without data: the delimiter that splits it most
+            delimiter = max(DELIMITERS, key=lambda d: len(_split(body[0], d)))
+        else:
             raise ConfigError(f'{path}: cannot tell its delimiter (, ; or tab: give the map\'s csv: delimiter)')
-        delimiter = max(steady, key=lambda d: len(_split(body[0], d)))
     decimal = layout.decimal
     if decimal is None:
         commas = delimiter != ',' and any(re.fullmatch(r'[+-]?\d+,\d+([eE][+-]?\d+)?', cell.strip())
