@@ -98,6 +98,31 @@ def test_a_time_column_that_goes_back_is_named_in_plain_numbers(tmp_path):
     assert 'np.float64' not in str(refused.value)
 
 
+def test_a_csv_cut_inside_its_last_line_imports_the_whole_lines_and_says_it_is_cut(tmp_path):
+    source = tmp_path / 'logger.csv'
+    text = '\n'.join(csv_lines(T)) + '\n'
+    source.write_text(text[:len(text) - 9])  # inside the last row
+    result = sled_here('import', source, '--out', 'bag', '--map', write_map(tmp_path), cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert 'cut short: its last line ends without a line break' in result.stderr
+    t, accel = imported_accel(tmp_path / 'bag')
+    assert len(t) == len(T) - 1
+    assert np.allclose(accel, EXPECTED[:-1], rtol=1e-15, atol=0)
+
+
+def test_an_hdf5_file_cut_short_is_refused_as_cut(tmp_path):
+    import h5py
+    source = tmp_path / 'logger.h5'
+    with h5py.File(source, 'w') as f:
+        f['acq/t'] = T
+        for name, values in SOURCE.items():
+            f[f'acq/{name}'] = values
+    source.write_bytes(source.read_bytes()[:source.stat().st_size * 2 // 3])
+    result = sled_here('import', source, '--out', 'bag', '--map', write_map(tmp_path), cwd=tmp_path)
+    assert result.returncode == 2
+    assert 'cut short at byte' in result.stderr
+
+
 # ---- HDF5 as loggers write it -------------------------------------------------------------------
 def test_a_column_of_a_2d_dataset_is_named_by_its_column_name_attribute(tmp_path):
     import h5py

@@ -112,14 +112,16 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         keep = t >= start - 1e-12
         if not keep.all():
             problems.append(f'station {name}: {int((~keep).sum())} samples before t0 {start:g} s left out')
-        t, accel, clipped = t[keep] - start, accel[keep], clipped[keep]
+            t, accel, clipped = t[keep], accel[keep], clipped[keep]
+        t = t - start if start else t
         if not len(t):
             raise ConfigError(f'{source}: station {name}: no sample at or after t0 {start:g} s')
         if t[-1] > MAX_TIME_S:
             raise ConfigError(f'{source}: station {name}: {t[-1]:.3g} s from t0: more than a ROS stamp holds '
                               f'({MAX_TIME_S:.4g} s)')
         problems += _problems(name, t, accel, clipped)
-        accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
+        if clipped.any():
+            accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
         if resample_hz:
             t, accel = _resampled(name, t, accel, resample_hz)
         stations[name] = (t, accel)
@@ -136,7 +138,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     if mapping.absolute_stamps and start_ns is None:
         raise ConfigError(f'{source}: the map asks for absolute stamps, and the file gives no absolute time')
     start_time = None if start_ns is None else iso_utc(start_ns)
-    run = {} if map_path else messages_of_run(_from(channels, start), source, offset_ns)
+    run = {} if map_path else messages_of_run(_run_from(channels, start), source, offset_ns)
     summary = {'source': str(source), 'format': kind, 'map': mapping.source, 't0_s': start, 'start_time': start_time,
                'absolute_stamps': bool(offset_ns), 'cut_short': recording.cut_short, 'skipped': recording.skipped,
                'problems': problems}
@@ -154,10 +156,12 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
                          for name, (t, _) in stations.items()}}
 
 
-def _from(channels: Mapping[str, Series], start: float) -> dict[str, Series]:
-    """The channels from recording time `start` on, their times from it."""
+def _run_from(channels: Mapping[str, Series], start: float) -> dict[str, Series]:
+    """The run's `run.*` channels from recording time `start` on, their times from it."""
     out = {}
     for name, s in channels.items():
+        if not name.rsplit('/', 1)[-1].startswith('run.'):
+            continue
         keep = s.t >= start - 1e-12
         out[name] = Series(s.t[keep] - start, s.values[keep], s.unit, s.properties)
     return out
@@ -198,7 +202,7 @@ def _station_series(station, channels: Mapping[str, Series], source,
     t = series['x'].t
     for axis in AXES[1:]:
         other = series[axis].t
-        if len(other) != len(t) or not np.allclose(other, t, rtol=0, atol=1e-9):
+        if len(other) != len(t) or not (np.array_equal(other, t) or np.allclose(other, t, rtol=0, atol=1e-9)):
             raise ConfigError(f'{source}: station {station.name}: its x and {axis} channels '
                               f'({station.axes["x"].channel}, {station.axes[axis].channel}) are not sampled '
                               'together')

@@ -123,8 +123,8 @@ def read(path: Path, names=None, time: str | None = None, layout: CsvLayout = Cs
                           f'{path}: no time column (t or time; name it with the map\'s `time:`; it has '
                           f'{", ".join(names_only[:12])})')
     k = names_only.index(time_name)
-    table, present, times = _table(path, data_at, len(columns), names_only, delimiter, decimal,
-                                   k if layout.time_format == 'iso8601' else None)
+    table, present, times, cut = _table(path, data_at, len(columns), names_only, delimiter, decimal,
+                                        k if layout.time_format == 'iso8601' else None)
     if not present[:, k].all():
         raise ConfigError(f'{path}: the time column {time_name!r} has an empty cell (row '
                           f'{int(np.argmin(present[:, k])) + 1} of the data)')
@@ -141,7 +141,9 @@ def read(path: Path, names=None, time: str | None = None, layout: CsvLayout = Cs
         if c != k and (names is None or name in names):
             keep = present[:, c]  # an empty cell: no sample there (a gap), not a NaN
             out[name] = Series(t[keep], table[keep, c], unit)
-    return Recording(out, start_ns)
+    if cut and len(t):
+        cut = f'cut short: its last line ends without a line break (left out); its samples end at {t[-1]:.6f} s'
+    return Recording(out, start_ns, cut_short=cut or None)
 
 
 def _exported_start(lines: list[str]) -> int | None:
@@ -198,24 +200,39 @@ def _units_row(line: str, delimiter: str) -> bool:
 
 
 def _table(path: Path, data_at: int, width: int, names: list[str], delimiter: str, decimal: str, iso_column):
-    """(values, present, the ISO time column's text or None) of the data lines: numpy's C reader
-    where every cell holds a number, else cell by cell (empty cells, quotes, ragged rows)."""
+    """(values, present, the ISO time column's text or None, whether the file is cut) of the data
+    lines: numpy's C reader where every cell holds a number, else cell by cell (empty cells,
+    quotes, ragged rows). A last line without its line break is a file cut short in it (a
+    logger ends every line): that line is left out."""
+    with path.open('rb') as handle:
+        handle.seek(-1, 2)
+        cut = handle.read(1) not in (b'\n', b'\r')
+    if iso_column is None and decimal == '.' and not cut:  # numpy's C reader over the file itself
+        table = _loaded(path, delimiter, skip=data_at)
+        if table is not None and table.shape[1:] == (width,) and len(table):
+            return table, np.ones(table.shape, dtype=bool), None, cut
     text = path.read_text(encoding='utf-8-sig', errors='replace')
     body = text.splitlines()[data_at:]
+    if cut and body:
+        body = body[:-1]
     body = [line for line in body if line.strip() and not line.lstrip().startswith('#')]
     if iso_column is None:
         block = '\n'.join(body)
-        if decimal == ',':
-            block = block.replace(',', '.')
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter('ignore')  # (a header without data: said by the caller, in its words)
-                table = np.loadtxt(io.StringIO(block), delimiter=delimiter, dtype=float, ndmin=2)
-            if table.shape[1:] == (width,) and len(table):
-                return table, np.ones(table.shape, dtype=bool), None
-        except ValueError:
-            pass
-    return _cell_table(path, body, width, names, delimiter, decimal, iso_column)
+        table = _loaded(io.StringIO(block.replace(',', '.') if decimal == ',' else block), delimiter)
+        if table is not None and table.shape[1:] == (width,) and len(table):
+            return table, np.ones(table.shape, dtype=bool), None, cut
+    return (*_cell_table(path, body, width, names, delimiter, decimal, iso_column), cut)
+
+
+def _loaded(source, delimiter: str, skip: int = 0):
+    """numpy.loadtxt's table of `source`, or None where a cell is not a number (or is empty)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')  # (a header without data: said by the caller, in its words)
+            return np.loadtxt(source, delimiter=delimiter, comments='#', skiprows=skip, dtype=float, ndmin=2,
+                              encoding='utf-8-sig')
+    except ValueError:
+        return None
 
 
 def _cell_table(path: Path, body: list[str], width: int, names: list[str], delimiter: str, decimal: str, iso_column):

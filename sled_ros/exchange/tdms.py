@@ -53,7 +53,7 @@ def read(path: Path, names=None, time: str | None = None) -> Recording:
         ends[group] = min(ends.get(group, end), end)
     for name, series in out.items():
         keep = series.t <= ends[name.rpartition('/')[0]]
-        out[name] = Series(series.t[keep], series.values[keep], series.unit, {**series.properties, 'cut_short': True})
+        out[name] = Series(series.t[keep], series.values[keep], series.unit, series.properties)
     where = 'in its last segment\'s metadata' if 'metadata' in cut else 'in its last segment\'s data'
     last = max((float(s.t[-1]) for s in out.values() if len(s.t)), default=None)
     said = f'cut short {where}' + (f': its samples end at {last:.6f} s' if last is not None else ': no whole channel')
