@@ -445,7 +445,7 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
     dict
         ``csv`` (path), ``cases``, ``first`` (cases found in the CSV), ``rows`` (read back),
         ``failed`` (rows whose status is not 'finished'), ``seconds``, ``plots`` (paths).
-        `KeyboardInterrupt` and `sled_ros.sweep.SweepError` leave the CSV resumable.
+        `KeyboardInterrupt` and `sled_ros.engine.EngineError` leave the CSV resumable.
     """
     from . import __version__
     from .sweep import SweepFile, grid, iter_axes, run_grid
@@ -637,7 +637,7 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
         ``dir``, ``csv``, ``summary`` (paths), ``runs``, ``first`` (runs found already done),
         ``finished``, ``failed``, ``seed``, ``model``, ``rate_hz``, ``perturbation`` (what was
         drawn), ``seconds``, ``channels`` (sled_ros.ensemble.summarize), ``p95_within``,
-        ``plot``. KeyboardInterrupt and SweepError leave the folder resumable.
+        ``plot``. KeyboardInterrupt and sled_ros.engine.EngineError leave the folder resumable.
     """
     import json
     import shutil

@@ -156,7 +156,7 @@ def cmd_srs(args) -> int:
 # ---- sled sweep ------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
     from .progress import Progress
-    from .sweep import SweepError
+    from .engine import EngineError
     line = Progress()
     state = {'first': 0, 'total': 0, 'out': args.out, 'start': time.monotonic()}
     where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
@@ -181,7 +181,7 @@ def cmd_sweep(args) -> int:
             result = api.sweep(args.config, args.set, args.out, fix=fix, seeds=args.seeds, model=args.model,
                                rate_hz=args.rate_hz, workers=args.workers, scheduler=args.scheduler,
                                resume=args.resume, on_start=on_start, progress=show)
-    except (KeyboardInterrupt, SweepError) as exc:
+    except (KeyboardInterrupt, EngineError) as exc:
         line.end()
         written = state.get('done', state['first'])
         why = _interrupted(exc) if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
@@ -201,7 +201,7 @@ def cmd_sweep(args) -> int:
 # ---- sled ensemble -----------------------------------------------------------------------
 def cmd_ensemble(args) -> int:
     from .progress import Progress
-    from .sweep import SweepError
+    from .engine import EngineError
     line = Progress()
     state = {'first': 0, 'total': 0, 'dir': args.out, 'start': time.monotonic()}
     where = f'on the Dask cluster at {args.scheduler}' if args.scheduler else 'on this machine'
@@ -222,7 +222,7 @@ def cmd_ensemble(args) -> int:
                                   workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                                   until_p95=until, plot=args.plot, on_start=on_start,
                                   progress=_bar(line, state, 'runs'))
-    except (KeyboardInterrupt, SweepError) as exc:
+    except (KeyboardInterrupt, EngineError) as exc:
         line.end()
         written = state.get('done', state['first'])
         why = _interrupted(exc) if isinstance(exc, KeyboardInterrupt) else f'error: {exc}'
@@ -356,7 +356,7 @@ def cmd_export(args) -> int:
 def cmd_identify(args) -> int:
     from .identify import ROUNDS
     from .progress import Progress
-    from .sweep import SweepError
+    from .engine import EngineError
     line = Progress()
     began = time.monotonic()
 
@@ -376,7 +376,7 @@ def cmd_identify(args) -> int:
             result = api.identify(args.bag, args.config, fit=names, stations=stations, workers=args.workers,
                                   scheduler=args.scheduler, plot=args.plot, progress=show,
                                   rail_from_seed=args.rail_from_seed)
-    except SweepError as exc:
+    except EngineError as exc:
         line.end()
         print(f'error: {exc}', file=sys.stderr)
         return 1

@@ -9,9 +9,9 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
+ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
-NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'sweep', 'ensemble', 'identify', 'api'}
+NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'sweep', 'ensemble', 'identify', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
 
 
@@ -75,6 +75,12 @@ def test_the_command_line_parser_loads_no_numerics():
             'print(sorted(m for m in ("numpy", "scipy", "rclpy", "matplotlib", "numba") if m in sys.modules))')
     loaded = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True, timeout=60, check=True)
     assert loaded.stdout.strip() == '[]'
+
+
+def test_the_engine_is_the_only_room_that_runs_processes_or_a_cluster():
+    for path in MODULES:
+        found = {name for name in imports(path) if name.split('.')[0] in ('concurrent', 'distributed', 'multiprocessing')}
+        assert not found or room_of(path) == 'engine', f'{path.relative_to(PACKAGE)} imports {sorted(found)}'
 
 
 def test_the_identification_has_a_room_for_each_of_its_jobs():

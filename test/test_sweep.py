@@ -141,7 +141,7 @@ def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason
     worker_pids(address)
     fake = tmp_path / 'elsewhere' / 'sled_ros'
     fake.mkdir(parents=True)
-    (fake / '__init__.py').write_text('')  # a worker that imports some other sled_ros, without .sweep
+    (fake / '__init__.py').write_text('')  # a worker that imports some other sled_ros, without .engine
     stranger = subprocess.Popen([BIN / 'dask', 'worker', address, '--nthreads', '1', '--no-dashboard'],
                                 env=dict(os.environ, PYTHONPATH=str(fake.parent)),
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -159,7 +159,7 @@ def test_a_worker_without_sled_ros_or_no_cluster_at_all_is_refused_with_a_reason
     other = tmp_path / 'other' / 'sled_ros'  # a sled_ros of another version
     other.mkdir(parents=True)
     (other / '__init__.py').write_text("__version__ = '0.0.1'\n")
-    (other / 'sweep.py').write_text('def _worker_check(paths):\n    return "0.0.1", {}\n')
+    (other / 'engine.py').write_text('def _worker_check(paths):\n    return "0.0.1", {}\n')
     assert 'has sled_ros 0.0.1, this is' in refused_by_a_worker(address, config, tmp_path / 'c.csv',
                                                                   dict(PYTHONPATH=str(other.parent)))
     here, there = tmp_path / 'here', tmp_path / 'there'  # the same rail.file path, another file on the worker

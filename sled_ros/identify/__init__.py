@@ -35,7 +35,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..model.parameters import resolve
+from ..model.parameters import files_of, resolve
 from .intervals import CHI2_95, covariances, even_split, profile_bound, residual_variance
 from .plot_data import plot_data
 from .rails import rail_blur, rail_unknown
@@ -91,11 +91,11 @@ def identify(records: Mapping[str, tuple[np.ndarray, np.ndarray]], cfg: Mapping[
     cfg = resolve(cfg)
     problem = problem_of(records, cfg, fit, rail_from_seed)
     starts = [np.log(point) for point in start_points(len(problem['fit']))]
-    from ..sweep import TaskRounds
+    from ..engine import Rounds
 
     def round_of(number: int):
         return (lambda d, t: progress(d, t, number, len(ROUNDS))) if progress else None
-    with TaskRounds(workers, scheduler, cfg) as rounds:
+    with Rounds(workers, scheduler, files_of(cfg)) as rounds:
         fits = rounds.run(fit_from, [(problem, s) for s in starts], round_of(1))
         # a window's state can stay in a local optimum of its own through a start's joint fit: the
         # starts that end near the best go on, their windows' states fitted again between passes

@@ -359,10 +359,18 @@ def _fault_problems(cfg: Mapping[str, Any]) -> list[str]:
     return problems
 
 
+FILE_PARAMETERS = ('profile.file', 'rail.file')  # the parameters that name a file a run reads
+
+
+def files_of(cfg: Mapping[str, Any]) -> dict[str, str]:
+    """{parameter: path} of the files a configuration's runs read (every worker needs them)."""
+    return {key: cfg[key] for key in FILE_PARAMETERS if cfg.get(key)}
+
+
 def _file_problems(cfg: Mapping[str, Any]) -> list[str]:
     """A profile or rail file that is named must exist and read."""
     problems = []
-    for key in ('profile.file', 'rail.file'):
+    for key in FILE_PARAMETERS:
         path = cfg.get(key)
         if path:
             try:
