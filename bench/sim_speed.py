@@ -72,7 +72,7 @@ def main():
 
     from sled_ros.model import load_config
     from sled_ros.model.units import LB_PER_FT
-    from sled_ros.sweep import Axis, grid, run_grid
+    from sled_ros.grids import Axis, grid, run_grid
     cfg = load_config(REFERENCE)
     duration = 27.43
 

@@ -28,7 +28,7 @@ RIGID_BODY_HZ = 15.9  # the paper's extrapolation of Fig. 16 to zero play
 def sweep(config, seeds, **fixed):
     """{play: [(front peak, rear peak, front dominant Hz), ...] over the rails}."""
     from sled_ros.model import load_config
-    from sled_ros.sweep import run_grid
+    from sled_ros.grids import run_grid
     base = {**load_config(config), **fixed}
     cases = [{'slipper.play_inner': p, 'slipper.play_outer': p, 'rail.seed': base['rail.seed'] + s}
              for p in PLAYS for s in range(seeds)]

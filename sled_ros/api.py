@@ -254,7 +254,7 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
     plot : path, optional
         A PNG to draw the run into (as Fig. 11 of the 1961 paper).
     ensemble : int
-        Runs of an ensemble of the bag's configuration (sled_ros.ensemble) to set its peaks
+        Runs of an ensemble of the bag's configuration (sled_ros.ensembles) to set its peaks
         beside (0: only the one the bag holds, from `sled demo`, if any).
     workers : int, optional
         Processes for the ensemble (default: every core).
@@ -264,7 +264,7 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
     dict
         The report of `sled_ros.analysis.report.analyze`, with ``predictability`` (the bag's,
         else computed from its configuration: `method` says which), ``ensemble`` where there is
-        one (sled_ros.ensemble.summarize, and ``seed``) and ``plot`` (the PNG's path).
+        one (sled_ros.ensembles.summarize, and ``seed``) and ``plot`` (the PNG's path).
     """
     import json
 
@@ -287,7 +287,7 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
         found['method'] += ', from the bag\'s configuration'
         report['predictability'] = found
     if ensemble:
-        from .ensemble import distribution
+        from .ensembles import distribution
         report['ensemble'] = distribution(recorded.config, ensemble, recorded.model, recorded.rate_hz, workers=workers)
     elif ENSEMBLE_KEY in custom:
         report['ensemble'] = json.loads(custom[ENSEMBLE_KEY])
@@ -382,7 +382,7 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
 def seed_axis(cfg: Mapping[str, Any], axes: Sequence, seeds: int):
     """The axis of `seeds` rails (rail.seed from the configuration's on): a single rough-rail
     run is one sample of a spread (docs/model.md: the rough-rail run is chaotic)."""
-    from .sweep import Axis
+    from .grids import Axis
     if seeds < 1:
         raise ConfigError(f'seeds {seeds}: must be at least 1')
     if any('rail.seed' in axis.parameters for axis in axes):
@@ -448,7 +448,7 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
         `KeyboardInterrupt` and `sled_ros.engine.EngineError` leave the CSV resumable.
     """
     from . import __version__
-    from .sweep import SweepFile, grid, iter_axes, run_grid
+    from .grids import SweepFile, grid, iter_axes, run_grid
 
     cfg = configuration(config, fix)
     parsed = iter_axes(axes)
@@ -597,7 +597,7 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
              resume: bool = False, until_p95: float | None = None, plot: PathLike | None = None,
              on_start: Callable[[int, int, Path], None] | None = None,
              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-    """N runs of one configuration, each perturbed in what is uncertain (sled_ros.ensemble), and
+    """N runs of one configuration, each perturbed in what is uncertain (sled_ros.ensembles), and
     their loads as distributions.
 
     Parameters
@@ -636,17 +636,17 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
     dict
         ``dir``, ``csv``, ``summary`` (paths), ``runs``, ``first`` (runs found already done),
         ``finished``, ``failed``, ``seed``, ``model``, ``rate_hz``, ``perturbation`` (what was
-        drawn), ``seconds``, ``channels`` (sled_ros.ensemble.summarize), ``p95_within``,
+        drawn), ``seconds``, ``channels`` (sled_ros.ensembles.summarize), ``p95_within``,
         ``plot``. KeyboardInterrupt and sled_ros.engine.EngineError leave the folder resumable.
     """
     import json
     import shutil
 
     from . import __version__
-    from .ensemble import (ENVELOPE_S, FIRST_ROUND, case_names, check_runs, envelope_bins, force_channels, members,
+    from .ensembles import (ENVELOPE_S, FIRST_ROUND, case_names, check_runs, envelope_bins, force_channels, members,
                            parse_varies, run_member, still_needed, summarize)
     from .model.rail import ignores_seed
-    from .sweep import SweepFile, run_grid
+    from .grids import SweepFile, run_grid
 
     cfg = configuration(config, overrides)
     check_runs(n)

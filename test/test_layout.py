@@ -9,9 +9,9 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'sweep', 'ensemble', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
+ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'grids', 'ensembles', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
-NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'sweep', 'ensemble', 'identify', 'api'}
+NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'grids', 'ensembles', 'identify', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
 
 
@@ -75,6 +75,12 @@ def test_the_command_line_parser_loads_no_numerics():
             'print(sorted(m for m in ("numpy", "scipy", "rclpy", "matplotlib", "numba") if m in sys.modules))')
     loaded = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True, text=True, timeout=60, check=True)
     assert loaded.stdout.strip() == '[]'
+
+
+def test_no_function_of_the_package_face_is_also_one_of_its_modules():
+    import sled_ros
+    modules = {p.stem for p in PACKAGE.glob('*.py')} | {p.name for p in PACKAGE.iterdir() if p.is_dir()}
+    assert set(sled_ros.__all__) & modules == set()
 
 
 def test_the_engine_is_the_only_room_that_runs_processes_or_a_cluster():

@@ -15,7 +15,7 @@ import pytest
 
 from helpers import SHORT, config_file, sled, start_sled
 from sled_ros.ros_env import end_processes
-from sled_ros.sweep import batch_size
+from sled_ros.grids import batch_size
 
 BIN = Path(sys.executable).parent
 GRID = ['--set', 'slipper.play_inner,slipper.play_outer=1e-4:1.2e-3:12', '--set', 'slipper.front.stiffness=1e6:4e6:10']

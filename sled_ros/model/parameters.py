@@ -141,7 +141,7 @@ SPECS: tuple[ParamSpec, ...] = (
        live=False),
     _p('instruments.gyro_bias_walk', 0.0, 'rad/s/sqrt(s)', 'random walk of the gyro bias: its standard deviation after '
        't is gyro_bias_walk sqrt(t) (0: none)', 0.0, 100.0, live=False),
-    # an ensemble's default perturbation (sled_ros.ensemble): what is uncertain from run to run
+    # an ensemble's default perturbation (sled_ros.ensembles): what is uncertain from run to run
     _p('ensemble.seed', 0, '', "random seed of an ensemble's perturbations (sled ensemble --seed)", 0, 2**31 - 1,
        live=False),
     _p('ensemble.offset', 1.0, '', 'initial.y uniform within +-offset times the smaller play (the sled anywhere '

@@ -29,7 +29,7 @@ from .analysis.distribution import STATISTICS, describe, runs_needed
 from .model.channels import analysed_for
 from .model.parameters import ConfigError, check_value, spec_of
 from .model.rail import ignores_seed
-from .sweep import DOMINANT, simulate_case
+from .grids import DOMINANT, simulate_case
 
 DISTRIBUTIONS = ('normal', 'uniform', 'lognormal')  # NAME=normal:MEAN:SD, uniform:LO:HI, lognormal:MEDIAN:SIGMA
 SUPPORT_SIGMAS = 6.0  # a normal or lognormal must keep this many standard deviations inside the range
@@ -228,7 +228,7 @@ def distribution(cfg: Mapping[str, Any], n: int, model: str, rate_hz: float, see
                  workers: int | None = None) -> dict[str, Any]:
     """An ensemble kept in memory (no files): summarize() of n perturbed runs of `cfg`, with
     ``seed``; what `sled demo` and `sled analyze --ensemble N` print beside a run's peaks."""
-    from .sweep import run_grid
+    from .grids import run_grid
     check_runs(n)
     seed = int(cfg['ensemble.seed']) if seed is None else seed
     rows = []
