@@ -173,7 +173,8 @@ def cmd_sweep(args) -> int:
     if args.seeds is not None:
         from .model.rail import ignores_seed
         with _bad_input():
-            if ignores_seed(api.configuration(args.config, fix)):
+            from .runs import configuration
+            if ignores_seed(configuration(args.config, fix)):
                 print('sled sweep: note: the rails do not depend on rail.seed here (straight rails or rail.file); '
                       'every seed repeats the same run', file=sys.stderr)
     try:
@@ -448,7 +449,8 @@ def cmd_demo(args) -> int:
         raise UsageError('sled demo: config/holloman_1961.yaml not found; give --config FILE')
     from .model.instruments import sensor_problem
     with _bad_input():  # refuse a bad file before starting any node
-        problem = sensor_problem(api.configuration(config), api.simulator_settings(config)[1])
+        from .runs import configuration, simulator_settings
+        problem = sensor_problem(configuration(config), simulator_settings(config)[1])
     if problem:
         raise UsageError(f'{config}: {problem}')
     if args.port is not None and not args.foxglove:

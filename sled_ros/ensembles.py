@@ -29,7 +29,7 @@ from .analysis.distribution import STATISTICS, describe, runs_needed
 from .model.channels import analysed_for
 from .model.parameters import ConfigError, check_value, spec_of
 from .model.rail import ignores_seed
-from .grids import DOMINANT, simulate_case
+from .runs import DOMINANT, simulate_case
 
 DISTRIBUTIONS = ('normal', 'uniform', 'lognormal')  # NAME=normal:MEAN:SD, uniform:LO:HI, lognormal:MEDIAN:SIGMA
 SUPPORT_SIGMAS = 6.0  # a normal or lognormal must keep this many standard deviations inside the range

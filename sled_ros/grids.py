@@ -27,8 +27,9 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from .engine import in_order, slots
-from .model.channels import DEFAULT_MODEL, analysed_for, simulation_channel
+from .model.channels import DEFAULT_MODEL, analysed_for
 from .model.parameters import ConfigError, check_value, files_of, resolve, spec_of
+from .runs import DOMINANT, run_batch, run_case
 from .model.units import MACHINE_ERRORS
 
 
@@ -94,73 +95,6 @@ def grid(axes: Sequence[Axis]) -> list[dict[str, Any]]:
     for combo in itertools.product(*(a.values for a in axes)):
         cases.append({name: value for axis, value in zip(axes, combo) for name in axis.parameters})
     return cases
-
-
-DOMINANT = ('front_beam', 'rear_beam', 'yaw', 'front_vertical', 'pitch')  # the frequencies a sweep reports
-
-
-def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, rate_hz: float) -> dict[str, Any]:
-    """One run, summarized: the overrides, status, per channel the whole-run peak and RMS,
-    and the dominant frequency [Hz] of the beams, yaw and pitch in the coast phase (where
-    the paper's periodic motion is established; the whole run if it has no 2-s coast)."""
-    return simulate_case(base, overrides, model, rate_hz)[0]
-
-
-def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str,
-                  rate_hz: float) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """run_case's row, and the run's analysed channels ({channel: samples}; empty for an
-    invalid case)."""
-    from .analysis.spectrum import dominant_frequency, peak, rms
-    from .model.profile import COAST
-    from .model.simulation import Simulation
-
-    row: dict[str, Any] = dict(overrides)
-    try:
-        sim = Simulation({**base, **overrides}, model=model, rate_hz=rate_hz)
-    except (ConfigError, ValueError) as exc:
-        return {**row, 'status': 'invalid', 'reason': str(exc)}, {}
-    wanted = {channel: simulation_channel(key) for channel, key in analysed_for(model).items()}
-    data = sim.run_channels(('phase', *wanted.values()))
-    row.update(status=sim.status, reason=sim.reason, samples=len(data['phase']), contact_changes=sim.contact_changes)
-    coast = data['phase'] == COAST
-    window = coast if coast.sum() >= 2 * rate_hz else slice(None)
-    for channel, source in wanted.items():
-        signal = data[source]
-        row[f'{channel}.peak'] = peak(signal)
-        row[f'{channel}.rms'] = rms(signal)
-        if channel in DOMINANT:
-            row[f'{channel}.dominant_hz'] = dominant_frequency(signal[window], rate_hz)
-    return row, {channel: data[source] for channel, source in wanted.items()}
-
-
-def run_batch(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str,
-              rate_hz: float, task: Callable = run_case) -> list[dict[str, Any]]:
-    """task (run_case) for each of a batch of cases: one task of a pool or of a Dask cluster."""
-    _keep_freed_memory()
-    return [task(base, case, model, rate_hz) for case in cases]
-
-
-_allocator_tuned = False
-
-
-def _keep_freed_memory() -> None:
-    """In a worker process: let glibc keep freed memory for the next case. A case allocates
-    and frees arrays of a few hundred kB thousands of times; above the mmap threshold each goes
-    back to the kernel and is faulted in again (Dask's workers' MALLOC_TRIM_THRESHOLD_=65536
-    also freezes that threshold at 128 kB). Measured: a 100-case batch in 2.2 to 2.5 s instead
-    of 2.7 to 2.9 s. The worker keeps at most ~128 MB."""
-    global _allocator_tuned
-    if _allocator_tuned:
-        return
-    _allocator_tuned = True
-    try:
-        import ctypes
-        libc = ctypes.CDLL('libc.so.6')
-    except OSError:  # not glibc: nothing to tune
-        return
-    m_trim_threshold, m_mmap_threshold = -1, -3  # malloc.h
-    libc.mallopt(m_mmap_threshold, 64 << 20)
-    libc.mallopt(m_trim_threshold, 128 << 20)
 
 
 def columns(case_names: Sequence[str], model: str) -> list[str]:

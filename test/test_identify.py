@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from helpers import config_file, sled
-from sled_ros import api
+from sled_ros import api, runs
 from sled_ros.model.parameters import resolve
 
 FIT = ('slipper.play_inner', 'slipper.play_outer', 'slipper.front.stiffness', 'slipper.rear.stiffness')
@@ -324,7 +324,7 @@ def window_model(windy_bag):
     from sled_ros.analysis.recorded import read_station
     from sled_ros.identify import model_of, problem_of
     nominal_file, true, bag = windy_bag
-    nominal = api.configuration(nominal_file)
+    nominal = runs.configuration(nominal_file)
     records = {s: read_station(bag, s) for s in true['instruments.stations']}
     model = model_of(problem_of(records, nominal, FIT))
     return model, np.log([true[name] / nominal[name] for name in FIT])
