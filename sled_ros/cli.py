@@ -324,6 +324,8 @@ def cmd_import(args) -> int:
     except KeyboardInterrupt as exc:
         print(f'sled import: {_interrupted(exc)}: no bag left at {args.out}', file=sys.stderr)
         return exit_status(exc)
+    for line in result['problems']:  # (with --json too: a cut or a gap is said where a person sees it)
+        print(f'warning: {line}', file=sys.stderr)
     if args.json:
         _emit_json(result)
         return 0
@@ -336,8 +338,6 @@ def cmd_import(args) -> int:
         print(f'  t = 0 at {result["start_time"]}')
     if result['config']:
         print(f'  /sled/config from {result["config"]}')
-    for line in result['problems']:
-        print(f'warning: {line}', file=sys.stderr)
     return 0
 
 

@@ -330,6 +330,47 @@ def test_a_pcm_file_cut_at_70_percent_imports_what_is_whole_and_says_it_is_cut(t
     assert 'cut short in packet' in import_info(tmp_path / 'bag')['cut_short']
 
 
+def test_a_chapter_10_file_cut_inside_any_channels_packet_imports_what_every_channel_has(tmp_path):
+    from chapter10 import C10
+    source = tmp_path / 'logger.ch10'
+    write_ch10(source, T, SOURCE)
+    setup, *analog = list(C10(str(source)))
+    analog.sort(key=lambda p: (p.rtc, p.channel_id))  # in time, as a recorder writes them
+    raw = [bytes(p) for p in [setup, *analog]]
+    cut_in = 1 + 4  # the second channel's packet of the second block
+    source.write_bytes(b''.join(raw[:cut_in]) + raw[cut_in][:len(raw[cut_in]) // 2])
+    result = sled_here('import', source, '--out', 'bag', '--map', map_file(tmp_path), cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert 'cut short in packet 6' in result.stderr
+    t, accel = imported_accel(tmp_path / 'bag')
+    assert len(t) == 500  # the first block whole: the second has its first channel's samples only
+    assert np.max(np.abs(accel - EXPECTED[:500])) <= 0.5e-6 * G + 1e-12  # (half a count of 1e-6 g)
+
+
+def test_a_tdms_file_cut_inside_its_last_segments_lead_in_says_it_is_cut(tmp_path):
+    import re
+    write_tdms(tmp_path / 'logger.tdms', segments=4)
+    data = (tmp_path / 'logger.tdms').read_bytes()
+    last = [m.start() for m in re.finditer(b'TDSm', data)][-1]
+    (tmp_path / 'logger.tdms').write_bytes(data[:last + 10])
+    result = sled_here('import', tmp_path / 'logger.tdms', '--out', 'bag', '--map', tdms_map(tmp_path), '--json',
+                       cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "cut short in its last segment's lead-in" in result.stderr  # (with --json too)
+    assert len(imported_accel(tmp_path / 'bag')[0]) == 1500
+
+
+def test_an_export_to_chapter_10_cut_short_imports_back_as_far_as_it_is_whole(inputs_run, tmp_path):
+    assert sled_here('export', inputs_run, '--to', 'run.ch10', cwd=tmp_path).returncode == 0
+    data = (tmp_path / 'run.ch10').read_bytes()
+    (tmp_path / 'cut.ch10').write_bytes(data[:len(data) * 6 // 10])
+    result = sled_here('import', 'cut.ch10', '--out', 'bag', cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert 'cut short in packet' in result.stderr
+    assert 'left out' not in result.stderr  # every channel to the same end: the run's topics too
+    assert set(Bag(tmp_path / 'bag').topics) >= {'/sled/odom', '/sled/accel', '/sled/slippers', '/sled/imu/nose'}
+
+
 def sums_hold(data: bytes) -> list[bool]:
     """Each packet's 16-bit data checksum against its body, computed here (IRIG 106-17 ch. 11:
     the sum of the body's 16-bit words after the headers, the checksum last)."""

@@ -138,7 +138,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     if mapping.absolute_stamps and start_ns is None:
         raise ConfigError(f'{source}: the map asks for absolute stamps, and the file gives no absolute time')
     start_time = None if start_ns is None else iso_utc(start_ns)
-    run = {} if map_path else messages_of_run(_run_from(channels, start), source, offset_ns)
+    run = {} if map_path else messages_of_run(_run_from(channels, start), source, offset_ns, problems)
     summary = {'source': str(source), 'format': kind, 'map': mapping.source, 't0_s': start, 'start_time': start_time,
                'absolute_stamps': bool(offset_ns), 'cut_short': recording.cut_short, 'skipped': recording.skipped,
                'problems': problems}

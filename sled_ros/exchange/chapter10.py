@@ -224,9 +224,11 @@ def read(path: Path, names=None, time: str | None = None, pcm=(), skip_bad: bool
         missing = next(n for n in names if n not in out)
         raise ConfigError(f'{path}: no channel {missing!r}: PCM channel {", ".join(map(str, unmapped))} holds '
                           'measurements only a layout can name (the map\'s pcm:, docs/interface.md)')
-    if cut is not None:
-        last = max((float(s.t[-1]) for s in out.values() if len(s.t)), default=None)
-        cut += f': its samples end at {last:.6f} s' if last is not None else ''
+    if cut is not None:  # what every channel has, to the earliest end (the cut packet's channel ends there)
+        end = min((float(s.t[-1]) for s in out.values() if len(s.t)), default=None)
+        if end is not None:
+            out = {name: Series(s.t[s.t <= end], s.values[s.t <= end], s.unit, s.properties) for name, s in out.items()}
+            cut += f': its samples end at {end:.6f} s'
     start_ns = None if clock is None else clock[1] - (clock[0] - rtc0) * (1_000_000_000 // RTC_HZ)
     if start_ns is None and setup.get('G\\COM', '').startswith(T0_COMMENT):
         start_ns = int(np.datetime64(setup['G\\COM'][len(T0_COMMENT):].strip().rstrip('Z'), 'ns').astype(np.int64))
@@ -291,7 +293,7 @@ def _rate_of(chunks) -> float | None:
 def write(path: Path, channels: Mapping[str, Series], start_time: str | None = None) -> None:
     """The TMATS setup record, then each channel's Analog F1 packets (32-bit counts), a packet a
     channel and second of samples, split at every gap (a packet's samples are evenly spaced;
-    its time, the 10-MHz relative time counter: 100 ns); every packet with a 16-bit data
+    its time, the 10-MHz relative time counter: 100 ns), in time order; every packet with a 16-bit data
     checksum. No time packet: the recording's absolute start goes in the TMATS comment where
     known (never a made-up time)."""
     from chapter10 import analog, computer
@@ -306,20 +308,20 @@ def write(path: Path, channels: Mapping[str, Series], start_time: str | None = N
         entries += [f'R-1\\TK1-{n}:{n};', f'R-1\\DSI-{n}:{name};', f'R-1\\CDT-{n}:ANAIN;',
                     f'R-1\\ASR-{n}:{rate!r};', f'R-1\\AMN-{n}:{series.unit or ""};', f'R-1\\ASF-{n}:{lsb!r};']
         counts = np.rint(series.values / lsb).astype('<i4')
-        for start, stop in _even_runs(series.t, step, int(math.ceil(1.0 / step))):
+        for k, (start, stop) in enumerate(_even_runs(series.t, step, int(math.ceil(1.0 / step)))):
             packet = analog.AnalogF1(channel_id=n, data_type=0x21, rtc=int(round(series.t[start] * RTC_HZ)),
                                      length=CH10_COUNT_BITS, mode=0, subchannel=0, subchannel_count=1, same=1,
-                                     factor=0, sequence_number=len(body) % 256, data_version=6,
+                                     factor=0, sequence_number=k % 256, data_version=6,
                                      data_checksum=DATA_CHECKSUM)
             packet.append(analog.AnalogF1.Message(counts[start:stop].tobytes(), parent=packet))
-            body.append(bytes(packet))
+            body.append((packet.rtc, n, bytes(packet)))
     comment = [f'G\\COM:{T0_COMMENT} {start_time};'] if start_time else []
     text = '\r\n'.join(['G\\PN:sled_ros export;', 'G\\106:17;', *comment, f'R-1\\N:{len(channels)};', *entries]) + '\r\n'
     setup = computer.ComputerF1(channel_id=0, data_type=0x01, rtc=0, version=12, sequence_number=0, data_version=6,
                                 data=text.encode('ascii'), data_checksum=DATA_CHECKSUM)
     with path.open('wb') as handle:
         handle.write(bytes(setup))
-        for raw in body:
+        for _, _, raw in sorted(body):  # in time, as a recorder writes them: a cut loses the same of every channel
             handle.write(raw)
 
 

@@ -61,11 +61,13 @@ def channels_of_run(bag, wanted) -> dict[str, dict[str, Series]]:
     return out
 
 
-def messages_of_run(channels: Mapping[str, Series], source, offset_ns: int = 0) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def messages_of_run(channels: Mapping[str, Series], source, offset_ns: int = 0,
+                    problems: list | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{topic: (stamps [ns], messages)} of the `run.*` channels of a recording: /sled/odom where
     every odometry field is there, /sled/accel where every acceleration is, /sled/slippers from
-    the joints that have position, velocity and effort (in the file's order). ConfigError where
-    a group's channels are not sampled together."""
+    the joints that have position, velocity and effort (in the file's order); a topic some of
+    whose channels are missing is left out, and said in `problems`. ConfigError where a group's
+    channels are not sampled together."""
     from ..telemetry.cdr import encode_fields
     run = {}  # by field; a channel's name without the group a format puts it in (HDF5 run_odom/run.x)
     for name, series in channels.items():
@@ -78,8 +80,16 @@ def messages_of_run(channels: Mapping[str, Series], source, offset_ns: int = 0) 
     joints = [j for j in joints if all(f'{j}.{kind}' in run for kind in JOINT_FIELDS)]
     wanted = {topics.ODOM: {key: key for key in ODOM_FIELDS}, topics.ACCEL: {key: ACCEL_CHANNELS[key] for key in frames.ACCEL},
               topics.SLIPPERS: {f'{j}.{kind}': f'{j}.{kind}' for j in joints for kind in JOINT_FIELDS}}
+    half_joints = sorted({name.rsplit('.', 1)[0] for name in run if name.rsplit('.', 1)[-1] in JOINT_FIELDS}
+                         - set(joints))
+    if half_joints and problems is not None:
+        problems.append(f'the run\'s {topics.SLIPPERS}: {", ".join(half_joints)} left out (not position, velocity and '
+                        'effort all there)')
     for topic, fields in wanted.items():
-        if not fields or not all(name in run for name in fields.values()):
+        missing = [name for name in fields.values() if name not in run]
+        if missing and len(missing) < len(fields) and problems is not None:
+            problems.append(f'the run\'s {topic} not imported: no channel {GROUP}.{missing[0]}')
+        if not fields or missing:
             continue
         first = run[next(iter(fields.values()))]
         for name in fields.values():

@@ -43,6 +43,8 @@ def read(path: Path, names=None, time: str | None = None) -> Recording:
     with _Warnings() as warned:
         out, start_ns = _channels(path, names, time)
     cut = next((m for m in warned.messages if 'less data than expected' in m or 'metadata is incomplete' in m), None)
+    if cut is None and _cut_in_lead_in(path):
+        cut = 'lead-in'
     if cut is None:
         return Recording(out, start_ns)
     # a file cut in its last segment: its channels are read to the end of the file, each as far
@@ -54,10 +56,34 @@ def read(path: Path, names=None, time: str | None = None) -> Recording:
     for name, series in out.items():
         keep = series.t <= ends[name.rpartition('/')[0]]
         out[name] = Series(series.t[keep], series.values[keep], series.unit, series.properties)
-    where = 'in its last segment\'s metadata' if 'metadata' in cut else 'in its last segment\'s data'
+    where = {'lead-in': 'in its last segment\'s lead-in (that segment is lost)'}.get(
+        cut, 'in its last segment\'s metadata' if 'metadata' in cut else 'in its last segment\'s data')
     last = max((float(s.t[-1]) for s in out.values() if len(s.t)), default=None)
     said = f'cut short {where}' + (f': its samples end at {last:.6f} s' if last is not None else ': no whole channel')
     return Recording(out, start_ns, cut_short=said)
+
+
+LEAD_IN = 28  # a segment's lead-in: 'TDSm', its table of contents, version, next segment and raw data offsets
+
+
+def _cut_in_lead_in(path: Path) -> bool:
+    """Whether the file ends inside a segment's lead-in (npTDMS reads the segments before it and
+    says nothing): the segments walked by their lead-ins' next-segment offsets."""
+    import struct
+    size = path.stat().st_size
+    at = 0
+    with path.open('rb') as f:
+        while at < size:
+            if size - at < LEAD_IN:
+                return True
+            f.seek(at)
+            head = f.read(LEAD_IN)
+            if head[:4] != b'TDSm':
+                return False  # not a lead-in where one should be: npTDMS's to judge
+            next_offset = struct.unpack('<Q' if not (struct.unpack('<I', head[4:8])[0] & (1 << 6)) else '>Q',
+                                        head[12:20])[0]
+            at += LEAD_IN + next_offset
+    return False
 
 
 def available(path: Path) -> list[str]:
@@ -118,7 +144,7 @@ def _stamp(iso: str):
     """ISO-8601 UTC as a TDMS timestamp, to the ns (npTDMS writes a datetime64 to the us)."""
     from nptdms.timestamp import TdmsTimestamp
     seconds, rest = divmod(int(np.datetime64(iso.rstrip('Z'), 'ns').astype(np.int64)), 10**9)
-    return TdmsTimestamp(seconds + LABVIEW_EPOCH_S, (rest * 2**64 + 5 * 10**8) // 10**9)
+    return TdmsTimestamp(seconds + LABVIEW_EPOCH_S, -(-rest * 2**64 // 10**9))  # (up: a truncating reader gets the ns)
 
 
 def write(path: Path, groups: Mapping[str, Mapping[str, Series]], start_time: str | None = None) -> None:
