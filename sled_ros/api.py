@@ -19,13 +19,13 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .model.channels import MAX_RATE_HZ
 from .model.units import ConfigError
-from .outputs import PLOT_SUFFIXES, check_name, check_output, writing
-from .runs import check_room, configuration, simulator_settings
+from .outputs import PLOT_SUFFIXES, check_name, check_output
+from .engine import check_engine
+from .runs import configuration, simulator_settings
 
 PathLike = str | Path
 MAX_THRUST_N = 1e10  # |T*| at most: a 1000-t sled at 1000 g
 MAX_PER_OCTAVE = 96  # SRS frequencies per octave at most (test practice: 1/3 to 1/24 octave)
-SCHEDULER_SCHEMES = ('tcp', 'tls', 'ws', 'wss', 'ucx', 'inproc')  # the addresses Dask's comms take
 
 
 def run(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, model: str | None = None,
@@ -264,17 +264,6 @@ def seed_axis(cfg: Mapping[str, Any], axes: Sequence, seeds: int):
     return Axis('rail.seed', tuple(range(first, first + seeds)))
 
 
-def check_engine(workers: int | None, scheduler: str | None) -> None:
-    """ConfigError unless `workers` (processes here) and `scheduler` (a Dask address) can be used."""
-    if workers is not None and (workers < 1 or scheduler):
-        raise ConfigError(f'workers {workers}: ' + ('the cluster has its own workers (scheduler)' if scheduler
-                                                     else 'must be at least 1'))
-    scheme, _, where = (scheduler or '').partition('://')
-    if scheduler is not None and (scheme not in SCHEDULER_SCHEMES or not where):
-        raise ConfigError(f'scheduler {scheduler!r}: expected a Dask address such as tcp://HOST:8786 '
-                          f'({", ".join(s + "://" for s in SCHEDULER_SCHEMES)})')
-
-
 def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLike | None = None, *,
           fix: Mapping[str, Any] | None = None, seeds: int | None = None, model: str | None = None,
           rate_hz: float | None = None, workers: int | None = None, scheduler: str | None = None,
@@ -447,21 +436,6 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
     return out
 
 
-def check_reachable(scheduler: str, timeout_s: float = 5.0) -> None:
-    """ConfigError unless something listens at a tcp:// scheduler address (before anything is
-    written: an address that answers nothing is bad input)."""
-    import socket
-    scheme, _, where = scheduler.partition('://')
-    if scheme != 'tcp':
-        return  # the other transports are Dask's to try
-    host, _, port = where.rpartition(':')
-    try:
-        with socket.create_connection((host.strip('[]') or '127.0.0.1', int(port)), timeout=timeout_s):
-            pass
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f'scheduler {scheduler}: cannot connect ({getattr(exc, "strerror", None) or exc})') from None
-
-
 def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None = None, *, seed: int | None = None,
              vary: Sequence[str] = (), model: str | None = None, rate_hz: float | None = None,
              overrides: Mapping[str, Any] | None = None, workers: int | None = None, scheduler: str | None = None,
@@ -510,134 +484,7 @@ def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None 
         drawn), ``seconds``, ``channels`` (sled_ros.ensembles.summarize), ``p95_within``,
         ``plot``. KeyboardInterrupt and sled_ros.engine.EngineError leave the folder resumable.
     """
-    import json
-    import shutil
-
-    from . import __version__
-    from .ensembles import (ENVELOPE_S, FIRST_ROUND, case_names, check_runs, envelope_bins, force_channels, members,
-                           parse_varies, run_member, still_needed, summarize)
-    from .model.rail import ignores_seed
-    from .grids import SweepFile, run_grid
-
-    cfg = configuration(config, overrides)
-    check_runs(n)
-    varies = parse_varies(vary)
-    model, rate_hz = simulator_settings(config, model, rate_hz)
-    check_engine(workers, scheduler)
-    seed = int(cfg['ensemble.seed']) if seed is None else seed
-    if not 0 <= seed <= 2**31 - 1:
-        raise ConfigError(f'seed {seed}: must be 0 to 2147483647')
-    if until_p95 is not None and not (math.isfinite(until_p95) and 0 < until_p95 < 1):
-        raise ConfigError(f'until_p95 {until_p95:g}: must be a fraction between 0 and 1 (0.05 for 5 %)')
-    if resume and not out:
-        raise ConfigError('resume needs out: the folder of the interrupted ensemble')
-    from .telemetry.topics import timestamp
-    stem = 'ensemble' if isinstance(config, Mapping) else Path(config).stem
-    folder = Path(out) if out else Path('ensembles') / f'{stem}_{timestamp()}'
-    check_name(folder, 'runs.envelope.f4')
-    if not resume and folder.exists():
-        raise ConfigError(f'{folder}: exists already; an ensemble is never overwritten (--resume continues it)')
-    if resume and not folder.is_dir():
-        raise ConfigError(f'--resume {folder}: no such ensemble folder')
-    if plot is not None:
-        check_output(plot, PLOT_SUFFIXES, 'plot')
-    try:  # a configuration that cannot run at this rate (its sensors, say) is refused before any file
-        from .model.simulation import Simulation
-        Simulation(cfg, model=model, rate_hz=rate_hz)
-    except ValueError as exc:
-        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
-    forces, bins = force_channels(model), envelope_bins(cfg)
-    record_bytes = 4 * len(forces) * bins
-    if scheduler:
-        check_reachable(scheduler)
-    if not resume:
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        check_room(folder / 'runs.csv', n * (record_bytes + 1000), 'the ensemble\'s records')  # a CSV row: under 1 kB
-    perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
-                    'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
-                                                              'standard deviation',
-                    'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed',
-                    **{v.name: v.text().partition('=')[2] for v in varies}}
-    record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
-                                              'seed': seed, 'vary': [v.text() for v in varies],
-                                              'configuration': dict(sorted(cfg.items()))},
-                       case_names(varies), model)
-    envelope_path = folder / 'runs.envelope.f4'
-    cases = members(cfg, n, seed, varies)
-    created = not resume
-    if created:
-        folder.mkdir()
-    try:
-        first = record.resume(cases) if resume else record.create()
-    except ConfigError:
-        if created:
-            shutil.rmtree(folder, ignore_errors=True)
-        raise
-    start = time.monotonic()
-    done = first
-    try:
-        with envelope_path.open('ab') as envelopes:
-            envelopes.truncate(first * record_bytes)  # a record is written before its row: cut to the rows
-            target = n if until_p95 is None else min(n, max(first, FIRST_ROUND))
-            if on_start:
-                on_start(first, target, folder)
-            with record.appending() as append:
-                while True:
-                    for row in run_grid(cfg, cases[:target], model=model, rate_hz=rate_hz, workers=workers,
-                                        scheduler=scheduler, first=done, progress=progress, task=run_member):
-                        with writing(envelope_path):
-                            envelopes.write(row.pop('_envelope').tobytes())
-                            envelopes.flush()
-                        with writing(record.path):
-                            append(row)
-                        done += 1
-                    if until_p95 is None or done >= n:
-                        break
-                    more = still_needed(summarize(_read_csv(record.path), model, seed, until_p95))
-                    if more == 0:
-                        break
-                    target = min(n, done + max(more, FIRST_ROUND // 4))
-    except BaseException:
-        if created and done == 0:
-            shutil.rmtree(folder, ignore_errors=True)  # nothing was run: nothing is left
-        raise
-    rows = _read_csv(record.path)
-    summary = {'config': str(config) if not isinstance(config, Mapping) else None, 'model': model, 'rate_hz': rate_hz,
-               'seed': seed, 'perturbation': perturbation,
-               **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
-    summary_path = folder / 'summary.json'
-    tmp = summary_path.with_suffix('.json.part')
-    try:
-        with writing(tmp):
-            tmp.write_text(json.dumps(json_safe(summary), indent=1) + '\n')
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # no part of a summary left beside the runs
-        raise
-    tmp.replace(summary_path)
-    result = {'dir': str(folder), 'csv': str(record.path), 'summary': str(summary_path), 'first': first,
-              'seconds': time.monotonic() - start, **summary}
-    if plot:
-        import numpy as np
-
-        from .analysis.plot import plot_ensemble
-        env = np.fromfile(envelope_path, dtype=np.float32).reshape(-1, len(forces), bins)
-        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot,
-                                           f'{stem}: {len(rows)} runs'))
-    return result
-
-
-def json_safe(value):
-    """`value` with every non-finite float as None: what JSON can hold."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    return value
-
-
-def _read_csv(path: Path) -> list[dict[str, Any]]:
-    import csv
-    with path.open(newline='') as handle:
-        return list(csv.DictReader(handle))
+    from .ensembles import run_ensemble
+    return run_ensemble(config, n, out, seed=seed, vary=vary, model=model, rate_hz=rate_hz, overrides=overrides, workers=workers,
+                        scheduler=scheduler, resume=resume, until_p95=until_p95, plot=plot, on_start=on_start,
+                        progress=progress)

@@ -18,7 +18,7 @@ from typing import Any, Sequence
 from . import api
 from .exchange import FORMAT_NAMES
 from .interrupt import exit_status, signal_name, terminate_as_interrupt
-from .outputs import printable
+from .outputs import json_safe, printable
 from .ros_env import clean_stale_shared_memory
 from .model.channels import DEFAULT_MODEL, MODELS
 
@@ -52,7 +52,7 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
 
 
 def _emit_json(obj) -> None:
-    print(json.dumps(api.json_safe(obj), indent=2))
+    print(json.dumps(json_safe(obj), indent=2))
 
 
 def _warn_cut(result) -> None:

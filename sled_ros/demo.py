@@ -9,6 +9,7 @@ import sys
 import time
 
 from . import ros_env
+from .outputs import json_safe
 from .progress import Progress
 
 
@@ -182,11 +183,11 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     whole, missing = verdict(gaps), sum(entry['missing'] for entry in gaps.values())
     print(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration to set it beside (sled ensemble)', file=sys.stderr)
     report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS, workers=1)
-    add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(api.json_safe(report['ensemble']))})
+    add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(json_safe(report['ensemble']))})
     if identify:
         report['identification'] = analyzer.identification
     if json_out:
-        print(json.dumps(api.json_safe(report), default=float))
+        print(json.dumps(json_safe(report), default=float))
     else:
         print(format_report(report))
         if identify:

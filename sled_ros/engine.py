@@ -24,8 +24,37 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+from .model.units import ConfigError
+
+SCHEDULER_SCHEMES = ('tcp', 'tls', 'ws', 'wss', 'ucx', 'inproc')  # the addresses Dask's comms take
 IN_FLIGHT_A_SLOT = 4  # tasks submitted and not yet handed back, per slot: memory stays bounded
 NO_WORKER_S = 60.0  # a cluster without any worker for this long ends the work with EngineError
+
+
+def check_engine(workers: int | None, scheduler: str | None) -> None:
+    """ConfigError unless `workers` (processes here) and `scheduler` (a Dask address) can be used."""
+    if workers is not None and (workers < 1 or scheduler):
+        raise ConfigError(f'workers {workers}: ' + ('the cluster has its own workers (scheduler)' if scheduler
+                                                     else 'must be at least 1'))
+    scheme, _, where = (scheduler or '').partition('://')
+    if scheduler is not None and (scheme not in SCHEDULER_SCHEMES or not where):
+        raise ConfigError(f'scheduler {scheduler!r}: expected a Dask address such as tcp://HOST:8786 '
+                          f'({", ".join(s + "://" for s in SCHEDULER_SCHEMES)})')
+
+
+def check_reachable(scheduler: str, timeout_s: float = 5.0) -> None:
+    """ConfigError unless something listens at a tcp:// scheduler address (before anything is
+    written: an address that answers nothing is bad input)."""
+    import socket
+    scheme, _, where = scheduler.partition('://')
+    if scheme != 'tcp':
+        return  # the other transports are Dask's to try
+    host, _, port = where.rpartition(':')
+    try:
+        with socket.create_connection((host.strip('[]') or '127.0.0.1', int(port)), timeout=timeout_s):
+            pass
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f'scheduler {scheduler}: cannot connect ({getattr(exc, "strerror", None) or exc})') from None
 
 
 class EngineError(RuntimeError):

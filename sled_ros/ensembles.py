@@ -20,8 +20,10 @@ ENVELOPE_S bin, float32, a record a run) and summary.json.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -29,7 +31,7 @@ from .analysis.distribution import STATISTICS, describe, runs_needed
 from .model.channels import analysed_for
 from .model.parameters import ConfigError, check_value, spec_of
 from .model.rail import ignores_seed
-from .runs import DOMINANT, simulate_case
+from .runs import DOMINANT, PathLike, simulate_case
 
 DISTRIBUTIONS = ('normal', 'uniform', 'lognormal')  # NAME=normal:MEAN:SD, uniform:LO:HI, lognormal:MEDIAN:SIGMA
 SUPPORT_SIGMAS = 6.0  # a normal or lognormal must keep this many standard deviations inside the range
@@ -236,3 +238,133 @@ def distribution(cfg: Mapping[str, Any], n: int, model: str, rate_hz: float, see
         row.pop('_envelope')
         rows.append(row)
     return {'seed': seed, **summarize(rows, model, seed)}
+
+
+def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None = None, *, seed: int | None = None,
+                 vary: Sequence[str] = (), model: str | None = None, rate_hz: float | None = None,
+                 overrides: Mapping[str, Any] | None = None, workers: int | None = None, scheduler: str | None = None,
+                 resume: bool = False, until_p95: float | None = None, plot: PathLike | None = None,
+                 on_start: Callable[[int, int, Path], None] | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """sled_ros.ensemble: its parameters and result (sled_ros.api.ensemble)."""
+    import json
+    import shutil
+
+    from . import __version__
+    from .engine import check_engine, check_reachable
+    from .grids import SweepFile, run_grid
+    from .outputs import PLOT_SUFFIXES, check_name, check_output, json_safe, writing
+    from .runs import check_room, configuration, simulator_settings
+
+    cfg = configuration(config, overrides)
+    check_runs(n)
+    varies = parse_varies(vary)
+    model, rate_hz = simulator_settings(config, model, rate_hz)
+    check_engine(workers, scheduler)
+    seed = int(cfg['ensemble.seed']) if seed is None else seed
+    if not 0 <= seed <= 2**31 - 1:
+        raise ConfigError(f'seed {seed}: must be 0 to 2147483647')
+    if until_p95 is not None and not (math.isfinite(until_p95) and 0 < until_p95 < 1):
+        raise ConfigError(f'until_p95 {until_p95:g}: must be a fraction between 0 and 1 (0.05 for 5 %)')
+    if resume and not out:
+        raise ConfigError('resume needs out: the folder of the interrupted ensemble')
+    from .telemetry.topics import timestamp
+    stem = 'ensemble' if isinstance(config, Mapping) else Path(config).stem
+    folder = Path(out) if out else Path('ensembles') / f'{stem}_{timestamp()}'
+    check_name(folder, 'runs.envelope.f4')
+    if not resume and folder.exists():
+        raise ConfigError(f'{folder}: exists already; an ensemble is never overwritten (--resume continues it)')
+    if resume and not folder.is_dir():
+        raise ConfigError(f'--resume {folder}: no such ensemble folder')
+    if plot is not None:
+        check_output(plot, PLOT_SUFFIXES, 'plot')
+    try:  # a configuration that cannot run at this rate (its sensors, say) is refused before any file
+        from .model.simulation import Simulation
+        Simulation(cfg, model=model, rate_hz=rate_hz)
+    except ValueError as exc:
+        raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
+    forces, bins = force_channels(model), envelope_bins(cfg)
+    record_bytes = 4 * len(forces) * bins
+    if scheduler:
+        check_reachable(scheduler)
+    if not resume:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        check_room(folder / 'runs.csv', n * (record_bytes + 1000), 'the ensemble\'s records')  # a CSV row: under 1 kB
+    perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
+                    'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
+                                                              'standard deviation',
+                    'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed',
+                    **{v.name: v.text().partition('=')[2] for v in varies}}
+    record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
+                                              'seed': seed, 'vary': [v.text() for v in varies],
+                                              'configuration': dict(sorted(cfg.items()))},
+                       case_names(varies), model)
+    envelope_path = folder / 'runs.envelope.f4'
+    cases = members(cfg, n, seed, varies)
+    created = not resume
+    if created:
+        folder.mkdir()
+    try:
+        first = record.resume(cases) if resume else record.create()
+    except ConfigError:
+        if created:
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
+    start = time.monotonic()
+    done = first
+    try:
+        with envelope_path.open('ab') as envelopes:
+            envelopes.truncate(first * record_bytes)  # a record is written before its row: cut to the rows
+            target = n if until_p95 is None else min(n, max(first, FIRST_ROUND))
+            if on_start:
+                on_start(first, target, folder)
+            with record.appending() as append:
+                while True:
+                    for row in run_grid(cfg, cases[:target], model=model, rate_hz=rate_hz, workers=workers,
+                                        scheduler=scheduler, first=done, progress=progress, task=run_member):
+                        with writing(envelope_path):
+                            envelopes.write(row.pop('_envelope').tobytes())
+                            envelopes.flush()
+                        with writing(record.path):
+                            append(row)
+                        done += 1
+                    if until_p95 is None or done >= n:
+                        break
+                    more = still_needed(summarize(read_rows(record.path), model, seed, until_p95))
+                    if more == 0:
+                        break
+                    target = min(n, done + max(more, FIRST_ROUND // 4))
+    except BaseException:
+        if created and done == 0:
+            shutil.rmtree(folder, ignore_errors=True)  # nothing was run: nothing is left
+        raise
+    rows = read_rows(record.path)
+    summary = {'config': str(config) if not isinstance(config, Mapping) else None, 'model': model, 'rate_hz': rate_hz,
+               'seed': seed, 'perturbation': perturbation,
+               **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
+    summary_path = folder / 'summary.json'
+    tmp = summary_path.with_suffix('.json.part')
+    try:
+        with writing(tmp):
+            tmp.write_text(json.dumps(json_safe(summary), indent=1) + '\n')
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # no part of a summary left beside the runs
+        raise
+    tmp.replace(summary_path)
+    result = {'dir': str(folder), 'csv': str(record.path), 'summary': str(summary_path), 'first': first,
+              'seconds': time.monotonic() - start, **summary}
+    if plot:
+        import numpy as np
+
+        from .analysis.plot import plot_ensemble
+        env = np.fromfile(envelope_path, dtype=np.float32).reshape(-1, len(forces), bins)
+        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot,
+                                           f'{stem}: {len(rows)} runs'))
+    return result
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of an ensemble's runs.csv, as text."""
+    import csv
+    with path.open(newline='') as handle:
+        return list(csv.DictReader(handle))

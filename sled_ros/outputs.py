@@ -10,6 +10,7 @@ write that fails named by its file. No ROS; of the package only model.units.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -80,3 +81,14 @@ def writing(path) -> Iterator[None]:
         if exc.filename is None:
             exc.filename = os.fspath(path)
         raise
+
+
+def json_safe(value):
+    """`value` with every non-finite float as None: what JSON can hold."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
