@@ -13,14 +13,13 @@ be used) or `BagError` (a bag that cannot be read or written), each naming what 
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from .model.channels import MAX_RATE_HZ
 from .model.units import ConfigError
-from .outputs import PLOT_SUFFIXES, check_name, check_output
 from .engine import check_engine
+from .outputs import PLOT_SUFFIXES, check_output
 from .runs import configuration, simulator_settings
 
 PathLike = str | Path
@@ -250,20 +249,6 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
     return result
 
 
-def seed_axis(cfg: Mapping[str, Any], axes: Sequence, seeds: int):
-    """The axis of `seeds` rails (rail.seed from the configuration's on): a single rough-rail
-    run is one sample of a spread (docs/model.md: the rough-rail run is chaotic)."""
-    from .grids import Axis
-    if seeds < 1:
-        raise ConfigError(f'seeds {seeds}: must be at least 1')
-    if any('rail.seed' in axis.parameters for axis in axes):
-        raise ConfigError('seeds and an axis of rail.seed both vary the rails: give one of them')
-    first = int(cfg['rail.seed'])
-    if first + seeds - 1 > 2**31 - 1:
-        raise ConfigError(f'seeds {seeds}: rail.seed {first} + {seeds} passes 2147483647')
-    return Axis('rail.seed', tuple(range(first, first + seeds)))
-
-
 def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLike | None = None, *,
           fix: Mapping[str, Any] | None = None, seeds: int | None = None, model: str | None = None,
           rate_hz: float | None = None, workers: int | None = None, scheduler: str | None = None,
@@ -307,42 +292,9 @@ def sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLi
         ``failed`` (rows whose status is not 'finished'), ``seconds``, ``plots`` (paths).
         `KeyboardInterrupt` and `sled_ros.engine.EngineError` leave the CSV resumable.
     """
-    from . import __version__
-    from .grids import SweepFile, grid, iter_axes, run_grid
-
-    cfg = configuration(config, fix)
-    parsed = iter_axes(axes)
-    if seeds is not None:
-        parsed.append(seed_axis(cfg, parsed, seeds))
-    cases = grid(parsed)
-    model, rate_hz = simulator_settings(config, model, rate_hz)
-    if resume and not out:
-        raise ConfigError('resume needs out: the CSV of the interrupted sweep')
-    check_engine(workers, scheduler)
-    stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
-    from .telemetry.topics import timestamp
-    out = Path(out) if out else Path('sweeps') / f'{stem}_{timestamp()}.csv'
-    check_name(out)
-    record = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
-                             'axes': [[list(a.parameters), list(a.values)] for a in parsed], 'cases': len(cases),
-                             'configuration': dict(sorted(cfg.items()))},
-                       list(cases[0]), model)
-    first = record.resume(cases) if resume else record.create()
-    if on_start:
-        on_start(first, len(cases), out)
-    start = time.monotonic()
-    with record.appending() as append:
-        for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=workers, scheduler=scheduler,
-                            first=first, progress=progress):
-            append(row)
-    rows = record.read_rows()
-    plots = []
-    if plot:
-        from .analysis.plot import plot_sweep
-        plots = [str(p) for p in plot_sweep(rows, [a.name for a in parsed], out)]
-    return {'csv': str(out), 'cases': len(cases), 'first': first, 'rows': len(rows),
-            'failed': sum(r['status'] != 'finished' for r in rows), 'seconds': time.monotonic() - start,
-            'plots': plots}
+    from .grids import run_sweep
+    return run_sweep(config, axes, out, fix=fix, seeds=seeds, model=model, rate_hz=rate_hz, workers=workers,
+                     scheduler=scheduler, resume=resume, plot=plot, on_start=on_start, progress=progress)
 
 
 def import_recording(source: PathLike, out: PathLike, *, map_path: PathLike | None = None,

@@ -20,6 +20,7 @@ import io
 import itertools
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -29,8 +30,8 @@ import numpy as np
 from .engine import in_order, slots
 from .model.channels import DEFAULT_MODEL, analysed_for
 from .model.parameters import ConfigError, check_value, files_of, resolve, spec_of
-from .runs import DOMINANT, run_batch, run_case
 from .model.units import MACHINE_ERRORS
+from .runs import DOMINANT, PathLike, run_batch, run_case
 
 
 @dataclass(frozen=True)
@@ -247,3 +248,63 @@ def iter_axes(texts: Iterable[str]) -> list[Axis]:
     if len(set(names)) != len(names):
         raise ConfigError(f'--set: a parameter is given twice ({", ".join(n for n in names if names.count(n) > 1)})')
     return axes
+
+
+def seed_axis(cfg: Mapping[str, Any], axes: Sequence, seeds: int):
+    """The axis of `seeds` rails (rail.seed from the configuration's on): a single rough-rail
+    run is one sample of a spread (docs/model.md: the rough-rail run is chaotic)."""
+    if seeds < 1:
+        raise ConfigError(f'seeds {seeds}: must be at least 1')
+    if any('rail.seed' in axis.parameters for axis in axes):
+        raise ConfigError('seeds and an axis of rail.seed both vary the rails: give one of them')
+    first = int(cfg['rail.seed'])
+    if first + seeds - 1 > 2**31 - 1:
+        raise ConfigError(f'seeds {seeds}: rail.seed {first} + {seeds} passes 2147483647')
+    return Axis('rail.seed', tuple(range(first, first + seeds)))
+
+
+def run_sweep(config: PathLike | Mapping[str, Any], axes: Sequence[str], out: PathLike | None = None, *,
+              fix: Mapping[str, Any] | None = None, seeds: int | None = None, model: str | None = None,
+              rate_hz: float | None = None, workers: int | None = None, scheduler: str | None = None,
+              resume: bool = False, plot: bool = True,
+              on_start: Callable[[int, int, Path], None] | None = None,
+              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """sled_ros.sweep: its parameters and result (sled_ros.api.sweep)."""
+    from . import __version__
+    from .engine import check_engine
+    from .outputs import check_name
+    from .runs import configuration, simulator_settings
+
+    cfg = configuration(config, fix)
+    parsed = iter_axes(axes)
+    if seeds is not None:
+        parsed.append(seed_axis(cfg, parsed, seeds))
+    cases = grid(parsed)
+    model, rate_hz = simulator_settings(config, model, rate_hz)
+    if resume and not out:
+        raise ConfigError('resume needs out: the CSV of the interrupted sweep')
+    check_engine(workers, scheduler)
+    stem = 'sweep' if isinstance(config, Mapping) else Path(config).stem
+    from .telemetry.topics import timestamp
+    out = Path(out) if out else Path('sweeps') / f'{stem}_{timestamp()}.csv'
+    check_name(out)
+    record = SweepFile(out, {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz,
+                             'axes': [[list(a.parameters), list(a.values)] for a in parsed], 'cases': len(cases),
+                             'configuration': dict(sorted(cfg.items()))},
+                       list(cases[0]), model)
+    first = record.resume(cases) if resume else record.create()
+    if on_start:
+        on_start(first, len(cases), out)
+    start = time.monotonic()
+    with record.appending() as append:
+        for row in run_grid(cfg, cases, model=model, rate_hz=rate_hz, workers=workers, scheduler=scheduler,
+                            first=first, progress=progress):
+            append(row)
+    rows = record.read_rows()
+    plots = []
+    if plot:
+        from .analysis.plot import plot_sweep
+        plots = [str(p) for p in plot_sweep(rows, [a.name for a in parsed], out)]
+    return {'csv': str(out), 'cases': len(cases), 'first': first, 'rows': len(rows),
+            'failed': sum(r['status'] != 'finished' for r in rows), 'seconds': time.monotonic() - start,
+            'plots': plots}
