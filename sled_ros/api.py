@@ -358,34 +358,9 @@ def identify(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequen
         {"nrmse", "seconds", "evaluations", "windows_s"}, "warnings": [...], "cut_short"}``, SI
         units (``cut_short``: where a bag that ends before its run ends, else None).
     """
-    from .analysis.recorded import read_station
-    from .bag import Bag
-    from .identify import FIT_DEFAULT, identify as fit_records
-    from .telemetry.topics import is_imu_topic, station_of
-    cfg = configuration(config)
-    check_engine(workers, scheduler)
-    if plot:
-        check_output(plot, PLOT_SUFFIXES, 'plot')
-    recorded = Bag(bag)
-    in_bag = sorted(station_of(t) for t, info in recorded.topics.items() if is_imu_topic(t) and info.count)
-    if not in_bag:
-        raise ConfigError(f'{bag}: no /sled/imu/<station> messages: nothing to identify the sled from')
-    chosen = list(stations) if stations else in_bag
-    missing = [s for s in chosen if s not in in_bag]
-    if missing:
-        raise ConfigError(f'{bag}: no station {", ".join(missing)} (it has {", ".join(in_bag)})')
-    records = {name: read_station(bag, name) for name in chosen}
-    result = fit_records(records, cfg, list(fit or FIT_DEFAULT), workers=workers, scheduler=scheduler,
-                         progress=progress, rail_from_seed=rail_from_seed)
-    out = {**result.as_dict(), 'cut_short': recorded.cut_short()}
-    if plot:
-        from .analysis.plot import plot_identification
-        from .identify import plot_data
-        try:
-            out['plot'] = str(plot_identification(plot_data(result), plot, f'{Path(bag).name}: identified'))
-        except OSError as exc:  # a full disk, say: the fit is not lost with the plot
-            out['plot_error'] = f'{plot}: cannot write the plot: {exc.strerror or exc}'
-    return out
+    from .identify.of_bag import identify_bag
+    return identify_bag(bag, config, fit=fit, stations=stations, workers=workers, scheduler=scheduler, plot=plot,
+                        progress=progress, rail_from_seed=rail_from_seed)
 
 
 def ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | None = None, *, seed: int | None = None,

@@ -90,7 +90,8 @@ def test_the_engine_is_the_only_room_that_runs_processes_or_a_cluster():
 
 
 def test_the_identification_has_a_room_for_each_of_its_jobs():
-    """The window model, the starts, the intervals, the rails, the result and the plot's data
-    each in a module of their own, none holding another's (issue 33, item 22)."""
+    """The window model, the starts, the intervals, the rails, the result, the plot's data and a
+    bag's identification each in a module of their own, none holding another's (issue 33, item
+    22; issue 45)."""
     rooms = {p.stem for p in (PACKAGE / 'identify').glob('*.py')}
-    assert rooms == {'__init__', 'windows', 'starts', 'intervals', 'rails', 'result', 'plot_data'}
+    assert rooms == {'__init__', 'windows', 'starts', 'intervals', 'rails', 'result', 'plot_data', 'of_bag'}
