@@ -20,7 +20,7 @@ from .exchange import FORMAT_NAMES
 from .interrupt import exit_status, signal_name, terminate_as_interrupt
 from .outputs import json_safe, printable
 from .ros_env import clean_stale_shared_memory
-from .model.channels import DEFAULT_MODEL, MODELS
+from .model.channels import DEFAULT_MODEL, MODELS, STATION_AXES
 
 EXIT_BAD_INPUT = 2
 
@@ -535,7 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
     srs = sub.add_parser('srs', help="a station's shock response spectrum from a bag (maximax, positive, negative)")
     srs.add_argument('bag')
     srs.add_argument('--station', required=True, help='an accelerometer station (/sled/imu/<station> in the bag)')
-    srs.add_argument('--axis', choices=api.SRS_AXES, default='lateral')
+    srs.add_argument('--axis', choices=STATION_AXES, default='lateral')
     srs.add_argument('--q', type=float, default=10.0, help='quality factor of the oscillators (default 10)')
     srs.add_argument('--fmin', type=float, default=5.0, help='lowest natural frequency [Hz] (default 5)')
     srs.add_argument('--fmax', type=float, help='highest [Hz] (default: a fifth of the sample rate)')

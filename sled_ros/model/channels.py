@@ -10,6 +10,7 @@ sweep read the same names.
 from __future__ import annotations
 
 JOINT_FIELDS = ('position', 'velocity', 'effort')
+STATION_AXES = ('along', 'lateral', 'vertical')  # a station's record, in body axes (REP-103 x, y, z)
 
 # JointState entry -> its (position, velocity, effort) simulation channels
 LATERAL_JOINTS = {

@@ -1,0 +1,66 @@
+"""A station's shock response spectrum from a bag: its record read and checked (the axis the run
+has, enough samples, a band below Nyquist, no NaN), the spectrum, where the bag is cut short, and
+the plot (no ROS).
+
+    result = station_srs('bags/run', 'payload', 'vertical')     # what `sled srs --json` prints
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..bag import Bag
+from ..model.channels import STATION_AXES as SRS_AXES
+from ..model.units import ConfigError
+from ..outputs import PLOT_SUFFIXES, check_output
+from .recorded import read_station, recorded_model
+from .srs import octave_frequencies, shock_response_spectrum
+from .summary import sample_rate
+
+MAX_PER_OCTAVE = 96  # SRS frequencies per octave at most (test practice: 1/3 to 1/24 octave)
+
+
+def station_srs(bag: str | Path, station: str, axis: str = 'lateral', q: float = 10.0, fmin: float = 5.0,
+                fmax: float | None = None, per_octave: int = 12, plot: str | Path | None = None, keep_static: bool = False,
+                pseudo_velocity: bool = False) -> dict[str, Any]:
+    """sled_ros.api.srs: its parameters and result."""
+
+    if axis not in SRS_AXES:
+        raise ConfigError(f'axis must be one of {", ".join(SRS_AXES)}, not {axis!r}')
+    if plot:
+        check_output(plot, PLOT_SUFFIXES, 'plot')
+    t, accel = read_station(bag, station)
+    model = recorded_model(bag)
+    if (axis, model) in (('vertical', 'lateral'), ('lateral', 'vertical')):
+        raise ConfigError(f'{bag}: the run is of model {model}: it has no {axis} motion to take an SRS of')
+    if len(t) < 3:
+        raise ConfigError(f'{bag}: /sled/imu/{station} has {len(t)} samples; an SRS needs more')
+    fs = sample_rate(t)
+    fmax = fmax if fmax is not None else fs / 5
+    if not (0 < fmin <= fmax < fs / 2):
+        raise ConfigError(f'need 0 < fmin ({fmin:g}) <= fmax ({fmax:g}) < half the sample rate ({fs / 2:g} Hz)')
+    if not q > 0.5:
+        raise ConfigError(f'q must be more than 0.5, not {q:g}')
+    if not 1 <= per_octave <= MAX_PER_OCTAVE:
+        raise ConfigError(f'per_octave must be from 1 to {MAX_PER_OCTAVE}, not {per_octave}')
+    bad = ~np.isfinite(accel[:, SRS_AXES.index(axis)])
+    if bad.any():  # a filter's response carries a NaN into every later output
+        raise ConfigError(f'{bag}: /sled/imu/{station}: {int(bad.sum())} of {len(t)} {axis} samples are NaN or inf (the '
+                          f'first at {t[np.argmax(bad)]:.6f} s): an SRS needs every sample')
+    spectrum = shock_response_spectrum(accel[:, SRS_AXES.index(axis)], fs, octave_frequencies(fmin, fmax, per_octave), q,
+                                       keep_static=keep_static)
+    result = {'station': station, 'axis': axis, 'q': q, 'samples': len(t), 'rate_hz': fs, 'keep_static': keep_static,
+              'cut_short': Bag(bag).cut_short(),
+              'frequencies_hz': spectrum.frequencies_hz.tolist(), 'maximax': spectrum.maximax.tolist(),
+              'positive': spectrum.positive.tolist(), 'negative': spectrum.negative.tolist()}
+    if pseudo_velocity:
+        result['pseudo_velocity'] = spectrum.pseudo_velocity.tolist()
+    if plot:
+        from . import plot as plots
+        title = f'{bag}: shock response spectrum, Q {q:g}, 1/{per_octave} octave'
+        draw = plots.plot_tripartite if pseudo_velocity else plots.plot_srs
+        result['plot'] = str(draw({f'{station}, {axis}': spectrum}, plot, title))
+    return result
