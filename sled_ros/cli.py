@@ -464,10 +464,17 @@ def cmd_demo(args) -> int:
 
 # ---- entry point -----------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
+    """The `sled` command's parser: a subparser a command, each added by its own function below
+    (in the order `sled --help` lists them)."""
     parser = _Parser(prog='sled', description='Rocket-sled telemetry emulation: offline commands.')
     sub = parser.add_subparsers(dest='command', parser_class=_Parser)
     sub.required = True
+    for add in COMMANDS:
+        add(sub)
+    return parser
 
+
+def _add_run(sub) -> None:
     run = sub.add_parser('run', help='a whole run without DDS, straight into a bag')
     run.add_argument('--config', required=True, help='ROS parameter file (section sled_params)')
     run.add_argument('--out', help='bag folder to create (default: bags/<config>_<date-time>)')
@@ -479,6 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--set', action='append', metavar='NAME=VALUE', help='override a parameter (repeatable)')
     run.set_defaults(func=cmd_run)
 
+
+def _add_modes(sub) -> None:
     modes = sub.add_parser('modes', help='linearized lateral modes and stability; vertical modes')
     modes.add_argument('--config', required=True)
     modes.add_argument('--speed', type=float, help='U [m/s] (default: profile.u_max)')
@@ -487,6 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
     modes.add_argument('--set', action='append', metavar='NAME=VALUE')
     modes.set_defaults(func=cmd_modes)
 
+
+def _add_analyze(sub) -> None:
     analyze = sub.add_parser('analyze', help='frequencies, peak and RMS forces of a recorded run, and a plot')
     analyze.add_argument('bag', help='a bag folder (from sled run or the recorder; a cut-short one too)')
     analyze.add_argument('--json', action='store_true')
@@ -495,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                          'N perturbed runs of its configuration (sled ensemble; default: the one the bag holds, if any)')
     analyze.set_defaults(func=cmd_analyze)
 
+
+def _add_sweep(sub) -> None:
     sweep = sub.add_parser('sweep', help='a grid of runs, on every core, to a CSV and plots')
     sweep.add_argument('--config', required=True)
     sweep.add_argument('--set', action='append', required=True, metavar='NAME=START:STOP:COUNT',
@@ -513,6 +526,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help='continue the interrupted sweep in --out CSV: its finished cases are not run again')
     sweep.set_defaults(func=cmd_sweep)
 
+
+def _add_ensemble(sub) -> None:
     ens = sub.add_parser('ensemble', help='N runs of one configuration, each perturbed in what is uncertain: '
                          'its loads as distributions')
     ens.add_argument('--config', required=True)
@@ -532,6 +547,8 @@ def build_parser() -> argparse.ArgumentParser:
     ens.add_argument('--resume', action='store_true', help='continue the interrupted ensemble in --out DIR')
     ens.set_defaults(func=cmd_ensemble)
 
+
+def _add_srs(sub) -> None:
     srs = sub.add_parser('srs', help="a station's shock response spectrum from a bag (maximax, positive, negative)")
     srs.add_argument('bag')
     srs.add_argument('--station', required=True, help='an accelerometer station (/sled/imu/<station> in the bag)')
@@ -548,6 +565,8 @@ def build_parser() -> argparse.ArgumentParser:
     srs.add_argument('--plot', metavar='PNG', help='the spectrum, log-log')
     srs.set_defaults(func=cmd_srs)
 
+
+def _add_import(sub) -> None:
     imp = sub.add_parser('import', help='a measured recording (CSV, HDF5, TDMS, Chapter 10) into a bag of '
                          '/sled/imu/<station> topics')
     imp.add_argument('file')
@@ -564,6 +583,9 @@ def build_parser() -> argparse.ArgumentParser:
                      'checksum, and count them (default: refuse the file)')
     imp.add_argument('--json', action='store_true', help='print the result as one JSON object')
     imp.set_defaults(func=cmd_import)
+
+
+def _add_export(sub) -> None:
     exp = sub.add_parser('export', help="a bag's stations, odometry and slipper forces as CSV, HDF5, TDMS or "
                          'Chapter 10')
     exp.add_argument('bag')
@@ -572,11 +594,16 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument('--format', choices=FORMAT_NAMES, help='default: from the suffix')
     exp.add_argument('--json', action='store_true', help='print the result as one JSON object')
     exp.set_defaults(func=cmd_export)
+
+
+def _add_bag(sub) -> None:
     bag = sub.add_parser('bag', help='inspect a bag, or complete one cut short by a crash')
     bag.add_argument('action', choices=('info', 'repair'))
     bag.add_argument('bag')
     bag.set_defaults(func=cmd_bag)
 
+
+def _add_identify(sub) -> None:
     identify = sub.add_parser('identify', help="slipper play and beam stiffness from a run's accelerometers")
     identify.add_argument('bag', help='a bag with /sled/imu/<station> messages (nothing else in it is read)')
     identify.add_argument('--config', required=True, help='the nominal parameter file: profile, geometry, rails, '
@@ -594,6 +621,8 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='run the fit on this Dask cluster instead')
     identify.set_defaults(func=cmd_identify)
 
+
+def _add_play(sub) -> None:
     play = sub.add_parser('play', help='play a bag back onto its topics (the player node, in this process)')
     play.add_argument('bag', help='a rosbag2 bag (mcap or sqlite3; a cut-short one plays to where it is whole)')
     play.add_argument('--rate', type=float, default=1.0,
@@ -612,6 +641,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help='begin once N nodes subscribe to the played topics, so that they miss nothing')
     play.set_defaults(func=cmd_play)
 
+
+def _add_demo(sub) -> None:
     demo = sub.add_parser('demo', help='the main job: every node in one process, the reference run recorded, '
                           'analysed and plotted')
     demo.add_argument('--config', default=None, help='default: config/holloman_1961.yaml of the installation')
@@ -625,7 +656,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--identify', action='store_true', help="at the end, the analyzer identifies the run's plays "
                       'and stiffnesses from its stations (/sled/identification) and the demo shows them')
     demo.set_defaults(func=cmd_demo)
-    return parser
+
+
+COMMANDS = (_add_run, _add_modes, _add_analyze, _add_sweep, _add_ensemble, _add_srs, _add_import, _add_export, _add_bag,
+            _add_identify, _add_play, _add_demo)  # the table of commands, in --help's order
 
 
 def _refuse_empty(args) -> None:
