@@ -110,13 +110,27 @@ def test_a_csv_cut_inside_its_last_line_imports_the_whole_lines_and_says_it_is_c
     assert np.allclose(accel, EXPECTED[:-1], rtol=1e-15, atol=0)
 
 
-def test_an_hdf5_file_cut_short_is_refused_as_cut(tmp_path):
+def write_h5(path, unit=None):
+    """acq/t and a dataset per channel of SOURCE, each with `unit` as its attribute if given."""
     import h5py
-    source = tmp_path / 'logger.h5'
-    with h5py.File(source, 'w') as f:
+    with h5py.File(path, 'w') as f:
         f['acq/t'] = T
         for name, values in SOURCE.items():
             f[f'acq/{name}'] = values
+            if unit is not None:
+                f[f'acq/{name}'].attrs['unit'] = unit
+
+
+def acq_map(tmp_path, **keys):
+    """MAP with its channels in group acq/ (HDF5, TDMS)."""
+    stations = {'nose': {axis: {**spec, 'channel': 'acq/' + spec['channel']}
+                         for axis, spec in MAP['stations']['nose'].items() if axis in 'xyz'}}
+    return write_map(tmp_path, stations=stations, **keys)
+
+
+def test_an_hdf5_file_cut_short_is_refused_as_cut(tmp_path):
+    source = tmp_path / 'logger.h5'
+    write_h5(source)
     source.write_bytes(source.read_bytes()[:source.stat().st_size * 2 // 3])
     result = sled_here('import', source, '--out', 'bag', '--map', write_map(tmp_path), cwd=tmp_path)
     assert result.returncode == 2
@@ -170,16 +184,9 @@ def test_a_field_of_a_compound_dataset_is_a_channel(tmp_path):
 
 
 def test_a_unit_stored_as_a_one_element_array_is_read(tmp_path):
-    import h5py
     source = tmp_path / 'logger.h5'
-    with h5py.File(source, 'w') as f:
-        f['acq/t'] = T
-        for name, values in SOURCE.items():
-            f[f'acq/{name}'] = values
-            f[f'acq/{name}'].attrs['unit'] = np.array([b'g'])
-    stations = {'nose': {axis: {**spec, 'channel': 'acq/' + spec['channel']} for axis, spec in MAP['stations']['nose'].items()
-                         if axis in 'xyz'}}
-    import_recording(source, tmp_path / 'bag', map_path=write_map(tmp_path, stations=stations))
+    write_h5(source, unit=np.array([b'g']))
+    import_recording(source, tmp_path / 'bag', map_path=acq_map(tmp_path))
     assert np.allclose(imported_accel(tmp_path / 'bag')[1], EXPECTED, rtol=1e-15, atol=0)
 
 
@@ -209,16 +216,10 @@ def write_tdms(path, segments=1):
                 for name, values in SOURCE.items()])
 
 
-def tdms_map(tmp_path):
-    stations = {'nose': {axis: {**spec, 'channel': 'acq/' + spec['channel']} for axis, spec in MAP['stations']['nose'].items()
-                         if axis in 'xyz'}}
-    return write_map(tmp_path, stations=stations)
-
-
 def test_a_tdms_start_time_reaches_the_bag_bag_info_and_an_export_of_it(tmp_path):
     from nptdms import TdmsFile
     write_tdms(tmp_path / 'logger.tdms')
-    result = import_recording(tmp_path / 'logger.tdms', tmp_path / 'bag', map_path=tdms_map(tmp_path))
+    result = import_recording(tmp_path / 'logger.tdms', tmp_path / 'bag', map_path=acq_map(tmp_path))
     assert result['start_time'] == str(START) + 'Z'
     assert import_info(tmp_path / 'bag')['start_time'] == str(START) + 'Z'
     info = sled_here('bag', 'info', tmp_path / 'bag', cwd=tmp_path)
@@ -238,9 +239,7 @@ def test_an_export_of_a_bag_without_an_absolute_time_writes_none(inputs_run, tmp
 
 def test_absolute_stamps_on_request_are_the_recordings_time(tmp_path):
     write_tdms(tmp_path / 'logger.tdms')
-    data = yaml.safe_load(tdms_map(tmp_path).read_text())
-    import_recording(tmp_path / 'logger.tdms', tmp_path / 'bag', map_path=write_map(tmp_path, stations=data['stations'],
-                                                                                    absolute_stamps=True))
+    import_recording(tmp_path / 'logger.tdms', tmp_path / 'bag', map_path=acq_map(tmp_path, absolute_stamps=True))
     first = next(Bag(tmp_path / 'bag').messages(['/sled/imu/nose']))
     assert first[1] == START_NS
 
@@ -253,7 +252,7 @@ def test_a_tdms_file_cut_in_its_last_segment_imports_what_is_whole_and_says_wher
     last = [m.start() for m in re.finditer(b'TDSm', data)][-1]
     cut = last + 40 if where == 'metadata' else len(data) - 100
     (tmp_path / 'logger.tdms').write_bytes(data[:cut])
-    result = sled_here('import', tmp_path / 'logger.tdms', '--out', 'bag', '--map', tdms_map(tmp_path), cwd=tmp_path)
+    result = sled_here('import', tmp_path / 'logger.tdms', '--out', 'bag', '--map', acq_map(tmp_path), cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert f'cut short in its last segment\'s {where}' in result.stderr
     assert 'WARNING' not in result.stderr
@@ -353,7 +352,7 @@ def test_a_tdms_file_cut_inside_its_last_segments_lead_in_says_it_is_cut(tmp_pat
     data = (tmp_path / 'logger.tdms').read_bytes()
     last = [m.start() for m in re.finditer(b'TDSm', data)][-1]
     (tmp_path / 'logger.tdms').write_bytes(data[:last + 10])
-    result = sled_here('import', tmp_path / 'logger.tdms', '--out', 'bag', '--map', tdms_map(tmp_path), '--json',
+    result = sled_here('import', tmp_path / 'logger.tdms', '--out', 'bag', '--map', acq_map(tmp_path), '--json',
                        cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert "cut short in its last segment's lead-in" in result.stderr  # (with --json too)
