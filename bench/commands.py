@@ -30,7 +30,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = str(REPO / 'config' / 'holloman_1961.yaml')
-KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model.parameters import load_config; '
+KERNEL = ('from sled_ros.model.simulation import Simulation; from sled_ros.model.parameter_files import load_config; '
           f'Simulation(load_config({CONFIG!r})).advance(1)')
 TYPESTORE = 'import numpy; import sled_ros.telemetry.typestore'
 PYPLOT = "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"

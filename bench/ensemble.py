@@ -36,7 +36,7 @@ def ensemble(config: Path, out: Path, *extra) -> float:
 
 
 def one_run_s(config: Path) -> float:
-    from sled_ros.model.parameters import load_config
+    from sled_ros.model.parameter_files import load_config
     from sled_ros.model.simulation import Simulation
     cfg = load_config(config)
     Simulation(cfg).run()  # loads the integrator

@@ -92,7 +92,8 @@ def main():
     args = parser.parse_args()
     seconds = args.seconds or (3.0 if args.quick else 6.0)
     from sled_ros import ros_env
-    from sled_ros.model.parameters import resolve, to_parameter_yaml
+    from sled_ros.model.parameters import resolve
+    from sled_ros.model.parameter_files import to_parameter_yaml
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
     rows = []

@@ -38,7 +38,7 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
     """NAME=VALUE pairs; VALUE is read as YAML (numbers as ROS reads them, booleans, strings)."""
     import yaml
 
-    from .model.parameters import load_yaml
+    from .model.parameter_files import load_yaml
     out = {}
     for item in items or ():
         name, sep, value = item.partition('=')

@@ -96,7 +96,8 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     from .analysis.recorded import read_gaps
     from .bag import Bag, add_custom_data
     from .telemetry.completeness import verdict
-    from .model.parameters import ConfigError, read_parameter_file
+    from .model.parameters import ConfigError
+    from .model.parameter_files import read_parameter_file
 
     from .nodes.spinner import Spinner
     from .telemetry import topics

@@ -26,7 +26,8 @@ MCAP_RECORD_BYTES = 31  # an mcap message record around its data, and its index 
 def configuration(config: PathLike | Mapping[str, Any], overrides: Mapping[str, Any] | None = None,
                   ) -> dict[str, Any]:
     """The resolved sled configuration of a parameter file (or of a mapping), with overrides."""
-    from .model.parameters import load_config, resolve
+    from .model.parameters import resolve
+    from .model.parameter_files import load_config
     if isinstance(config, Mapping):
         return resolve({**config, **(overrides or {})})
     cfg = load_config(config)
@@ -37,7 +38,7 @@ def simulator_settings(config: PathLike | Mapping[str, Any], model: str | None =
                        rate_hz: float | None = None) -> tuple[str, float]:
     """(model, rate_hz): as given, else the parameter file's sled_simulator section, else the
     defaults (DEFAULT_MODEL, 1000 Hz). Checked: ConfigError for a model or rate that is not one."""
-    from .model.parameters import read_parameter_file
+    from .model.parameter_files import read_parameter_file
     settings: dict[str, Any] = {}
     if not isinstance(config, Mapping):
         try:
@@ -93,7 +94,7 @@ def run_to_bag(config: PathLike | Mapping[str, Any], out: PathLike | None = None
     from .analysis.summary import summarize, telemetry_from_block
     from .bag import BagWriter
     from .bag.writer import check_bag_path
-    from .model.parameters import to_parameter_yaml
+    from .model.parameter_files import to_parameter_yaml
     from .model.predictability import analysed_channels, predictability
     from .model.simulation import Block, Simulation
     from .telemetry import topics

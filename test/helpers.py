@@ -31,7 +31,8 @@ SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 2.0, 'wi
 
 def config_file(tmp_path: Path, overrides: dict = SHORT, name: str = 'short.yaml') -> Path:
     """A sled_params file of the reference configuration with `overrides`."""
-    from sled_ros.model.parameters import resolve, to_parameter_yaml
+    from sled_ros.model.parameters import resolve
+    from sled_ros.model.parameter_files import to_parameter_yaml
     path = tmp_path / name
     path.write_text(to_parameter_yaml(resolve(overrides)))
     return path

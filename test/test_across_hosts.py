@@ -15,7 +15,7 @@ from sled_ros.telemetry import cdr, topics
 from sled_ros import ros_env
 from sled_ros.bag import Bag
 from sled_ros.model import resolve
-from sled_ros.model.parameters import to_parameter_yaml
+from sled_ros.model.parameter_files import to_parameter_yaml
 
 UDP_ONLY = '''<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com">

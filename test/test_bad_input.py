@@ -18,7 +18,8 @@ from std_srvs.srv import Trigger
 from helpers import REPO, sled
 from physical_limits import LIMITS, boundary_values
 from sled_ros.bag import Bag
-from sled_ros.model.parameters import SPECS, check_consistency, check_value, defaults, resolve, to_parameter_yaml
+from sled_ros.model.parameters import SPECS, check_consistency, check_value, defaults, resolve
+from sled_ros.model.parameter_files import to_parameter_yaml
 from sled_ros.nodes.foxglove import FoxgloveNode
 from sled_ros.telemetry import cdr, topics
 from sled_ros.nodes.analyzer import AnalyzerNode

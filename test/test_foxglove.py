@@ -15,7 +15,7 @@ from foxglove_client import SUBPROTOCOL, FoxgloveClient
 from sled_ros.telemetry import cdr, topics
 from sled_ros.model import channels
 from sled_ros.model import resolve
-from sled_ros.model.parameters import to_parameter_yaml
+from sled_ros.model.parameter_files import to_parameter_yaml
 from sled_ros.nodes.foxglove import FoxgloveNode
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.simulator import SimulatorNode

@@ -8,7 +8,7 @@ from std_srvs.srv import Trigger
 
 from sled_ros.bag import Bag
 from sled_ros.model import resolve
-from sled_ros.model.parameters import to_parameter_yaml
+from sled_ros.model.parameter_files import to_parameter_yaml
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes.params import ParamsNode
 from sled_ros.nodes.recorder import RecorderNode

@@ -13,7 +13,7 @@ from std_srvs.srv import Trigger
 
 from sled_ros.telemetry import cdr, diagnostics as diag, topics
 from sled_ros.model import resolve
-from sled_ros.model.parameters import parse_parameters
+from sled_ros.model.parameter_files import parse_parameters
 from sled_ros.model.units import LB_PER_FT
 from sled_ros.nodes.analyzer import AnalyzerNode
 from sled_ros.nodes.flow_control import DISCOVERY_S
@@ -25,7 +25,7 @@ SHORT = {'profile.u0': 300.0, 'profile.u_max': 300.0, 'profile.hold_s': 1.0}  # 
 
 
 def params_file(tmp_path, overrides):
-    from sled_ros.model.parameters import to_parameter_yaml
+    from sled_ros.model.parameter_files import to_parameter_yaml
     path = tmp_path / 'sled.yaml'
     path.write_text(to_parameter_yaml(resolve(overrides)))
     return str(path)
@@ -421,7 +421,7 @@ def test_bringup_runs_the_nodes_in_one_process_and_passes_ros_args(ros, tmp_path
     import signal
     import subprocess
     import sys
-    from sled_ros.model.parameters import to_parameter_yaml
+    from sled_ros.model.parameter_files import to_parameter_yaml
     path = tmp_path / 'short.yaml'
     path.write_text(to_parameter_yaml(resolve(SHORT)) + 'sled_simulator:\n  ros__parameters:\n    rate_hz: 500.0\n')
     probe = ros.probe(topics.SLIPPERS, topics.ANALYSIS)

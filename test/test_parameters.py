@@ -8,8 +8,8 @@ import yaml
 
 import sled_ros
 from helpers import MONORAIL, REFERENCE, sled, write_params
-from sled_ros.model.parameters import (ConfigError, names, check_consistency, check_value, defaults,
-                                       load_config, read_parameter_file, resolve, to_parameter_yaml)
+from sled_ros.model.parameters import ConfigError, names, check_consistency, check_value, defaults, resolve
+from sled_ros.model.parameter_files import load_config, read_parameter_file, to_parameter_yaml
 
 
 def test_reference_file_lists_every_parameter_at_its_default():
@@ -141,7 +141,7 @@ def test_numbers_are_numbers_however_they_are_written(tmp_path, written, value):
 
 
 def test_strings_stay_strings():
-    from sled_ros.model.parameters import load_yaml
+    from sled_ros.model.parameter_files import load_yaml
     assert load_yaml('{a: 5e-05x, b: e5, c: "5e-05", d: 1e}') == {'a': '5e-05x', 'b': 'e5', 'c': '5e-05', 'd': '1e'}
 
 

@@ -8,7 +8,8 @@ import pytest
 import yaml
 
 from helpers import REFERENCE, sled
-from sled_ros.model.parameters import load_config, resolve
+from sled_ros.model.parameters import resolve
+from sled_ros.model.parameter_files import load_config
 from sled_ros.model.predictability import Predictability, from_separation, predictability
 from sled_ros.model.simulation import Simulation
 

@@ -75,7 +75,8 @@ def map_file(folder: Path, coupling: str) -> Path:
 
 def main(folder: Path) -> None:
     from sled_ros import api
-    from sled_ros.model.parameters import resolve, to_parameter_yaml
+    from sled_ros.model.parameters import resolve
+    from sled_ros.model.parameter_files import to_parameter_yaml
     nominal = folder / 'nominal.yaml'
     nominal.write_text(to_parameter_yaml(resolve(RUN)))
     cfg = api.configuration(nominal)

@@ -15,7 +15,8 @@ import numpy as np
 
 from ..bag import Bag, BagError
 from ..model import frames
-from ..model.parameters import ConfigError, defaults, from_parameter_yaml
+from ..model.parameters import ConfigError, defaults
+from ..model.parameter_files import from_parameter_yaml
 from ..telemetry import completeness
 from ..telemetry.cdr import TelemetryDecoder, decode_imu, deserialize, header_stamps, recorded_axes
 from ..telemetry.topics import (ACCEL, CONFIG, DIAGNOSTICS, FAULTS, FRAMES_BODY, FRAMES_KEY, GAPS_KEY, INTERRUPTED_KEY, ODOM,

@@ -25,7 +25,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..analysis.summary import sample_rate
-from ..model.parameters import load_config, resolve, to_parameter_yaml
+from ..model.parameters import resolve
+from ..model.parameter_files import load_config, to_parameter_yaml
 from ..model.units import ConfigError
 from ..outputs import check_output, writing
 from ..telemetry import topics

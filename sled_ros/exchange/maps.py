@@ -33,7 +33,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..model.parameters import STATION_NAME, load_yaml, read_text
+from ..model.parameters import STATION_NAME
+from ..model.parameter_files import load_yaml, read_text
 from ..model.units import FT, G, ConfigError
 from .chapter10 import PcmLayout, PcmWord
 from .csv import DELIMITERS, CsvLayout

@@ -4,7 +4,7 @@ needs only the units or the channel names does not compile the integrator."""
 
 import importlib
 
-_NAMES = {'ConfigError': 'units', 'load_config': 'parameters', 'resolve': 'parameters',
+_NAMES = {'ConfigError': 'units', 'load_config': 'parameter_files', 'resolve': 'parameters',
           'MODELS': 'simulation', 'Block': 'simulation', 'Simulation': 'simulation', 'Status': 'simulation'}
 __all__ = list(_NAMES)
 

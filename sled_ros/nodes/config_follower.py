@@ -11,7 +11,8 @@ from typing import Callable, Sequence
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 
-from ..model.parameters import ConfigError, defaults, from_parameter_yaml, spec_of
+from ..model.parameters import ConfigError, defaults, spec_of
+from ..model.parameter_files import from_parameter_yaml
 from ..telemetry import topics
 from .wiring import subscription
 

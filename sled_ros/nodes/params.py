@@ -13,8 +13,8 @@ from rcl_interfaces.msg import SetParametersResult
 from std_msgs.msg import String
 
 from .. import ros_env
-from ..model.parameters import (SPECS, ConfigError, check_consistency, load_config, names, normalize, spec_of,
-                                to_parameter_yaml, updated)
+from ..model.parameters import SPECS, ConfigError, check_consistency, names, normalize, spec_of, updated
+from ..model.parameter_files import load_config, to_parameter_yaml
 from ..model.urdf import robot_description
 from ..telemetry import topics
 from ..telemetry.topics import CONFIG

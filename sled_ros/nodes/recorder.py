@@ -28,7 +28,8 @@ from std_srvs.srv import Trigger
 from ..bag import STORAGES, BagError, BagWriter
 from ..telemetry import cdr, completeness, diagnostics as diag, topics
 from ..model import predictability
-from ..model.parameters import ConfigError, from_parameter_yaml
+from ..model.parameters import ConfigError
+from ..model.parameter_files import from_parameter_yaml
 from ..model.urdf import robot_description
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring

@@ -181,7 +181,8 @@ def params_file_problem(argv: Sequence[str]) -> str | None:
     mapping of node names to a mapping with `ros__parameters`), or None."""
     import yaml
 
-    from ..model.parameters import ConfigError, read_text
+    from ..model.parameters import ConfigError
+    from ..model.parameter_files import read_text
     ros = argv[argv.index('--ros-args') + 1:] if '--ros-args' in argv else []
     files = [ros[i + 1] for i, arg in enumerate(ros) if arg == '--params-file' and i + 1 < len(ros)]
     for name in files:

@@ -361,7 +361,7 @@ class Replay:
 def read_faults(path) -> dict[str, Any]:
     """A faults file (YAML: `dropout.rate: 0.05`, or with the `faults.` prefix) as faults.*
     parameters; ConfigError naming what is wrong (the values are checked with the run's)."""
-    from ..model.parameters import load_yaml, read_text
+    from ..model.parameter_files import load_yaml, read_text
     from ..model.units import ConfigError
     data = load_yaml(read_text(path))
     if not isinstance(data, Mapping):
@@ -379,7 +379,8 @@ def replay_of(bag, faults: Mapping[str, Any]) -> Replay:
     """The Replay of `faults` (faults.* parameters) for a bag: its run's grid from its stations'
     (else its slippers') header stamps, its configuration from its /sled/config (else the
     reference), its stations from its topics; ConfigError for faults the run cannot have."""
-    from ..model.parameters import from_parameter_yaml, resolve
+    from ..model.parameters import resolve
+    from ..model.parameter_files import from_parameter_yaml
     from .cdr import deserialize, header_stamps
     stations = sorted(topics.station_of(t) for t in bag.topics if topics.is_imu_topic(t))
     timed = [topics.imu_topic(s) for s in stations] or [t for t in (topics.SLIPPERS, topics.ODOM) if t in bag.topics]
