@@ -273,8 +273,9 @@ def cmd_bag(args) -> int:
     try:
         if args.action == 'repair':
             bag = Bag(args.bag)
-            if bag.complete and bag.cut_short():
-                raise BagError(f'{bag.cut_short()}; its metadata.yaml is there: move it away, then sled bag repair')
+            cut = bag.cut_short() if bag.complete else None
+            if cut:
+                raise BagError(f'{cut}; its metadata.yaml is there: move it away, then sled bag repair')
             if bag.complete:
                 print(f'{args.bag}: complete already (metadata.yaml present); nothing to do')
                 return 0
@@ -283,13 +284,15 @@ def cmd_bag(args) -> int:
                   f'the original is kept at {original}')
         else:
             from .analysis.recorded import decoding, read_gaps
-            from .telemetry.completeness import describe, describe_interruption
             from .exchange.bags import IMPORT_KEY
+            from .telemetry.cdr import header_stamps
+            from .telemetry.completeness import checked, describe, describe_interruption
             from .telemetry.topics import INTERRUPTED_KEY
             bag = Bag(args.bag)
-            bag.arrays(bag.topics)  # every chunk read: one that fails its CRC is damage, said here
-            with decoding(args.bag):
-                gaps, source = read_gaps(bag)
+            found = bag.arrays(bag.topics)  # every chunk read: one that fails its CRC is damage, said here
+            with decoding(args.bag):  # (the sample topics' stamps from that same read)
+                gaps, source = read_gaps(bag, {topic: header_stamps(raws) for topic, (_, raws) in found.items()
+                                               if checked(topic)})
             cut = bag.cut_short()
             state = cut.partition(': ')[2] if cut else 'closed' if bag.complete else 'cut short (no metadata.yaml): sled bag repair'
             print(f'{args.bag}: {state}; files {", ".join(f.name for f in bag.files)}')

@@ -253,8 +253,8 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     from . import __version__
     from .engine import check_engine, check_reachable
     from .grids import SweepFile, run_grid
-    from .outputs import PLOT_SUFFIXES, check_name, check_output, json_safe, writing
-    from .runs import check_room, configuration, simulator_settings
+    from .outputs import PLOT_SUFFIXES, check_name, check_output, check_room, json_safe, writing
+    from .runs import configuration, simulator_settings
 
     cfg = configuration(config, overrides)
     check_runs(n)

@@ -1,9 +1,11 @@
 """Where a command writes: an output path checked before the work (a name the file system takes, in
-UTF-8 as a bag's metadata names its files; a folder to go in; a suffix its writer knows), and a
-write that fails named by its file. No ROS; of the package only model.units.
+UTF-8 as a bag's metadata names its files; a folder to go in; a suffix its writer knows; room on
+its disk), a write that fails named by its file, and what JSON can hold. No ROS; of the package
+only model.units.
 
     check_output('runs/e1', what='ensemble')          # ConfigError now, not after the work
     check_output('run.png', PLOT_SUFFIXES, 'plot')
+    check_room(out, needed_bytes, 'the bag')          # ConfigError when it would not fit
     with writing(path): path.write_text(...)          # an OSError says which file
 """
 
@@ -70,6 +72,26 @@ def check_output(path, suffixes: Sequence[str] | None = None, what: str = 'file'
     if fresh and (path.exists() or path.is_symlink()):
         raise ConfigError(f'{path}: exists already; nothing is overwritten')
     return path
+
+
+def _folder_of(path) -> Path:
+    """The nearest folder of `path` that exists (the disk it would go to)."""
+    path = Path(path)
+    return next((p for p in (path.parent, *path.parent.parents) if _exists(p)), Path('.'))
+
+
+def free_bytes(path) -> int:
+    """The free space [bytes] of the disk `path` would go to."""
+    import shutil
+    return shutil.disk_usage(_folder_of(path)).free
+
+
+def check_room(out, needed: int, what: str = 'the bag') -> None:
+    """ConfigError, before the work, when `what` would not fit in the free space of its disk."""
+    free = free_bytes(out)
+    if needed > free:
+        raise ConfigError(f'{out}: {what} would take about {needed / 1e6:.2g} MB and {_folder_of(out)} has '
+                          f'{free / 1e6:.2g} MB free')
 
 
 @contextlib.contextmanager

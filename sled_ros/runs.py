@@ -17,6 +17,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ, MODELS, analysed_for, simulation_channel
 from .model.units import ConfigError
+from .outputs import check_room
 
 PathLike = str | Path
 BLOCK_SAMPLES = 5000  # samples integrated, serialized and written at a time by run_to_bag()
@@ -71,16 +72,6 @@ def estimated_bytes(stream, compress: bool = False) -> int:
     per_sample += sum(imu.template.size + MCAP_RECORD_BYTES for imu in stream.imu)
     total = stream.sim.n_samples * per_sample
     return total // 3 if compress else total
-
-
-def check_room(out: Path, needed: int, what: str = 'the bag') -> None:
-    """ConfigError when `what` would not fit in the free space of the disk it goes to."""
-    import shutil
-    folder = next((p for p in (out.parent, *out.parent.parents) if p.exists()), Path('.'))
-    free = shutil.disk_usage(folder).free
-    if needed > free:
-        raise ConfigError(f'{out}: {what} would take about {needed / 1e6:.2g} MB and {folder} has '
-                          f'{free / 1e6:.2g} MB free')
 
 
 def run_to_bag(config: PathLike | Mapping[str, Any], out: PathLike | None = None, *, model: str | None = None,

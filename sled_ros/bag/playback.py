@@ -43,7 +43,7 @@ class Playback:
 
         playback = Playback('bags/run1', start_s=5.0)
         for topic, log_time_ns, raw in playback.messages(): ...
-        playback.cut_at        # after the messages: where the bag ends inside a record, or None
+        playback.cut_short()   # after the messages: where the bag ends before its run did, or None
 
     BagError, naming what is wrong, for a path that is not a bag, a bag with no messages, a
     topic it does not have, an offset outside it.
@@ -73,9 +73,9 @@ class Playback:
     def duration_s(self) -> float:
         return (self.end_ns - self.start_ns) / 1e9
 
-    @property
-    def cut_at(self) -> str | None:
-        return self.bag.cut_at
+    def cut_short(self) -> str | None:
+        """Where the bag ends before its run did (Bag.cut_short), or None."""
+        return self.bag.cut_short()
 
     def check_offset(self, offset_s: float) -> None:
         """BagError unless `offset_s` is inside the bag: 0 to its duration [s]."""

@@ -28,7 +28,7 @@ from ..analysis.summary import sample_rate
 from ..model.parameters import resolve
 from ..model.parameter_files import load_config, to_parameter_yaml
 from ..model.units import ConfigError
-from ..outputs import check_output, writing
+from ..outputs import check_output, free_bytes, writing
 from ..telemetry import topics
 from ..telemetry.qos import TELEMETRY
 from . import formats
@@ -198,8 +198,8 @@ def _station_series(station, channels: Mapping[str, Series], source,
         shared = stamps['x']
         for axis in AXES[1:]:
             shared = np.intersect1d(shared, stamps[axis])
-        series = {axis: Series(s.t[np.isin(stamps[axis], shared)], s.values[np.isin(stamps[axis], shared)], s.unit)
-                  for axis, s in series.items()}
+        kept = {axis: np.isin(stamps[axis], shared) for axis in AXES}
+        series = {axis: Series(s.t[kept[axis]], s.values[kept[axis]], s.unit) for axis, s in series.items()}
     t = series['x'].t
     for axis in AXES[1:]:
         other = series[axis].t
@@ -268,8 +268,7 @@ def _check_room(out: Path, kind: str, groups: Mapping[str, Mapping[str, Series]]
     import errno
     import os
     values = sum(len(s.values) + len(s.t) for channels in groups.values() for s in channels.values())
-    needed = values * EXPORT_BYTES[kind] + 2**16
-    if needed > shutil.disk_usage(out.parent).free:
+    if values * EXPORT_BYTES[kind] + 2**16 > free_bytes(out):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out))
 
 

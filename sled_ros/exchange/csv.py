@@ -20,7 +20,7 @@ from typing import Mapping
 import numpy as np
 
 from ..model.units import ConfigError
-from .series import TIME_FORMATS, TIME_NAMES, Recording, Series, absolute_times, check_time
+from .series import TIME_NAMES, Recording, Series, absolute_times, check_time
 
 DELIMITERS = (',', ';', '\t')
 MAX_COLUMNS = 4096  # a CSV header of more is not a recording's (and would take minutes to refuse)
@@ -274,5 +274,3 @@ def write(path: Path, channels: Mapping[str, Series], start_time: str | None = N
         for i, t in enumerate(stamps.tolist()):
             out.writerow([repr(t), *('' if col[i] is None else col[i] for col in columns)])
 
-
-__all__ = ['CsvLayout', 'read', 'write', 'TIME_FORMATS']

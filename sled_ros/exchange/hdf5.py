@@ -120,13 +120,6 @@ def read(path: Path, names=None, time: str | None = None, time_format: str = 'se
     return Recording(out, start_ns)
 
 
-def available(path: Path) -> list[str]:
-    """The channel names of a file, as read() names them."""
-    import h5py
-    with h5py.File(path, 'r') as f:
-        return sorted(_channels(f))
-
-
 def _base(name: str) -> str:
     match = INDEXED.match(name)
     return match.group(2) if match else name.rsplit('/', 1)[-1]

@@ -36,11 +36,6 @@ class Recording:
     cut_short: str | None = None  # where the file ends before it says it does, in one line
     skipped: list[str] = field(default_factory=list)  # packets left out (a failed checksum, with the option)
 
-    @property
-    def start_time(self) -> str | None:
-        """`start_ns` as ISO-8601 UTC to the nanosecond (None where the file gives none)."""
-        return None if self.start_ns is None else iso_utc(self.start_ns)
-
 
 def iso_utc(ns: int) -> str:
     """ns since 1970 (UTC) as '2026-12-25T08:00:00.123456789Z'."""

@@ -86,13 +86,6 @@ def _cut_in_lead_in(path: Path) -> bool:
     return False
 
 
-def available(path: Path) -> list[str]:
-    """The channel names of a file, as read() names them."""
-    from nptdms import TdmsFile
-    with _Warnings(), TdmsFile.open(path, raw_timestamps=True) as f:
-        return sorted(f'{g.name}/{c.name}' for g in f.groups() for c in g.channels())
-
-
 def _channels(path: Path, names, time) -> tuple[dict[str, Series], int | None]:
     from nptdms import TdmsFile
     out, start_ns = {}, None

@@ -337,7 +337,7 @@ class PlayerNode(wiring.SledNode):
                         f'{self.playback.duration_s:.3f} s; '
                         + ('every message acknowledged by every reliable subscriber' if acked else
                            f'INCOMPLETE: not every reliable subscriber acknowledged every message within {END_ACK_S:g} s'))
-        cut = self.playback.bag.cut_short()
+        cut = self.playback.cut_short()
         if cut:
             self.summary += f'; {cut.partition(": ")[2]}: played to where it is whole'
         if self.playback.out_of_order:
