@@ -541,7 +541,7 @@ def test_dropped_counts_the_samples_that_were_not_published(ros):
     from sled_ros.telemetry.stream import TelemetryStream
     stream = TelemetryStream(Simulation(dict(SHORT)), 'run_dropped')
     sim.wrap_publisher(topics.SLIPPERS, Failing)
-    sim._publish(stream, stream.next(50), acknowledged=False)  # the publishing step alone
+    sim._outlet.publish(stream, stream.next(50))  # the publishing step alone
     assert sim.dropped == 41
 
 

@@ -24,121 +24,31 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 
 from ..telemetry import cdr, diagnostics as diag, topics
-from ..model.channels import DEFAULT_MODEL, DEFAULT_RATE_HZ, MAX_RATE_HZ
-from ..model.dynamics import built_ahead_of_time
 from ..model import predictability
 from ..model.parameters import ConfigError, defaults
 from ..model.profile import STOPPED
-from ..model.simulation import MODELS, Simulation
-from ..telemetry.faults import Latency
+from ..model.simulation import Simulation
 from ..telemetry.qos import TOPIC_QOS
 from ..telemetry.stream import Chunk, TelemetryStream
 from . import config_follower, spinner, wiring
+from .simulator_run import (IDLE, SIMULATOR_PARAMETERS, Lookahead, Outlet, Pace, RunProgress, run_settings_problem,
+                            status_between_runs, warm_up)
 from .flow_control import FlowControl, StartGate
 
-# Paced runs publish each sample at its time: past this many samples per wall second this
-# machine's simulator no longer keeps up (bench/stream.py: 20 % of a core at 1000 /s), and
-# rather than fall behind it refuses. time_scale 0 has no such limit (flow control).
-MAX_PACED_SAMPLES_PER_S = 4000.0
-LOOKAHEAD = 20  # samples computed ahead of their publication in paced runs
-CATCH_UP = 1000  # samples published at once when a paced run has fallen behind
-LATE_WARNING_S = 0.1  # a paced sample published this late is reported
-STATUS_PERIOD_S = 1.0  # /diagnostics at least this often during a run [s of wall time]
 WAIT_WARNING_S = 2.0  # a first sample shut out by the start gate this long is reported [s]
-
-
-class RunProgress(NamedTuple):
-    """Where the current run stands, for other threads: replaced whole, never changed."""
-    run_id: str = ''
-    next_k: int = 0  # the next sample to publish
-    n_samples: int = 0
-    rate_hz: float = 1.0
-    status: str = 'idle'  # running, finished or diverged; idle with no run
-    done: bool = False  # the last sample is published
-
-
-IDLE = RunProgress()
-
-
-def run_settings_problem(settings: dict) -> str | None:
-    """Why rate_hz, time_scale and model cannot run together (None when they can)."""
-    rate, scale, model = settings['rate_hz'], settings['time_scale'], settings['model']
-    if model not in MODELS:
-        return f'model must be one of {", ".join(MODELS)}, not {model!r}'
-    if rate != rate or scale != scale:
-        return 'rate_hz and time_scale must be numbers, not NaN'
-    if not 0 < rate <= MAX_RATE_HZ:
-        return f'rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz'
-    if scale > 0 and rate * scale > MAX_PACED_SAMPLES_PER_S:
-        return (f'rate_hz x time_scale = {rate * scale:g} samples per wall second is more than this simulator '
-                f'sustains ({MAX_PACED_SAMPLES_PER_S:g}); use time_scale 0 to run as fast as the subscribers take it')
-    return None
-
-
-class Lookahead:
-    """Samples of a paced run computed a few at a time, ahead of being published: integrating
-    and serializing twenty samples costs little more than one. A configuration change rolls
-    the run back to the first sample not yet published, so that the change still takes
-    effect at the very next integration step."""
-
-    def __init__(self, stream: TelemetryStream, size: int = LOOKAHEAD):
-        self.stream, self.size = stream, size
-        self._chunk: Chunk | None = None
-        self._used = 0
-        self._snapshot = None
-
-    @property
-    def next_k(self) -> int:
-        """Index of the next sample to publish."""
-        return self.stream.sim.k - (len(self._chunk) - self._used if self._chunk is not None else 0)
-
-    @property
-    def done(self) -> bool:
-        return self.stream.sim.done and (self._chunk is None or self._used == len(self._chunk))
-
-    def take(self, n: int) -> Chunk:
-        if self._chunk is None or self._used == len(self._chunk):
-            self._snapshot = self.stream.snapshot()
-            self._chunk, self._used = self.stream.next(max(n, self.size)), 0
-        part = self._chunk.part(self._used, self._used + n)
-        self._used += len(part)
-        return part
-
-    def rollback(self) -> None:
-        """Forget the samples not yet published; the run continues from the next one."""
-        if self._chunk is not None and self._used < len(self._chunk):
-            self.stream.restore(self._snapshot)
-            if self._used:
-                self.stream.next(self._used)  # the same samples again, already published
-        self._chunk = None
 
 
 class SimulatorNode(wiring.SledNode):
     def __init__(self, **kwargs):
         super().__init__(topics.SIMULATOR, **kwargs)
-        d = wiring.simple_descriptor
-        self.declare_parameter('rate_hz', DEFAULT_RATE_HZ, d(float, 'samples per simulated second [Hz] (next run)', 0.0, MAX_RATE_HZ))
-        self.declare_parameter('time_scale', 1.0, d(float, 'simulated seconds per wall second: 1 real time, 0.125 '
-                                                     'the analog computer, 0 as fast as subscribers take it', 0.0, 1000.0))
-        self.declare_parameter('model', DEFAULT_MODEL, d(str, 'lateral, vertical or both (next run)', choices=tuple(MODELS)))
-        self.declare_parameter('autostart', True, d(bool, 'start a run once the configuration is known'))
-        self.declare_parameter('params_node', topics.PARAMS, d(str, 'the node whose parameters configure the sled '
-                                                            '(at start-up)', read_only=True))
-        self.declare_parameter('config_wait_s', 2.0, d(float, 'wait for sled_params this long before '
-                                                        'using the reference configuration [s]', 0.0, 60.0))
-        self.declare_parameter('block_samples', 250, d(int, 'samples per acknowledged block at time_scale 0', 1, 1000))
-        self.declare_parameter('min_subscribers', 0, d(int, 'autostart waits until /sled/slippers has this many '
-                                                        'subscribers (so that they miss nothing)', 0, 100))
-        self.declare_parameter('min_station_subscribers', 0, d(int, 'autostart waits until every station\'s '
-                                                                '/sled/imu topic has this many subscribers', 0, 100))
-        self.declare_parameter('stall_s', 10.0, d(float, 'at time_scale 0, a run that waits this long for an '
-                                                  'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
+        for name, default, kind, description, *limits in SIMULATOR_PARAMETERS:
+            self.declare_parameter(name, default, wiring.simple_descriptor(kind, description, *limits))
         problem = run_settings_problem({name: self.get_parameter(name).value for name in ('rate_hz', 'time_scale', 'model')})
         if problem:
             raise ValueError(f'{topics.SIMULATOR}: {problem}')
@@ -148,7 +58,6 @@ class SimulatorNode(wiring.SledNode):
         self._cfg: dict[str, Any] = defaults()
         self.config_source = 'reference'  # or sled_params, once it has been heard
         self._pending: dict[str, Any] = {}  # configuration changes for the next step
-        self._late, self._late_key = None, None  # the run's late delivery (faults.latency.*)
         self._running = False
         self._closing = False
         self._parked = threading.Event()  # the run loop waits for a start (publishes nothing)
@@ -160,17 +69,13 @@ class SimulatorNode(wiring.SledNode):
         self._flow = FlowControl(self, lambda: self.get_parameter('stall_s').value)
         self._waited_since: float | None = None  # the gate shut a run's first sample out since then
         self._awaited_said = False  # the log said what autostart waits for
-        self._anchor = (0.0, 0)  # (monotonic wall time [s], sample) where pacing was anchored
+        self._pace = Pace()
         self._reanchor = True
         self._autostart = bool(self.get_parameter('autostart').value)
         # config_wait_s counts from when the node can first receive (its executor spins), not
         # from here: on a busy machine the warm-up below alone can outlast it
         self._wait_until = float('inf')
         self._run_source = ''  # config_source when the current run was made
-        self.dropped = 0  # samples not published whole because publish() failed
-        self.late_s = 0.0  # how long after its due time the last paced sample was published
-        self.late_max_s = 0.0  # the most any paced sample of the run was late
-        self._status_wall = 0.0  # monotonic time of the last /diagnostics during a run
 
         self._pubs = {t: wiring.publisher(self, t) for t in topics.SAMPLE_TOPICS}
         self._static = self._live_transforms()
@@ -182,7 +87,8 @@ class SimulatorNode(wiring.SledNode):
         self._gate = StartGate(lambda: [self._made[t] for t in self._made if TOPIC_QOS[t].reliable],
                                lambda: int(self.get_parameter('time_scale').value <= 0))
         self._diag = wiring.publisher(self, topics.DIAGNOSTICS)
-        self._faults = wiring.publisher(self, topics.FAULTS)  # their ground truth
+        self._outlet = Outlet(self._pubs, self._diag, wiring.publisher(self, topics.FAULTS), self.get_logger(),
+                              self.context.ok)  # (/sled/faults: their ground truth)
         self._follower = config_follower.ConfigFollower(self, self._on_config_change, self.get_parameter('params_node').value)
         self.create_service(Trigger, '~/start', self._srv_start)
         self.create_service(Trigger, '~/stop', self._srv_stop)
@@ -196,24 +102,9 @@ class SimulatorNode(wiring.SledNode):
         self._thread.start()
 
     def _work(self) -> None:
-        self._warm_up_said()
+        warm_up(self.get_logger())
         self._warmed_up.set()
         self._loop()
-
-    def _warm_up_said(self) -> None:
-        """The warm-up, and a word about it when it is the long one (numba compiling)."""
-        start = time.monotonic()
-        compiling = not built_ahead_of_time()
-        if compiling:
-            self.get_logger().warning('compiling the integrator (no ahead-of-time build of this version here; '
-                                      '`ros2 run sled_ros warmup` makes one): about a minute, runs start after it')
-        self._warm_up()
-        if compiling:
-            self.get_logger().info(f'integrator compiled in {time.monotonic() - start:.1f} s')
-
-    def _warm_up(self) -> None:
-        """Load the compiled integrator now (a fraction of a second), not at the first sample."""
-        TelemetryStream(Simulation({'profile.hold_s': 0.01, 'profile.u_max': 100.0, 'profile.u0': 100.0}), 'warm-up').next()
 
     def _first_spin(self) -> None:
         """The executor spins: from now on sled_params can be heard, so config_wait_s starts."""
@@ -350,13 +241,13 @@ class SimulatorNode(wiring.SledNode):
         stream = TelemetryStream(sim, run_id, extra_values=lambda: {**self._node_values(), **chaos},  # checks the sensors
                                  status_name=self.status_name)
         self._sim, self._stream, self._ahead = sim, stream, Lookahead(stream)
-        self._late, self._late_key = None, None  # (a reset drops what was held: _latency makes it anew)
+        self._outlet.new_run()
         self._run_source = self.config_source
         self._publish_static(sim.cfg)
         published = (*topics.SAMPLE_TOPICS, *self._station_publishers(self._sim.cfg))
         self._reliable = [self._pubs[t] for t in published if TOPIC_QOS[t].reliable]
         self.progress = RunProgress(run_id, 0, self._sim.n_samples, self._sim.rate_hz, self._sim.status, False)
-        self.late_max_s = 0.0
+        self._pace.late_max_s = 0.0
         self._pending.clear()
         self.get_logger().info(f'{run_id}: model {self._sim.model}, {self._sim.rate_hz:g} Hz, {self._sim.n_samples} '
                                f'samples, time_scale {self.get_parameter("time_scale").value:g}, '
@@ -462,11 +353,13 @@ class SimulatorNode(wiring.SledNode):
                 if self._reanchor or scale <= 0:
                     ahead.rollback()  # fast runs and new paces start from what was published
                 if self._reanchor:
-                    self._anchor, self._reanchor = (time.monotonic(), ahead.next_k), False
+                    self._pace.anchor, self._reanchor = (time.monotonic(), ahead.next_k), False
             if scale > 0:
-                self._paced_step(ahead, scale)
+                self._pace.step(ahead, scale, self._outlet, self.get_logger())
             else:
-                self._publish(stream, stream.next(self.get_parameter('block_samples').value), acknowledged=True)
+                chunk = stream.next(self.get_parameter('block_samples').value)
+                if self._outlet.publish(stream, chunk):  # then every reliable subscriber acknowledges it
+                    self._wait_for_acknowledgements(stream, chunk)
             with self._cond:
                 if sim is not self._sim:
                     continue  # reset meanwhile: that run is gone
@@ -475,7 +368,7 @@ class SimulatorNode(wiring.SledNode):
                 if ahead.done:
                     self._running = False
             if ahead.done:
-                self._deliver_late()
+                self._outlet.deliver_late(lambda: self._closing)
                 self.get_logger().info(f'{stream.run_id}: {sim.status}' + (f': {sim.reason}' if sim.reason else ''))
 
     def _gate_open(self) -> bool:
@@ -496,94 +389,17 @@ class SimulatorNode(wiring.SledNode):
                                       throttle_duration_sec=10.0)
         return False
 
-    def _paced_step(self, ahead: Lookahead, scale: float) -> None:
-        """Publish every sample that is due, then sleep until the next one is."""
-        wall0, k0 = self._anchor
-        period = 1.0 / (ahead.stream.sim.rate_hz * scale)
-        due = int((time.monotonic() - wall0) / period) + k0 + 1 - ahead.next_k
-        if due > 0:
-            self._publish(ahead.stream, ahead.take(min(due, CATCH_UP)), acknowledged=False)
-            self.late_s = time.monotonic() - (wall0 + (ahead.next_k - 1 - k0) * period)  # after its due time
-            self.late_max_s = max(self.late_max_s, self.late_s)
-            if self.late_s > LATE_WARNING_S:
-                self.get_logger().warning(f'{1e3 * self.late_s:.0f} ms behind the pace (a busy machine?); it catches up '
-                                          'when it can; lower time_scale or rate_hz if this persists',
-                                          throttle_duration_sec=5.0)
-        wait = wall0 + (ahead.next_k - k0) * period - time.monotonic()
-        if wait > 0 and not ahead.done:
-            time.sleep(wait)
-
-    def _publish(self, stream: TelemetryStream, chunk: Chunk, acknowledged: bool) -> None:
-        """Every message of the chunk, sample by sample; `acknowledged`: then wait until every
-        reliable subscriber has acknowledged them all (the flow control of time_scale 0).
-        /diagnostics comes at least once a wall second (a run's own statuses come once a
-        simulated second, 8 s apart at the analog pace), so that a recorder that missed the
-        first status, or started late, soon learns the run id."""
-        # (/tf only where tf2_msgs is installed: _live_transforms)
-        pubs = [(self._pubs[topic], rows, chunk.kept.get(topic), topic) for topic, rows in chunk.messages.items()
-                if topic in self._pubs]
-        late = self._latency(stream)
-        i = 0
-        try:
-            if late.topics:  # some topics delivered late (faults.latency.*)
-                now = time.monotonic()
-                for i in range(len(chunk.samples)):
-                    for pub, rows, keep, topic in pubs:
-                        if (keep is None or keep[i]) and not late.hold(topic, (pub, rows[i].tobytes()), now):
-                            pub.publish(rows[i].tobytes())
-                for pub, raw in late.due(time.monotonic()):
-                    pub.publish(raw)
-            else:
-                for i in range(len(chunk.samples)):
-                    for pub, rows, keep, _ in pubs:
-                        if keep is None or keep[i]:  # (a dropout's sample is not sent)
-                            pub.publish(rows[i].tobytes())
-            for topic, _, raw in chunk.events:
-                (self._faults if topic == topics.FAULTS else self._diag).publish(raw)
-            now = time.monotonic()
-            if chunk.events:
-                self._status_wall = now
-            elif len(chunk) and now - self._status_wall >= STATUS_PERIOD_S:
-                self._diag.publish(self._chunk_status(stream, chunk))
-                self._status_wall = now
-        except Exception as exc:  # noqa: BLE001 - rclpy's RCLError; anything at shutdown
-            if self.context.ok():
-                self.dropped += len(chunk) - i  # this sample and the rest of the chunk are not (all) out
-                self.get_logger().warning(f'publishing failed, {len(chunk) - i} samples lost: {exc}',
-                                          throttle_duration_sec=1.0)
-            return
-        if acknowledged:
-            self._wait_for_acknowledgements(stream, chunk)
-
-    def _latency(self, stream: TelemetryStream) -> Latency:
-        """The run's late delivery (faults.latency.*), anew when the stream planned its faults
-        anew (a faults.* parameter changed)."""
-        if self._late is None or stream.fault_key != self._late_key:
-            held, self._late = self._late, Latency(stream.sim.cfg, stream.sim.cfg['instruments.stations'])
-            self._late_key = stream.fault_key
-            for pub, raw in held.due(float('inf')) if held is not None else ():  # what was held goes out now
-                pub.publish(raw)
-        return self._late
-
-    def _deliver_late(self) -> None:
-        """At the run's end: what is still held, each at its delivery time."""
-        while not self._closing and self._late is not None and self._late.next_due is not None:
-            time.sleep(max(0.0, min(0.05, self._late.next_due - time.monotonic())))
-            for pub, raw in self._late.due(time.monotonic()):
-                pub.publish(raw)
-
     def _wait_for_acknowledgements(self, stream: TelemetryStream, chunk: Chunk) -> None:
         """Until every reliable subscriber has acknowledged the chunk, or the run is stopped;
         a stall is reported (flow_control.py) and, at least once a wall second, published as an
         ERROR on /diagnostics, until the run moves again."""
-        def while_stalled(reason: str) -> None:
-            now = time.monotonic()
-            if now - self._status_wall >= STATUS_PERIOD_S:
-                self._diag.publish(self._chunk_status(stream, chunk, problem=reason))
-                self._status_wall = now
-
         self._flow.wait(self._reliable, lambda: not self._closing and self._running and self.context.ok(),
-                        while_stalled, prefix=f'{stream.run_id}: ')
+                        lambda reason: self._outlet.status_when_due(stream, chunk, reason), prefix=f'{stream.run_id}: ')
+
+    @property
+    def dropped(self) -> int:
+        """Samples not published whole because publish() failed."""
+        return self._outlet.dropped
 
     @property
     def stall(self) -> str:
@@ -591,21 +407,13 @@ class SimulatorNode(wiring.SledNode):
         return self._flow.stall
 
     # ---- status --------------------------------------------------------------------------
-    @staticmethod
-    def _chunk_status(stream: TelemetryStream, chunk: Chunk, problem: str = '') -> bytes:
-        """/diagnostics at the chunk's last sample."""
-        i, data = len(chunk) - 1, chunk.samples
-        return stream.status(int(chunk.stamps[i]), data.k0 + i, int(data['phase'][i]),
-                             bool(data['small_angle'][i] > 0), problem=problem)
-
     def _node_values(self) -> dict:
         values = {'config_source': self.config_source, 'time_scale': self.get_parameter('time_scale').value,
-                  'dropped': self.dropped, 'late_ms': round(self.late_s * 1e3, 3),
-                  'late_max_ms': round(self.late_max_s * 1e3, 3)}
+                  'dropped': self.dropped, 'late_ms': round(self._pace.late_s * 1e3, 3),
+                  'late_max_ms': round(self._pace.late_max_s * 1e3, 3)}
         scale, sim = self.get_parameter('time_scale').value, self._sim
         if scale > 0 and sim is not None:  # wall clock (epoch ns) at which sample 0 was due
-            wall0, k0 = self._anchor
-            values['wall_start_ns'] = int((time.time() - (time.monotonic() - wall0) - k0 / (sim.rate_hz * scale)) * 1e9)
+            values['wall_start_ns'] = self._pace.wall_start_ns(sim.rate_hz * scale)
         return values
 
     def _idle_status(self) -> None:
@@ -614,16 +422,8 @@ class SimulatorNode(wiring.SledNode):
 
     def _publish_status(self) -> None:
         with self._cond:
-            sim, stream, running, progress = self._sim, self._stream, self._running, self.progress
-        if stream is None:
-            values = {'run_id': '', 'phase': 'stopped', 'state': 'idle', 'config_source': self.config_source}
-            raw = diag.diagnostic_array(0, [diag.status(self.status_name, diag.OK, 'idle: no run', values)])
-        else:
-            state = 'running' if running else ('paused' if not progress.done else progress.status)
-            k = progress.next_k
-            phase = STOPPED if not running else int(sim.profile.phase(k / sim.rate_hz))
-            raw = stream.status(int(sim.stamp_ns(k)), k, phase, False, state)
-        self._diag.publish(raw)
+            stream, running, progress = self._stream, self._running, self.progress
+        self._diag.publish(status_between_runs(stream, progress, running, self.status_name, self.config_source))
 
     def close(self) -> None:
         """Stop the run loop; called before the node is destroyed."""
