@@ -236,12 +236,12 @@ def test_from_a_time_on_come_that_times_messages_and_the_kept_topics_earlier_one
 
 def test_a_chunk_wholly_before_the_time_asked_for_is_not_decompressed(short_bag, monkeypatch):
     """A seek costs the chunks from there on, not the bag before it."""
-    from sled_ros.bag import Bag, reader
+    from sled_ros.bag import Bag, mcap_records
     bag = Bag(short_bag)
     since = bag.start_ns + 1_500_000_000
     ends = []  # each decompressed chunk's last log time (after its start time in the chunk record)
-    decompress = reader.Bag._chunk_records
-    monkeypatch.setattr(reader.Bag, '_chunk_records', staticmethod(
-        lambda file, content: ends.append(reader.U64.unpack_from(content, 8)[0]) or decompress(file, content)))
+    decompress = mcap_records.chunk_records
+    monkeypatch.setattr(mcap_records, 'chunk_records', lambda file, content: ends.append(
+        mcap_records.U64.unpack_from(content, 8)[0]) or decompress(file, content))
     list(bag.time_ordered([topics.SLIPPERS, topics.ODOM], since_ns=since))
     assert ends and min(ends) >= since

@@ -1,11 +1,11 @@
-"""Reading rosbag2 bags, complete or cut short by a crash: `Bag`, on an mcap record walker of its
+"""Reading rosbag2 bags, complete or cut short by a crash: `Bag`, on an mcap file walker of its
 own (it reads a killed file as far as it is whole, and a complete file's topics from its
-summary) and on sqlite3.
+summary; the records themselves in mcap_records.py) and on sqlite3.
 
-The walker reads the MCAP records it needs (https://mcap.dev/spec: Schema, Channel, Message,
-Chunk, Chunk Index, Statistics, Footer) with struct and skips the rest; the `mcap` library's stream reader,
-a Python object per record, took about 2 s for the 1.6-MB reference bag, most of
-`sled analyze` (docs/performance.md).
+The walker reads the MCAP records it needs (Schema, Channel, Message, Chunk, Chunk Index,
+Statistics, Footer) and skips the rest; the `mcap` library's stream reader, a Python object per
+record, took about 2 s for the 1.6-MB reference bag, most of `sled analyze`
+(docs/performance.md).
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import heapq
 import re
 import sqlite3
 import struct
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
@@ -24,14 +23,9 @@ import yaml
 
 from ..telemetry.qos import TopicQos
 from .errors import BagError
+from .mcap_records import (MAGIC, OP_CHUNK, OP_FOOTER, OP_MESSAGE_INDEX, RECORD, U64, chunk_records, indexed,
+                           indexed_blocks, read_summary, records)
 
-MAGIC = b'\x89MCAP0\r\n'
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS = (
-    2, 3, 4, 5, 6, 7, 8, 11)
-RECORD = struct.Struct('<BQ')  # opcode, content length
-HEAD = struct.Struct('<BQHIQ')  # a message record's opcode, length, channel id, sequence, log time
-MESSAGE_DATA = 22  # where a message's data starts in its content (after the publish time)
-U16, U32, U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
 REORDER_BYTES = 32 * 2**20  # messages held to order a bag without chunk indexes (sled run's 5-s blocks at 1 kHz: 10 MB)
 SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's, where PyYAML has it
 
@@ -264,139 +258,29 @@ class Bag:
                         chunk_wanted = wanted
                         if since_ns is not None and U64.unpack_from(chunk, 8)[0] < since_ns:  # its last message
                             chunk_wanted = keep if wanted is None else wanted & keep
-                        take = self._indexed_blocks if blocks else self._indexed
-                        yield from take(file, chunk, indexes, channels, chunk_wanted, with_data)
+                        if blocks:
+                            yield from indexed_blocks(file, chunk, indexes, channels, chunk_wanted)
+                        else:
+                            yield from indexed(file, chunk, indexes, channels, chunk_wanted, with_data)
                         if marks is not None:
                             yield None, marks.get(chunk_at, 0), None
                         pending = None
                     if op == OP_CHUNK and summary:
                         pending = (content, [], at - RECORD.size - length)
                     elif op == OP_CHUNK:
-                        yield from self._records(self._chunk_records(file, content), channels, schemas, wanted,
-                                                 with_data)
+                        yield from records(chunk_records(file, content), channels, schemas, self._channels,
+                                           wanted, with_data)
                     elif op == OP_FOOTER:
                         if f.read(len(MAGIC)) != MAGIC:
                             self.cut_at = f'{file}: no closing record'  # everything before it was read
                         return
                     elif blocks:  # a message outside any chunk: a block of one
-                        for topic, t, raw in self._records(head + content, channels, schemas, wanted, with_data):
+                        for topic, t, raw in records(head + content, channels, schemas, self._channels, wanted, with_data):
                             yield topic, np.array([t], dtype=np.int64), [raw]
                     else:
-                        yield from self._records(head + content, channels, schemas, wanted, with_data)
+                        yield from records(head + content, channels, schemas, self._channels, wanted, with_data)
             except (struct.error, KeyError, UnicodeDecodeError, ValueError, IndexError, OverflowError) as exc:
                 raise BagError(f'{file}: damaged near byte {at}: {type(exc).__name__}: {exc}') from None
-
-    @staticmethod
-    def _picked(indexes: list, channels: dict, wanted) -> list:
-        """(channel, its (log time, offset) pairs) of each wanted channel in a chunk's message indexes."""
-        picked = []
-        for index in indexes:
-            channel, = U16.unpack_from(index, 0)
-            count = U32.unpack_from(index, 2)[0] // 16
-            if count and (wanted is None or channels[channel] in wanted):
-                picked.append((channel, np.frombuffer(index, dtype='<u8', count=2 * count, offset=6).reshape(-1, 2)))
-        return picked
-
-    def _indexed_blocks(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
-        """(topic, log times, messages) of each wanted channel of a chunk, through its message
-        indexes: the messages an (n, size) uint8 array if they have one size, else bytes."""
-        picked = self._picked(indexes, channels, wanted)
-        if not picked:
-            return
-        raw = np.frombuffer(self._chunk_records(file, chunk), dtype=np.uint8)
-        for channel, entries in picked:
-            entries = entries[np.argsort(entries[:, 1], kind='stable')]
-            offsets = entries[:, 1].astype(np.int64)
-            lengths = _record_lengths(raw, offsets)
-            starts = offsets + RECORD.size + MESSAGE_DATA
-            size = int(lengths[0]) - MESSAGE_DATA
-            if np.all(lengths == lengths[0]) and np.all(np.diff(offsets) == RECORD.size + lengths[0]):
-                # back to back, one size (a chunk of one topic): a strided view of the chunk
-                rows = np.lib.stride_tricks.as_strided(raw[starts[0]:], (len(starts), size),
-                                                       (RECORD.size + int(lengths[0]), 1), writeable=False)
-            elif np.all(lengths == lengths[0]):
-                rows = raw[starts[:, None] + np.arange(size)]
-            else:
-                rows = [raw[b:b + n - MESSAGE_DATA].tobytes() for b, n in zip(starts.tolist(), lengths.tolist())]
-            yield channels[channel], entries[:, 0].astype(np.int64), rows
-
-    def _indexed(self, file: Path, chunk: bytes, indexes: list, channels: dict, wanted, with_data: bool):
-        """A chunk's wanted messages, in the chunk's order, through its message indexes."""
-        picked = self._picked(indexes, channels, wanted)
-        if not picked:
-            return
-        entries = np.concatenate([e for _, e in picked])
-        ids = np.concatenate([np.full(len(e), c) for c, e in picked])
-        order = np.argsort(entries[:, 1], kind='stable')
-        log_times, offsets, ids = entries[order, 0].tolist(), entries[order, 1].astype(np.int64), ids[order].tolist()
-        topics = [channels[c] for c in ids]
-        if not with_data:
-            yield from zip(topics, log_times, [None] * len(topics))
-            return
-        buf = self._chunk_records(file, chunk)
-        raw = np.frombuffer(buf, dtype=np.uint8)
-        lengths = _record_lengths(raw, offsets)
-        starts = (offsets + RECORD.size + MESSAGE_DATA).tolist()
-        ends = (offsets + RECORD.size + lengths).tolist()
-        yield from zip(topics, log_times, [buf[b:e] for b, e in zip(starts, ends)])
-
-    def _records(self, buf: bytes, channels: dict, schemas: dict, wanted, with_data: bool):
-        """(topic, log time, data or None) of the messages among the records in `buf`, noting
-        schemas and channels on the way."""
-        off, end = 0, len(buf)
-        head, record = HEAD.unpack_from, RECORD.unpack_from
-        while off + RECORD.size <= end:
-            if off + HEAD.size <= end:  # most records are messages: one unpack reads what they need
-                op, length, channel, _, log_time = head(buf, off)
-            else:
-                op, length = record(buf, off)
-            body, off = off + RECORD.size, off + RECORD.size + length
-            if op == OP_MESSAGE:
-                topic = channels[channel]
-                if wanted is None or topic in wanted:
-                    yield topic, log_time, (buf[body + MESSAGE_DATA:off] if with_data else None)
-            elif op == OP_CHANNEL:
-                self._channel(buf, body, channels, schemas)
-            elif op == OP_SCHEMA:
-                _schema(buf, body, schemas)
-
-    def _channel(self, buf: bytes, at: int, channels: dict, schemas: dict) -> None:
-        channel, schema_id = struct.unpack_from('<HH', buf, at)
-        topic, at = _string(buf, at + 4)
-        _, at = _string(buf, at)  # message encoding
-        size, = U32.unpack_from(buf, at)
-        metadata, at, end = {}, at + 4, at + 4 + size
-        while at < end:
-            key, at = _string(buf, at)
-            metadata[key], at = _string(buf, at)
-        channels[channel] = topic
-        self._channels[topic] = (schemas.get(schema_id, ''), metadata.get('offered_qos_profiles', ''))
-
-    @staticmethod
-    def _chunk_records(file: Path, content: bytes) -> bytes:
-        """A chunk's records, decompressed, checked against the chunk's CRC where it has one
-        (BagError: a damaged file, not data)."""
-        compression, at = _string(content, 28)  # after start and end time, uncompressed size and crc
-        size, = U64.unpack_from(content, at)
-        data = content[at + 8:at + 8 + size]
-        start_ns, crc = U64.unpack_from(content, 0)[0], U32.unpack_from(content, 24)[0]
-        try:
-            if compression == 'zstd':
-                import zstandard
-                data = zstandard.ZstdDecompressor().decompress(data, max_output_size=U64.unpack_from(content, 16)[0])
-            elif compression == 'lz4':
-                import lz4.frame
-                data = lz4.frame.decompress(data)
-            elif compression:
-                raise BagError(f'{file}: unreadable mcap file: chunk compression {compression!r}')
-        except BagError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - each decompressor's own error for bytes that are not its
-            raise BagError(f'{file}: damaged: the chunk of messages from {start_ns / 1e9:.3f} s does not decompress '
-                           f'({type(exc).__name__})') from None
-        if crc and zlib.crc32(data) != crc:
-            raise BagError(f'{file}: damaged: the chunk of messages from {start_ns / 1e9:.3f} s fails its CRC')
-        return data
 
     def _mcap_summary(self) -> tuple[dict[str, int], int, int] | None:
         """(messages per topic, first and last log time) of complete mcap files, from their
@@ -407,11 +291,11 @@ class Bag:
             summary = self._file_summary(file)
             if summary is None:
                 return None
-            channels, per_channel, start, end, _ = summary
-            for channel, count in per_channel.items():
+            channels, perchannel, start, end, _ = summary
+            for channel, count in perchannel.items():
                 if channel in channels:
                     counts[channels[channel]] = counts.get(channels[channel], 0) + count
-            if per_channel:
+            if perchannel:
                 first = start if first is None else min(first, start)
                 last = end if last is None else max(last, end)
         return counts, first or 0, last or 0
@@ -422,47 +306,8 @@ class Bag:
         (its Schema, Channel, Statistics and Chunk Index records); None for a file without one
         (cut short, or written without statistics)."""
         if file not in self._summaries:
-            self._summaries[file] = self._read_summary(file)
+            self._summaries[file] = read_summary(file, self._channels)
         return self._summaries[file]
-
-    def _read_summary(self, file: Path) -> tuple[dict[int, str], dict[int, int], int, int, list] | None:
-        tail_size = len(MAGIC) + 20 + RECORD.size  # the footer: summary start, summary offset start, crc
-        with file.open('rb') as f:
-            size = f.seek(0, 2)
-            if size < len(MAGIC) + tail_size:
-                return None
-            f.seek(size - tail_size)
-            tail = f.read()
-            if tail[-len(MAGIC):] != MAGIC or tail[0] != OP_FOOTER:
-                return None
-            summary_start, = U64.unpack_from(tail, RECORD.size)
-            if not len(MAGIC) <= summary_start < size - tail_size:
-                return None
-            f.seek(summary_start)
-            buf = f.read(size - tail_size - summary_start)
-        channels: dict[int, str] = {}
-        schemas: dict[int, str] = {}
-        statistics = None
-        chunks = []  # (chunk record offset, its first log time) from the Chunk Index records
-        off = 0
-        while off + RECORD.size <= len(buf):
-            op, length = RECORD.unpack_from(buf, off)
-            body, off = off + RECORD.size, off + RECORD.size + length
-            if op == OP_SCHEMA:
-                _schema(buf, body, schemas)
-            elif op == OP_CHANNEL:
-                self._channel(buf, body, channels, schemas)
-            elif op == OP_STATISTICS:
-                statistics = body
-            elif op == OP_CHUNK_INDEX:
-                first, _, at = struct.unpack_from('<QQQ', buf, body)
-                chunks.append((at, first))
-        if statistics is None:
-            return None
-        start, end = struct.unpack_from('<QQ', buf, statistics + 26)  # after the counts of everything
-        size, = U32.unpack_from(buf, statistics + 42)
-        per_channel = dict(struct.unpack_from('<HQ', buf, at) for at in range(statistics + 46, statistics + 46 + size, 10))
-        return channels, per_channel, start, end, sorted(chunks)
 
     def _sqlite_messages(self, file: Path, wanted, with_data: bool):
         try:
@@ -500,24 +345,6 @@ def _earliest_after(files: list[list[tuple[int, int]]]) -> list[dict[int, int]]:
 def _popped(heap: list) -> tuple[str, int, bytes]:
     t, _, topic, raw = heapq.heappop(heap)
     return topic, t, raw
-
-
-def _record_lengths(raw: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """The content length of the record at each offset of a chunk's records (its uint64 after
-    the opcode)."""
-    return raw[offsets[:, None] + 1 + np.arange(8)].copy().view('<u8').ravel().astype(np.int64)
-
-
-def _schema(buf: bytes, at: int, schemas: dict) -> None:
-    """Note a Schema record's id and name (its encoding and data are not needed)."""
-    schema_id, = U16.unpack_from(buf, at)
-    schemas[schema_id], _ = _string(buf, at + 2)
-
-
-def _string(buf: bytes, at: int) -> tuple[str, int]:
-    """An MCAP string (uint32 length, UTF-8) at `at`, and where it ends."""
-    size, = U32.unpack_from(buf, at)
-    return buf[at + 4:at + 4 + size].decode(), at + 4 + size
 
 
 def _file_order(path: Path):
