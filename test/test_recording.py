@@ -20,7 +20,8 @@ from sled_ros.analysis.recorded import read_run, read_station
 from sled_ros.bag import Bag, BagError, BagWriter
 from sled_ros.model import resolve
 from sled_ros.nodes.params import ParamsNode
-from sled_ros.nodes.recorder import RecorderNode, bag_path, safe_name
+from sled_ros.nodes.recorder import RecorderNode
+from sled_ros.nodes.recorder_bags import bag_path, safe_name
 from sled_ros.nodes.simulator import SimulatorNode
 from std_srvs.srv import Trigger
 
@@ -170,7 +171,7 @@ def test_the_bag_of_a_run_configured_by_sled_params_waits_for_its_late_configura
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
     from sled_ros.model.simulation import Simulation
-    from sled_ros.nodes.recorder import END_GRACE_S
+    from sled_ros.nodes.recorder_bags import END_GRACE_S
     from sled_ros.telemetry.stream import TelemetryStream
     recorder = ros.start(RecorderNode, root=str(tmp_path / 'bags'))
     stream = TelemetryStream(Simulation(resolve(SHORT), model='lateral'), 'run_remote',

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import collections
 import json
-import re
 import threading
 import time
 from pathlib import Path
@@ -28,46 +27,9 @@ from std_srvs.srv import Trigger
 from ..bag import STORAGES, BagError, BagWriter
 from ..telemetry import cdr, completeness, diagnostics as diag, topics
 from ..model import predictability
-from ..model.parameters import ConfigError
-from ..model.parameter_files import from_parameter_yaml
-from ..model.urdf import robot_description
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from . import config_follower, spinner, wiring
-
-# A sample topic's message (topics.is_sample_topic) says by its stamp which run it belongs to.
-MAX_PENDING = 200_000  # messages kept while no bag is open (about 3 minutes of telemetry)
-PENDING_KEEP_S = 5.0  # before a run, messages other than samples are kept this long [s]
-END_GRACE_S = 1.0  # after a run's end, its last samples are waited for this long (and 0.5 s of quiet) at most [s]
-# and its /sled/config this long, when the simulator says sled_params configured the run: a
-# recorder on another host may discover sled_params seconds after the simulator [s]
-CONFIG_GRACE_S = 10.0
-SAFE_NAME = re.compile(r'[^A-Za-z0-9._-]')
-
-
-def safe_name(run_id: str) -> str:
-    """A run id as a single, harmless path component."""
-    name = SAFE_NAME.sub('_', run_id).lstrip('.')
-    return name or 'run'
-
-
-def bag_path(root: str | Path, output: str, run_id: str) -> Path:
-    """Where a bag goes: `output` if given (relative paths under root, which they may not
-    leave; absolute paths as given), else root/<run id>; a counter is added while the path
-    exists, for a bag is never overwritten."""
-    root = Path(root)
-    if output:
-        path = Path(output)
-        if not path.is_absolute():
-            path = root / path
-            if not path.resolve().is_relative_to(root.resolve()):
-                raise BagError(f'{output}: a relative output must stay inside {root}/ (give an absolute path to leave it)')
-    else:
-        path = root / safe_name(run_id)
-    candidate, i = path, 1
-    while candidate.exists():
-        candidate, i = path.with_name(f'{path.name}_{i}'), i + 1
-    return candidate
-
+from .recorder_bags import CONFIG_GRACE_S, END_GRACE_S, MAX_PENDING, PENDING_KEEP_S, Derived, bag_path, gap_said
 
 class RecorderNode(wiring.SledNode):
     def __init__(self, **kwargs):
@@ -114,8 +76,8 @@ class RecorderNode(wiring.SledNode):
         self._sim_time = self.get_parameter('use_sim_time').value
         self._now = (lambda: self.get_clock().now().nanoseconds) if self._sim_time else time.time_ns  # log times
         self._types: dict[str, tuple[str, TopicQos]] = {}
-        self._derived: set[str] = set()  # /tf, /tf_static, when listed: written from the odometry and configuration
-        self._tf_of_odometry = cdr.TransformsOfOdometry()
+        # /tf, /tf_static, ... when listed: written from the odometry and the configuration
+        self._derived = Derived(lambda: self._follower.config, self.get_logger())
         self._subscribed: set[str] = set()
         self._own_statuses = {self.peer_status(node) for node in topics.NODE_NAMES}
         self._status = wiring.publisher(self, topics.DIAGNOSTICS)
@@ -150,7 +112,7 @@ class RecorderNode(wiring.SledNode):
             if topic in derived:  # made here from /sled/odom and /sled/config (_write)
                 self._types[topic] = (topics.TOPIC_TYPES[topic], TOPIC_QOS[topic])
                 self._subscribed.add(topic)
-                self._derived.add(topic)
+                self._derived.topics.add(topic)
             elif topic in topics.TOPIC_TYPES:
                 self._subscribe(topic, topics.TOPIC_TYPES[topic], TOPIC_QOS.get(topic, TopicQos(True, 10)))
 
@@ -363,7 +325,7 @@ class RecorderNode(wiring.SledNode):
         if self._config is not None and not any(m[0] == topics.CONFIG for m in pending):
             self._write(topics.CONFIG, max(self._config[0], start), self._config[1])
         elif self._config is None:  # the reference configuration's frames and description
-            self._write_static(start, None)
+            self._derived.write_static(self._bag, start, None)
         for topic, t, raw, _ in pending:
             self._write(topic, max(t, start), raw)
             if topics.is_sample_topic(topic):
@@ -372,45 +334,13 @@ class RecorderNode(wiring.SledNode):
                 self._check(topic, stamp)
 
     def _write(self, topic: str, t: int, raw: bytes) -> None:
-        """Into the open bag, with what it implies: /tf with each odometry sample (its pose is the
-        transform track -> sled), /tf_static and /robot_description with each configuration."""
-        self._bag.write(topic, t, raw)
-        if topic == topics.ODOM and topics.TF in self._derived:
-            self._bag.write(topics.TF, t, self._tf_of_odometry(raw))
-        if topic == topics.ODOM and topics.CLOCK in self._derived:
-            self._bag.write(topics.CLOCK, t, cdr.clock_of_odometry(raw))
-        elif topic == topics.CONFIG:
-            self._write_static(t, raw)
-
-    def _write_static(self, t: int, config_raw: bytes | None) -> None:
-        """/tf_static and /robot_description (those of them derived) of a configuration (None: the
-        reference's, as the simulator runs it without sled_params)."""
-        if not self._derived & {topics.TF_STATIC, topics.ROBOT_DESCRIPTION}:
-            return
-        try:
-            cfg = (from_parameter_yaml(cdr.deserialize(config_raw, topics.CONFIG).data, topics.CONFIG)
-                   if config_raw is not None else self._follower.config)
-        except ConfigError as exc:
-            self.get_logger().warning(f'no /tf_static from a configuration it cannot read: {exc}', throttle_duration_sec=60.0)
-            return
-        if topics.TF_STATIC in self._derived:
-            self._bag.write(topics.TF_STATIC, t, cdr.static_transforms(cfg))
-        if topics.ROBOT_DESCRIPTION in self._derived:
-            self._bag.write(topics.ROBOT_DESCRIPTION, t, diag.string_message(robot_description(cfg)))
+        self._derived.write(self._bag, topic, t, raw)
 
     def _check(self, topic: str, stamp: int) -> None:
         """A sample goes into the bag: a gap before it is logged (and kept for the bag's metadata)."""
         gap = self._complete.add(topic, stamp) if self._complete is not None else None
-        if gap and gap[0] == 0 and self._complete.topics[topic].received == 1:
-            self.get_logger().warning(f'{topic} begins at {gap[1] / self._complete.rate_hz:.3f} s of {self._run_id}: '
-                                      'the samples before it are not in the bag (a recorder started late?)',
-                                      throttle_duration_sec=5.0)
-        elif gap:
-            rate = self._complete.rate_hz
-            self.get_logger().warning(f'{gap[1]} samples of {topic} never came ({gap[0] / rate:.3f} to '
-                                      f'{(gap[0] + gap[1] - 1) / rate:.3f} s of {self._run_id}): a subscriber of '
-                                      'this recorder fell too far behind; the bag records the gap',
-                                      throttle_duration_sec=5.0)
+        if gap:
+            self.get_logger().warning(gap_said(self._complete, topic, gap, self._run_id), throttle_duration_sec=5.0)
 
     def _close_bag(self, why: str) -> None:
         bag = self._bag

@@ -1,10 +1,8 @@
 """The telemetry as serialized CDR, without rclpy: templates built once, patched per sample.
 
 Every telemetry message of one topic has the same layout (same frame ids, same joint names,
-fixed-size arrays), so each topic has a template: a message serialized once by rosbags with
-a distinct sentinel in every numeric field, from which the byte offset of each field is
-read. A block of samples is then encoded by copying the template and writing the columns
-at those offsets. The same bytes are published live (rclpy publishes raw bytes) and written
+fixed-size arrays), so each topic has a template (template.py): a block of samples is
+encoded by copying it and writing the columns at the fields' offsets. The same bytes are published live (rclpy publishes raw bytes) and written
 to bags by `sled run`, so both are identical. Also: the IMU codec, the orientation
 quaternion and `deserialize` for any project topic.
 """
@@ -12,7 +10,7 @@ quaternion and `deserialize` for any project topic.
 from __future__ import annotations
 
 import struct
-from typing import Callable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -21,123 +19,25 @@ from ..model.channels import JOINT_FIELDS, joints_for
 from ..model.dynamics import CH
 from ..model.instruments import EXACT_VARIANCE
 from .topics import ACCEL, CLOCK, IMU_TYPE, ODOM, SLED_FRAME, SLIPPERS, TF, TF_TYPE, TOPIC_TYPES, TRACK_FRAME, imu_topic
+from .template import Slots, Template
 from .typestore import TYPESTORE, for_type
 
 T = TYPESTORE.types
 
 
-class _Slots:
-    """Hands out unique sentinel values while a template message is built."""
-
-    def __init__(self):
-        self.names: list[tuple[str, str]] = []  # (slot name, numpy dtype)
-
-    def f64(self, name: str) -> float:
-        self.names.append((name, '<f8'))
-        return float(np.array([0x7FE0DEAD00000000 + len(self.names)], dtype='<u8').view('<f8')[0])
-
-    def i32(self, name: str) -> int:
-        self.names.append((name, '<i4'))
-        return 0x5A5A0000 + len(self.names)
-
-    def u32(self, name: str) -> int:
-        self.names.append((name, '<u4'))
-        return 0x5A5A0000 + len(self.names)
-
-
-class Template:
-    """A fixed-layout message type: encode columns of values into serialized messages, and
-    decode them back."""
-
-    def __init__(self, msgtype: str, build: Callable[[_Slots], object]):
-        self.msgtype = msgtype
-        slots = _Slots()
-        msg = build(slots)
-        self.data = np.frombuffer(TYPESTORE.serialize_cdr(msg, msgtype), dtype=np.uint8).copy()
-        raw = self.data.tobytes()
-        self.fields: dict[str, tuple[int, str]] = {}
-        probe = _Slots()
-        for name, dtype in slots.names:
-            value = getattr(probe, {'<f8': 'f64', '<i4': 'i32', '<u4': 'u32'}[dtype])(name)
-            pattern = np.array([value], dtype=dtype).tobytes()
-            offset = raw.find(pattern)
-            if offset < 0 or raw.find(pattern, offset + 1) >= 0:
-                raise RuntimeError(f'{msgtype}: cannot locate field {name}')  # layout assumption broken
-            self.fields[name] = (offset, dtype)
-        for name, (offset, dtype) in self.fields.items():  # the template itself holds zeros
-            self.data[offset:offset + np.dtype(dtype).itemsize] = 0
-
-    @property
-    def size(self) -> int:
-        return len(self.data)
-
-    def encode(self, values: Mapping[str, np.ndarray], n: int) -> np.ndarray:
-        """n serialized messages as an (n, size) uint8 array; values: field -> array of n
-        (fields not given keep the template's zeros)."""
-        out = np.tile(self.data, (n, 1))
-        for names, dtype, start, stop in self._runs(tuple(name for name in self.fields if name in values)):
-            columns = np.empty((n, len(names)), dtype=dtype)
-            for i, name in enumerate(names):
-                columns[:, i] = values[name]
-            out[:, start:stop] = columns.view(np.uint8)
-        return out
-
-    def _runs(self, names: tuple[str, ...]):
-        """The fields as runs of neighbours of one dtype: (names, dtype, first byte, end), so
-        that a block is written with one slice a run, not a scatter a byte (cached for each
-        set of names)."""
-        cache = self.__dict__.setdefault('_run_cache', {})
-        if names not in cache:
-            runs: list[tuple[list, str, int, int]] = []
-            for name in sorted(names, key=lambda n: self.fields[n][0]):
-                offset, dtype = self.fields[name]
-                if runs and runs[-1][1] == dtype and runs[-1][3] == offset:
-                    runs[-1][0].append(name)
-                    runs[-1] = (runs[-1][0], dtype, runs[-1][2], offset + np.dtype(dtype).itemsize)
-                else:
-                    runs.append(([name], dtype, offset, offset + np.dtype(dtype).itemsize))
-            cache[names] = runs
-        return cache[names]
-
-    def matches(self, raw: bytes | memoryview) -> bool:
-        """True if `raw` has this template's layout (same length and same fixed bytes)."""
-        if len(raw) != self.size:
-            return False
-        mask = self._fixed_mask()
-        return bool(np.array_equal(np.frombuffer(raw, dtype=np.uint8)[mask], self.data[mask]))
-
-    def _fixed_mask(self) -> np.ndarray:
-        if not hasattr(self, '_mask'):
-            mask = np.ones(self.size, bool)
-            for offset, dtype in self.fields.values():
-                mask[offset:offset + np.dtype(dtype).itemsize] = False
-            self._mask = mask
-        return self._mask
-
-    def decode(self, messages: Sequence[bytes] | np.ndarray) -> dict[str, np.ndarray]:
-        """Field arrays from messages of this layout (check with `matches` first): bytes, or an
-        (n, size) uint8 array (Bag.arrays)."""
-        if isinstance(messages, np.ndarray):
-            buf = messages
-        else:
-            buf = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(messages), self.size)
-        return {name: buf[:, offset:offset + np.dtype(dtype).itemsize].copy().view(dtype).ravel()
-                for name, (offset, dtype) in self.fields.items()}
-
-
-def _stamp(v: _Slots):
+def _stamp(v: Slots):
     return T['builtin_interfaces/msg/Time'](sec=v.i32('sec'), nanosec=v.u32('nanosec'))
 
 
-def _header(v: _Slots, frame: str):
+def _header(v: Slots, frame: str):
     return T['std_msgs/msg/Header'](stamp=_stamp(v), frame_id=frame)
 
 
-def _vector(cls: str, v: _Slots, names: tuple[str, str, str]):
+def _vector(cls: str, v: Slots, names: tuple[str, str, str]):
     return T[cls](x=v.f64(names[0]), y=v.f64(names[1]), z=v.f64(names[2]))
 
 
-def _odometry(v: _Slots):
+def _odometry(v: Slots):
     point = T['geometry_msgs/msg/Point'](x=v.f64('x'), y=v.f64('y'), z=v.f64('z'))
     quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
     twist = T['geometry_msgs/msg/Twist'](linear=_vector('geometry_msgs/msg/Vector3', v, frames.TWIST[:3]),
@@ -154,7 +54,7 @@ def _odometry(v: _Slots):
 EXACT_COVARIANCE = np.diag([EXACT_VARIANCE] * 6).ravel()
 
 
-def _accel(v: _Slots):
+def _accel(v: Slots):
     accel = T['geometry_msgs/msg/Accel'](linear=_vector('geometry_msgs/msg/Vector3', v, frames.ACCEL[:3]),
                                          angular=_vector('geometry_msgs/msg/Vector3', v, frames.ACCEL[3:]))
     return T['geometry_msgs/msg/AccelStamped'](header=_header(v, SLED_FRAME), accel=accel)
@@ -162,7 +62,7 @@ def _accel(v: _Slots):
 
 
 def _joint_state(names: Sequence[str]):
-    def build(v: _Slots):
+    def build(v: Slots):
         columns = [np.array([v.f64(f'{joint}.{kind}') for joint in names]) for kind in JOINT_FIELDS]
         return T['sensor_msgs/msg/JointState'](header=_header(v, SLED_FRAME), name=list(names),
                                                position=columns[0], velocity=columns[1], effort=columns[2])
@@ -172,7 +72,7 @@ def _joint_state(names: Sequence[str]):
 POSE = ('sec', 'nanosec', 'x', 'y', 'z', 'qx', 'qy', 'qz', 'qw')  # the fields /sled/odom and /tf share
 
 
-def _tf(v: _Slots):
+def _tf(v: Slots):
     """/tf at a sample: the one transform track -> sled, the pose of /sled/odom."""
     translation = _vector('geometry_msgs/msg/Vector3', v, ('x', 'y', 'z'))
     rotation = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
@@ -195,11 +95,11 @@ def static_transforms(cfg: Mapping) -> bytes:
     return bytes(for_type(TF_TYPE).serialize_cdr(T[TF_TYPE](transforms=transforms), TF_TYPE))
 
 
-def _clock(v: _Slots):
+def _clock(v: Slots):
     return T['rosgraph_msgs/msg/Clock'](clock=_stamp(v))
 
 
-def _diagonal(v: _Slots, name: str) -> np.ndarray:
+def _diagonal(v: Slots, name: str) -> np.ndarray:
     """A 3 x 3 covariance (row-major) with a slot on each diagonal entry."""
     out = np.zeros(9)
     out[[0, 4, 8]] = [v.f64(f'{name}_{axis}') for axis in 'xyz']
@@ -211,7 +111,7 @@ def _imu(frame: str):
     estimate of the sensor's (covariance[0] = -1); the gyros' body rates and the specific force,
     each with its sensor model's error variance on the diagonal (sample by sample: a bias walk
     grows)."""
-    def build(v: _Slots):
+    def build(v: Slots):
         quat = T['geometry_msgs/msg/Quaternion'](x=v.f64('qx'), y=v.f64('qy'), z=v.f64('qz'), w=v.f64('qw'))
         not_estimated = np.zeros(9)
         not_estimated[0] = -1.0
