@@ -9,9 +9,9 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'runs', 'grids', 'ensembles', 'identify', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
+ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'runs', 'grids', 'ensembles', 'identify', 'analyses', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
-NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'runs', 'grids', 'ensembles', 'identify', 'api'}
+NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'runs', 'grids', 'ensembles', 'identify', 'analyses', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
 
 
@@ -95,3 +95,26 @@ def test_the_identification_has_a_room_for_each_of_its_jobs():
     22; issue 45)."""
     rooms = {p.stem for p in (PACKAGE / 'identify').glob('*.py')}
     assert rooms == {'__init__', 'windows', 'starts', 'intervals', 'rails', 'result', 'plot_data', 'of_bag'}
+
+
+def test_no_module_is_over_450_lines_but_the_equations_of_motion():
+    """A module over 450 lines holds two jobs (issue 45); the equations of motion are one."""
+    long = {str(p.relative_to(PACKAGE)): n for p in MODULES if (n := len(p.read_text().splitlines())) > 450}
+    assert long == {'model/dynamics.py': long.get('model/dynamics.py')}
+
+
+def test_no_function_of_the_command_line_is_over_60_lines():
+    for path in (PACKAGE / 'cli').glob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef):
+                assert node.end_lineno - node.lineno < 60, f'{path.name}: {node.name}'
+
+
+def test_the_library_face_is_a_docstring_and_one_call_each():
+    """Each function of api.py: its docstring, the imports of its body's room, one return."""
+    tree = ast.parse((PACKAGE / 'api.py').read_text())
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef):
+            body = node.body[1:] if ast.get_docstring(node) else node.body
+            assert [type(s) for s in body if not isinstance(s, ast.ImportFrom)] == [ast.Return], node.name
+            assert isinstance(body[-1].value, ast.Call), node.name

@@ -17,6 +17,7 @@ and identification leaves such samples out.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from fractions import Fraction
 from pathlib import Path
@@ -25,6 +26,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..analysis.summary import sample_rate
+from ..model.channels import MAX_RATE_HZ
 from ..model.parameters import resolve
 from ..model.parameter_files import load_config, to_parameter_yaml
 from ..model.units import ConfigError
@@ -85,6 +87,8 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     from ..interrupt import deferred
     from .run_channels import messages_of_run
 
+    if resample_hz is not None and not (math.isfinite(resample_hz) and 0 < resample_hz <= MAX_RATE_HZ):
+        raise ConfigError(f'--resample {resample_hz!r}: a rate above 0 and at most {MAX_RATE_HZ:g} Hz')
     out = Path(out)
     check_bag_path(out, storage)
     if out.exists() or out.is_symlink():
