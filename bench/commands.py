@@ -6,7 +6,9 @@ the simulator's time to its first sample.
 
 Each command runs N times (default 7; --quick 3) as a process of its own, after one run
 that is not counted (the page cache, numba's cache); prints the median and the spread
-(fastest to slowest) beside the target of issue 21. The floors say what bounds a command:
+(fastest to slowest) beside the target of issue 21. The light commands (issue 45) are timed
+paired: each run of the command follows one of `python -c "import numpy"`, in turn, and the
+figure is the median of the ratios of each pair, so that the machine's drift cancels. The floors say what bounds a command:
 Python with numpy; the first call of the integrator in a fresh process (its ahead-of-time
 build, and for comparison numba's import and the loading of its cached kernel, as a process
 without the build gets it); numpy with the project's type store, under `sled analyze`;
@@ -37,8 +39,8 @@ PYPLOT = "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot"
 FIRST_SAMPLE_TARGET_S = 1.5  # set after measuring (docs/performance.md)
 
 
-def timed(argv, env, runs: int, before=None) -> list[float]:
-    """Wall times [s] of `runs` runs of argv (one more first, not counted)."""
+def timed(argv, env, runs: int, before=None, count_first: bool = False) -> list[float]:
+    """Wall times [s] of `runs` runs of argv (one more first, not counted unless `count_first`)."""
     times = []
     for i in range(runs + 1):
         if before:
@@ -48,9 +50,29 @@ def timed(argv, env, runs: int, before=None) -> list[float]:
         elapsed = time.monotonic() - start
         if done.returncode != 0:
             raise SystemExit(f'{" ".join(argv)}: exit {done.returncode}: {done.stderr.strip()[-300:]}')
-        if i:
+        if i or count_first:
             times.append(elapsed)
     return times
+
+
+def paired(argv, env, runs: int, before=None) -> tuple[list[float], list[float]]:
+    """(ratios, times [s]) of `runs` runs of argv, each timed right after a run of Python with
+    numpy (NUMPY): the ratio of each pair (one pair more first, not counted)."""
+    ratios, times = [], []
+    for i in range(runs + 1):
+        floor, = timed([sys.executable, '-c', 'import numpy'], env, 0, count_first=True)
+        command, = timed(argv, env, 0, before=before, count_first=True)
+        if i:
+            ratios.append(command / floor)
+            times.append(command)
+    return ratios, times
+
+
+def ratio_row(name: str, ratios: list[float], times: list[float], target: float):
+    median = statistics.median(ratios)
+    figure = (f'median {median:.2f}x Python with numpy ({min(ratios):.2f} to {max(ratios):.2f}x, {len(ratios)} '
+              f'pairs; {statistics.median(times):.2f} s)')
+    return (name, figure, f'<= {target:g}x', median <= target)
 
 
 def row(name: str, times: list[float], target: float | None):
@@ -176,21 +198,24 @@ def main():
                     path.unlink()
                 out.rmdir()
 
-        run_times = timed([sled, 'run', '--config', CONFIG, '--out', str(out)], env, runs, before=fresh_out)
-        rows.append(row('sled run of the reference configuration (bag and report)', run_times, 0.5))
+        png = Path(tmp) / 'run.png'
+        fresh_out()
+        timed([sled, 'run', '--config', CONFIG, '--out', str(out)], env, 0, count_first=True)  # the bag read below
+        light = (('sled run of the reference configuration (bag and report)', [sled, 'run', '--config', CONFIG, '--out',
+                  str(out) + '_again'], lambda: _remove_bag(Path(str(out) + '_again')), 2.0),
+                 ('sled analyze of that bag', [sled, 'analyze', str(out)], None, 1.8),
+                 ('sled srs (one station, one axis)', [sled, 'srs', str(out), '--station', 'payload'], None, 1.4),
+                 ('sled modes', [sled, 'modes', '--config', CONFIG], None, 1.1),
+                 ('sled analyze --plot', [sled, 'analyze', str(out), '--plot', str(png)], None, 4.0))
+        for name, argv, before, target in light:  # issue 45's targets
+            rows.append(ratio_row(name, *paired(argv, env, runs, before), target))
         rows.append(row('  floor: the integrator\'s first call in a fresh process',
                         timed([sys.executable, '-P', '-c', KERNEL], env, runs), None))
         rows.append(row('  the same with numba\'s compiler (no ahead-of-time build)',
                         timed([sys.executable, '-P', '-c', KERNEL], dict(env, **{JIT_ONLY: '1'}), runs), None))
-        rows.append(row('sled analyze of that bag', timed([sled, 'analyze', str(out)], env, runs), 0.5))
         rows.append(row('  floor: numpy and the project\'s type store (the codecs\' layouts)',
                         timed([sys.executable, '-P', '-c', TYPESTORE], env, runs), None))
-        png = Path(tmp) / 'run.png'
-        rows.append(row('sled analyze --plot', timed([sled, 'analyze', str(out), '--plot', str(png)], env, runs), 1.0))
         rows.append(row('  floor: matplotlib\'s pyplot imported', timed([sys.executable, '-c', PYPLOT], env, runs), None))
-        rows.append(row('sled modes', timed([sled, 'modes', '--config', CONFIG], env, runs), 0.3))
-        rows.append(row('sled srs (one station, one axis)', timed([sled, 'srs', str(out), '--station', 'payload'], env,
-                                                                    runs), 0.5))
         rows.append(row('sled --help', timed([sled, '--help'], env, runs), None))
         rows.append(row('  floor: python with numpy', timed([sys.executable, '-c', 'import numpy'], env, runs), None))
         for suffix in ('csv', 'h5', 'tdms', 'ch10'):

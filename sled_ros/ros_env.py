@@ -1,4 +1,6 @@
-"""The DDS environment of the project's processes (no ROS imports, so it can run first).
+"""The DDS environment of the project's processes (no ROS imports, so it can run first; what
+only some of its functions need is imported in them, for every `sled` command runs its
+clean_stale_shared_memory).
 
 Tests, benchmarks, demos and CI keep DDS on this machine (loopback discovery) and give each
 run a ROS_DOMAIN_ID of its own, leased through a lock file so that parallel runs on one
@@ -8,13 +10,9 @@ machine never see each other.
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import os
-import random
 import re
 import signal
-import subprocess
-import tempfile
 from pathlib import Path
 
 FASTDDS_PROFILE = Path(__file__).with_name('dds') / 'fastdds.xml'
@@ -41,6 +39,8 @@ def use_project_dds_profile(environ=os.environ) -> None:
 def loopback_profile() -> Path:
     """The project's profile with its participant on the loopback transport alone, written
     once per version of the profile to this user's temporary folder."""
+    import hashlib
+    import tempfile
     text = FASTDDS_PROFILE.read_text().replace(LOOPBACK_MARKER, LOOPBACK_TRANSPORTS)
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     folder = Path(tempfile.gettempdir()) / f'sled_ros-{os.getuid()}'
@@ -118,6 +118,7 @@ def end_processes(*procs: subprocess.Popen, timeout_s: float = 10.0) -> None:
     for proc in procs:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
+    import subprocess
     for proc in procs:
         try:
             proc.wait(timeout=timeout_s)
@@ -144,6 +145,7 @@ class DomainLease:
 
     def acquire(self) -> int:
         LEASE_DIR.mkdir(parents=True, exist_ok=True)
+        import random
         order = list(DOMAINS)
         random.shuffle(order)
         if self.prefer in DOMAINS:

@@ -11,8 +11,8 @@ from sled_ros.analysis import plot
 @pytest.fixture
 def figures(monkeypatch):
     """The figures the plots save, kept open (drawn: savefig drew them) to be read."""
-    kept = []
-    monkeypatch.setattr(plot.plt, 'close', kept.append)
+    kept, save = [], plot.save
+    monkeypatch.setattr(plot, 'save', lambda fig, path: kept.append(fig) or save(fig, path))
     yield kept
     for fig in kept:
         fig.clf()
@@ -80,7 +80,8 @@ def test_srs_tick_labels_are_plain_numbers(srs_from_2_hz):
 
 
 def test_srs_tick_labels_do_not_overlap(srs_from_2_hz):
-    renderer = srs_from_2_hz.figure.canvas.get_renderer()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    renderer = FigureCanvasAgg(srs_from_2_hz.figure).get_renderer()
     boxes = sorted((label.get_window_extent(renderer) for label in visible_tick_labels(srs_from_2_hz.xaxis)),
                    key=lambda box: box.x0)
     assert all(a.x1 <= b.x0 for a, b in zip(boxes, boxes[1:]))

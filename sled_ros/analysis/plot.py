@@ -8,17 +8,15 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure  # files only: no pyplot, no screen (pyplot's import alone costs 0.2 s)
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-matplotlib.use('Agg')  # files only, no screen
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
-
-from ..model.profile import PHASE_NAMES  # noqa: E402
-from ..model.units import MACHINE_ERRORS, ConfigError  # noqa: E402
-from ..outputs import PLOT_SUFFIXES, check_output, writing  # noqa: E402
-from .report import phases_from_accel  # noqa: E402
-from .spectrum import spectrogram  # noqa: E402
+from ..model.profile import PHASE_NAMES
+from ..model.units import MACHINE_ERRORS, ConfigError
+from ..outputs import PLOT_SUFFIXES, check_output, writing
+from .report import phases_from_accel
+from .spectrum import spectrogram
 
 PHASE_COLOURS = ('#fde0c5', '#ffffff', '#d7e8f7')  # accelerate, coast, brake
 
@@ -36,6 +34,17 @@ def _plain_log_labels(axis) -> None:
     else:
         axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10)))
         axis.set_minor_formatter(NullFormatter())
+
+
+def _subplots(*grid, figsize, layout=None, **kw):
+    """(figure, axes) as pyplot.subplots makes them, on a Figure of its own (not pyplot's)."""
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(*grid, **kw)
+
+
+def _mosaic(mosaic, *, figsize, layout=None, **kw):
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplot_mosaic(mosaic, **kw)
 
 
 def save(fig, path: str | Path) -> Path:
@@ -60,8 +69,6 @@ def save(fig, path: str | Path) -> Path:
         if exc.errno in MACHINE_ERRORS:
             raise  # the machine, not the input: status 1 (docs/interface.md, exit statuses)
         raise ConfigError(f'{path}: cannot write the plot: {exc.strerror or exc}') from None
-    finally:
-        plt.close(fig)
     return path
 
 
@@ -115,7 +122,7 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     phase = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(t)))))
     stations = report.get('stations') or {}
     rows = len(traces) + 1 + bool(stations)  # the SRS of the stations last, on axes of their own
-    fig, axes = plt.subplots(rows, 1, figsize=(11, 1.35 * len(traces) + 3.2 + 3.4 * bool(stations)),
+    fig, axes = _subplots(rows, 1, figsize=(11, 1.35 * len(traces) + 3.2 + 3.4 * bool(stations)),
                              gridspec_kw={'height_ratios': [1] * len(traces) + [2.2] + [3.0] * bool(stations)})
     if stations:
         _plot_station_spectra(axes[-1], stations)
@@ -194,11 +201,11 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
         groups: dict = {}
         for row in ok:
             groups.setdefault(row[group_key] if group_key else None, []).append(row)
-        fig, (ax_force, ax_freq) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True, layout='constrained')
+        fig, (ax_force, ax_freq) = _subplots(2, 1, figsize=(8, 7.5), sharex=True, layout='constrained')
         ordered = sorted(groups.items(), key=lambda kv: (kv[0] is None, kv[0]))
         # one axis: each beam its own colour; grouped: a colour per value of the other
         # parameter (a colour bar, not a legend of every value), the beams told by line style
-        cmap = plt.cm.viridis
+        cmap = matplotlib.colormaps['viridis']
         values = [v for v, _ in ordered]
         span = (min(values), max(values)) if group_key else (0.0, 1.0)
         norm = matplotlib.colors.Normalize(*span) if span[1] > span[0] else matplotlib.colors.Normalize(span[0] - 1, span[0] + 1)
@@ -261,7 +268,7 @@ def _over_rest(members: Sequence[Mapping], name: str):
 def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
     """Shock response spectra, log-log as test engineers read them: for each label its
     maximax (solid) and, dotted, its positive and negative sides. spectra: label -> Spectrum."""
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = _subplots(figsize=(8, 5))
     for i, (label, spectrum) in enumerate(spectra.items()):
         color = f'C{i}'
         ax.loglog(spectrum.frequencies_hz, spectrum.maximax, color=color, lw=1.8, label=f'{label}: maximax')
@@ -279,7 +286,7 @@ def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Pat
 def plot_tripartite(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
     """Pseudo-velocity SRS on tripartite paper: PV [m/s] against f [Hz], log-log, with the
     lines of constant peak relative displacement (PV / 2 pi f) and acceleration (PV 2 pi f)."""
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, ax = _subplots(figsize=(7, 6))
     f_lo = min(float(s.frequencies_hz.min()) for s in spectra.values())
     f_hi = max(float(s.frequencies_hz.max()) for s in spectra.values())
     pv = np.concatenate([s.pseudo_velocity for s in spectra.values()])
@@ -323,7 +330,7 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
     residual's spectrum, and the cost over play against stiffness around the estimate (the
     data of sled_ros.identify.plot_data)."""
     stations = data['stations']
-    fig, axes = plt.subplots(len(stations) + 2, 1, figsize=(10, 3 + 2.4 * (len(stations) + 2)))
+    fig, axes = _subplots(len(stations) + 2, 1, figsize=(10, 3 + 2.4 * (len(stations) + 2)))
     t = data['t']
     for i, name in enumerate(stations):
         ax = axes[i]
@@ -367,7 +374,7 @@ def plot_ensemble(rows: Sequence[Mapping], envelopes: np.ndarray, forces: Sequen
     columns = 2 if len(forces) > 1 else 1
     below = [[f'env{j}' if j < len(forces) else '.' for j in range(k, k + columns)]
              for k in range(0, len(forces), columns)]
-    fig, axes = plt.subplot_mosaic([['exc'] * columns, ['exc'] * columns, *below], figsize=(9, 4 + 2.2 * len(below)),
+    fig, axes = _mosaic([['exc'] * columns, ['exc'] * columns, *below], figsize=(9, 4 + 2.2 * len(below)),
                                    layout='constrained')
     ax_exc = axes['exc']
     for j, channel in enumerate(forces):

@@ -4,15 +4,14 @@
 
 `writer.py` writes (split files, flush, QoS metadata) through `fast_storage.py`, the one
 module that relies on rosbags' internals; `reader.py` reads complete and cut-short bags;
-`repair.py` completes a cut-short one. The writer's names load with their first use: reading
-a bag does not import rosbags' writer.
+`repair.py` completes a cut-short one. Every name but BagError loads with its first use:
+catching BagError imports no numpy, and reading a bag does not import rosbags' writer.
 """
 
 from .errors import BagError
-from .reader import Bag, Topic
-from .repair import repair
 
-_LATER = {'BagWriter': 'writer', 'STORAGES': 'writer', 'add_custom_data': 'writer'}
+_LATER = {'Bag': 'reader', 'Topic': 'reader', 'repair': 'repair', 'BagWriter': 'writer', 'STORAGES': 'writer',
+          'add_custom_data': 'writer'}
 
 
 def __getattr__(name: str):
