@@ -68,6 +68,20 @@ def paired(argv, env, runs: int, before=None) -> tuple[list[float], list[float]]
     return ratios, times
 
 
+def import_times(argv, env) -> tuple[float, list[tuple[str, float]]]:
+    """`python -X importtime` of a sled command: its imports' total [s], and what each
+    top-level package's modules took of it [s] (their own time), the costliest first."""
+    done = subprocess.run([sys.executable, '-X', 'importtime', '-P', '-m', 'sled_ros.cli', *argv[1:]], env=env,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    packages: dict[str, float] = {}
+    for line in done.stderr.splitlines():
+        if line.startswith('import time:') and 'self [us]' not in line:
+            self_us, _, name = line[len('import time:'):].split('|')
+            package = name.strip().split('.')[0]
+            packages[package] = packages.get(package, 0.0) + int(self_us) / 1e6
+    return sum(packages.values()), sorted(packages.items(), key=lambda item: -item[1])
+
+
 def ratio_row(name: str, ratios: list[float], times: list[float], target: float):
     median = statistics.median(ratios)
     figure = (f'median {median:.2f}x Python with numpy ({min(ratios):.2f} to {max(ratios):.2f}x, {len(ratios)} '
@@ -209,6 +223,11 @@ def main():
                  ('sled analyze --plot', [sled, 'analyze', str(out), '--plot', str(png)], None, 4.0))
         for name, argv, before, target in light:  # issue 45's targets
             rows.append(ratio_row(name, *paired(argv, env, runs, before), target))
+            if before:
+                before()
+            total, top = import_times(argv, env)
+            rows.append(('  its imports (python -X importtime)', f'{total:.2f} s: ' + ', '.join(
+                f'{package} {seconds * 1e3:.0f} ms' for package, seconds in top[:6]), '(info)', None))
         rows.append(row('  floor: the integrator\'s first call in a fresh process',
                         timed([sys.executable, '-P', '-c', KERNEL], env, runs), None))
         rows.append(row('  the same with numba\'s compiler (no ahead-of-time build)',

@@ -34,3 +34,14 @@ def test_the_project_store_holds_only_what_the_project_uses():
 def test_another_type_comes_from_the_whole_kilted_store(kilted):
     assert typestore.for_type('sensor_msgs/msg/LaserScan').hash_rihs01('sensor_msgs/msg/LaserScan') == \
         kilted.hash_rihs01('sensor_msgs/msg/LaserScan')
+
+
+def test_a_message_serialized_through_the_cache_is_what_rosbags_serializes():
+    """The second process reads a template's bytes from the cache: they are rosbags' own, and a
+    message that differs in one field is not taken for another."""
+    T = typestore.TYPESTORE.types
+    for x in (1.5, 2.5):
+        msg = T['geometry_msgs/msg/Vector3'](x=x, y=-2.0, z=3.0)
+        typestore.serialized(msg, 'geometry_msgs/msg/Vector3')  # made, or read, and kept
+        assert typestore.serialized(msg, 'geometry_msgs/msg/Vector3') == bytes(
+            typestore.TYPESTORE.serialize_cdr(msg, 'geometry_msgs/msg/Vector3'))

@@ -27,6 +27,8 @@ class Parser(argparse.ArgumentParser):
 
 def parse_set(items: Sequence[str]) -> dict[str, Any]:
     """NAME=VALUE pairs; VALUE is read as YAML (numbers as ROS reads them, booleans, strings)."""
+    if not items:
+        return {}
     import yaml
 
     from ..model.parameter_files import load_yaml

@@ -41,7 +41,9 @@ class TopicGaps:
     def of_stamps(cls, stamps_ns: np.ndarray, rate_hz: float, last_k: int | None = None) -> 'TopicGaps':
         """The check of a whole recorded topic at once (as if each stamp came in order, then
         end(last_k) if given)."""
-        k = np.unique(np.rint(np.asarray(stamps_ns, dtype=np.float64) * (rate_hz / 1e9)).astype(np.int64))
+        k = np.rint(np.asarray(stamps_ns, dtype=np.float64) * (rate_hz / 1e9)).astype(np.int64)
+        if not np.all(k[1:] > k[:-1]):  # (np.unique of a recorded topic, in order already, costs numpy.ma's import)
+            k = np.unique(k)
         gaps = cls(rate_hz, received=len(stamps_ns))
         if len(k):
             edges = np.concatenate([[-1], k])

@@ -8,7 +8,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .typestore import TYPESTORE
+from .typestore import serialized
 
 
 class Slots:
@@ -38,7 +38,7 @@ class Template:
         self.msgtype = msgtype
         slots = Slots()
         msg = build(slots)
-        self.data = np.frombuffer(TYPESTORE.serialize_cdr(msg, msgtype), dtype=np.uint8).copy()
+        self.data = np.frombuffer(serialized(msg, msgtype), dtype=np.uint8).copy()
         raw = self.data.tobytes()
         self.fields: dict[str, tuple[int, str]] = {}
         probe = Slots()

@@ -6,8 +6,8 @@ Building the whole Kilted store costs a process about 85 ms (rosbags defines its
 types, through every distribution's store before Kilted), more than `sled analyze` leaves
 for it. The project's types, and the types they contain, are taken from it once and kept in
 a cache beside this file, named by the project's type names and the installed rosbags' Kilted
-module; a process then registers only those into an empty store (some 20 ms). Where the cache
-cannot be written, the whole store is used.
+module; a process then registers only those into an empty store (some 20 ms). The telemetry's
+templates are kept the same way (`serialized`).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import os
 import pickle
 import tempfile
 from pathlib import Path
+from typing import Any, Callable
 
 import rosbags.typesys
 from rosbags.interfaces import Nodetype
@@ -60,27 +61,42 @@ def contained(store: Typestore, names) -> dict:
     return found
 
 
-def _cache() -> Path:
+def _key(*parts) -> str:
+    """A name for what depends on `parts` and on the installed rosbags' Kilted module."""
     stat = _KILTED.stat()
-    key = hashlib.sha256(f'{PROJECT_TYPES} {_KILTED} {stat.st_mtime_ns} {stat.st_size}'.encode()).hexdigest()[:16]
-    return Path(__file__).parent / '__pycache__' / f'types-{key}.pickle'
+    text = ' '.join(map(str, (PROJECT_TYPES, _KILTED, stat.st_mtime_ns, stat.st_size, *parts)))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cached(name: str, make: Callable[[], Any]) -> Any:
+    """make()'s result, kept pickled beside this file as `name` for the next process; made
+    again wherever the cache cannot be read (or, then, not written: made each time)."""
+    cache = Path(__file__).parent / '__pycache__' / f'{name}.pickle'
+    try:
+        return pickle.loads(cache.read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError):
+        pass
+    value = make()
+    try:  # whole or not at all: another process may be reading it
+        cache.parent.mkdir(exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=cache.parent, delete=False) as part:
+            part.write(pickle.dumps(value))
+        os.replace(part.name, cache)
+    except OSError:
+        pass
+    return value
+
+
+def serialized(msg, msgtype: str) -> bytes:
+    """TYPESTORE.serialize_cdr of a message, from the cache when this very message (its repr)
+    was serialized before: rosbags generates each type's serializer at its first use, most of
+    what building the telemetry's templates costs a process."""
+    return cached(f'message-{_key(msgtype, repr(msg))}', lambda: bytes(TYPESTORE.serialize_cdr(msg, msgtype)))
 
 
 def _project_store() -> Typestore:
-    cache = _cache()
-    try:
-        fielddefs = pickle.loads(cache.read_bytes())
-    except (OSError, pickle.UnpicklingError, EOFError):
-        fielddefs = contained(kilted(), PROJECT_TYPES)
-        try:  # whole or not at all: another process may be reading it
-            cache.parent.mkdir(exist_ok=True)
-            with tempfile.NamedTemporaryFile(dir=cache.parent, delete=False) as part:
-                part.write(pickle.dumps(fielddefs))
-            os.replace(part.name, cache)
-        except OSError:
-            return kilted()
     store = get_typestore(Stores.EMPTY)
-    store.register(fielddefs)
+    store.register(cached(f'types-{_key()}', lambda: contained(kilted(), PROJECT_TYPES)))
     return store
 
 
