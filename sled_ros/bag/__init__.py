@@ -17,7 +17,9 @@ _LATER = {'Bag': 'reader', 'Topic': 'reader', 'repair': 'repair', 'BagWriter': '
 def __getattr__(name: str):
     if name in _LATER:
         import importlib
-        return getattr(importlib.import_module(f'.{_LATER[name]}', __name__), name)
+        value = getattr(importlib.import_module(f'.{_LATER[name]}', __name__), name)
+        globals()[name] = value  # kept: `repair` the function, not the module its import just set here
+        return value
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
 __all__ = ['Bag', 'BagError', 'BagWriter', 'STORAGES', 'Topic', 'add_custom_data', 'repair']
