@@ -185,8 +185,8 @@ def sweep(config: Config, axes: Sequence[str], out: PathLike | None = None, *, f
 def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int | None = None, vary: Sequence[str] = (),
              model: str | None = None, rate_hz: float | None = None, overrides: Mapping[str, Any] | None = None,
              workers: int | None = None, scheduler: str | None = None, resume: bool = False,
-             until_p95: float | None = None, plot: PathLike | None = None, on_start: OnStart = None,
-             progress: Progress = None) -> dict[str, Any]:
+             until_p95: float | None = None, plot: PathLike | None = None, spectra: bool = True,
+             spec_margin_db: float | None = None, on_start: OnStart = None, progress: Progress = None) -> dict[str, Any]:
     """N runs of one configuration, each perturbed in what is uncertain, and their loads as
     distributions (sled_ros.ensembles).
 
@@ -210,19 +210,24 @@ def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int |
     until_p95 : float, optional
         Stop once every channel's peak p95 is known within +-until_p95 (a fraction), or at `n`.
     plot : path, optional
-        Exceedance curves of the peak forces and each force's envelope over time.
+        Exceedance curves of the peak forces, each force's envelope over time, the stations' bands.
+    spectra : bool
+        Each station's SRS in every run (`sled srs`'s defaults), and their environments.
+    spec_margin_db : float, optional
+        A test specification: the MPE plus this margin [dB], and its straight-line envelope.
 
     Returns
     -------
     dict
         ``dir``, ``csv``, ``summary``, ``runs``, ``first``, ``finished``, ``failed``, ``seed``,
         ``model``, ``rate_hz``, ``perturbation`` (what was drawn), ``seconds``, ``channels``
-        (sled_ros.ensembles.summarize), ``p95_within``, ``plot``.
+        (sled_ros.ensembles.summarize), ``p95_within``, ``plot``, ``station_spectra``
+        (P50, MPE P95/50 and P95/90 a station and axis, docs/model.md; their CSVs).
     """
     from .ensembles import run_ensemble
     return run_ensemble(config, n, out, seed=seed, vary=vary, model=model, rate_hz=rate_hz, overrides=overrides,
                         workers=workers, scheduler=scheduler, resume=resume, until_p95=until_p95, plot=plot,
-                        on_start=on_start, progress=progress)
+                        spectra=spectra, spec_margin_db=spec_margin_db, on_start=on_start, progress=progress)
 
 
 def identify(bag: PathLike, config: Config, *, fit: Sequence[str] | None = None,

@@ -19,7 +19,9 @@ ENVELOPE_S bin, float32, a record a run) and summary.json.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +30,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .analysis.distribution import STATISTICS, describe, runs_needed
+from .analysis.station_srs import Q, run_spectra, spectrum_axes, spectrum_frequencies
 from .model.channels import analysed_for
 from .model.parameters import ConfigError, check_value, spec_of
 from .model.rail import ignores_seed
@@ -40,6 +43,8 @@ FIRST_ROUND = 32  # --until-p95: the runs of the first round
 ENVELOPE_S = 0.2  # s: the envelope's bins
 DEFAULTS = ('initial.y', 'slipper.play_inner', 'slipper.play_outer', 'rail.seed')  # what the default model draws
 QUANTITIES = ('peak', 'rms', 'dominant_hz')
+SPECTRA_FILE = 'runs.srs.f8'  # each run's stations' maximax SRS, float64, a record a run
+MAX_MARGIN_DB = 40.0  # a test specification's margin over the MPE at most [dB]
 
 
 @dataclass(frozen=True)
@@ -164,10 +169,20 @@ def envelope_bins(base: Mapping[str, Any]) -> int:
     return int(math.floor(VelocityProfile.from_config(base).duration / ENVELOPE_S + 1e-9)) + 1
 
 
-def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rate_hz: float) -> dict[str, Any]:
+def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rate_hz: float,
+               spectra: bool = False) -> dict[str, Any]:
     """One run of the ensemble: the sweep's row with 'run' first, and under '_envelope' its
-    largest |force| per ENVELOPE_S bin (force_channels x envelope_bins(base), float32)."""
-    row, data = simulate_case(base, {k: v for k, v in case.items() if k != 'run'}, model, rate_hz)
+    largest |force| per ENVELOPE_S bin (force_channels x envelope_bins(base), float32); with
+    `spectra`, under '_spectra' its stations' maximax SRS as `sled srs` takes them
+    (spectra_shape(base, model, rate_hz), float64), from the samples the worker has: no bag."""
+    row, data = simulate_case(base, {k: v for k, v in case.items() if k != 'run'}, model, rate_hz, stations=spectra)
+    if spectra:
+        shape = spectra_shape(base, model, rate_hz)
+        found = np.full(shape, np.nan)
+        if '_stations' in data:
+            spectrum = run_spectra(*data.pop('_stations'), spectrum_axes(model))[1][..., :shape[2]]
+            found[:, :, :spectrum.shape[2]] = spectrum
+        row['_spectra'] = found
     forces, bins = force_channels(model), envelope_bins(base)
     env = np.full((len(forces), bins), np.nan, dtype=np.float32)
     per_bin = max(1, int(round(ENVELOPE_S * rate_hz)))
@@ -179,6 +194,11 @@ def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rat
             padded[:len(signal)] = signal
             env[j, :n] = np.nanmax(padded.reshape(n, per_bin), axis=1)
     return {'run': case['run'], **row, '_envelope': env}
+
+
+def spectra_shape(base: Mapping[str, Any], model: str, rate_hz: float) -> tuple[int, int, int]:
+    """(stations, axes, natural frequencies) of each run's spectra record."""
+    return len(base['instruments.stations']), len(spectrum_axes(model)), len(spectrum_frequencies(rate_hz))
 
 
 def summarize(rows: Sequence[Mapping[str, Any]], model: str, seed: int, within: float = 0.05,
@@ -244,6 +264,7 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                  vary: Sequence[str] = (), model: str | None = None, rate_hz: float | None = None,
                  overrides: Mapping[str, Any] | None = None, workers: int | None = None, scheduler: str | None = None,
                  resume: bool = False, until_p95: float | None = None, plot: PathLike | None = None,
+                 spectra: bool = True, spec_margin_db: float | None = None,
                  on_start: Callable[[int, int, Path], None] | None = None,
                  progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """sled_ros.ensemble: its parameters and result (sled_ros.api.ensemble)."""
@@ -264,6 +285,12 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     seed = int(cfg['ensemble.seed']) if seed is None else seed
     if not 0 <= seed <= 2**31 - 1:
         raise ConfigError(f'seed {seed}: must be 0 to 2147483647')
+    if spec_margin_db is not None and not (math.isfinite(spec_margin_db) and 0 <= spec_margin_db <= MAX_MARGIN_DB):
+        raise ConfigError(f'spec margin {spec_margin_db!r} dB: must be a number from 0 to {MAX_MARGIN_DB:g}')
+    spectra = spectra and bool(cfg['instruments.stations'])  # (a sled without stations has none)
+    if spec_margin_db is not None and not spectra:
+        raise ConfigError('a spec margin needs the stations\' spectra: the configuration has no stations'
+                          if not cfg['instruments.stations'] else 'a spec margin needs the stations\' spectra')
     if until_p95 is not None and not (math.isfinite(until_p95) and 0 < until_p95 < 1):
         raise ConfigError(f'until_p95 {until_p95:g}: must be a fraction between 0 and 1 (0.05 for 5 %)')
     if resume and not out:
@@ -285,11 +312,13 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
         raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
     forces, bins = force_channels(model), envelope_bins(cfg)
     record_bytes = 4 * len(forces) * bins
+    shape = spectra_shape(cfg, model, rate_hz) if spectra else (0, 0, 0)
+    spectra_bytes = 8 * math.prod(shape)
     if scheduler:
         check_reachable(scheduler)
     if not resume:
         folder.parent.mkdir(parents=True, exist_ok=True)
-        check_room(folder / 'runs.csv', n * (record_bytes + 1000), 'the ensemble\'s records')  # a CSV row: under 1 kB
+        check_room(folder / 'runs.csv', n * (record_bytes + spectra_bytes + 1000), 'the ensemble\'s records')  # a row: < 1 kB
     perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
                     'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
                                                               'standard deviation',
@@ -297,9 +326,9 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                     **{v.name: v.text().partition('=')[2] for v in varies}}
     record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
                                               'seed': seed, 'vary': [v.text() for v in varies],
-                                              'configuration': dict(sorted(cfg.items()))},
+                                              'configuration': dict(sorted(cfg.items())), 'spectra': spectra},
                        case_names(varies), model)
-    envelope_path = folder / 'runs.envelope.f4'
+    envelope_path, spectra_path = folder / 'runs.envelope.f4', folder / SPECTRA_FILE
     cases = members(cfg, n, seed, varies)
     created = not resume
     if created:
@@ -313,15 +342,22 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     start = time.monotonic()
     done = first
     try:
-        with envelope_path.open('ab') as envelopes:
+        with envelope_path.open('ab') as envelopes, open(spectra_path if spectra else os.devnull, 'ab') as spectrums:
             envelopes.truncate(first * record_bytes)  # a record is written before its row: cut to the rows
+            if spectra:
+                spectrums.truncate(first * spectra_bytes)
             target = n if until_p95 is None else min(n, max(first, FIRST_ROUND))
             if on_start:
                 on_start(first, target, folder)
             with record.appending() as append:
                 while True:
                     for row in run_grid(cfg, cases[:target], model=model, rate_hz=rate_hz, workers=workers,
-                                        scheduler=scheduler, first=done, progress=progress, task=run_member):
+                                        scheduler=scheduler, first=done, progress=progress,
+                                        task=functools.partial(run_member, spectra=spectra)):
+                        if spectra:
+                            with writing(spectra_path):
+                                spectrums.write(row.pop('_spectra').tobytes())
+                                spectrums.flush()
                         with writing(envelope_path):
                             envelopes.write(row.pop('_envelope').tobytes())
                             envelopes.flush()
@@ -342,6 +378,9 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     summary = {'config': str(config) if not isinstance(config, Mapping) else None, 'model': model, 'rate_hz': rate_hz,
                'seed': seed, 'perturbation': perturbation,
                **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
+    if spectra:
+        summary['station_spectra'] = station_environments(folder, rows, cfg['instruments.stations'], model, rate_hz,
+                                                   spec_margin_db)
     summary_path = folder / 'summary.json'
     tmp = summary_path.with_suffix('.json.part')
     try:
@@ -358,9 +397,39 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
 
         from .analysis.plot import plot_ensemble
         env = np.fromfile(envelope_path, dtype=np.float32).reshape(-1, len(forces), bins)
-        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot,
-                                           f'{stem}: {len(rows)} runs'))
+        spectra = summary.get('station_spectra', {})
+        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot, f'{stem}: {len(rows)} runs',
+                                           spectra.get('stations'), spectra.get('frequencies_hz', ())))
     return result
+
+
+def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], stations: Sequence[str], model: str,
+                         rate_hz: float, margin_db: float | None = None) -> dict[str, Any]:
+    """Each station's environment over the finished runs (analysis.environments), written as
+    srs_<station>.csv (a row a natural frequency) beside runs.srs.f8: {station: {'csv', axis:
+    {statistic: [a value a frequency]}}}, with the spec and its envelope given a margin."""
+    import csv
+
+    from .analysis.environments import axes_environments
+    from .outputs import writing
+    shape = (len(stations), len(spectrum_axes(model)), len(frequencies := spectrum_frequencies(rate_hz)))
+    records = np.fromfile(folder / SPECTRA_FILE, dtype=np.float64).reshape(-1, *shape)
+    finished = np.array([r['status'] == 'finished' for r in rows], dtype=bool)[:len(records)]
+    spectra = records[finished]
+    spectra = spectra[np.isfinite(spectra).all(axis=(1, 2, 3))]
+    if len(spectra) < 2:
+        return {'runs': len(spectra), 'problem': f'{len(spectra)} finished runs with spectra: a tolerance limit needs 2'}
+    out: dict[str, Any] = {}
+    for i, station in enumerate(stations):
+        per, columns = axes_environments(spectra[:, i], spectrum_axes(model), frequencies, margin_db)
+        path = folder / f'srs_{station}.csv'
+        with writing(path), path.open('w', newline='') as handle:
+            writer = csv.writer(handle)
+            writer.writerow(list(columns))
+            writer.writerows(zip(*(np.asarray(v).tolist() for v in columns.values())))
+        out[station] = {'csv': str(path), **per}
+    return {'runs': len(spectra), 'q': Q, 'keep_static': False, 'frequencies_hz': frequencies.tolist(),
+            'margin_db': margin_db, 'stations': out}
 
 
 def read_rows(path: Path) -> list[dict[str, Any]]:

@@ -163,10 +163,11 @@ def run_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, 
     return simulate_case(base, overrides, model, rate_hz)[0]
 
 
-def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str,
-                  rate_hz: float) -> tuple[dict[str, Any], dict[str, Any]]:
+def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: str, rate_hz: float,
+                  stations: bool = False) -> tuple[dict[str, Any], dict[str, Any]]:
     """run_case's row, and the run's analysed channels ({channel: samples}; empty for an
-    invalid case)."""
+    invalid case); with `stations`, also each station's accelerometer output under
+    ``_stations``: (stamps [ns], {station: (n, 3) [m/s^2]}), as its /sled/imu messages carry them."""
     from .analysis.spectrum import dominant_frequency, peak, rms
     from .model.profile import COAST
     from .model.simulation import Simulation
@@ -177,7 +178,8 @@ def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: 
     except (ConfigError, ValueError) as exc:
         return {**row, 'status': 'invalid', 'reason': str(exc)}, {}
     wanted = {channel: simulation_channel(key) for channel, key in analysed_for(model).items()}
-    data = sim.run_channels(('phase', *wanted.values()))
+    names = ('phase', *wanted.values())
+    data, outputs = run_with_stations(sim, names) if stations else (sim.run_channels(names), None)
     row.update(status=sim.status, reason=sim.reason, samples=len(data['phase']), contact_changes=sim.contact_changes)
     coast = data['phase'] == COAST
     window = coast if coast.sum() >= 2 * rate_hz else slice(None)
@@ -187,7 +189,29 @@ def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: 
         row[f'{channel}.rms'] = rms(signal)
         if channel in DOMINANT:
             row[f'{channel}.dominant_hz'] = dominant_frequency(signal[window], rate_hz)
-    return row, {channel: data[source] for channel, source in wanted.items()}
+    analysed = {channel: data[source] for channel, source in wanted.items()}
+    return row, analysed if outputs is None else {**analysed, '_stations': outputs}
+
+
+def run_with_stations(sim, names: tuple[str, ...]) -> tuple[dict[str, Any], tuple[Any, dict[str, Any]]]:
+    """sim.run_channels(names), and each station's accelerometer output ((n, 3) [m/s^2]) as
+    run_to_bag writes it: the same sensors fed in the same blocks (a bias walk sums by blocks)."""
+    import numpy as np
+
+    from .model.dynamics import CH
+    from .model.instruments import specific_force, station_sensors
+    columns = [CH[name] for name in names]
+    sensors = station_sensors(sim.cfg, sim.rate_hz)
+    parts, outputs = [], {station.name: [] for station, _ in sensors}
+    while not sim.done:
+        block = sim.advance(BLOCK_SAMPLES)
+        parts.append(block.data[:, columns].copy())
+        for station, sensor in sensors:
+            outputs[station.name].append(sensor(specific_force(block, station)))
+    data = np.concatenate(parts) if parts else np.zeros((0, len(columns)))
+    return ({name: data[:, i] for i, name in enumerate(names)},
+            (sim.stamp_ns(np.arange(len(data))),
+             {name: np.concatenate(out) if out else np.zeros((0, 3)) for name, out in outputs.items()}))
 
 
 def run_batch(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str,

@@ -265,6 +265,25 @@ def _over_rest(members: Sequence[Mapping], name: str):
     return np.array(x, dtype=float), mean, low, high
 
 
+def _plot_environment(ax, station: str, env: Mapping, f: np.ndarray) -> None:
+    """A station's environment over frequency: each axis' P2.5-P97.5 band, P50, MPE, P95/90."""
+    for k, axis in enumerate(a for a in ('lateral', 'vertical') if a in env):
+        colour, e = f'C{k}', {name: np.asarray(v) for name, v in env[axis].items()}
+        ax.fill_between(f, e['p2_5'], e['p97_5'], color=colour, alpha=0.2, lw=0, label=f'{axis}: P2.5 to P97.5')
+        ax.loglog(f, e['p50'], color=colour, lw=1.0, label=f'{axis}: P50')
+        ax.loglog(f, e['mpe'], '--', color=colour, lw=1.4, label=f'{axis}: MPE (P95/50)')
+        ax.loglog(f, e['p95_90'], ':', color=colour, lw=1.0, label=f'{axis}: P95/90')
+        if 'envelope' in e:
+            corners = env[f'{axis}_envelope']
+            ax.loglog(corners['corners_hz'], corners['levels'], '-o', color='k' if k == 0 else 'dimgray', lw=1.0,
+                      ms=3, label=f'{axis}: spec envelope')
+    ax.set_xlabel('natural frequency [Hz]')
+    ax.set_ylabel('peak absolute acceleration [m/s²]')
+    ax.set_title(f'station {station}: shock response spectrum over the runs (Q 10)', fontsize=9)
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+
+
 def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
     """Shock response spectra, log-log as test engineers read them: for each label its
     maximax (solid) and, dotted, its positive and negative sides. spectra: label -> Spectrum."""
@@ -363,19 +382,25 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
 
 
 def plot_ensemble(rows: Sequence[Mapping], envelopes: np.ndarray, forces: Sequence[str], bin_s: float,
-                  path: str | Path, title: str) -> Path:
+                  path: str | Path, title: str, stations: Mapping[str, Mapping] | None = None,
+                  frequencies_hz: Sequence[float] = ()) -> Path:
     """An ensemble's loads: above, for each force its peak's exceedance curve (the probability
     that a run's peak exceeds a force, against the force) with the 95 % interval of the
     quantile at each probability; below, one panel a force, its envelope over time (the median
     and the largest over the runs of each bin's largest |force|, shaded from the 5th to the
-    95th percentile). `envelopes`: runs x forces x bins."""
+    95th percentile); last, with `stations` (the summary's environments), a panel a station on
+    `sled srs`'s axes: the P2.5 to P97.5 band, P50, the MPE and P95/90, and a spec's envelope.
+    `envelopes`: runs x forces x bins."""
     from .distribution import exceedance, quantile_interval
     finished = [i for i, r in enumerate(rows) if r['status'] == 'finished']
     columns = 2 if len(forces) > 1 else 1
     below = [[f'env{j}' if j < len(forces) else '.' for j in range(k, k + columns)]
              for k in range(0, len(forces), columns)]
-    fig, axes = _mosaic([['exc'] * columns, ['exc'] * columns, *below], figsize=(9, 4 + 2.2 * len(below)),
-                                   layout='constrained')
+    spectra = [[f'srs{i}'] * columns for i in range(len(stations or {}))]
+    fig, axes = _mosaic([['exc'] * columns, ['exc'] * columns, *below, *spectra],
+                        figsize=(9, 4 + 2.2 * len(below) + 3.2 * len(spectra)), layout='constrained')
+    for i, (station, env) in enumerate((stations or {}).items()):
+        _plot_environment(axes[f'srs{i}'], station, env, np.asarray(frequencies_hz))
     ax_exc = axes['exc']
     for j, channel in enumerate(forces):
         colour, label = f'C{j}', channel.replace('_', ' ')

@@ -21,11 +21,12 @@ from .srs import octave_frequencies, shock_response_spectrum
 from .summary import sample_rate
 
 MAX_PER_OCTAVE = 96  # SRS frequencies per octave at most (test practice: 1/3 to 1/24 octave)
+Q, FMIN_HZ, PER_OCTAVE, FMAX_OF_RATE = 10.0, 5.0, 12, 0.2  # `sled srs`'s defaults: fmax a fifth of the rate
 
 
-def station_srs(bag: str | Path, station: str, axis: str = 'lateral', q: float = 10.0, fmin: float = 5.0,
-                fmax: float | None = None, per_octave: int = 12, plot: str | Path | None = None, keep_static: bool = False,
-                pseudo_velocity: bool = False) -> dict[str, Any]:
+def station_srs(bag: str | Path, station: str, axis: str = 'lateral', q: float = Q, fmin: float = FMIN_HZ,
+                fmax: float | None = None, per_octave: int = PER_OCTAVE, plot: str | Path | None = None,
+                keep_static: bool = False, pseudo_velocity: bool = False) -> dict[str, Any]:
     """sled_ros.api.srs: its parameters and result."""
 
     if axis not in SRS_AXES:
@@ -39,7 +40,7 @@ def station_srs(bag: str | Path, station: str, axis: str = 'lateral', q: float =
     if len(t) < 3:
         raise ConfigError(f'{bag}: /sled/imu/{station} has {len(t)} samples; an SRS needs more')
     fs = sample_rate(t)
-    fmax = fmax if fmax is not None else fs / 5
+    fmax = fmax if fmax is not None else fs * FMAX_OF_RATE
     if not (0 < fmin <= fmax < fs / 2):
         raise ConfigError(f'need 0 < fmin ({fmin:g}) <= fmax ({fmax:g}) < half the sample rate ({fs / 2:g} Hz)')
     if not q > 0.5:
@@ -64,3 +65,32 @@ def station_srs(bag: str | Path, station: str, axis: str = 'lateral', q: float =
         draw = plots.plot_tripartite if pseudo_velocity else plots.plot_srs
         result['plot'] = str(draw({f'{station}, {axis}': spectrum}, plot, title))
     return result
+
+
+def spectrum_frequencies(rate_hz: float) -> np.ndarray:
+    """The natural frequencies [Hz] of `sled srs`'s defaults for a record at rate_hz."""
+    return octave_frequencies(FMIN_HZ, rate_hz * FMAX_OF_RATE, PER_OCTAVE)
+
+
+def spectrum_axes(model: str) -> tuple[str, ...]:
+    """The axes a run of `model` moves in, of those an SRS is taken on."""
+    return {'lateral': ('lateral',), 'vertical': ('vertical',)}.get(model, ('lateral', 'vertical'))
+
+
+def run_spectra(stamps_ns: np.ndarray, outputs: dict[str, np.ndarray], axes: tuple[str, ...]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The maximax spectra of a run's stations as `sled srs` gives them from its bag, with its
+    defaults: (natural frequencies [Hz], (stations, axes, frequencies) [m/s^2]), from the
+    stamps [ns] and each station's accelerometer output ((n, 3), body axes); NaN for a record
+    an SRS cannot be taken of (too short, NaN)."""
+    fs = sample_rate(np.asarray(stamps_ns) / 1e9)
+    if not len(stamps_ns) >= 3:
+        return np.zeros(0), np.zeros((len(outputs), len(axes), 0))
+    frequencies = spectrum_frequencies(fs)
+    out = np.full((len(outputs), len(axes), len(frequencies)), np.nan)
+    for i, accel in enumerate(outputs.values()):
+        for j, axis in enumerate(axes):
+            signal = accel[:, SRS_AXES.index(axis)]
+            if np.isfinite(signal).all():
+                out[i, j] = shock_response_spectrum(signal, fs, frequencies, Q).maximax
+    return frequencies, out

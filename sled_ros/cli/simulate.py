@@ -154,6 +154,9 @@ def add_ensemble(sub) -> None:
     ens.add_argument('--until-p95', metavar='PCT', help="stop once every peak's p95 is known within +-PCT (5%%)")
     ens.add_argument('--out', metavar='DIR', help='the folder to create (default: ensembles/<config>_<date-time>)')
     ens.add_argument('--plot', metavar='PNG', help='exceedance curves of the peak forces, their envelope in time')
+    ens.add_argument('--spec-margin', type=float, metavar='DB', help="a test specification: each station's MPE "
+                     '(P95/50) plus DB decibels, and its straight-line envelope, in the stations\' CSVs and the plot')
+    ens.add_argument('--no-spectra', action='store_true', help="no stations' spectra (the runs' loads only)")
     ens.add_argument('--json', action='store_true', help='print one JSON object')
     ens.add_argument('--model', choices=MODELS, help=f"default: the file's sled_simulator.model, else {DEFAULT_MODEL}")
     ens.add_argument('--rate-hz', type=float)
@@ -184,7 +187,8 @@ def cmd_ensemble(args) -> int:
             result = api.ensemble(args.config, args.n, args.out, seed=args.seed, vary=args.vary or (),
                                   model=args.model, rate_hz=args.rate_hz, overrides=parse_set(args.set),
                                   workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                                  until_p95=until, plot=args.plot, on_start=on_start,
+                                  until_p95=until, plot=args.plot, spectra=not args.no_spectra,
+                                  spec_margin_db=args.spec_margin, on_start=on_start,
                                   progress=bar(line, state, 'runs'))
     except (KeyboardInterrupt, EngineError) as exc:
         line.end()
@@ -204,6 +208,9 @@ def cmd_ensemble(args) -> int:
                                               if result['failed'] else ''))
     print(format_ensemble(result))
     print(f'  csv      {result["csv"]}')
+    for station, env in result.get('station_spectra', {}).get('stations', {}).items():
+        print(f'  srs      {env["csv"]} (station {station}: P50, MPE P95/50, P95/90'
+              + (f', spec MPE + {args.spec_margin:g} dB' if args.spec_margin is not None else '') + ')')
     print(f'  summary  {result["summary"]}')
     if result.get('plot'):
         print(f'  plot     {result["plot"]}')

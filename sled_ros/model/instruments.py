@@ -186,3 +186,13 @@ class SensorModel:
         self._rng.bit_generator.state = state
         self._bias = bias.copy()
         self._walk_rng.bit_generator.state = walk_state
+
+
+def station_sensors(cfg, rate_hz: float) -> list[tuple[Station, SensorModel]]:
+    """Each configured station with its accelerometer, in the order of instruments.stations:
+    what a run's /sled/imu/<station> messages carry (sled_ros.telemetry.stream)."""
+    return [(Station(name, *(cfg[f'instruments.{name}.{axis}'] for axis in 'xyz')),
+             SensorModel(rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz'],
+                         cfg['instruments.range'], cfg['instruments.seed'], index, cfg['instruments.bias'],
+                         cfg['instruments.bias_walk']))
+            for index, name in enumerate(cfg['instruments.stations'])]

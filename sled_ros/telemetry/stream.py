@@ -19,7 +19,7 @@ import numpy as np
 
 from . import cdr, diagnostics as diag, topics
 from .faults import Faults, configured, fault_values
-from ..model.instruments import GYRO_INDEX, SensorModel, Station, body_rates, specific_force
+from ..model.instruments import GYRO_INDEX, SensorModel, body_rates, specific_force, station_sensors
 from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
 
@@ -63,12 +63,9 @@ class TelemetryStream:
         self.status_name = status_name  # topics.status_name of the node in its namespace
         self.encoder = cdr.TelemetryEncoder(sim.model)
         cfg = sim.cfg
-        self.stations = [Station(name, *(cfg[f'instruments.{name}.{axis}'] for axis in 'xyz'))
-                         for name in cfg['instruments.stations']]
-        self.sensors = [SensorModel(sim.rate_hz, cfg['instruments.noise_density'], cfg['instruments.bandwidth_hz'],
-                                    cfg['instruments.range'], cfg['instruments.seed'], index,
-                                    cfg['instruments.bias'], cfg['instruments.bias_walk'])
-                        for index in range(len(self.stations))]
+        accelerometers = station_sensors(cfg, sim.rate_hz)
+        self.stations = [station for station, _ in accelerometers]
+        self.sensors = [sensor for _, sensor in accelerometers]
         self.gyros = [SensorModel(sim.rate_hz, cfg['instruments.gyro_noise_density'], 0.0, 0.0, cfg['instruments.seed'],
                                   GYRO_INDEX + index, cfg['instruments.gyro_bias'], cfg['instruments.gyro_bias_walk'])
                       for index in range(len(self.stations))]
