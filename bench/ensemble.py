@@ -10,7 +10,9 @@ intervals, the CSV), on this machine's pool, then with --scheduler on a Dask clu
 machine's cores started beforehand (bench/dask_sweep.py's local_cluster), in turn, three
 times each (--quick: once); the median of each. One run's integration: `Simulation.run()` of
 the reference configuration in this process, the median of 7. Targets: 100 runs in <= 10 s
-on the pool; Dask at >= 0.8 of the pool's runs per second; the same CSV both ways. No ROS.
+on the pool; Dask at >= 0.8 of the pool's runs per second; the same CSV both ways. The
+stations' spectra (issue 46): the pool's ensemble with them (the default) against the same
+with --no-spectra, in turn: at most 1.5x. No ROS.
 """
 
 import argparse
@@ -59,7 +61,7 @@ def main(argv=None) -> int:
     cores = os.cpu_count() or 1
     repeats = 1 if args.quick else 3
     print(f'sled_ros ensemble benchmark: {RUNS} reference runs, {cores} cores, {repeats} times each', flush=True)
-    pool, dask = [], []
+    pool, dask, bare = [], [], []
     same = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -68,7 +70,9 @@ def main(argv=None) -> int:
                 pool.append(ensemble(config, tmp / f'pool{i}'))
                 dask.append(ensemble(config, tmp / f'dask{i}', '--scheduler', address))
                 same = same and (tmp / f'pool{i}' / 'runs.csv').read_bytes() == (tmp / f'dask{i}' / 'runs.csv').read_bytes()
-                print(f'  {i + 1}: pool {pool[-1]:.2f} s, Dask {dask[-1]:.2f} s', flush=True)
+                bare.append(ensemble(config, tmp / f'bare{i}', '--no-spectra'))
+                print(f'  {i + 1}: pool {pool[-1]:.2f} s, Dask {dask[-1]:.2f} s, pool without spectra {bare[-1]:.2f} s',
+                      flush=True)
     single = one_run_s(config)
     pool_s, dask_s = statistics.median(pool), statistics.median(dask)
     rows = [
@@ -80,6 +84,9 @@ def main(argv=None) -> int:
          f'{dask_s:.2f} s: {RUNS / dask_s:.1f} runs/s, {pool_s / dask_s:.2f} of the pool', '>= 0.8 of the pool',
          pool_s / dask_s >= 0.8),
         ('the same CSV both ways', 'yes' if same else 'NO', 'yes', same),
+        ('the stations\' spectra: the pool\'s ensemble with them against --no-spectra',
+         f'{pool_s / statistics.median(bare):.2f} x ({statistics.median(bare):.2f} s without)', '<= 1.5 x',
+         pool_s / statistics.median(bare) <= 1.5),
     ]
     print_figures(rows)
     return 0

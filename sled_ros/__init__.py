@@ -1,7 +1,7 @@
 """sled_ros: ROS 2 emulation of a rocket sled's lateral/yaw and vertical/pitch telemetry.
 
-The commands' library (no ROS): `sled_ros.run`, `modes`, `analyze`, `srs`, `sweep`, `ensemble`,
-`import_recording`, `export_bag` (sled_ros.api; `sled_ros.api.identify` too, the package
+The commands' library (no ROS): `sled_ros.run`, `modes`, `analyze`, `compare`, `srs`, `sweep`,
+`ensemble`, `import_recording`, `export_bag` (sled_ros.api; `sled_ros.api.identify` too, the package
 `sled_ros.identify` having its name); they load on first use. No module of the package has one
 of their names (grids.py and ensembles.py hold the sweeps' and the ensembles' work).
 """
@@ -15,7 +15,7 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 
 __version__ = '0.4.0'
-_API = ('run', 'modes', 'analyze', 'srs', 'sweep', 'ensemble', 'import_recording', 'export_bag')
+_API = ('run', 'modes', 'analyze', 'compare', 'srs', 'sweep', 'ensemble', 'import_recording', 'export_bag')
 __all__ = ['__version__', *_API]
 
 

@@ -42,3 +42,126 @@ def analyze_bag(bag: str | Path, plot: str | Path | None = None, ensemble: int =
         from .analysis.plot import plot_run
         report['plot'] = str(plot_run(recorded, report, plot))
     return report
+
+
+def compare_bag(bag: str | Path, ensemble: str | Path | None = None, config: str | Path | None = None,
+                n: int | None = None, seed: int | None = None, plot: str | Path | None = None,
+                workers: int | None = None) -> dict[str, Any]:
+    """`sled_ros.compare` (its parameters and result)."""
+    import tempfile
+
+    from .bag import Bag
+    from .telemetry.topics import SLIPPERS, is_imu_topic, station_of
+
+    if (ensemble is None) == (config is None):
+        raise ConfigError('give an ensemble folder, or a configuration and a number of runs to make one')
+    if config is not None and n is None:
+        raise ConfigError(f'{config}: give the number of runs of its ensemble (-n N)')
+    if plot:
+        check_output(plot, PLOT_SUFFIXES, 'plot')
+    held = Bag(bag)
+    stations = sorted(station_of(t) for t in held.topics if is_imu_topic(t))
+    if not stations:
+        raise ConfigError(f'{bag}: no stations (/sled/imu/<station>): nothing to judge its environment by')
+    if ensemble is not None:
+        return _compare(bag, held, stations, _read_ensemble(Path(ensemble)), Path(ensemble), plot, SLIPPERS)
+    from .analysis.recorded import read_station, recorded_model
+    from .analysis.summary import sample_rate
+    from .ensembles import run_ensemble
+    rate_hz = round(sample_rate(read_station(bag, stations[0])[0]), 6)  # the ensemble at the run's rate and model
+    with tempfile.TemporaryDirectory(prefix='sled_compare_') as tmp:
+        run_ensemble(config, n, Path(tmp) / 'ensemble', seed=seed, workers=workers, rate_hz=rate_hz,
+                     model=recorded_model(bag))
+        return _compare(bag, held, stations, _read_ensemble(Path(tmp) / 'ensemble'), None, plot, SLIPPERS)
+
+
+def _read_ensemble(folder: Path) -> dict[str, Any]:
+    """An ensemble folder's summary and runs; ConfigError for a folder that is not one, or one
+    without the stations' spectra."""
+    from .ensembles import read_rows
+    try:
+        summary = json.loads((folder / 'summary.json').read_text())
+        rows = read_rows(folder / 'runs.csv')
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f'{folder}: not a finished ensemble (no readable summary.json and runs.csv: '
+                          f'{getattr(exc, "strerror", None) or exc})') from None
+    if not (summary.get('station_spectra') or {}).get('stations'):
+        raise ConfigError(f'{folder}: the ensemble has no stations\' spectra (made with --no-spectra, before them, '
+                          'or of a sled without stations): make it again without --no-spectra')
+    return {'summary': summary, 'rows': [r for r in rows if r['status'] == 'finished']}
+
+
+def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, plot, slippers: str) -> dict[str, Any]:
+    import numpy as np
+
+    from .analysis.environments import outside
+    from .analysis.station_srs import station_srs
+    spectra = found['summary']['station_spectra']
+    frequencies = np.array(spectra['frequencies_hz'])
+    missing = [s for s in stations if s not in spectra['stations']]
+    if missing == stations:
+        raise ConfigError(f'{path}: its stations ({", ".join(stations)}) are none of the ensemble\'s '
+                          f'({", ".join(spectra["stations"])})')
+    result: dict[str, Any] = {'bag': str(path), 'ensemble': str(folder) if folder else None,
+                              'runs': len(found['rows']), 'cut_short': held.cut_short(), 'channels': {},
+                              'stations': {}, 'not_in_ensemble': missing, 'outside': []}
+    if slippers in held.topics:
+        result['channels'] = _channels_judged(path, found['rows'])
+        result['outside'] += [f'{ch}.{q}' for ch, per in result['channels'].items() for q, v in per.items()
+                              if v['outside']]
+    from .analysis.recorded import read_station
+    from .analysis.summary import sample_rate
+    for station in (s for s in stations if s not in missing):
+        fs = sample_rate(read_station(path, station)[0])
+        if not frequencies[-1] < fs / 2:
+            raise ConfigError(f'{path}: /sled/imu/{station} at {fs:g} Hz cannot resolve the ensemble\'s spectra up '
+                              f'to {frequencies[-1]:.4g} Hz: make the ensemble at its rate (--rate-hz {fs:g})')
+        result['stations'][station] = {}
+        for axis, band in ((a, spectra['stations'][station][a]) for a in ('lateral', 'vertical')
+                           if a in spectra['stations'][station]):
+            run = station_srs(path, station, axis, fmax=float(frequencies[-1]) * (1 + 1e-12))['maximax']
+            run = np.array(run[:len(frequencies)])
+            where = outside(run, np.array(band['p2_5']), np.array(band['p97_5']))
+            result['stations'][station][axis] = {
+                'maximax': run.tolist(), 'fraction_outside': where['fraction'],
+                'above_hz': frequencies[where['above']].tolist(), 'below_hz': frequencies[where['below']].tolist(),
+                'outside': bool(where['fraction'] > 0)}
+            if where['fraction'] > 0:
+                result['outside'].append(f'{station}.{axis}')
+    if plot:
+        from .analysis.plot_ensemble import plot_compare
+        result['plot'] = str(plot_compare(result, found['rows'], spectra, plot))
+    return result
+
+
+def _channels_judged(path, rows) -> dict[str, Any]:
+    """Each analysed channel's peak, RMS and dominant frequency in the bag, as an ensemble's run
+    takes them (sled_ros.runs.simulate_case), against the ensemble's finished runs."""
+    import numpy as np
+
+    from .analysis.recorded import read_run
+    from .analysis.report import phases_from_accel
+    from .analysis.spectrum import dominant_frequency, peak, rms
+    from .model.channels import analysed_for
+    from .model.profile import COAST
+    from .runs import DOMINANT
+    run = read_run(path)
+    tel = run.telemetry
+    coast = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(tel['t']))))) == COAST
+    window = coast if coast.sum() >= 2 * run.rate_hz else slice(None)
+    out: dict[str, Any] = {}
+    for channel, key in analysed_for(run.model).items():
+        if key not in tel or f'{channel}.peak' not in rows[0]:
+            continue
+        signal = tel[key]
+        values = {'peak': peak(signal), 'rms': rms(signal)}
+        if channel in DOMINANT:
+            values['dominant_hz'] = dominant_frequency(signal[window], run.rate_hz)
+        out[channel] = {}
+        for q, value in values.items():
+            members = np.array([float(r[f'{channel}.{q}']) for r in rows], dtype=float)
+            low, high = np.percentile(members, [2.5, 97.5])
+            out[channel][q] = {'value': float(value), 'percentile': float(100 * np.mean(members < value)
+                                                                          + 50 * np.mean(members == value)),
+                               'p2_5': float(low), 'p97_5': float(high), 'outside': bool(not low <= value <= high)}
+    return out

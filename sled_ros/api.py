@@ -107,6 +107,33 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
     return analyze_bag(bag, plot, ensemble, workers)
 
 
+def compare(bag: PathLike, ensemble: PathLike | None = None, *, config: Config | None = None, n: int | None = None,
+            seed: int | None = None, plot: PathLike | None = None, workers: int | None = None) -> dict[str, Any]:
+    """A recorded run judged against an ensemble's prediction: inside its 95 % range or not.
+
+    Parameters
+    ----------
+    bag : path
+        A bag with stations (from `run`, the recorder or `import_recording`).
+    ensemble : path, optional
+        An ensemble's folder (`ensemble`'s `out`, made with its spectra).
+    config, n, seed : optional
+        Instead: a configuration whose ensemble of `n` runs is made there and then.
+    plot : path, optional
+        The run's peaks on the exceedance curves, its SRS over the stations' bands.
+    workers : int, optional
+
+    Returns
+    -------
+    dict
+        ``channels`` ({channel: {peak|rms|dominant_hz: {value, percentile, p2_5, p97_5, outside}}},
+        where the bag has them), ``stations`` ({station: {axis: {maximax, fraction_outside,
+        above_hz, below_hz, outside}}}, against P2.5-P97.5), ``outside`` (what is), ``runs``.
+    """
+    from .analyses import compare_bag
+    return compare_bag(bag, ensemble, config, n, seed, plot, workers)
+
+
 def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmin: float = 5.0,
         fmax: float | None = None, per_octave: int = 12, plot: PathLike | None = None, keep_static: bool = False,
         pseudo_velocity: bool = False) -> dict[str, Any]:
@@ -233,7 +260,7 @@ def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int |
 def identify(bag: PathLike, config: Config, *, fit: Sequence[str] | None = None,
              stations: Sequence[str] | None = None, workers: int | None = None, scheduler: str | None = None,
              plot: PathLike | None = None, progress: Callable[..., None] | None = None,
-             rail_from_seed: bool = False) -> dict[str, Any]:
+             rail_from_seed: bool = False, save: PathLike | None = None) -> dict[str, Any]:
     """Slipper play and beam stiffness (or other `fit` parameters) from a run's accelerometers.
 
     Parameters
@@ -254,16 +281,19 @@ def identify(bag: PathLike, config: Config, *, fit: Sequence[str] | None = None,
     rail_from_seed : bool
         The run's rails are the nominal file's generated ones (a run of this emulator from the
         same file); otherwise the fit is on straight rails (a ``rail.file`` is always used).
+    save : path, optional
+        A YAML file to create: the nominal file with each fitted parameter at its estimate and
+        its 95 % interval beside it (``sled_identification``), which every command loads.
 
     Returns
     -------
     dict
         ``parameters`` ({NAME: {value, ci95: [LO, HI], nominal, unit}}), ``derived``, ``fit``
-        ({nrmse, seconds, evaluations, windows_s, explains}), ``warnings``, ``cut_short``; SI.
+        ({nrmse, seconds, evaluations, windows_s, explains}), ``warnings``, ``cut_short``, ``saved``; SI.
     """
     from .identify.of_bag import identify_bag
     return identify_bag(bag, config, fit=fit, stations=stations, workers=workers, scheduler=scheduler, plot=plot,
-                        progress=progress, rail_from_seed=rail_from_seed)
+                        progress=progress, rail_from_seed=rail_from_seed, save=save)
 
 
 def import_recording(source: PathLike, out: PathLike, *, map_path: PathLike | None = None,

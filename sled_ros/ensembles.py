@@ -4,17 +4,12 @@ their loads as distributions (no ROS, no bags; runs on the sweep engine).
     cases = members(cfg, 100, seed=0, vary=[parse_vary('wind.force=normal:0:500')])
     for row in run_grid(cfg, cases, task=run_member): ...
 
-The default perturbation (the `ensemble.*` parameters, docs/model.md): the initial lateral
-offset uniform within +-ensemble.offset times the smaller play, each play normal around its
-value with ensemble.play_tolerance relative standard deviation, and with ensemble.rails each
-run on rails of its own (rail.seed drawn). `--vary NAME=DIST` draws any other number
-parameter. Run i's draws come from numpy's generator seeded with (seed, i) alone, so an
-ensemble of N runs is the first N of any larger one with its seed, and a resumed or extended
-ensemble repeats none and changes none.
+What each run draws is perturbations.py's.
 
 An ensemble's folder holds runs.csv (a row a run, in run order, as a sweep's), runs.sweep.json
 (what the ensemble is, for --resume), runs.envelope.f4 (each run's largest |force| in every
-ENVELOPE_S bin, float32, a record a run) and summary.json.
+ENVELOPE_S bin, float32, a record a run), runs.srs.f8 and srs_<station>.csv (the stations'
+spectra and environments) and summary.json.
 """
 
 from __future__ import annotations
@@ -23,134 +18,30 @@ import functools
 import math
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from .analysis.distribution import STATISTICS, describe, runs_needed
-from .analysis.station_srs import Q, run_spectra, spectrum_axes, spectrum_frequencies
-from .model.channels import analysed_for
-from .model.parameters import ConfigError, check_value, spec_of
+from .analysis.station_srs import Q, run_spectra, spectrum_frequencies
+from .model.channels import MOVED_AXES, analysed_for
+from .model.parameters import ConfigError
 from .model.rail import ignores_seed
+from .perturbations import case_names, identified_varies, members, parse_varies
 from .runs import DOMINANT, PathLike, simulate_case
 
-DISTRIBUTIONS = ('normal', 'uniform', 'lognormal')  # NAME=normal:MEAN:SD, uniform:LO:HI, lognormal:MEDIAN:SIGMA
-SUPPORT_SIGMAS = 6.0  # a normal or lognormal must keep this many standard deviations inside the range
 MAX_RUNS = 100_000  # an ensemble's runs at most: an hour of this machine's reference runs
 FIRST_ROUND = 32  # --until-p95: the runs of the first round
 ENVELOPE_S = 0.2  # s: the envelope's bins
-DEFAULTS = ('initial.y', 'slipper.play_inner', 'slipper.play_outer', 'rail.seed')  # what the default model draws
 QUANTITIES = ('peak', 'rms', 'dominant_hz')
 SPECTRA_FILE = 'runs.srs.f8'  # each run's stations' maximax SRS, float64, a record a run
 MAX_MARGIN_DB = 40.0  # a test specification's margin over the MPE at most [dB]
 
 
-@dataclass(frozen=True)
-class Vary:
-    name: str
-    kind: str  # one of DISTRIBUTIONS
-    a: float  # normal: mean; uniform: low; lognormal: median
-    b: float  # normal: standard deviation; uniform: high; lognormal: sigma of the log
-
-    def draw(self, rng: np.random.Generator) -> float:
-        if self.kind == 'normal':
-            return self.a + self.b * rng.standard_normal()
-        if self.kind == 'uniform':
-            return self.a + (self.b - self.a) * rng.random()
-        return self.a * math.exp(self.b * rng.standard_normal())
-
-    def support(self) -> tuple[float, float]:
-        """The values it gives (SUPPORT_SIGMAS standard deviations for a normal or lognormal)."""
-        if self.kind == 'normal':
-            return self.a - SUPPORT_SIGMAS * self.b, self.a + SUPPORT_SIGMAS * self.b
-        if self.kind == 'uniform':
-            return self.a, self.b
-        return self.a * math.exp(-SUPPORT_SIGMAS * self.b), self.a * math.exp(SUPPORT_SIGMAS * self.b)
-
-    def text(self) -> str:
-        return f'{self.name}={self.kind}:{self.a!r}:{self.b!r}'
-
-
-def parse_vary(text: str) -> Vary:
-    """NAME=normal:MEAN:SD, NAME=uniform:LO:HI or NAME=lognormal:MEDIAN:SIGMA, for a number
-    parameter; ConfigError when its values could leave the parameter's range."""
-    name, sep, spec = text.partition('=')
-    name = name.strip()
-    where = f'--vary {text!r}'
-    if not sep or not name or not spec:
-        raise ConfigError(f'{where}: expected NAME=normal:MEAN:SD, NAME=uniform:LO:HI or NAME=lognormal:MEDIAN:SIGMA')
-    p = spec_of(name)
-    if p is None:
-        raise ConfigError(f'{where}: unknown parameter {name!r}')
-    if p.kind is not float:
-        raise ConfigError(f'{where}: {name} is not a number parameter (a {p.kind.__name__}); only those are drawn')
-    kind, *numbers = spec.split(':')
-    if kind not in DISTRIBUTIONS:
-        raise ConfigError(f'{where}: unknown distribution {kind!r} (one of {", ".join(DISTRIBUTIONS)})')
-    try:
-        a, b = (float(v) for v in numbers)
-    except ValueError:
-        raise ConfigError(f'{where}: expected two numbers after {kind}:') from None
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise ConfigError(f'{where}: the numbers must be finite')
-    if kind == 'uniform' and b < a:
-        raise ConfigError(f'{where}: uniform:LO:HI needs LO <= HI')
-    if kind != 'uniform' and b < 0:
-        raise ConfigError(f'{where}: the {"standard deviation" if kind == "normal" else "sigma"} must be at least 0')
-    if kind == 'lognormal' and a <= 0:
-        raise ConfigError(f'{where}: lognormal:MEDIAN:SIGMA needs a median above 0')
-    vary = Vary(name, kind, a, b)
-    lo, hi = vary.support()
-    if check_value(name, lo) or check_value(name, hi):
-        spread = '' if kind == 'uniform' else f' (within {SUPPORT_SIGMAS:g} standard deviations)'
-        raise ConfigError(f'{where}: gives {name} from {lo:g} to {hi:g}{spread}, outside its range '
-                          f'{p.range_text()} {p.unit}'.rstrip())
-    return vary
-
-
-def parse_varies(texts: Sequence[str]) -> list[Vary]:
-    varies = [parse_vary(t) for t in texts]
-    names = [v.name for v in varies]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ConfigError(f'--vary: {", ".join(twice)} given twice')
-    return varies
-
-
 def check_runs(n: int) -> None:
     if not 1 <= n <= MAX_RUNS:
         raise ConfigError(f'-n {n}: an ensemble has 1 to {MAX_RUNS} runs')
-
-
-def members(cfg: Mapping[str, Any], n: int, seed: int, vary: Sequence[Vary] = (), first: int = 0,
-            ) -> list[dict[str, Any]]:
-    """Runs first .. n - 1 of the ensemble: {'run': i, parameter: value, ...} for each.
-
-    The default model's draws are made for every run whatever `vary` replaces, so that the
-    other parameters' values do not depend on it."""
-    play = min(cfg['slipper.play_inner'], cfg['slipper.play_outer'])
-    tol, offset = cfg['ensemble.play_tolerance'], cfg['ensemble.offset']
-    fixed_rails = not cfg['ensemble.rails'] or ignores_seed(cfg)
-    out = []
-    for i in range(first, n):
-        rng = np.random.default_rng([seed, i])
-        u, z_inner, z_outer = rng.random(), rng.standard_normal(), rng.standard_normal()
-        rail_seed = int(rng.integers(0, 2**31 - 1))
-        case = {'run': i,
-                'initial.y': cfg['initial.y'] + offset * play * (2 * u - 1),
-                'slipper.play_inner': max(0.0, cfg['slipper.play_inner'] * (1 + tol * z_inner)),
-                'slipper.play_outer': max(0.0, cfg['slipper.play_outer'] * (1 + tol * z_outer)),
-                'rail.seed': cfg['rail.seed'] if fixed_rails else rail_seed}
-        for v in vary:
-            case[v.name] = v.draw(rng)
-        out.append(case)
-    return out
-
-
-def case_names(vary: Sequence[Vary]) -> list[str]:
-    return ['run', *DEFAULTS, *(v.name for v in vary if v.name not in DEFAULTS)]
 
 
 ENVELOPED = ('front_beam', 'rear_beam', 'front_vertical', 'rear_vertical')  # the forces whose envelope is kept
@@ -180,7 +71,7 @@ def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rat
         shape = spectra_shape(base, model, rate_hz)
         found = np.full(shape, np.nan)
         if '_stations' in data:
-            spectrum = run_spectra(*data.pop('_stations'), spectrum_axes(model))[1][..., :shape[2]]
+            spectrum = run_spectra(*data.pop('_stations'), MOVED_AXES[model])[1][..., :shape[2]]
             found[:, :, :spectrum.shape[2]] = spectrum
         row['_spectra'] = found
     forces, bins = force_channels(model), envelope_bins(base)
@@ -198,7 +89,7 @@ def run_member(base: Mapping[str, Any], case: Mapping[str, Any], model: str, rat
 
 def spectra_shape(base: Mapping[str, Any], model: str, rate_hz: float) -> tuple[int, int, int]:
     """(stations, axes, natural frequencies) of each run's spectra record."""
-    return len(base['instruments.stations']), len(spectrum_axes(model)), len(spectrum_frequencies(rate_hz))
+    return len(base['instruments.stations']), len(MOVED_AXES[model]), len(spectrum_frequencies(rate_hz))
 
 
 def summarize(rows: Sequence[Mapping[str, Any]], model: str, seed: int, within: float = 0.05,
@@ -280,6 +171,8 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     cfg = configuration(config, overrides)
     check_runs(n)
     varies = parse_varies(vary)
+    identified = identified_varies(config, cfg, {v.name for v in varies})
+    varies += [v for v, _ in identified.values()]
     model, rate_hz = simulator_settings(config, model, rate_hz)
     check_engine(workers, scheduler)
     seed = int(cfg['ensemble.seed']) if seed is None else seed
@@ -323,7 +216,8 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                     'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
                                                               'standard deviation',
                     'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed',
-                    **{v.name: v.text().partition('=')[2] for v in varies}}
+                    **{v.name: v.text().partition('=')[2] for v in varies},
+                    **{name: said for name, (_, said) in identified.items()}}
     record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
                                               'seed': seed, 'vary': [v.text() for v in varies],
                                               'configuration': dict(sorted(cfg.items())), 'spectra': spectra},
@@ -395,7 +289,7 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     if plot:
         import numpy as np
 
-        from .analysis.plot import plot_ensemble
+        from .analysis.plot_ensemble import plot_ensemble
         env = np.fromfile(envelope_path, dtype=np.float32).reshape(-1, len(forces), bins)
         spectra = summary.get('station_spectra', {})
         result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot, f'{stem}: {len(rows)} runs',
@@ -412,7 +306,7 @@ def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], statio
 
     from .analysis.environments import axes_environments
     from .outputs import writing
-    shape = (len(stations), len(spectrum_axes(model)), len(frequencies := spectrum_frequencies(rate_hz)))
+    shape = (len(stations), len(MOVED_AXES[model]), len(frequencies := spectrum_frequencies(rate_hz)))
     records = np.fromfile(folder / SPECTRA_FILE, dtype=np.float64).reshape(-1, *shape)
     finished = np.array([r['status'] == 'finished' for r in rows], dtype=bool)[:len(records)]
     spectra = records[finished]
@@ -421,7 +315,7 @@ def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], statio
         return {'runs': len(spectra), 'problem': f'{len(spectra)} finished runs with spectra: a tolerance limit needs 2'}
     out: dict[str, Any] = {}
     for i, station in enumerate(stations):
-        per, columns = axes_environments(spectra[:, i], spectrum_axes(model), frequencies, margin_db)
+        per, columns = axes_environments(spectra[:, i], MOVED_AXES[model], frequencies, margin_db)
         path = folder / f'srs_{station}.csv'
         with writing(path), path.open('w', newline='') as handle:
             writer = csv.writer(handle)

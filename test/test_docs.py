@@ -117,12 +117,22 @@ def test_the_interface_gives_every_option_of_every_command(command):
 
 
 DECLARED = re.compile(r"declare_parameter\(\s*'([a-z_]+)'")
-NODE_MODULES = sorted(p for p in (REPO / 'sled_ros' / 'nodes').glob('*.py') if DECLARED.search(p.read_text()))
+NODE_MODULES = sorted(p for p in (REPO / 'sled_ros' / 'nodes').glob('*.py') if 'self.declare_parameter(' in p.read_text())
+
+
+def declared_by(module) -> list[str]:
+    """The parameters a node module declares: by name, or from the simulator's table."""
+    names = DECLARED.findall(module.read_text())
+    if module.stem == 'simulator':
+        from sled_ros.nodes.simulator_run import SIMULATOR_PARAMETERS
+        names += [row[0] for row in SIMULATOR_PARAMETERS]
+    return names
 
 
 @pytest.mark.parametrize('module', NODE_MODULES, ids=lambda p: p.stem)
 def test_the_interface_gives_every_parameter_each_node_declares_in_its_section(module):
-    declared = DECLARED.findall(module.read_text())
+    declared = declared_by(module)
+    assert declared, module.stem
     assert f'### sled_{module.stem}\n' in INTERFACE
     section = INTERFACE.split(f'### sled_{module.stem}\n', 1)[1].split('\n### ', 1)[0]
     for name in declared:

@@ -11,7 +11,8 @@ from scipy.stats import norm
 
 from helpers import REFERENCE, SHORT, config_file, sled, start_sled
 from sled_ros.analysis.distribution import describe
-from sled_ros.ensembles import distribution, members, parse_vary
+from sled_ros.ensembles import distribution
+from sled_ros.perturbations import members, parse_vary
 from sled_ros.model.parameters import ConfigError, resolve
 from sled_ros.model.parameter_files import load_config
 from sled_ros.model.simulation import Simulation

@@ -3,7 +3,6 @@ a shock response spectrum and of an identification."""
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -36,13 +35,13 @@ def _plain_log_labels(axis) -> None:
         axis.set_minor_formatter(NullFormatter())
 
 
-def _subplots(*grid, figsize, layout=None, **kw):
+def subplots(*grid, figsize, layout=None, **kw):
     """(figure, axes) as pyplot.subplots makes them, on a Figure of its own (not pyplot's)."""
     fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.subplots(*grid, **kw)
 
 
-def _mosaic(mosaic, *, figsize, layout=None, **kw):
+def mosaic(mosaic, *, figsize, layout=None, **kw):
     fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.subplot_mosaic(mosaic, **kw)
 
@@ -122,7 +121,7 @@ def plot_run(run, report: Mapping, path: str | Path, traces: Sequence | None = N
     phase = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(t)))))
     stations = report.get('stations') or {}
     rows = len(traces) + 1 + bool(stations)  # the SRS of the stations last, on axes of their own
-    fig, axes = _subplots(rows, 1, figsize=(11, 1.35 * len(traces) + 3.2 + 3.4 * bool(stations)),
+    fig, axes = subplots(rows, 1, figsize=(11, 1.35 * len(traces) + 3.2 + 3.4 * bool(stations)),
                              gridspec_kw={'height_ratios': [1] * len(traces) + [2.2] + [3.0] * bool(stations)})
     if stations:
         _plot_station_spectra(axes[-1], stations)
@@ -201,7 +200,7 @@ def plot_sweep(rows: Sequence[Mapping], axes_names: Sequence[str], path: str | P
         groups: dict = {}
         for row in ok:
             groups.setdefault(row[group_key] if group_key else None, []).append(row)
-        fig, (ax_force, ax_freq) = _subplots(2, 1, figsize=(8, 7.5), sharex=True, layout='constrained')
+        fig, (ax_force, ax_freq) = subplots(2, 1, figsize=(8, 7.5), sharex=True, layout='constrained')
         ordered = sorted(groups.items(), key=lambda kv: (kv[0] is None, kv[0]))
         # one axis: each beam its own colour; grouped: a colour per value of the other
         # parameter (a colour bar, not a legend of every value), the beams told by line style
@@ -265,29 +264,10 @@ def _over_rest(members: Sequence[Mapping], name: str):
     return np.array(x, dtype=float), mean, low, high
 
 
-def _plot_environment(ax, station: str, env: Mapping, f: np.ndarray) -> None:
-    """A station's environment over frequency: each axis' P2.5-P97.5 band, P50, MPE, P95/90."""
-    for k, axis in enumerate(a for a in ('lateral', 'vertical') if a in env):
-        colour, e = f'C{k}', {name: np.asarray(v) for name, v in env[axis].items()}
-        ax.fill_between(f, e['p2_5'], e['p97_5'], color=colour, alpha=0.2, lw=0, label=f'{axis}: P2.5 to P97.5')
-        ax.loglog(f, e['p50'], color=colour, lw=1.0, label=f'{axis}: P50')
-        ax.loglog(f, e['mpe'], '--', color=colour, lw=1.4, label=f'{axis}: MPE (P95/50)')
-        ax.loglog(f, e['p95_90'], ':', color=colour, lw=1.0, label=f'{axis}: P95/90')
-        if 'envelope' in e:
-            corners = env[f'{axis}_envelope']
-            ax.loglog(corners['corners_hz'], corners['levels'], '-o', color='k' if k == 0 else 'dimgray', lw=1.0,
-                      ms=3, label=f'{axis}: spec envelope')
-    ax.set_xlabel('natural frequency [Hz]')
-    ax.set_ylabel('peak absolute acceleration [m/s²]')
-    ax.set_title(f'station {station}: shock response spectrum over the runs (Q 10)', fontsize=9)
-    ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=6, ncol=2)
-
-
 def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
     """Shock response spectra, log-log as test engineers read them: for each label its
     maximax (solid) and, dotted, its positive and negative sides. spectra: label -> Spectrum."""
-    fig, ax = _subplots(figsize=(8, 5))
+    fig, ax = subplots(figsize=(8, 5))
     for i, (label, spectrum) in enumerate(spectra.items()):
         color = f'C{i}'
         ax.loglog(spectrum.frequencies_hz, spectrum.maximax, color=color, lw=1.8, label=f'{label}: maximax')
@@ -305,7 +285,7 @@ def plot_srs(spectra: Mapping[str, object], path: str | Path, title: str) -> Pat
 def plot_tripartite(spectra: Mapping[str, object], path: str | Path, title: str) -> Path:
     """Pseudo-velocity SRS on tripartite paper: PV [m/s] against f [Hz], log-log, with the
     lines of constant peak relative displacement (PV / 2 pi f) and acceleration (PV 2 pi f)."""
-    fig, ax = _subplots(figsize=(7, 6))
+    fig, ax = subplots(figsize=(7, 6))
     f_lo = min(float(s.frequencies_hz.min()) for s in spectra.values())
     f_hi = max(float(s.frequencies_hz.max()) for s in spectra.values())
     pv = np.concatenate([s.pseudo_velocity for s in spectra.values()])
@@ -335,7 +315,6 @@ def plot_tripartite(spectra: Mapping[str, object], path: str | Path, title: str)
     return save(fig, path)
 
 
-
 def _length(metres: float) -> str:
     """A length as a test engineer writes it: 1 µm, 10 mm, 1 m."""
     for unit, scale in (('m', 1.0), ('mm', 1e-3), ('µm', 1e-6), ('nm', 1e-9)):
@@ -349,7 +328,7 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
     residual's spectrum, and the cost over play against stiffness around the estimate (the
     data of sled_ros.identify.plot_data)."""
     stations = data['stations']
-    fig, axes = _subplots(len(stations) + 2, 1, figsize=(10, 3 + 2.4 * (len(stations) + 2)))
+    fig, axes = subplots(len(stations) + 2, 1, figsize=(10, 3 + 2.4 * (len(stations) + 2)))
     t = data['t']
     for i, name in enumerate(stations):
         ax = axes[i]
@@ -378,62 +357,4 @@ def plot_identification(data: Mapping, path: str | Path, title: str = 'identific
     ax.set_ylabel('plays / estimate')
     fig.suptitle(title)
     fig.tight_layout()
-    return save(fig, path)
-
-
-def plot_ensemble(rows: Sequence[Mapping], envelopes: np.ndarray, forces: Sequence[str], bin_s: float,
-                  path: str | Path, title: str, stations: Mapping[str, Mapping] | None = None,
-                  frequencies_hz: Sequence[float] = ()) -> Path:
-    """An ensemble's loads: above, for each force its peak's exceedance curve (the probability
-    that a run's peak exceeds a force, against the force) with the 95 % interval of the
-    quantile at each probability; below, one panel a force, its envelope over time (the median
-    and the largest over the runs of each bin's largest |force|, shaded from the 5th to the
-    95th percentile); last, with `stations` (the summary's environments), a panel a station on
-    `sled srs`'s axes: the P2.5 to P97.5 band, P50, the MPE and P95/90, and a spec's envelope.
-    `envelopes`: runs x forces x bins."""
-    from .distribution import exceedance, quantile_interval
-    finished = [i for i, r in enumerate(rows) if r['status'] == 'finished']
-    columns = 2 if len(forces) > 1 else 1
-    below = [[f'env{j}' if j < len(forces) else '.' for j in range(k, k + columns)]
-             for k in range(0, len(forces), columns)]
-    spectra = [[f'srs{i}'] * columns for i in range(len(stations or {}))]
-    fig, axes = _mosaic([['exc'] * columns, ['exc'] * columns, *below, *spectra],
-                        figsize=(9, 4 + 2.2 * len(below) + 3.2 * len(spectra)), layout='constrained')
-    for i, (station, env) in enumerate((stations or {}).items()):
-        _plot_environment(axes[f'srs{i}'], station, env, np.asarray(frequencies_hz))
-    ax_exc = axes['exc']
-    for j, channel in enumerate(forces):
-        colour, label = f'C{j}', channel.replace('_', ' ')
-        x, p = exceedance([float(rows[i][f'{channel}.peak']) for i in finished])
-        if len(x) == 0:
-            continue
-        ax_exc.step(x * 1e-3, p, where='post', color=colour, label=label)
-        if np.ptp(x) > 0:
-            probs = p[(p > 0) & (p < 1)]
-            band = np.array([quantile_interval(x, 1 - q)['ci95'] for q in probs])
-            ax_exc.fill_betweenx(probs, band[:, 0] * 1e-3, band[:, 1] * 1e-3, color=colour, alpha=0.15, lw=0,
-                                 step='post')
-        ax = axes[f'env{j}']
-        env = envelopes[finished, j, :]
-        t = (np.arange(env.shape[1]) + 0.5) * bin_s
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore', RuntimeWarning)  # a bin past every run's end is NaN
-            lo, mid, hi = np.nanpercentile(env, [5, 50, 95], axis=0)
-            top = np.nanmax(env, axis=0)
-        ax.fill_between(t, lo * 1e-3, hi * 1e-3, color=colour, alpha=0.25, lw=0, label='5th to 95th percentile')
-        ax.plot(t, mid * 1e-3, color=colour, lw=1.2, label='median')
-        ax.plot(t, top * 1e-3, color='k', lw=0.6, ls=':', label='largest')
-        ax.set_title(f'{label}: largest |force| in each {bin_s:g} s', fontsize=9)
-        ax.set_xlabel('time [s]')
-        ax.set_ylabel('[kN]')
-        ax.grid(alpha=0.3)
-        if j == 0:
-            ax.legend(fontsize=7, loc='upper left')
-    ax_exc.set_yscale('log')
-    ax_exc.set_xlabel('peak force over the run [kN]')
-    ax_exc.set_ylabel('probability a run exceeds it')
-    ax_exc.set_title(f'{title}: exceedance of the peak forces (shaded: 95 % interval of the quantile)', fontsize=10)
-    ax_exc.grid(alpha=0.3, which='both')
-    if ax_exc.get_legend_handles_labels()[0]:
-        ax_exc.legend(fontsize=8, loc='upper right')
     return save(fig, path)

@@ -9,6 +9,7 @@ import numpy as np
 
 import json
 
+from ..model.channels import MOVED_AXES
 from ..model.profile import COAST_THRESHOLD, PHASE_NAMES, VelocityProfile, thrust_surplus
 from ..telemetry.completeness import WHOLE, describe_interruption
 from ..telemetry.topics import INTERRUPTED_KEY
@@ -57,7 +58,7 @@ def analyze(run) -> dict[str, Any]:
                 report['predicted'][name] = predicted(cfg, float(speed.mean()), float(thrust_accel.mean()))
     if run.model != 'lateral':  # a run without the vertical model has no vertical motion to speak of
         report['predicted']['vertical_modes_hz'] = [m.frequency_hz for m in vertical_modes(cfg)]
-    axes = AXES_OF[run.model]
+    axes = MOVED_AXES[run.model]
     report['stations'] = {name: station_spectra(t, accel, axes=axes) for name, (t, accel) in run.stations.items()
                           if len(t) > 2}
     return report
@@ -69,9 +70,6 @@ def _run_length(cfg: Mapping) -> float | None:
         return VelocityProfile.from_config(cfg).duration
     except (OSError, ValueError):
         return None
-
-
-AXES_OF = {'lateral': ('lateral',), 'vertical': ('vertical',), 'both': ('lateral', 'vertical')}  # a model's motion
 
 
 def station_spectra(t: np.ndarray, accel: np.ndarray, q: float = 10.0, per_octave: int = 12,

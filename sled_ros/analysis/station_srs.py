@@ -72,11 +72,6 @@ def spectrum_frequencies(rate_hz: float) -> np.ndarray:
     return octave_frequencies(FMIN_HZ, rate_hz * FMAX_OF_RATE, PER_OCTAVE)
 
 
-def spectrum_axes(model: str) -> tuple[str, ...]:
-    """The axes a run of `model` moves in, of those an SRS is taken on."""
-    return {'lateral': ('lateral',), 'vertical': ('vertical',)}.get(model, ('lateral', 'vertical'))
-
-
 def run_spectra(stamps_ns: np.ndarray, outputs: dict[str, np.ndarray], axes: tuple[str, ...]
                 ) -> tuple[np.ndarray, np.ndarray]:
     """The maximax spectra of a run's stations as `sled srs` gives them from its bag, with its

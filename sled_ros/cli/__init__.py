@@ -20,7 +20,7 @@ from . import live, outside, recorded, simulate
 from .common import EXIT_BAD_INPUT, Parser, UsageError, interrupted
 
 COMMANDS = (simulate.add_run, simulate.add_modes, recorded.add_analyze, simulate.add_sweep, simulate.add_ensemble,
-            recorded.add_srs, outside.add_import, outside.add_export, recorded.add_bag, recorded.add_identify,
+            recorded.add_compare, recorded.add_srs, outside.add_import, outside.add_export, recorded.add_bag, recorded.add_identify,
             live.add_play, live.add_demo)  # the table of commands, in --help's order
 
 

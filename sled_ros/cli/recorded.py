@@ -37,6 +37,50 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def add_compare(sub) -> None:
+    comp = sub.add_parser('compare', help="a recorded run against an ensemble's prediction: each channel's peak, RMS "
+                          "and frequency, each station's SRS, inside the ensemble's 95 % range or not")
+    comp.add_argument('bag', help='a bag with /sled/imu/<station> topics (sled run, the recorder, sled import)')
+    comp.add_argument('--ensemble', metavar='DIR', help="an ensemble's folder (sled ensemble --out, with its spectra)")
+    comp.add_argument('--config', help='instead: make the ensemble of this parameter file there and then (with -n)')
+    comp.add_argument('-n', type=int, metavar='N', help='the runs of that ensemble')
+    comp.add_argument('--seed', type=int, help="its perturbations' seed (default: the file's ensemble.seed)")
+    comp.add_argument('--fail-outside', action='store_true', help='exit 1 when a channel or a spectrum is outside')
+    comp.add_argument('--json', action='store_true', help='print one JSON object')
+    comp.add_argument('--plot', metavar='PNG', help="the run's peaks on the exceedance curves, its SRS over the bands")
+    comp.add_argument('--workers', type=int, help='processes for an ensemble made here (default: every core)')
+    comp.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    with bad_input():
+        result = api.compare(args.bag, args.ensemble, config=args.config, n=args.n, seed=args.seed, plot=args.plot,
+                             workers=args.workers)
+    warn_cut(result)
+    status = 1 if args.fail_outside and result['outside'] else 0
+    if args.json:
+        emit_json(result)
+        return status
+    print(f'sled compare: {args.bag} against {result["ensemble"] or "an ensemble of " + str(args.config)} '
+          f'({result["runs"]} runs)')
+    for channel, per in result['channels'].items():
+        print(f'  {channel:<16} ' + '   '.join(
+            f'{q} {v["value"]:.4g} (P{v["percentile"]:.0f}{", OUTSIDE" if v["outside"] else ""})'
+            for q, v in per.items()))
+    for station, axes in result['stations'].items():
+        for axis, judged in axes.items():
+            where = ', '.join(f'{f:.3g}' for f in judged['above_hz'] + judged['below_hz'])
+            print(f'  station {station} {axis}: SRS ' + (f'OUTSIDE the P2.5-P97.5 band at '
+                  f'{100 * judged["fraction_outside"]:.0f} % of the frequencies ({where} Hz)' if judged['outside']
+                  else 'inside the P2.5-P97.5 band'))
+    if result['not_in_ensemble']:
+        print(f'  not in the ensemble: {", ".join(result["not_in_ensemble"])}')
+    print(f'verdict: {"outside: " + ", ".join(result["outside"]) if result["outside"] else "inside"}')
+    if result.get('plot'):
+        print(f'plot: {result["plot"]}')
+    return status
+
+
 def add_srs(sub) -> None:
     srs = sub.add_parser('srs', help="a station's shock response spectrum from a bag (maximax, positive, negative)")
     srs.add_argument('bag')
@@ -146,6 +190,8 @@ def add_identify(sub) -> None:
     identify.add_argument('--rail-from-seed', action='store_true', help="the run's rails are the nominal file's "
                           'generated ones (a run of this emulator from the same file); otherwise a generated rail is '
                           'not taken for the track\'s and the fit is on straight rails')
+    identify.add_argument('--save', metavar='FILE.yaml', help='the identified sled as a parameter file: the nominal '
+                          'one with each fitted parameter at its estimate, its 95 %% interval beside it')
     identify.add_argument('--workers', type=int, help='processes (default: every core)')
     identify.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='run the fit on this Dask cluster instead')
     identify.set_defaults(func=cmd_identify)
@@ -173,7 +219,7 @@ def cmd_identify(args) -> int:
         with bad_input():
             result = api.identify(args.bag, args.config, fit=names, stations=stations, workers=args.workers,
                                   scheduler=args.scheduler, plot=args.plot, progress=show,
-                                  rail_from_seed=args.rail_from_seed)
+                                  rail_from_seed=args.rail_from_seed, save=args.save)
     except EngineError as exc:
         line.end()
         print(f'error: {exc}', file=sys.stderr)
@@ -203,6 +249,8 @@ def cmd_identify(args) -> int:
         print(f'warning: {warning}')
     if result.get('plot'):
         print(f'plot: {result["plot"]}')
+    if result.get('saved'):
+        print(f'saved: {result["saved"]} (sled run, ensemble and compare --config load it)')
     if not fit['explains']:
         print(f'error: the fit does not explain the record (NRMSE {fit["nrmse"]:.3g}, more than {fit["nrmse_limit"]:g}): '
               f'no estimates; is {args.config} the nominal configuration of this sled?', file=sys.stderr)

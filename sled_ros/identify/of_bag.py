@@ -16,7 +16,7 @@ from ..runs import PathLike
 def identify_bag(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Sequence[str] | None = None,
                  stations: Sequence[str] | None = None, workers: int | None = None, scheduler: str | None = None,
                  plot: PathLike | None = None, progress: Callable[..., None] | None = None,
-                 rail_from_seed: bool = False) -> dict[str, Any]:
+                 rail_from_seed: bool = False, save: PathLike | None = None) -> dict[str, Any]:
     """sled_ros.api.identify: its parameters and result."""
     from ..analysis.recorded import read_station
     from ..bag import Bag
@@ -29,6 +29,8 @@ def identify_bag(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Se
     check_engine(workers, scheduler)
     if plot:
         check_output(plot, PLOT_SUFFIXES, 'plot')
+    if save:
+        check_output(save, ('.yaml', '.yml'), 'identified sled', fresh=True)
     recorded = Bag(bag)
     in_bag = sorted(station_of(t) for t, info in recorded.topics.items() if is_imu_topic(t) and info.count)
     if not in_bag:
@@ -41,6 +43,8 @@ def identify_bag(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Se
     result = fit_records(records, cfg, list(fit or FIT_DEFAULT), workers=workers, scheduler=scheduler,
                          progress=progress, rail_from_seed=rail_from_seed)
     out = {**result.as_dict(), 'cut_short': recorded.cut_short()}
+    if save and out['fit']['explains']:
+        out['saved'] = str(save_identified(save, config, cfg, out, bag))
     if plot:
         from ..analysis.plot import plot_identification
         from . import plot_data
@@ -49,3 +53,20 @@ def identify_bag(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Se
         except OSError as exc:  # a full disk, say: the fit is not lost with the plot
             out['plot_error'] = f'{plot}: cannot write the plot: {exc.strerror or exc}'
     return out
+
+
+def save_identified(path: PathLike, nominal: PathLike | Mapping[str, Any], cfg: Mapping[str, Any],
+                    result: Mapping[str, Any], bag: PathLike) -> Path:
+    """The identified sled as a parameter file (parameter_files.identified_yaml): the nominal's
+    with each fitted parameter at its estimate and its 95 % interval beside it."""
+    from ..model.parameter_files import identified_yaml
+    from ..model.parameters import resolve
+    from ..outputs import writing
+    fitted = result['parameters']
+    identified = resolve({**cfg, **{name: p['value'] for name, p in fitted.items()}})
+    text = identified_yaml(None if isinstance(nominal, Mapping) else nominal, identified,
+                           {name: tuple(p['ci95']) for name, p in fitted.items()}, str(bag))
+    path = Path(path)
+    with writing(path), path.open('x') as handle:  # (never over a file made meanwhile)
+        handle.write(text)
+    return path

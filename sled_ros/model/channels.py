@@ -11,6 +11,7 @@ from __future__ import annotations
 
 JOINT_FIELDS = ('position', 'velocity', 'effort')
 STATION_AXES = ('along', 'lateral', 'vertical')  # a station's record, in body axes (REP-103 x, y, z)
+MOVED_AXES = {'lateral': ('lateral',), 'vertical': ('vertical',), 'both': ('lateral', 'vertical')}  # a model's motion
 
 # JointState entry -> its (position, velocity, effort) simulation channels
 LATERAL_JOINTS = {

@@ -151,7 +151,7 @@ def check_sections(path: str | Path) -> None:
         return  # read_parameter_file says what is wrong with it
     if not isinstance(doc, Mapping):
         return
-    known = {*NODE_NAMES, *(f'/{n}' for n in NODE_NAMES), *(f'/**/{n}' for n in NODE_NAMES), '/**'}
+    known = {*NODE_NAMES, *(f'/{n}' for n in NODE_NAMES), *(f'/**/{n}' for n in NODE_NAMES), '/**', IDENTIFIED}
     sections = ', '.join(map(str, doc)) or 'none'
     unknown = [str(s) for s in doc if s not in known]
     if unknown:
@@ -159,6 +159,44 @@ def check_sections(path: str | Path) -> None:
                           f'{", ".join(NODE_NAMES)} (as NODE, /NODE or /**/NODE) or /** (it has {sections})')
     if not {NODE_NAME, f'/{NODE_NAME}', f'/**/{NODE_NAME}', '/**'} & set(doc):
         raise ConfigError(f'{path}: no {NODE_NAME} section (it has {sections})')
+
+
+IDENTIFIED = 'sled_identification'  # the section of an identified sled's file: each fitted parameter's interval
+
+
+def identified_yaml(nominal: str | Path | None, cfg: Mapping[str, Any], intervals: Mapping[str, tuple[float, float]],
+                    source: str) -> str:
+    """The nominal parameter file with the identified configuration `cfg` in its sled_params and
+    a section `sled_identification` beside it: `source` (the bag), `fitted` (the names), and for
+    each its 95 % interval as `<name>.ci95: [lo, hi]` (a ROS parameter file: nodes ignore it)."""
+    doc = (load_yaml(read_text(nominal)) or {}) if nominal is not None else {}  # (its other nodes' sections kept)
+    ours = load_yaml(to_parameter_yaml(cfg))
+    doc = {key: value for key, value in doc.items() if key not in (NODE_NAME, f'/{NODE_NAME}', f'/**/{NODE_NAME}')}
+    section: dict[str, Any] = {'source': str(source), 'fitted': list(intervals)}
+    for name, (low, high) in intervals.items():
+        node = section
+        for part in name.split('.'):
+            node = node.setdefault(part, {})
+        node['ci95'] = [float(low), float(high)]
+    return yaml.safe_dump({**ours, **doc, IDENTIFIED: {'ros__parameters': section}}, sort_keys=False)
+
+
+def read_intervals(path: str | Path) -> dict[str, tuple[float, float]]:
+    """{parameter: its 95 % interval (lo, hi)} of an identified sled's file (`sled identify
+    --save`); {} for a file without them. ConfigError for intervals that cannot be used."""
+    doc = load_yaml(read_text(path))
+    if not isinstance(doc, Mapping) or IDENTIFIED not in doc:
+        return {}
+    values = parse_parameters(read_text(path), IDENTIFIED, str(path))
+    out = {}
+    for name in values.get('fitted') or []:
+        interval = values.get(f'{name}.ci95')
+        if name not in names() or not (isinstance(interval, list) and len(interval) == 2
+                                      and all(isinstance(v, (int, float)) for v in interval)
+                                      and interval[0] <= interval[1]):
+            raise ConfigError(f'{path}: {IDENTIFIED}: {name}: expected a known parameter with ci95 [lo, hi]')
+        out[name] = (float(interval[0]), float(interval[1]))
+    return out
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
