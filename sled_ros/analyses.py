@@ -125,8 +125,8 @@ def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, p
             result['stations'][station][axis] = {
                 'maximax': run.tolist(), 'fraction_outside': where['fraction'],
                 'above_hz': frequencies[where['above']].tolist(), 'below_hz': frequencies[where['below']].tolist(),
-                'outside': bool(where['fraction'] > 0)}
-            if where['fraction'] > 0:
+                'outside': bool(where['outside'])}
+            if where['outside']:
                 result['outside'].append(f'{station}.{axis}')
     if plot:
         from .analysis.plot_ensemble import plot_compare

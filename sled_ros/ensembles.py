@@ -212,10 +212,12 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     if not resume:
         folder.parent.mkdir(parents=True, exist_ok=True)
         check_room(folder / 'runs.csv', n * (record_bytes + spectra_bytes + 1000), 'the ensemble\'s records')  # a row: < 1 kB
-    perturbation = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
-                    'slipper.play_inner, slipper.play_outer': f'normal, {cfg["ensemble.play_tolerance"]:g} relative '
-                                                              'standard deviation',
-                    'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed',
+    replaced = {v.name for v in varies}  # (a --vary or an identified draw replaces the default's)
+    plays = ', '.join(p for p in ('slipper.play_inner', 'slipper.play_outer') if p not in replaced)
+    default = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
+               plays: f'normal, {cfg["ensemble.play_tolerance"]:g} relative standard deviation',
+               'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed'}
+    perturbation = {**{k: v for k, v in default.items() if k and k not in replaced},
                     **{v.name: v.text().partition('=')[2] for v in varies},
                     **{name: said for name, (_, said) in identified.items()}}
     record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,

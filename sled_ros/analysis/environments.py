@@ -18,6 +18,10 @@ MPE = (0.95, 0.50)  # P95/50: the 95th percentile, at 50 % confidence
 HIGH = (0.95, 0.90)  # P95/90, where more margin is wanted
 PERCENTILES = {'p2_5': 2.5, 'p50': 50.0, 'p95': 95.0, 'p97_5': 97.5}  # the sample's own
 ENVELOPE_BREAKPOINTS = 5  # a spec's straight-line envelope: this many corners at most
+# A run's spectrum is outside an ensemble's band when more than this fraction of its natural
+# frequencies are: at any one frequency a new run of the same sled lies outside the P2.5-P97.5
+# of 40 runs about 10 % of the time, so a spectrum of 65 frequencies nearly always has some.
+SPECTRUM_OUTSIDE = 0.25
 
 
 def tolerance_factor(n: int, p: float, confidence: float) -> float:
@@ -133,7 +137,8 @@ def axes_environments(spectra: np.ndarray, axes: Sequence[str], frequencies_hz: 
 
 def outside(spectrum: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict[str, Any]:
     """Where a run's spectrum leaves the band [low, high]: the fraction of frequencies outside,
-    and the indices above and below."""
+    the indices above and below, and whether that is more than SPECTRUM_OUTSIDE."""
     spectrum = np.asarray(spectrum, dtype=float)
     above, below = np.nonzero(spectrum > high)[0], np.nonzero(spectrum < low)[0]
-    return {'fraction': (len(above) + len(below)) / max(len(spectrum), 1), 'above': above, 'below': below}
+    fraction = (len(above) + len(below)) / max(len(spectrum), 1)
+    return {'fraction': fraction, 'above': above, 'below': below, 'outside': fraction > SPECTRUM_OUTSIDE}

@@ -70,9 +70,9 @@ def cmd_compare(args) -> int:
     for station, axes in result['stations'].items():
         for axis, judged in axes.items():
             where = ', '.join(f'{f:.3g}' for f in judged['above_hz'] + judged['below_hz'])
-            print(f'  station {station} {axis}: SRS ' + (f'OUTSIDE the P2.5-P97.5 band at '
-                  f'{100 * judged["fraction_outside"]:.0f} % of the frequencies ({where} Hz)' if judged['outside']
-                  else 'inside the P2.5-P97.5 band'))
+            print(f'  station {station} {axis}: SRS {"OUTSIDE" if judged["outside"] else "inside"}: '
+                  f'{100 * judged["fraction_outside"]:.0f} % of the frequencies outside the P2.5-P97.5 band'
+                  + (f' ({where} Hz)' if where else ''))
     if result['not_in_ensemble']:
         print(f'  not in the ensemble: {", ".join(result["not_in_ensemble"])}')
     print(f'verdict: {"outside: " + ", ".join(result["outside"]) if result["outside"] else "inside"}')

@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .parameters import NODE_NAME, NODE_NAMES, names, resolve
+from .parameters import NODE_NAME, NODE_NAMES, names, resolve, spec_of
 from .units import ConfigError
 
 
@@ -178,7 +178,16 @@ def identified_yaml(nominal: str | Path | None, cfg: Mapping[str, Any], interval
         for part in name.split('.'):
             node = node.setdefault(part, {})
         node['ci95'] = [float(low), float(high)]
-    return yaml.safe_dump({**ours, **doc, IDENTIFIED: {'ros__parameters': section}}, sort_keys=False)
+    return yaml.safe_dump(_plain({**ours, **doc, IDENTIFIED: {'ros__parameters': section}}), sort_keys=False)
+
+
+def _plain(value):
+    """Mappings as dicts, sequences as lists, all the way down (what yaml.safe_dump writes)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
 
 
 def read_intervals(path: str | Path) -> dict[str, tuple[float, float]]:
@@ -191,7 +200,7 @@ def read_intervals(path: str | Path) -> dict[str, tuple[float, float]]:
     out = {}
     for name in values.get('fitted') or []:
         interval = values.get(f'{name}.ci95')
-        if name not in names() or not (isinstance(interval, list) and len(interval) == 2
+        if spec_of(name) is None or not (isinstance(interval, list) and len(interval) == 2
                                       and all(isinstance(v, (int, float)) for v in interval)
                                       and interval[0] <= interval[1]):
             raise ConfigError(f'{path}: {IDENTIFIED}: {name}: expected a known parameter with ci95 [lo, hi]')
