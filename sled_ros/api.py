@@ -1,13 +1,8 @@
 """The library behind every `sled` command (no ROS): a signature, a docstring and one call each.
 
-    import sled_ros
-    result = sled_ros.run('config/holloman_1961.yaml', out='bags/ref')
-    report = sled_ros.analyze('bags/ref')
-
 Each function takes what the command's options say, in SI units, and returns what its
-`--json` prints; bad input raises `ConfigError` (a configuration or an argument that cannot
-be used) or `BagError` (a bag that cannot be read or written), each naming what was wrong.
-The bodies live in their rooms (README, Layout); `sled_ros.cli` prints around these.
+`--json` prints (docs/interface.md); bad input raises `ConfigError` or `BagError`, naming what
+was wrong. The bodies live in their rooms (README, Layout); `sled_ros.cli` prints around these.
 """
 
 from __future__ import annotations
@@ -30,8 +25,7 @@ def run(config: Config, out: PathLike | None = None, *, model: str | None = None
     Parameters
     ----------
     config : path or mapping
-        A ROS parameter file (``sled_params``; ``sled_simulator`` gives the model and rate), or
-        a configuration mapping.
+        A ROS parameter file (``sled_params``; ``sled_simulator``: model, rate) or a mapping.
     out : path, optional
         The bag folder to create (never an existing one). Default ``bags/<config>_<date-time>``.
     model : {'lateral', 'vertical', 'both'}, optional
@@ -41,15 +35,11 @@ def run(config: Config, out: PathLike | None = None, *, model: str | None = None
         Parameters set on top of the file's.
     storage : {'mcap', 'sqlite3'}
     compress : bool
-        zstd-compressed mcap chunks.
 
     Returns
     -------
     dict
-        ``bag``, ``storage``, ``model``, ``rate_hz``, ``samples``, ``messages``, ``sim_s``, ``wall_s``,
-        ``realtime_factor``, ``integration_wall_s`` (without the bag), ``status`` ('finished' or
-        'diverged'), ``reason``, ``channels`` ({channel: {dominant_hz, peak, rms}}) and ``gaps``
-        (each sample topic's missing samples, sled_ros.telemetry.completeness).
+        What `sled run --json` prints (docs/interface.md).
     """
     from .runs import run_to_bag
     return run_to_bag(config, out, model=model, rate_hz=rate_hz, overrides=overrides, storage=storage,
@@ -72,10 +62,7 @@ def modes(config: Config, speed: float | None = None, thrust: float | None = Non
     Returns
     -------
     dict
-        ``lateral``: ``speed``, ``thrust``, ``stable``, ``reason``, ``coefficients`` (A4 .. A0),
-        ``hurwitz``, ``modes`` ([{frequency_hz, damping_per_s}], highest first), ``rigid_body_hz``;
-        ``vertical``: ``modes`` ([{frequency_hz, shape (z_b, theta_b, z_w1, z_w2; unit norm),
-        damped_frequency_hz, damping_ratio}], lowest first).
+        What `sled modes --json` prints (docs/interface.md).
     """
     from .analysis.modes_report import modes_report
     return modes_report(configuration(config, overrides), speed, thrust)
@@ -83,8 +70,7 @@ def modes(config: Config, speed: float | None = None, thrust: float | None = Non
 
 def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
             workers: int | None = None) -> dict[str, Any]:
-    """Frequencies, peak and RMS forces and the stations' SRS of a recorded run, and how far it
-    can be trusted.
+    """Frequencies, peak and RMS forces, the stations' SRS and the predictability of a recorded run.
 
     Parameters
     ----------
@@ -100,8 +86,7 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
     Returns
     -------
     dict
-        sled_ros.analysis.report.analyze's report, with ``predictability`` (the bag's, else
-        computed: `method` says which), ``ensemble`` (sled_ros.ensembles.summarize) and ``plot``.
+        What `sled analyze --json` prints (docs/interface.md).
     """
     from .analyses import analyze_bag
     return analyze_bag(bag, plot, ensemble, workers)
@@ -117,18 +102,14 @@ def compare(bag: PathLike, ensemble: PathLike | None = None, *, config: Config |
         A bag with stations (from `run`, the recorder or `import_recording`).
     ensemble : path, optional
         An ensemble's folder (`ensemble`'s `out`, made with its spectra).
-    config, n, seed : optional
+    config, n, seed, workers : optional
         Instead: a configuration whose ensemble of `n` runs is made there and then.
     plot : path, optional
-        The run's peaks on the exceedance curves, its SRS over the stations' bands.
-    workers : int, optional
 
     Returns
     -------
     dict
-        ``channels`` ({channel: {peak|rms|dominant_hz: {value, percentile, p2_5, p97_5, outside}}},
-        where the bag has them), ``stations`` ({station: {axis: {maximax, fraction_outside,
-        above_hz, below_hz, outside}}}, against P2.5-P97.5), ``outside`` (what is), ``runs``.
+        What `sled compare --json` prints (docs/interface.md).
     """
     from .analyses import compare_bag
     return compare_bag(bag, ensemble, config, n, seed, plot, workers)
@@ -153,16 +134,13 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
         Natural frequencies per octave, 1 to 96.
     plot : path, optional
         A log-log plot of the spectrum (tripartite with `pseudo_velocity`).
-    keep_static : bool
-        Count the record's first level (gravity, a steady acceleration) in the response.
-    pseudo_velocity : bool
-        Add ``pseudo_velocity`` [m/s], maximax / (2 pi fn).
+    keep_static, pseudo_velocity : bool
+        Count the record's first level in the response; add ``pseudo_velocity`` [m/s].
 
     Returns
     -------
     dict
-        ``station``, ``axis``, ``q``, ``samples``, ``rate_hz``, ``keep_static``, ``frequencies_hz``,
-        ``maximax``, ``positive``, ``negative`` [m/s^2] (and ``pseudo_velocity``, ``plot``).
+        What `sled srs --json` prints (docs/interface.md).
     """
     from .analysis.station_srs import station_srs
     return station_srs(bag, station, axis, q, fmin, fmax, per_octave, plot, keep_static, pseudo_velocity)
@@ -178,22 +156,17 @@ def sweep(config: Config, axes: Sequence[str], out: PathLike | None = None, *, f
     ----------
     config : path or mapping
     axes : sequence of str
-        ``NAME=START:STOP:COUNT`` or ``NAME=V1,V2,...`` (NAME,NAME: one value for both); the last
-        varies fastest.
+        ``NAME=START:STOP:COUNT`` or ``NAME=V1,V2,...``; the last varies fastest.
     out : path, optional
         The CSV (default ``sweeps/<config>_<date-time>.csv``); ``<out>.sweep.json`` beside it.
-    fix : mapping, optional
-        Parameters held at other values than the file's.
+    fix, model, rate_hz : optional
+        Parameters held at other values than the file's; as for `run`.
     seeds : int, optional
         Every case on this many rails (rail.seed, rail.seed + 1, ...).
-    model, rate_hz
-        As for `run`.
     workers, scheduler : int, str, optional
         Processes on this machine (default: every core), or a Dask scheduler (``tcp://HOST:PORT``).
-    resume : bool
-        Continue the interrupted sweep in `out`; its finished cases are not run again.
-    plot : bool
-        Draw the sweep's plots beside the CSV.
+    resume, plot : bool
+        Continue the interrupted sweep in `out`; draw its plots beside the CSV.
     on_start, progress : callable, optional
         ``on_start(first, total, csv)`` before the first case (`first` are in the CSV already);
         ``progress(done, total)`` as cases finish.
@@ -201,8 +174,7 @@ def sweep(config: Config, axes: Sequence[str], out: PathLike | None = None, *, f
     Returns
     -------
     dict
-        ``csv``, ``cases``, ``first``, ``rows``, ``failed`` (rows not 'finished'), ``seconds``,
-        ``plots``. KeyboardInterrupt and sled_ros.engine.EngineError leave the CSV resumable.
+        ``csv``, ``cases``, ``first``, ``rows``, ``failed``, ``seconds``, ``plots``.
     """
     from .grids import run_sweep
     return run_sweep(config, axes, out, fix=fix, seeds=seeds, model=model, rate_hz=rate_hz, workers=workers,
@@ -213,9 +185,9 @@ def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int |
              model: str | None = None, rate_hz: float | None = None, overrides: Mapping[str, Any] | None = None,
              workers: int | None = None, scheduler: str | None = None, resume: bool = False,
              until_p95: float | None = None, plot: PathLike | None = None, spectra: bool = True,
-             spec_margin_db: float | None = None, on_start: OnStart = None, progress: Progress = None) -> dict[str, Any]:
-    """N runs of one configuration, each perturbed in what is uncertain, and their loads as
-    distributions (sled_ros.ensembles).
+             spec_margin_db: float | None = None, on_start: OnStart = None,
+             progress: Progress = None) -> dict[str, Any]:
+    """N runs of one configuration, each perturbed in what is uncertain: loads and environments.
 
     Parameters
     ----------
@@ -225,13 +197,10 @@ def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int |
         Runs, 1 to ensembles.MAX_RUNS (with `until_p95`, the most runs).
     out : path, optional
         The folder to create (default ``ensembles/<config>_<date-time>``).
-    seed : int, optional
-        The perturbations' seed. Default: ``ensemble.seed``.
+    seed, model, rate_hz, overrides : optional
+        The perturbations' seed (default ``ensemble.seed``); as for `run`.
     vary : sequence of str
-        ``NAME=normal:MEAN:SD``, ``NAME=uniform:LO:HI``, ``NAME=lognormal:MEDIAN:SIGMA``:
-        parameters drawn as well (replacing the default draw of the same name).
-    model, rate_hz, overrides
-        As for `run`.
+        ``NAME=normal:MEAN:SD``, ``uniform:LO:HI`` or ``lognormal:MEDIAN:SIGMA``, drawn as well.
     workers, scheduler, resume, on_start, progress
         As for `sweep` (`on_start` gets the folder).
     until_p95 : float, optional
@@ -246,10 +215,7 @@ def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int |
     Returns
     -------
     dict
-        ``dir``, ``csv``, ``summary``, ``runs``, ``first``, ``finished``, ``failed``, ``seed``,
-        ``model``, ``rate_hz``, ``perturbation`` (what was drawn), ``seconds``, ``channels``
-        (sled_ros.ensembles.summarize), ``p95_within``, ``plot``, ``station_spectra``
-        (P50, MPE P95/50 and P95/90 a station and axis, docs/model.md; their CSVs).
+        What `sled ensemble --json` prints (docs/interface.md).
     """
     from .ensembles import run_ensemble
     return run_ensemble(config, n, out, seed=seed, vary=vary, model=model, rate_hz=rate_hz, overrides=overrides,
@@ -268,8 +234,7 @@ def identify(bag: PathLike, config: Config, *, fit: Sequence[str] | None = None,
     bag : path
         A bag with /sled/imu/<station> messages; nothing else in it is read.
     config : path or mapping
-        The nominal parameter file: profile, geometry, rails, wind, stations, sensor filter,
-        and the fitted parameters' starting values.
+        The nominal parameter file (and the fitted parameters' starting values).
     fit, stations : sequence of str, optional
         Default: the plays and the beams' stiffness (identify.windows.FIT_DEFAULT); every station.
     workers, scheduler
@@ -279,17 +244,14 @@ def identify(bag: PathLike, config: Config, *, fit: Sequence[str] | None = None,
     progress : callable, optional
         ``progress(done, total, round, rounds)`` as fits finish.
     rail_from_seed : bool
-        The run's rails are the nominal file's generated ones (a run of this emulator from the
-        same file); otherwise the fit is on straight rails (a ``rail.file`` is always used).
+        The run's rails are the nominal file's generated ones; otherwise straight (or ``rail.file``).
     save : path, optional
-        A YAML file to create: the nominal file with each fitted parameter at its estimate and
-        its 95 % interval beside it (``sled_identification``), which every command loads.
+        A YAML file to create: the nominal with the estimates and their intervals, for every command.
 
     Returns
     -------
     dict
-        ``parameters`` ({NAME: {value, ci95: [LO, HI], nominal, unit}}), ``derived``, ``fit``
-        ({nrmse, seconds, evaluations, windows_s, explains}), ``warnings``, ``cut_short``, ``saved``; SI.
+        What `sled identify --json` prints (docs/interface.md).
     """
     from .identify.of_bag import identify_bag
     return identify_bag(bag, config, fit=fit, stations=stations, workers=workers, scheduler=scheduler, plot=plot,
