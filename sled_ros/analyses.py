@@ -51,7 +51,7 @@ def compare_bag(bag: str | Path, ensemble: str | Path | None = None, config: str
     import tempfile
 
     from .bag import Bag
-    from .telemetry.topics import SLIPPERS, is_imu_topic, station_of
+    from .telemetry.topics import is_imu_topic, station_of
 
     if (ensemble is None) == (config is None):
         raise ConfigError('give an ensemble folder, or a configuration and a number of runs to make one')
@@ -64,7 +64,7 @@ def compare_bag(bag: str | Path, ensemble: str | Path | None = None, config: str
     if not stations:
         raise ConfigError(f'{bag}: no stations (/sled/imu/<station>): nothing to judge its environment by')
     if ensemble is not None:
-        return _compare(bag, held, stations, _read_ensemble(Path(ensemble)), Path(ensemble), plot, SLIPPERS)
+        return _compare(bag, held, stations, _read_ensemble(Path(ensemble)), Path(ensemble), plot)
     from .analysis.recorded import read_station, recorded_model
     from .analysis.summary import sample_rate
     from .ensembles import run_ensemble
@@ -72,7 +72,7 @@ def compare_bag(bag: str | Path, ensemble: str | Path | None = None, config: str
     with tempfile.TemporaryDirectory(prefix='sled_compare_') as tmp:
         run_ensemble(config, n, Path(tmp) / 'ensemble', seed=seed, workers=workers, rate_hz=rate_hz,
                      model=recorded_model(bag))
-        return _compare(bag, held, stations, _read_ensemble(Path(tmp) / 'ensemble'), None, plot, SLIPPERS)
+        return _compare(bag, held, stations, _read_ensemble(Path(tmp) / 'ensemble'), None, plot)
 
 
 def _read_ensemble(folder: Path) -> dict[str, Any]:
@@ -91,11 +91,16 @@ def _read_ensemble(folder: Path) -> dict[str, Any]:
     return {'summary': summary, 'rows': [r for r in rows if r['status'] == 'finished']}
 
 
-def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, plot, slippers: str) -> dict[str, Any]:
+def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, plot) -> dict[str, Any]:
+    """The judgement of compare_bag against an ensemble read by _read_ensemble."""
     import numpy as np
 
     from .analysis.environments import outside
+    from .analysis.recorded import read_station, recorded_model
     from .analysis.station_srs import station_srs
+    from .analysis.summary import sample_rate
+    from .model.channels import MOVED_AXES
+    from .telemetry.topics import SLIPPERS
     spectra = found['summary']['station_spectra']
     frequencies = np.array(spectra['frequencies_hz'])
     missing = [s for s in stations if s not in spectra['stations']]
@@ -105,22 +110,20 @@ def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, p
     result: dict[str, Any] = {'bag': str(path), 'ensemble': str(folder) if folder else None,
                               'runs': len(found['rows']), 'cut_short': held.cut_short(), 'channels': {},
                               'stations': {}, 'not_in_ensemble': missing, 'outside': []}
-    if slippers in held.topics:
+    if SLIPPERS in held.topics:
         result['channels'] = _channels_judged(path, found['rows'])
         result['outside'] += [f'{ch}.{q}' for ch, per in result['channels'].items() for q, v in per.items()
                               if v['outside']]
-    from .analysis.recorded import read_station
-    from .analysis.summary import sample_rate
+    moved = MOVED_AXES[recorded_model(path) or 'both']  # (an imported bag: its stations' every axis)
     for station in (s for s in stations if s not in missing):
         fs = sample_rate(read_station(path, station)[0])
         if not frequencies[-1] < fs / 2:
             raise ConfigError(f'{path}: /sled/imu/{station} at {fs:g} Hz cannot resolve the ensemble\'s spectra up '
                               f'to {frequencies[-1]:.4g} Hz: make the ensemble at its rate (--rate-hz {fs:g})')
         result['stations'][station] = {}
-        for axis, band in ((a, spectra['stations'][station][a]) for a in ('lateral', 'vertical')
-                           if a in spectra['stations'][station]):
-            run = station_srs(path, station, axis, fmax=float(frequencies[-1]) * (1 + 1e-12))['maximax']
-            run = np.array(run[:len(frequencies)])
+        for axis in (a for a in moved if a in spectra['stations'][station]):
+            band = spectra['stations'][station][axis]
+            run = np.array(station_srs(path, station, axis, fmax=float(frequencies[-1]))['maximax'])
             where = outside(run, np.array(band['p2_5']), np.array(band['p97_5']))
             result['stations'][station][axis] = {
                 'maximax': run.tolist(), 'fraction_outside': where['fraction'],

@@ -111,7 +111,10 @@ def identified_varies(config, cfg: Mapping[str, Any], given: set[str]) -> dict[s
     for name, (low, high) in read_intervals(config).items():
         if name not in given:
             sd = (high - low) / (2 * Z_975)
-            v = parse_vary(f'{name}=normal:{cfg[name]!r}:{sd!r}')
+            try:
+                v = parse_vary(f'{name}=normal:{cfg[name]!r}:{sd!r}')
+            except ConfigError as exc:  # (an interval too wide for the parameter's range, say)
+                raise ConfigError(f'{config}: the identified {name}: {exc}') from None
             out[name] = (v, f'normal:{cfg[name]:.6g}:{sd:.4g}, identified (95 % interval [{low:.6g}, {high:.6g}]); '
                             'drawn independently: the identification records no covariance')
     return out
