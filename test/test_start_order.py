@@ -98,12 +98,17 @@ def suite(ros, tmp_path):
         made.close()
 
 
+# each start order twice: the second start of each is the `again` group, which CI leaves out
+# (scripts/test); `scripts/test test/test_start_order.py -m again` runs it
+ATTEMPTS = [0, pytest.param(1, marks=pytest.mark.again)]
+
+
 def assert_whole(counts: dict[str, int], samples: int = SAMPLES) -> None:
     assert {topic: counts.get(topic, 0) for topic in (topics.SLIPPERS, *STATIONS)} == dict.fromkeys(
         (topics.SLIPPERS, *STATIONS), samples)
 
 
-@pytest.mark.parametrize('attempt', range(2))
+@pytest.mark.parametrize('attempt', ATTEMPTS)
 def test_a_recorder_already_running_gets_every_sample_without_min_subscribers(suite, attempt):
     suite.params()
     suite.recorder()
@@ -113,7 +118,7 @@ def test_a_recorder_already_running_gets_every_sample_without_min_subscribers(su
     assert_whole(suite.bag())
 
 
-@pytest.mark.parametrize('attempt', range(2))
+@pytest.mark.parametrize('attempt', ATTEMPTS)
 def test_a_simulator_started_first_waits_for_min_subscribers(suite, attempt):
     """Without sled_params: the reference run, at 100 Hz (2744 samples)."""
     suite.simulator('-p', 'min_subscribers:=1', '-p', 'min_station_subscribers:=1', '-p', 'config_wait_s:=0.0',
@@ -123,7 +128,7 @@ def test_a_simulator_started_first_waits_for_min_subscribers(suite, attempt):
     assert_whole(suite.bag(), 2744)
 
 
-@pytest.mark.parametrize('attempt', range(2))
+@pytest.mark.parametrize('attempt', ATTEMPTS)
 def test_nodes_started_together_record_every_sample(suite, attempt):
     suite.params()
     suite.recorder()

@@ -102,9 +102,13 @@ class SimulatorNode(wiring.SledNode):
         self._thread.start()
 
     def _work(self) -> None:
-        warm_up(self.get_logger())
+        self._warm_up()
         self._warmed_up.set()
         self._loop()
+
+    def _warm_up(self) -> None:
+        """Load the integrator now, not at the first sample (simulator_run.warm_up)."""
+        warm_up(self.get_logger())
 
     def _first_spin(self) -> None:
         """The executor spins: from now on sled_params can be heard, so config_wait_s starts."""
