@@ -93,10 +93,11 @@ def test_a_new_draws_percentile_is_its_rank_among_the_runs(loop, next_runs):
 def test_a_sled_with_both_beams_twice_as_stiff_is_outside(loop, tmp_path):
     cfg = load_config(loop['identified'])
     api.run(loop['identified'], tmp_path / 'stiff', model='lateral', overrides={k: 2 * cfg[k] for k in STIFF})
-    plain = sled('compare', tmp_path / 'stiff', '--ensemble', loop['ensemble'], '--json')
+    plain = sled('compare', tmp_path / 'stiff', '--ensemble', loop['ensemble'], '--json', '--plot', tmp_path / 'j.png')
     gated = sled('compare', tmp_path / 'stiff', '--ensemble', loop['ensemble'], '--fail-outside')
     assert plain.returncode == 0, plain.stderr
     assert 'front_beam.dominant_hz' in json.loads(plain.stdout)['outside']
+    assert (tmp_path / 'j.png').read_bytes()[:4] == b'\x89PNG'
     assert gated.returncode == 1
 
 

@@ -79,14 +79,20 @@ def plot_ensemble(rows: Sequence[Mapping], envelopes: np.ndarray, forces: Sequen
         ax.grid(alpha=0.3)
         if j == 0:
             ax.legend(fontsize=7, loc='upper left')
-    ax_exc.set_yscale('log')
-    ax_exc.set_xlabel('peak force over the run [kN]')
-    ax_exc.set_ylabel('probability a run exceeds it')
-    ax_exc.set_title(f'{title}: exceedance of the peak forces (shaded: 95 % interval of the quantile)', fontsize=10)
-    ax_exc.grid(alpha=0.3, which='both')
-    if ax_exc.get_legend_handles_labels()[0]:
-        ax_exc.legend(fontsize=8, loc='upper right')
+    _exceedance_axes(ax_exc, 'peak force over the run [kN]',
+                     f'{title}: exceedance of the peak forces (shaded: 95 % interval of the quantile)')
     return save(fig, path)
+
+
+def _exceedance_axes(ax, xlabel: str, title: str) -> None:
+    """The labels, scale, grid and legend of a panel of exceedance curves."""
+    ax.set_yscale('log')
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel('probability a run exceeds it')
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, which='both')
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc='upper right')
 
 
 def plot_compare(result: Mapping[str, Any], rows: Sequence[Mapping], spectra: Mapping[str, Any],
@@ -105,13 +111,8 @@ def plot_compare(result: Mapping[str, Any], rows: Sequence[Mapping], spectra: Ma
         x, p = exceedance([float(r[f'{channel}.peak']) for r in rows])
         ax.step(x * 1e-3, p, where='post', color=f'C{j}', label=channel.replace('_', ' '))
         ax.axvline(per['peak']['value'] * 1e-3, color='red' if per['peak']['outside'] else f'C{j}', lw=1.5, ls='--')
-    ax.set_yscale('log')
-    ax.set_xlabel('peak force over the run [kN] (dashed: this run; red: outside P2.5 to P97.5)')
-    ax.set_ylabel('probability a run exceeds it')
-    ax.set_title(f'{result["bag"]} against {result["runs"]} runs', fontsize=10)
-    ax.grid(alpha=0.3, which='both')
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+    _exceedance_axes(ax, 'peak force over the run [kN] (dashed: this run; red: outside P2.5 to P97.5)',
+                     f'{result["bag"]} against {result["runs"]} runs')
     f = np.asarray(spectra['frequencies_hz'])
     for ax, (station, axis) in zip(axes[1:], panels):
         band, judged = spectra['stations'][station][axis], result['stations'][station][axis]
