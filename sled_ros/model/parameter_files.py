@@ -193,10 +193,11 @@ def _plain(value):
 def read_intervals(path: str | Path) -> dict[str, tuple[float, float]]:
     """{parameter: its 95 % interval (lo, hi)} of an identified sled's file (`sled identify
     --save`); {} for a file without them. ConfigError for intervals that cannot be used."""
-    doc = load_yaml(read_text(path))
+    text = read_text(path)
+    doc = load_yaml(text)
     if not isinstance(doc, Mapping) or IDENTIFIED not in doc:
         return {}
-    values = parse_parameters(read_text(path), IDENTIFIED, str(path))
+    values = parse_parameters(text, IDENTIFIED, str(path))
     out = {}
     for name in values.get('fitted') or []:
         interval = values.get(f'{name}.ci95')
