@@ -1,7 +1,7 @@
 """Ensembles: N runs of one configuration, each perturbed in what is physically uncertain, and
 their loads as distributions (no ROS, no bags; runs on the sweep engine).
 
-    cases = members(cfg, 100, seed=0, vary=[parse_vary('wind.force=normal:0:500')])
+    cases = members(cfg, 100, seed=0, vary=[parse_vary('wind.force=normal:0:500')])  # perturbations.py
     for row in run_grid(cfg, cases, task=run_member): ...
 
 What each run draws is perturbations.py's.
