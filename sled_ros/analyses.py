@@ -63,16 +63,17 @@ def compare_bag(bag: str | Path, ensemble: str | Path | None = None, config: str
     stations = sorted(station_of(t) for t in held.topics if is_imu_topic(t))
     if not stations:
         raise ConfigError(f'{bag}: no stations (/sled/imu/<station>): nothing to judge its environment by')
-    if ensemble is not None:
-        return _compare(bag, held, stations, _read_ensemble(Path(ensemble)), Path(ensemble), plot)
     from .analysis.recorded import read_station, recorded_model
+    run = {'model': recorded_model(bag), 'records': {station: read_station(bag, station) for station in stations}}
+    if ensemble is not None:
+        return _compare(bag, held, run, _read_ensemble(Path(ensemble)), Path(ensemble), plot)
     from .analysis.summary import sample_rate
     from .ensembles import run_ensemble
-    rate_hz = round(sample_rate(read_station(bag, stations[0])[0]), 6)  # the ensemble at the run's rate and model
+    rate_hz = round(sample_rate(run['records'][stations[0]][0]), 6)  # the ensemble at the run's rate and model
     with tempfile.TemporaryDirectory(prefix='sled_compare_') as tmp:
         run_ensemble(config, n, Path(tmp) / 'ensemble', seed=seed, workers=workers, rate_hz=rate_hz,
-                     model=recorded_model(bag))
-        return _compare(bag, held, stations, _read_ensemble(Path(tmp) / 'ensemble'), None, plot)
+                     model=run['model'])
+        return _compare(bag, held, run, _read_ensemble(Path(tmp) / 'ensemble'), None, plot)
 
 
 def _read_ensemble(folder: Path) -> dict[str, Any]:
@@ -91,18 +92,19 @@ def _read_ensemble(folder: Path) -> dict[str, Any]:
     return {'summary': summary, 'rows': [r for r in rows if r['status'] == 'finished']}
 
 
-def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, plot) -> dict[str, Any]:
-    """The judgement of compare_bag against an ensemble read by _read_ensemble."""
+def _compare(path, held, run: dict[str, Any], found: dict[str, Any], folder: Path | None, plot) -> dict[str, Any]:
+    """The judgement of compare_bag: the bag `held`, its run's model and station records
+    against an ensemble read by _read_ensemble."""
     import numpy as np
 
     from .analysis.environments import outside
-    from .analysis.recorded import read_station, recorded_model
-    from .analysis.station_srs import station_srs
+    from .analysis.station_srs import record_srs
     from .analysis.summary import sample_rate
     from .model.channels import MOVED_AXES
     from .telemetry.topics import SLIPPERS
     spectra = found['summary']['station_spectra']
     frequencies = np.array(spectra['frequencies_hz'])
+    stations = list(run['records'])
     missing = [s for s in stations if s not in spectra['stations']]
     if missing == stations:
         raise ConfigError(f'{path}: its stations ({", ".join(stations)}) are none of the ensemble\'s '
@@ -114,19 +116,20 @@ def _compare(path, held, stations, found: dict[str, Any], folder: Path | None, p
         result['channels'] = _channels_judged(path, found['rows'])
         result['outside'] += [f'{ch}.{q}' for ch, per in result['channels'].items() for q, v in per.items()
                               if v['outside']]
-    moved = MOVED_AXES[recorded_model(path) or 'both']  # (an imported bag: its stations' every axis)
+    moved = MOVED_AXES[run['model'] or 'both']  # (an imported bag: its stations' every axis)
     for station in (s for s in stations if s not in missing):
-        fs = sample_rate(read_station(path, station)[0])
+        t, accel = run['records'][station]
+        fs = sample_rate(t)
         if not frequencies[-1] < fs / 2:
             raise ConfigError(f'{path}: /sled/imu/{station} at {fs:g} Hz cannot resolve the ensemble\'s spectra up '
                               f'to {frequencies[-1]:.4g} Hz: make the ensemble at its rate (--rate-hz {fs:g})')
         result['stations'][station] = {}
         for axis in (a for a in moved if a in spectra['stations'][station]):
             band = spectra['stations'][station][axis]
-            run = np.array(station_srs(path, station, axis, fmax=float(frequencies[-1]))['maximax'])
-            where = outside(run, np.array(band['p2_5']), np.array(band['p97_5']))
+            spectrum, _ = record_srs(t, accel, axis, f'{path}: /sled/imu/{station}', fmax=float(frequencies[-1]))
+            where = outside(spectrum.maximax, np.array(band['p2_5']), np.array(band['p97_5']))
             result['stations'][station][axis] = {
-                'maximax': run.tolist(), 'fraction_outside': where['fraction'],
+                'maximax': spectrum.maximax.tolist(), 'fraction_outside': where['fraction'],
                 'above_hz': frequencies[where['above']].tolist(), 'below_hz': frequencies[where['below']].tolist(),
                 'outside': bool(where['outside'])}
             if where['outside']:
@@ -144,22 +147,15 @@ def _channels_judged(path, rows) -> dict[str, Any]:
 
     from .analysis.recorded import read_run
     from .analysis.report import phases_from_accel
-    from .analysis.spectrum import dominant_frequency, peak, rms
     from .model.channels import analysed_for
-    from .model.profile import COAST
-    from .runs import DOMINANT
+    from .runs import case_quantities
     run = read_run(path)
     tel = run.telemetry
-    coast = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(tel['t']))))) == COAST
-    window = coast if coast.sum() >= 2 * run.rate_hz else slice(None)
+    phase = phases_from_accel(np.nan_to_num(tel.get('accel', np.zeros(len(tel['t'])))))
+    channels = {channel: tel[key] for channel, key in analysed_for(run.model).items()
+                if key in tel and f'{channel}.peak' in rows[0]}
     out: dict[str, Any] = {}
-    for channel, key in analysed_for(run.model).items():
-        if key not in tel or f'{channel}.peak' not in rows[0]:
-            continue
-        signal = tel[key]
-        values = {'peak': peak(signal), 'rms': rms(signal)}
-        if channel in DOMINANT:
-            values['dominant_hz'] = dominant_frequency(signal[window], run.rate_hz)
+    for channel, values in case_quantities(channels, phase, run.rate_hz).items():
         out[channel] = {}
         for q, value in values.items():
             members = np.array([float(r[f'{channel}.{q}']) for r in rows], dtype=float)

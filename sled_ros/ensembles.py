@@ -275,7 +275,7 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                'seed': seed, 'perturbation': perturbation,
                **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
     if spectra:
-        summary['station_spectra'] = station_environments(folder, rows, cfg['instruments.stations'], model, rate_hz,
+        summary['station_spectra'] = station_environments(folder, rows, cfg, model, rate_hz,
                                                    spec_margin_db)
     summary_path = folder / 'summary.json'
     tmp = summary_path.with_suffix('.json.part')
@@ -299,7 +299,7 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     return result
 
 
-def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], stations: Sequence[str], model: str,
+def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], cfg: Mapping[str, Any], model: str,
                          rate_hz: float, margin_db: float | None = None) -> dict[str, Any]:
     """Each station's environment over the finished runs (analysis.environments), written as
     srs_<station>.csv (a row a natural frequency) beside runs.srs.f8: {station: {'csv', axis:
@@ -308,15 +308,15 @@ def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], statio
 
     from .analysis.environments import axes_environments
     from .outputs import writing
-    shape = (len(stations), len(MOVED_AXES[model]), len(frequencies := spectrum_frequencies(rate_hz)))
-    records = np.fromfile(folder / SPECTRA_FILE, dtype=np.float64).reshape(-1, *shape)
+    frequencies = spectrum_frequencies(rate_hz)
+    records = np.fromfile(folder / SPECTRA_FILE, dtype=np.float64).reshape(-1, *spectra_shape(cfg, model, rate_hz))
     finished = np.array([r['status'] == 'finished' for r in rows], dtype=bool)[:len(records)]
     spectra = records[finished]
     spectra = spectra[np.isfinite(spectra).all(axis=(1, 2, 3))]
     if len(spectra) < 2:
         return {'runs': len(spectra), 'problem': f'{len(spectra)} finished runs with spectra: a tolerance limit needs 2'}
     out: dict[str, Any] = {}
-    for i, station in enumerate(stations):
+    for i, station in enumerate(cfg['instruments.stations']):
         per, columns = axes_environments(spectra[:, i], MOVED_AXES[model], frequencies, margin_db)
         path = folder / f'srs_{station}.csv'
         with writing(path), path.open('w', newline='') as handle:

@@ -168,8 +168,6 @@ def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: 
     """run_case's row, and the run's analysed channels ({channel: samples}; empty for an
     invalid case); with `stations`, also each station's accelerometer output under
     ``_stations``: (stamps [ns], {station: (n, 3) [m/s^2]}), as its /sled/imu messages carry them."""
-    from .analysis.spectrum import dominant_frequency, peak, rms
-    from .model.profile import COAST
     from .model.simulation import Simulation
 
     row: dict[str, Any] = dict(overrides)
@@ -181,16 +179,26 @@ def simulate_case(base: Mapping[str, Any], overrides: Mapping[str, Any], model: 
     names = ('phase', *wanted.values())
     data, outputs = run_with_stations(sim, names) if stations else (sim.run_channels(names), None)
     row.update(status=sim.status, reason=sim.reason, samples=len(data['phase']), contact_changes=sim.contact_changes)
-    coast = data['phase'] == COAST
-    window = coast if coast.sum() >= 2 * rate_hz else slice(None)
-    for channel, source in wanted.items():
-        signal = data[source]
-        row[f'{channel}.peak'] = peak(signal)
-        row[f'{channel}.rms'] = rms(signal)
-        if channel in DOMINANT:
-            row[f'{channel}.dominant_hz'] = dominant_frequency(signal[window], rate_hz)
     analysed = {channel: data[source] for channel, source in wanted.items()}
+    for channel, values in case_quantities(analysed, data['phase'], rate_hz).items():
+        row.update({f'{channel}.{q}': value for q, value in values.items()})
     return row, analysed if outputs is None else {**analysed, '_stations': outputs}
+
+
+def case_quantities(channels: Mapping[str, Any], phase, rate_hz: float) -> dict[str, dict[str, float]]:
+    """{channel: {peak, rms, and for the DOMINANT channels dominant_hz}} of a run's analysed
+    channels: the whole run's peak and RMS, the dominant frequency [Hz] in the coast phase
+    (`phase`, a sample's phase code), or the whole run if it has no 2-s coast."""
+    from .analysis.spectrum import dominant_frequency, peak, rms
+    from .model.profile import COAST
+    coast = phase == COAST
+    window = coast if coast.sum() >= 2 * rate_hz else slice(None)
+    out = {}
+    for channel, signal in channels.items():
+        out[channel] = {'peak': peak(signal), 'rms': rms(signal)}
+        if channel in DOMINANT:
+            out[channel]['dominant_hz'] = dominant_frequency(signal[window], rate_hz)
+    return out
 
 
 def run_with_stations(sim, names: tuple[str, ...]) -> tuple[dict[str, Any], tuple[Any, dict[str, Any]]]:
@@ -198,20 +206,16 @@ def run_with_stations(sim, names: tuple[str, ...]) -> tuple[dict[str, Any], tupl
     run_to_bag writes it: the same sensors fed in the same blocks (a bias walk sums by blocks)."""
     import numpy as np
 
-    from .model.dynamics import CH
     from .model.instruments import specific_force, station_sensors
-    columns = [CH[name] for name in names]
     sensors = station_sensors(sim.cfg, sim.rate_hz)
-    parts, outputs = [], {station.name: [] for station, _ in sensors}
-    while not sim.done:
-        block = sim.advance(BLOCK_SAMPLES)
-        parts.append(block.data[:, columns].copy())
+    outputs = {station.name: [] for station, _ in sensors}
+
+    def measure(block) -> None:
         for station, sensor in sensors:
             outputs[station.name].append(sensor(specific_force(block, station)))
-    data = np.concatenate(parts) if parts else np.zeros((0, len(columns)))
-    return ({name: data[:, i] for i, name in enumerate(names)},
-            (sim.stamp_ns(np.arange(len(data))),
-             {name: np.concatenate(out) if out else np.zeros((0, 3)) for name, out in outputs.items()}))
+    data = sim.run_channels(names, BLOCK_SAMPLES, measure)
+    return data, (sim.stamp_ns(np.arange(len(data['phase']))),
+                  {name: np.concatenate(out) if out else np.zeros((0, 3)) for name, out in outputs.items()})
 
 
 def run_batch(base: Mapping[str, Any], cases: Sequence[Mapping[str, Any]], model: str,

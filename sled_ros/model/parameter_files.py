@@ -170,15 +170,23 @@ def identified_yaml(nominal: str | Path | None, cfg: Mapping[str, Any], interval
     a section `sled_identification` beside it: `source` (the bag), `fitted` (the names), and for
     each its 95 % interval as `<name>.ci95: [lo, hi]` (a ROS parameter file: nodes ignore it)."""
     doc = (load_yaml(read_text(nominal)) or {}) if nominal is not None else {}  # (its other nodes' sections kept)
-    ours = load_yaml(to_parameter_yaml(cfg))
     doc = {key: value for key, value in doc.items() if key not in (NODE_NAME, f'/{NODE_NAME}', f'/**/{NODE_NAME}')}
-    section: dict[str, Any] = {'source': str(source), 'fitted': list(intervals)}
-    for name, (low, high) in intervals.items():
-        node = section
-        for part in name.split('.'):
+    section = {'source': str(source), 'fitted': list(intervals),
+               **nested({f'{name}.ci95': [float(low), float(high)] for name, (low, high) in intervals.items()})}
+    return yaml.safe_dump(_plain({NODE_NAME: {'ros__parameters': nested({n: cfg[n] for n in names(cfg)})}, **doc,
+                                  IDENTIFIED: {'ros__parameters': section}}), sort_keys=False)
+
+
+def nested(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Dotted names as the nested keys of a ROS parameter file: {'a.b': 1} -> {'a': {'b': 1}}."""
+    tree: dict[str, Any] = {}
+    for name, value in values.items():
+        node = tree
+        *parents, leaf = name.split('.')
+        for part in parents:
             node = node.setdefault(part, {})
-        node['ci95'] = [float(low), float(high)]
-    return yaml.safe_dump(_plain({**ours, **doc, IDENTIFIED: {'ros__parameters': section}}), sort_keys=False)
+        node[leaf] = value
+    return tree
 
 
 def _plain(value):
@@ -234,11 +242,5 @@ def from_parameter_yaml(text: str, source: str = 'configuration') -> dict[str, A
 
 def to_parameter_yaml(cfg: Mapping[str, Any], node: str = NODE_NAME) -> str:
     """A complete configuration as a ROS parameter file (nested keys)."""
-    tree: dict[str, Any] = {}
-    for name in names(cfg):
-        node_dict = tree
-        *parents, leaf = name.split('.')
-        for part in parents:
-            node_dict = node_dict.setdefault(part, {})
-        node_dict[leaf] = cfg[name]
-    return yaml.safe_dump({node: {'ros__parameters': tree}}, sort_keys=False)
+    return yaml.safe_dump({node: {'ros__parameters': nested({name: cfg[name] for name in names(cfg)})}},
+                          sort_keys=False)

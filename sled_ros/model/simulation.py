@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -134,15 +134,19 @@ class Simulation:
     def run(self) -> Block:
         return self.advance(None)
 
-    def run_channels(self, names: tuple[str, ...], chunk: int = 2048) -> dict[str, np.ndarray]:
+    def run_channels(self, names: tuple[str, ...], chunk: int = 2048,
+                     each_block: Callable[[Block], None] | None = None) -> dict[str, np.ndarray]:
         """Run to the end keeping only some channels: what a sweep needs, through a small
-        reused buffer instead of the whole run's samples x channels."""
+        reused buffer instead of the whole run's samples x channels; `each_block(block)` sees
+        every block of `chunk` samples whole before the buffer is reused."""
         columns = [dyn.CH[name] for name in names]
         buffer = np.zeros((chunk, len(dyn.CHANNELS)))
         parts = []
         while not self.done:
             block = self.advance(chunk, buffer)
             parts.append(block.data[:, columns].copy())
+            if each_block is not None:
+                each_block(block)
             buffer[:len(block)] = 0.0
         data = np.concatenate(parts) if parts else np.zeros((0, len(columns)))
         return {name: data[:, i] for i, name in enumerate(names)}
