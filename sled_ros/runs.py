@@ -151,8 +151,6 @@ def run_to_bag(config: PathLike | Mapping[str, Any], out: PathLike | None = None
             'gaps': grid_gaps({topic: np.concatenate(parts) for topic, parts in sent.items()}, rate_hz)}
 
 
-
-
 DOMINANT = ('front_beam', 'rear_beam', 'yaw', 'front_vertical', 'pitch')  # the frequencies a sweep reports
 
 

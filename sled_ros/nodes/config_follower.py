@@ -17,8 +17,6 @@ from ..telemetry import topics
 from .wiring import subscription
 
 
-
-
 def parameter_changes(event, node_names: Sequence[str]) -> dict:
     """{name: value} of the new and changed parameters in a ParameterEvent, if it comes from
     one of `node_names` (fully qualified)."""

@@ -133,7 +133,6 @@ def chunk_status(stream: TelemetryStream, chunk: Chunk, problem: str = '') -> by
                          bool(data['small_angle'][i] > 0), problem=problem)
 
 
-
 class Outlet:
     """A run's messages onto their publishers (`pubs`, shared with the node): the late ones
     (faults.latency.*) held to their delivery time, the fault events and statuses on theirs."""
@@ -151,9 +150,9 @@ class Outlet:
 
     def publish(self, stream: TelemetryStream, chunk: Chunk) -> bool:
         """Every message of the chunk, sample by sample; False when publishing failed (the samples
-        not out are counted in `dropped`). /diagnostics comes at least once a wall second (a run's own statuses come once a
-        simulated second, 8 s apart at the analog pace), so that a recorder that missed the
-        first status, or started late, soon learns the run id."""
+        not out are counted in `dropped`). /diagnostics comes at least once a wall second (a
+        run's own statuses come once a simulated second, 8 s apart at the analog pace), so that
+        a recorder that missed the first status, or started late, soon learns the run id."""
         # (/tf only where tf2_msgs is installed: _live_transforms)
         pubs = [(self.pubs[topic], rows, chunk.kept.get(topic), topic) for topic, rows in chunk.messages.items()
                 if topic in self.pubs]
@@ -183,7 +182,7 @@ class Outlet:
             if self._ok():
                 self.dropped += len(chunk) - i  # this sample and the rest of the chunk are not (all) out
                 self._logger.warning(f'publishing failed, {len(chunk) - i} samples lost: {exc}',
-                                          throttle_duration_sec=1.0)
+                                     throttle_duration_sec=1.0)
             return False
         return True
 
@@ -210,7 +209,6 @@ class Outlet:
             time.sleep(max(0.0, min(0.05, self._late.next_due - time.monotonic())))
             for pub, raw in self._late.due(time.monotonic()):
                 pub.publish(raw)
-
 
 
 class Pace:

@@ -2,9 +2,10 @@
 
 Every telemetry message of one topic has the same layout (same frame ids, same joint names,
 fixed-size arrays), so each topic has a template (template.py): a block of samples is
-encoded by copying it and writing the columns at the fields' offsets. The same bytes are published live (rclpy publishes raw bytes) and written
-to bags by `sled run`, so both are identical. Also: the IMU codec, the orientation
-quaternion and `deserialize` for any project topic.
+encoded by copying it and writing the columns at the fields' offsets. The same bytes are
+published live (rclpy publishes raw bytes) and written to bags by `sled run`, so both are
+identical. Also: the IMU codec, the orientation quaternion and `deserialize` for any
+project topic.
 """
 
 from __future__ import annotations
@@ -58,7 +59,6 @@ def _accel(v: Slots):
     accel = T['geometry_msgs/msg/Accel'](linear=_vector('geometry_msgs/msg/Vector3', v, frames.ACCEL[:3]),
                                          angular=_vector('geometry_msgs/msg/Vector3', v, frames.ACCEL[3:]))
     return T['geometry_msgs/msg/AccelStamped'](header=_header(v, SLED_FRAME), accel=accel)
-
 
 
 def _joint_state(names: Sequence[str]):

@@ -24,7 +24,6 @@ from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
 
 
-
 @dataclass
 class Chunk:
     samples: Block
