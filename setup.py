@@ -6,7 +6,7 @@ are small shell scripts installed as data files (pip would put console scripts i
 each starting its node with the Python of the installation.
 
 An install by `setup.py install` (colcon's route) ends by building the integrator ahead of
-time into the installed package (sled_ros.model.warmup), where numba is importable, so that a
+time into the installed package (sled_ros.warmup), where numba is importable, so that a
 node's first start does not compile for a minute; pip's route builds a wheel instead, and
 scripts/bootstrap builds it after. SLED_ROS_AOT_BUILD=0 skips it (`ros2 run sled_ros warmup`
 builds it later).
@@ -32,7 +32,7 @@ class InstallAndBuild(install):
         if os.environ.get('SLED_ROS_AOT_BUILD', '1') == '0' or self.root:  # a staged install (a wheel)
             return
         code = ('import sys; sys.path.insert(0, sys.argv[1]); import numba; '
-                'from sled_ros.model.warmup import main; main()')
+                'from sled_ros.warmup import main; main()')
         try:
             subprocess.run([sys.executable, '-c', code, self.install_lib], check=True, timeout=900)
         except (OSError, subprocess.SubprocessError) as exc:  # numba missing: the first start compiles

@@ -196,7 +196,7 @@ def main():
     runs = 3 if args.quick else args.runs
     from sled_ros import ros_env
     from sled_ros.bench_lines import print_figures
-    from sled_ros.model.dynamics import JIT_ONLY
+    from sled_ros.model.ahead_of_time import JIT_ONLY
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
     sled = str(Path(sys.executable).with_name('sled'))

@@ -83,8 +83,9 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
     check_layout(prefix)
     assert os.access(prefix / 'lib/sled_ros/sled', os.X_OK)
     assert os.access(prefix / 'lib/sled_ros/warmup', os.X_OK)
-    # the integrator built ahead of time into the installed package: no compile at the first start
+    # the kernels built ahead of time into the installed package: no compile at the first start
     assert list(prefix.glob('lib/python*/site-packages/sled_ros/model/__pycache__/sled_kernel_*'))
+    assert list(prefix.glob('lib/python*/site-packages/sled_ros/analysis/__pycache__/sled_srs_*'))
     # the workspace's setup script puts the package on AMENT_PREFIX_PATH and PYTHONPATH
     probe = subprocess.run(['bash', '-c', 'source install/setup.bash && python -c "import sled_ros, os; '
                             'print(sled_ros.__file__); print(os.environ[\'AMENT_PREFIX_PATH\'])"'],

@@ -21,9 +21,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
+from sled_ros.analysis import srs_kernel
+from sled_ros.analysis.srs import shock_response_spectrum
 from sled_ros.analysis.linear import lateral_analysis
 from sled_ros.analysis.spectrum import dominant_frequency
-from sled_ros.model import Simulation, dynamics
+from sled_ros.model import Simulation, ahead_of_time, dynamics
 from sled_ros.model.dynamics import (P_VL1, P_VL2, reference_lateral_rhs, vertical_matrices,
                                      vertical_state_space)
 from sled_ros.model.parameters import defaults
@@ -375,26 +377,29 @@ def test_samples_stay_on_their_grid_when_steps_are_rejected():
     assert np.array_equal(block['t'], np.arange(len(block)) / 1000.0)
 
 
-# ---- the ahead-of-time build (sled_ros.model.warmup, run by scripts/bootstrap) ----------
+# ---- the ahead-of-time build (sled_ros.warmup, run by scripts/bootstrap) ----------
 SAME_RUN = dict(STRAIGHT, **{'wind.force': 2000.0, 'initial.y': 2e-4, 'initial.z': 1e-3, 'profile.hold_s': 0.5})
 NUMBA_RUN = '''
 import sys
 import numpy as np
+from sled_ros.analysis import srs, srs_kernel
 from sled_ros.model import Simulation, dynamics
-np.save(sys.argv[1], Simulation({overrides!r}, model='both').run().data)
-print(type(dynamics.advance).__module__)
+run = Simulation({overrides!r}, model='both').run()
+np.save(sys.argv[1], run.data)
+np.save(sys.argv[2], srs.shock_response_spectrum(run['y_accel'], 1000.0, np.geomspace(5.0, 200.0, 20)).maximax)
+print(type(dynamics.advance).__module__, type(srs_kernel.compiled()).__module__)
 '''
 
 
 @pytest.fixture(scope='module')
 def numbas_run(tmp_path_factory):
-    """(samples, the module of the kernel that made them) of SAME_RUN in a process told to use
-    numba's compiler (SLED_ROS_JIT)."""
-    out = tmp_path_factory.mktemp('jit') / 'numba.npy'
-    env = dict(os.environ, **{dynamics.JIT_ONLY: '1'})
-    done = subprocess.run([sys.executable, '-P', '-c', NUMBA_RUN.format(overrides=SAME_RUN), str(out)],
-                          env=env, check=True, timeout=300, capture_output=True, text=True)
-    return np.load(out), done.stdout.strip()
+    """(samples, an SRS of its lateral acceleration, the modules of the integrator and of the
+    SRS bank that made them) of SAME_RUN in a process told to use numba's compiler (SLED_ROS_JIT)."""
+    out = tmp_path_factory.mktemp('jit')
+    env = dict(os.environ, **{ahead_of_time.JIT_ONLY: '1'})
+    done = subprocess.run([sys.executable, '-P', '-c', NUMBA_RUN.format(overrides=SAME_RUN), str(out / 'run.npy'),
+                           str(out / 'srs.npy')], env=env, check=True, timeout=300, capture_output=True, text=True)
+    return np.load(out / 'run.npy'), np.load(out / 'srs.npy'), done.stdout.split()
 
 
 # `colcon test` imports the package from its source tree, where no build is made (the install has
@@ -404,8 +409,9 @@ installed_build = pytest.mark.skipif(not Path(dynamics.__file__).resolve().is_re
 
 
 @installed_build
-def test_the_set_up_built_the_integrator_ahead_of_time():
-    assert dynamics.ahead_of_time_module()[1].is_file()
+@pytest.mark.parametrize('build', [dynamics.BUILD, srs_kernel.BUILD], ids=['integrator', 'srs bank'])
+def test_the_set_up_built_the_kernels_ahead_of_time(build):
+    assert build.module()[1].is_file()
 
 
 @installed_build
@@ -415,12 +421,19 @@ def test_a_run_uses_the_ahead_of_time_build():
 
 
 def test_sled_ros_jit_asks_for_numbas_compiler(numbas_run):
-    assert numbas_run[1].startswith('numba')
+    assert [module.split('.')[0] for module in numbas_run[2]] == ['numba', 'numba']
 
 
 def test_the_build_and_numbas_compiler_give_the_same_samples(numbas_run):
     """Bit for bit, with contacts located and both models: one source, two compilers."""
     assert np.array_equal(numbas_run[0], Simulation(SAME_RUN, model='both').run().data)
+
+
+def test_the_build_and_numbas_compiler_give_the_same_spectrum(numbas_run):
+    """The SRS bank's two compilers (srs_kernel) agree to rounding."""
+    built = shock_response_spectrum(Simulation(SAME_RUN, model='both').run()['y_accel'], 1000.0,
+                                    np.geomspace(5.0, 200.0, 20)).maximax
+    assert np.allclose(numbas_run[1], built, rtol=1e-12, atol=0.0)
 
 
 @pytest.mark.parametrize('step', [1e-4, 5e-4, 2e-3])

@@ -9,9 +9,9 @@ from helpers import REPO
 
 PACKAGE = REPO / 'sled_ros'
 # bottom first; a room may import its own and those before it
-ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'runs', 'grids', 'perturbations', 'ensembles', 'identify', 'analyses', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
+ROOMS = ['interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'warmup', 'exchange', 'engine', 'runs', 'grids', 'perturbations', 'ensembles', 'identify', 'analyses', 'api', 'ros_env', 'progress', 'nodes', 'testing', 'demo', 'play',
          'cli']
-NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'exchange', 'engine', 'runs', 'grids', 'perturbations', 'ensembles', 'identify', 'analyses', 'api'}
+NO_ROS = {'interrupt', 'model', 'outputs', 'telemetry', 'bag', 'analysis', 'warmup', 'exchange', 'engine', 'runs', 'grids', 'perturbations', 'ensembles', 'identify', 'analyses', 'api'}
 MODULES = sorted(p for p in PACKAGE.rglob('*.py') if '__pycache__' not in p.parts)
 
 

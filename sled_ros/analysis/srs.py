@@ -49,8 +49,6 @@ class Spectrum:
 
 
 RESIDUAL_PERIODS = 1.5  # the free response after the record, in periods of the lowest frequency
-BLOCK = 64  # samples of the bank's block recursion (extremes below)
-SEGMENT_BLOCKS = 2048  # blocks filtered at a time: bounds the memory to about F x 131072 values
 
 
 def octave_frequencies(fmin: float, fmax: float, per_octave: int = 12) -> np.ndarray:
@@ -117,48 +115,10 @@ def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0, k
 
 def extremes(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(the largest, the smallest) output of each second-order filter (b[i], a[i], a[i][0] = 1,
-    as lfilter takes them) over the signal x, from rest.
-
-    In blocks of BLOCK samples, so that numpy does the work (scipy.signal.lfilter would cost a
-    command 0.7 s of scipy.signal's import): a block's output is a fixed matrix (the filter's
-    impulse response, through its numerator) times the block's inputs and the two before it,
-    for every block and filter in one product, plus the free response to the two outputs
-    before the block, carried from block to block as a 2 x 2 map.
-    """
-    f, n, m = len(b), len(x), BLOCK
-    a1, a2 = -a[:, 1], -a[:, 2]  # y[k] = u[k] + a1 y[k-1] + a2 y[k-2], u the numerator's output
-    g = np.zeros((f, m + 1))  # the response of y to u[0] = 1
-    g[:, 0], g[:, 1] = 1.0, a1
-    for j in range(2, m + 1):
-        g[:, j] = a1 * g[:, j - 1] + a2 * g[:, j - 2]
-    lag = np.arange(m)[:, None] - np.arange(m)[None, :]
-    through_u = np.where(lag >= 0, g[:, np.clip(lag, 0, m)], 0.0)  # (f, m, m): y of the block's u
-    numerator = np.zeros((f, m, m + 2))  # u of the block's x, with the two inputs before it first
-    for tap in range(3):
-        numerator[:, np.arange(m), np.arange(m) + 2 - tap] = b[:, tap][:, None]
-    forcing = through_u @ numerator  # (f, m, m + 2)
-    free = np.stack([g[:, 1:], a2[:, None] * g[:, :m]], axis=2)  # (f, m, 2): to y[-1] = 1, to y[-2] = 1
-    highest, lowest = np.full(f, -np.inf), np.full(f, np.inf)
-    last = np.zeros((f, 2))  # the two outputs before the current segment: y[-1], y[-2]
-    history = np.zeros(2)  # the two inputs before it: x[-2], x[-1]
-    span = m * SEGMENT_BLOCKS
-    for start in range(0, n, span):
-        seg = x[start:start + span]
-        blocks = -(-len(seg) // m)
-        padded = np.zeros(2 + blocks * m)
-        padded[:2], padded[2:2 + len(seg)] = history, seg
-        inputs = padded[np.arange(blocks)[None, :] * m + np.arange(m + 2)[:, None]]  # (m + 2, blocks)
-        ends = forcing[:, m - 2:, :] @ inputs  # the last two outputs of each block, less the carry
-        before = np.empty((f, 2, blocks))
-        for k in range(blocks):  # the carry: each block's two outputs before it
-            before[:, :, k] = last
-            y_last = ends[:, 1, k] + free[:, m - 1, 0] * last[:, 0] + free[:, m - 1, 1] * last[:, 1]
-            y_prev = ends[:, 0, k] + free[:, m - 2, 0] * last[:, 0] + free[:, m - 2, 1] * last[:, 1]
-            last = np.stack([y_last, y_prev], axis=1)
-        y = forcing @ inputs + free @ before  # (f, m, blocks)
-        whole, rest = divmod(len(seg), m)
-        for part in (y[:, :, :whole].reshape(f, -1), y[:, :rest, whole] if rest else y[:, :0, 0]):  # not the padding
-            if part.size:
-                highest, lowest = np.maximum(highest, part.max(axis=1)), np.minimum(lowest, part.min(axis=1))
-        history = padded[len(seg):len(seg) + 2]
-    return highest, lowest
+    as lfilter takes them) over the signal x, from rest: the compiled loop of srs_kernel
+    (scipy.signal.lfilter would cost a command 0.7 s of scipy.signal's import)."""
+    from .srs_kernel import compiled
+    coefficients = np.ascontiguousarray(np.concatenate([b, -a[:, 1:]], axis=1).T)
+    out = np.empty((2, len(b)))
+    compiled()(coefficients, np.ascontiguousarray(x, dtype=float), np.empty((2, len(b))), out)
+    return out[0], out[1]

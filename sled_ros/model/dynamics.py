@@ -42,7 +42,7 @@ record, so neither costs an extra evaluation. The vertical model is linear and t
 it is advanced by its exact transition matrix, with the rail input linear in time over its
 step (integration.vertical_step, short enough to sample the rail under the slippers).
 Compiled with numba (docs/performance.md: why numba). `advance` is built ahead of time by
-sled_ros.model.warmup into an extension module that a process loads without numba; where
+sled_ros.warmup into an extension module that a process loads without numba (BUILD); where
 that build is missing or older than this source, numba compiles the kernels when one is first
 called. The matrices, constants and packing here serve `sled modes` and `sled analyze`, which
 load neither numba nor scipy (see `njit`).
@@ -50,17 +50,13 @@ load neither numba nor scipy (see `njit`).
 
 from __future__ import annotations
 
-import hashlib
-import importlib.machinery
-import importlib.util
 import math
-import os
-import sys
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from .ahead_of_time import Build
 from .profile import thrust_surplus
 
 
@@ -94,53 +90,24 @@ def _compiled() -> dict:
 # `advance` as the ahead-of-time build exports it: C-contiguous float64 arrays, except counts
 ADVANCE_SIGNATURE = ('UniTuple(i8, 2)(f8[::1], f8[::1], i8, i8, f8, i8, f8[::1], f8[:, ::1], f8[:, ::1], '
                      'f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], i8[::1], f8[::1])')
-JIT_ONLY = 'SLED_ROS_JIT'  # set (to 1) in the environment: always numba's compiler, never the build
+BUILD = Build('sled_kernel', __file__, {'advance': ADVANCE_SIGNATURE})
 
 
 def ahead_of_time_module() -> tuple[str, Path]:
-    """(module name, file) of the ahead-of-time build of this source: named by a hash of the
-    source, numpy's version and the interpreter's (a build of other code is never loaded), in
-    numba's cache directory (NUMBA_CACHE_DIR, else __pycache__ beside this file)."""
-    key = hashlib.sha256(Path(__file__).read_bytes())
-    key.update(f'{np.__version__} {sys.version} {ADVANCE_SIGNATURE}'.encode())
-    name = f'sled_kernel_{key.hexdigest()[:16]}'
-    folder = Path(os.environ.get('NUMBA_CACHE_DIR') or Path(__file__).parent / '__pycache__')
-    return name, folder / (name + importlib.machinery.EXTENSION_SUFFIXES[0])
-
-
-def built_file() -> Path | None:
-    """The ahead-of-time build of this source to load: its own (ahead_of_time_module), else an
-    installed copy's of the same name on sys.path (its name says it is of this very source:
-    `colcon test` imports the source tree, whose build is in the installed package). None
-    without one, or with SLED_ROS_JIT set."""
-    if os.environ.get(JIT_ONLY):
-        return None
-    own = ahead_of_time_module()[1]
-    if own.is_file() or os.environ.get('NUMBA_CACHE_DIR'):
-        return own if own.is_file() else None
-    for entry in sys.path:
-        found = Path(entry or '.') / 'sled_ros' / 'model' / '__pycache__' / own.name
-        if found.is_file():
-            return found
-    return None
+    """(module name, file) of the ahead-of-time build of this source (ahead_of_time.Build)."""
+    return BUILD.module()
 
 
 def built_ahead_of_time() -> bool:
     """Whether this process will load `advance` built ahead of time (else numba compiles it)."""
-    return built_file() is not None
+    return BUILD.file() is not None
 
 
 def _ahead_of_time():
     """The built `advance`, put in place of the kernel, or None (no build of this source, one
     that does not load, or SLED_ROS_JIT set)."""
-    name, path = ahead_of_time_module()[0], built_file()
-    if path is None:
-        return None
-    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
-    try:
-        module = importlib.util.module_from_spec(importlib.util.spec_from_file_location(name, path, loader=loader))
-        loader.exec_module(module)
-    except ImportError:  # a file cut short, say: numba's compiler is as good, only slower to load
+    module = BUILD.load()
+    if module is None:
         return None
     globals()['advance'] = module.advance
     return module.advance
