@@ -28,7 +28,7 @@ from .analysis.station_srs import Q, run_spectra, spectrum_frequencies
 from .model.channels import MOVED_AXES, analysed_for
 from .model.parameters import ConfigError
 from .model.rail import ignores_seed
-from .perturbations import case_names, identified_varies, members, parse_varies
+from .perturbations import case_names, identified_draws, members, parse_varies
 from .runs import DOMINANT, PathLike, simulate_case
 
 MAX_RUNS = 100_000  # an ensemble's runs at most: an hour of this machine's reference runs
@@ -171,7 +171,7 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     cfg = configuration(config, overrides)
     check_runs(n)
     varies = parse_varies(vary)
-    identified = identified_varies(config, cfg, {v.name for v in varies})
+    identified, together = identified_draws(config, cfg, {v.name for v in varies})
     varies += [v for v, _ in identified.values()]
     model, rate_hz = simulator_settings(config, model, rate_hz)
     check_engine(workers, scheduler)
@@ -225,7 +225,7 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                                               'configuration': dict(sorted(cfg.items())), 'spectra': spectra},
                        case_names(varies), model)
     envelope_path, spectra_path = folder / 'runs.envelope.f4', folder / SPECTRA_FILE
-    cases = members(cfg, n, seed, varies)
+    cases = members(cfg, n, seed, varies, together=together)
     created = not resume
     if created:
         folder.mkdir()

@@ -99,33 +99,59 @@ def parse_varies(texts: Sequence[str]) -> list[Vary]:
     return varies
 
 
-def identified_varies(config, cfg: Mapping[str, Any], given: set[str]) -> dict[str, tuple[Vary, str]]:
+@dataclass(frozen=True, eq=False)
+class Together:
+    """Normal draws of several parameters at once: each Vary's mean and standard deviation,
+    correlated by `factor`, the lower Cholesky factor of their correlation matrix."""
+    varies: tuple[Vary, ...]
+    factor: np.ndarray
+
+    def draw(self, rng: np.random.Generator) -> dict[str, float]:
+        z = self.factor @ rng.standard_normal(len(self.varies))
+        return {v.name: v.a + v.b * float(zi) for v, zi in zip(self.varies, z)}
+
+
+def identified_draws(config, cfg: Mapping[str, Any], given: set[str]
+                     ) -> tuple[dict[str, tuple[Vary, str]], Together | None]:
     """The fitted parameters of an identified sled's file (`sled identify --save`), each drawn
     normal around its estimate with the standard deviation its 95 % interval implies (width /
-    2 z_0.975), independently (the file records no covariance), unless a --vary draws it:
-    {name: (its Vary, what the summary says of it)}."""
-    from .model.parameter_files import read_intervals
+    2 z_0.975), unless a --vary draws it: ({name: (its Vary, what the summary says of it)},
+    and where the file records the estimates' correlation, the draw of them together (of the
+    rest's correlation where a --vary draws some); else None: drawn independently)."""
+    from .model.parameter_files import read_identified
     if isinstance(config, Mapping):
-        return {}
+        return {}, None
+    intervals, correlation = read_identified(config)
     out = {}
-    for name, (low, high) in read_intervals(config).items():
+    for name, (low, high) in intervals.items():
         if name not in given:
             sd = (high - low) / (2 * Z_975)
             try:
                 v = parse_vary(f'{name}=normal:{cfg[name]!r}:{sd!r}')
             except ConfigError as exc:  # (an interval too wide for the parameter's range, say)
                 raise ConfigError(f'{config}: the identified {name}: {exc}') from None
-            out[name] = (v, f'normal:{cfg[name]:.6g}:{sd:.4g}, identified (95 % interval [{low:.6g}, {high:.6g}]); '
-                            'drawn independently: the identification records no covariance')
-    return out
+            out[name] = (v, f'normal:{cfg[name]:.6g}:{sd:.4g}, identified (95 % interval [{low:.6g}, {high:.6g}])')
+    if correlation is None or len(out) < 2:
+        how = 'drawn independently: the identification records no correlation' if correlation is None else ''
+        return {name: (v, f'{said}; {how}' if how else said) for name, (v, said) in out.items()}, None
+    kept = [i for i, name in enumerate(intervals) if name in out]
+    r = correlation[np.ix_(kept, kept)]
+    factor = np.linalg.cholesky(r + 1e-12 * np.eye(len(kept)))  # (a singular one, the plays' sum pinned, say)
+    names = [name for name in intervals if name in out]
+    for i, name in enumerate(names):
+        others = ', '.join(f'{other} {r[i, j]:+.3f}' for j, other in enumerate(names) if j != i)
+        out[name] = (out[name][0], f'{out[name][1]}; drawn together with the identification\'s correlation ({others})')
+    return out, Together(tuple(out[name][0] for name in names), factor)
 
 
 def members(cfg: Mapping[str, Any], n: int, seed: int, vary: Sequence[Vary] = (), first: int = 0,
-            ) -> list[dict[str, Any]]:
-    """Runs first .. n - 1 of the ensemble: {'run': i, parameter: value, ...} for each.
+            together: Together | None = None) -> list[dict[str, Any]]:
+    """Runs first .. n - 1 of the ensemble: {'run': i, parameter: value, ...} for each; the
+    varies of `together` drawn together, after the others.
 
     The default model's draws are made for every run whatever `vary` replaces, so that the
     other parameters' values do not depend on it."""
+    jointly = {v.name for v in together.varies} if together else set()
     play = min(cfg['slipper.play_inner'], cfg['slipper.play_outer'])
     tol, offset = cfg['ensemble.play_tolerance'], cfg['ensemble.offset']
     fixed_rails = not cfg['ensemble.rails'] or ignores_seed(cfg)
@@ -140,7 +166,10 @@ def members(cfg: Mapping[str, Any], n: int, seed: int, vary: Sequence[Vary] = ()
                 'slipper.play_outer': max(0.0, cfg['slipper.play_outer'] * (1 + tol * z_outer)),
                 'rail.seed': cfg['rail.seed'] if fixed_rails else rail_seed}
         for v in vary:
-            case[v.name] = v.draw(rng)
+            if v.name not in jointly:
+                case[v.name] = v.draw(rng)
+        if together:
+            case.update(together.draw(rng))
         out.append(case)
     return out
 

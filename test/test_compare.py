@@ -11,7 +11,7 @@ import pytest
 
 from helpers import REFERENCE_BAG, SHORT, config_file, sled
 from sled_ros import api
-from sled_ros.model.parameter_files import load_config, read_intervals
+from sled_ros.model.parameter_files import load_config, read_identified
 
 RUNS = 40  # the ensemble's
 NEXT = 20  # new draws of the same sled judged against it
@@ -35,10 +35,26 @@ def loop(tmp_path_factory):
 
 
 def test_the_saved_file_holds_each_estimate_and_its_interval(loop):
-    cfg, intervals = load_config(loop['identified']), read_intervals(loop['identified'])
+    cfg, (intervals, _) = load_config(loop['identified']), read_identified(loop['identified'])
     for name, p in loop['fit']['parameters'].items():
         assert cfg[name] == p['value']
         assert intervals[name] == tuple(p['ci95'])
+
+
+def test_the_saved_file_holds_the_estimates_correlation(loop):
+    assert np.array_equal(read_identified(loop['identified'])[1], np.array(loop['fit']['correlation']))
+
+
+def test_the_ensemble_draws_the_fitted_parameters_together_with_their_correlation(loop):
+    """Its runs are the file's joint draw (test_ensemble: such draws have their correlation)."""
+    from sled_ros.perturbations import identified_draws, members
+    cfg = load_config(loop['identified'])
+    identified, together = identified_draws(loop['identified'], cfg, set())
+    expected = members(cfg, RUNS, 0, [v for v, _ in identified.values()], together=together)
+    with (loop['ensemble'] / 'runs.csv').open(newline='') as handle:
+        drawn = [{name: float(r[name]) for name in identified} for r in csv.DictReader(handle)]
+    assert together is not None
+    assert drawn == [{name: case[name] for name in identified} for case in expected]
 
 
 def test_the_saved_file_runs_the_identified_sled(loop, tmp_path):
@@ -60,11 +76,11 @@ def test_the_ensemble_draws_each_fitted_parameter_from_its_interval(loop):
 def next_runs(loop):
     """NEXT further runs of the same sled (runs RUNS .. RUNS + NEXT - 1 of the ensemble's seed:
     draws it did not make), each judged against the ensemble."""
-    from sled_ros.perturbations import identified_varies, members
+    from sled_ros.perturbations import identified_draws, members
     cfg = load_config(loop['identified'])
-    varies = [v for v, _ in identified_varies(loop['identified'], cfg, set()).values()]
+    identified, together = identified_draws(loop['identified'], cfg, set())
     judged = []
-    for case in members(cfg, RUNS + NEXT, 0, varies, first=RUNS):
+    for case in members(cfg, RUNS + NEXT, 0, [v for v, _ in identified.values()], first=RUNS, together=together):
         bag = loop['tmp'] / f'next_{case.pop("run")}'
         api.run(loop['identified'], bag, model='lateral', overrides=case)
         judged.append(api.compare(bag, loop['ensemble']))
@@ -128,6 +144,20 @@ def test_bad_input_is_one_line_and_status_2(loop, without_spectra, args, fragmen
     result = sled('compare', loop['tmp'] / 'measured', *[where.get(a, a) for a in args])
     assert result.returncode == 2, result.stderr
     assert fragment in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize('correlation', [[2.0], 'ones'], ids=['too few numbers', 'not a correlation matrix'])
+def test_an_identified_file_with_a_broken_correlation_is_one_line_and_status_2(loop, tmp_path, correlation):
+    import yaml
+    doc = yaml.safe_load(loop['identified'].read_text())
+    section = doc['sled_identification']['ros__parameters']
+    section['correlation'] = [2.0] * len(section['correlation']) if correlation == 'ones' else correlation
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text(yaml.safe_dump(doc))
+    result = sled('ensemble', '--config', broken, '-n', 2, '--out', tmp_path / 'never')
+    assert result.returncode == 2, result.stderr
+    assert 'correlation' in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
 

@@ -12,8 +12,8 @@ from scipy.stats import norm
 from helpers import REFERENCE, SHORT, config_file, sled, start_sled
 from sled_ros.analysis.distribution import describe
 from sled_ros.ensembles import distribution
-from sled_ros.perturbations import members, parse_vary
-from sled_ros.model.parameters import ConfigError, resolve
+from sled_ros.perturbations import Together, members, parse_vary
+from sled_ros.model.parameters import ConfigError, defaults, resolve
 from sled_ros.model.parameter_files import load_config
 from sled_ros.model.simulation import Simulation
 from test_sweep import end_processes, wait_for
@@ -216,6 +216,19 @@ def test_a_lognormal_is_positive_and_has_the_stated_median():
     values = [vary.draw(np.random.default_rng([0, i])) for i in range(2000)]
     assert min(values) > 0
     assert np.median(values) == pytest.approx(1e6, rel=0.02)
+
+
+def test_parameters_drawn_together_have_their_means_deviations_and_correlation():
+    """2000 draws: each mean within 4 standard errors, each deviation within 5 %, the correlation
+    within 0.05 (its standard error is (1 - r^2) / sqrt(2000), 0.01 at most)."""
+    r = np.array([[1.0, -0.8, 0.3], [-0.8, 1.0, 0.0], [0.3, 0.0, 1.0]])
+    varies = tuple(parse_vary(t) for t in ('slipper.front.stiffness=normal:1.5e6:1e4', 'slipper.rear.stiffness=normal:'
+                                           '3e6:3e4', 'lateral.mass=normal:508:5'))
+    together = Together(varies, np.linalg.cholesky(r))
+    drawn = np.array([[case[v.name] for v in varies] for case in members(defaults(), 2000, 0, varies, together=together)])
+    assert np.all(np.abs(drawn.mean(axis=0) - [1.5e6, 3e6, 508]) < 4 * np.array([1e4, 3e4, 5]) / np.sqrt(2000))
+    assert drawn.std(axis=0) == pytest.approx([1e4, 3e4, 5], rel=0.05)
+    assert np.abs(np.corrcoef(drawn.T) - r).max() < 0.05
 
 
 def test_a_string_parameter_cannot_be_drawn():

@@ -199,8 +199,9 @@ def test_sled_identify_json_gives_every_fitted_parameter_with_its_interval(windy
     result = sled('identify', bag, '--config', nominal, '--fit', 'slipper.front.stiffness', '--json', '--workers', '1')
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
-    assert set(out) == {'parameters', 'derived', 'fit', 'warnings', 'cut_short'}
+    assert set(out) == {'parameters', 'derived', 'fit', 'correlation', 'warnings', 'cut_short'}
     assert out['cut_short'] is None  # a whole bag
+    assert out['correlation'] == [[1.0]]  # one parameter: correlated with itself alone
     assert out['derived'] == {}  # the plays' sum only where both plays are fitted
     assert set(out['parameters']['slipper.front.stiffness']) == {'value', 'ci95', 'nominal', 'unit'}
     assert {'nrmse', 'seconds', 'evaluations'} <= set(out['fit'])

@@ -60,6 +60,20 @@ def sd_along(fit: Mapping[str, Any], variance: float, windows: int, directions: 
     return np.sqrt(np.clip(np.maximum(*spreads), 0.0, None))
 
 
+def correlation_at(fit: Mapping[str, Any], variance: float, windows: int, p: int) -> np.ndarray:
+    """The first p unknowns' correlation at one optimum: that of the wider of the two covariances
+    (covariances; the larger determinant), as the intervals take the larger spread. An unknown
+    the data do not move is correlated with none."""
+    c = max((c[:p, :p] for c in covariances(fit, variance, windows)), key=lambda c: np.linalg.slogdet(c)[1])
+    sd = np.sqrt(np.clip(np.diag(c), 0.0, None))
+    known = sd > 0
+    r = np.zeros((p, p))
+    r[np.ix_(known, known)] = c[np.ix_(known, known)] / np.outer(sd[known], sd[known])
+    r = np.clip(r, -1.0, 1.0)
+    np.fill_diagonal(r, 1.0)
+    return r
+
+
 def intervals_at(fit: Mapping[str, Any], variance: float, windows: int) -> tuple[np.ndarray, np.ndarray]:
     """(theta, the standard deviation of each unknown) at one optimum."""
     return fit['x'], sd_along(fit, variance, windows, np.eye(len(fit['x'])))

@@ -58,14 +58,16 @@ def identify_bag(bag: PathLike, config: PathLike | Mapping[str, Any], *, fit: Se
 def save_identified(path: PathLike, nominal: PathLike | Mapping[str, Any], cfg: Mapping[str, Any],
                     result: Mapping[str, Any], bag: PathLike) -> Path:
     """The identified sled as a parameter file (parameter_files.identified_yaml): the nominal's
-    with each fitted parameter at its estimate and its 95 % interval beside it."""
+    with each fitted parameter at its estimate, its 95 % interval and the estimates'
+    correlation beside it."""
     from ..model.parameter_files import identified_yaml
     from ..model.parameters import resolve
     from ..outputs import writing
     fitted = result['parameters']
     identified = resolve({**cfg, **{name: p['value'] for name, p in fitted.items()}})
     text = identified_yaml(None if isinstance(nominal, Mapping) else nominal, identified,
-                           {name: tuple(p['ci95']) for name, p in fitted.items()}, str(bag))
+                           {name: tuple(p['ci95']) for name, p in fitted.items()}, str(bag),
+                           result.get('correlation', ()))
     path = Path(path)
     with writing(path), path.open('x') as handle:  # (never over a file made meanwhile)
         handle.write(text)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import spec_of
-from .intervals import CHI2_95, MAX_LOG_REACH, Z95, intervals_at, sd_along
+from .intervals import CHI2_95, MAX_LOG_REACH, Z95, correlation_at, intervals_at, sd_along
 from .rails import gauge_variation, straight
 from .windows import PLAYS
 
@@ -43,6 +43,7 @@ class Identification:
     windows: list[float] = field(default_factory=list)  # the fitted windows' start times [s]
     derived: dict[str, Estimate] = field(default_factory=dict)  # PLAY_SUM where both plays are fitted
     fitted: dict = field(default_factory=dict, repr=False)  # the problem and the best fit, for plot_data
+    correlation: list[list[float]] = field(default_factory=list)  # the estimates', in the order of parameters
 
     @property
     def explains(self) -> bool:
@@ -57,7 +58,7 @@ class Identification:
                 'derived': {name: entry(e) for name, e in self.derived.items()},
                 'fit': {'nrmse': self.nrmse, 'nrmse_limit': NRMSE_LIMIT, 'explains': self.explains,
                         'seconds': self.seconds, 'evaluations': self.evaluations, 'windows_s': self.windows},
-                'warnings': list(self.warnings)}
+                'correlation': [list(row) for row in self.correlation], 'warnings': list(self.warnings)}
 
 
 def result_of(problem, best, fits, variance, profiled, seconds) -> Identification:
@@ -79,8 +80,11 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
         reach = np.minimum(Z95 * sd[:p], MAX_LOG_REACH)  # an unconstrained parameter: a finite, very wide interval
         low = np.minimum(low, nominal * np.exp(theta[:p] - reach))
         high = np.maximum(high, nominal * np.exp(theta[:p] + reach))
+    correlation = correlation_at(best, variance, len(problem['starts']), p)
     for k, (lo, hi) in profiled.items():
         low[k], high[k] = nominal[k] * np.exp(lo), nominal[k] * np.exp(hi)
+        correlation[k, :] = correlation[:, k] = 0.0  # (the curvature says nothing of it: correlated with none)
+        correlation[k, k] = 1.0
     plays_trade = straight(cfg) and set(PLAYS) <= set(fit)
     if plays_trade:
         # on straight rails (the model's, so on rails not known too) a beam's two slippers see one
@@ -124,7 +128,7 @@ def result_of(problem, best, fits, variance, profiled, seconds) -> Identificatio
     derived = {PLAY_SUM: play_sum(problem, best, plausible, variance)} if set(PLAYS) <= set(fit) else {}
     return Identification(estimates, nrmse, seconds, sum(f['evaluations'] for f in fits), warnings,
                           [k / problem['rate_hz'] for k in problem['starts']], derived,
-                          {'problem': problem, 'best': best})
+                          {'problem': problem, 'best': best}, correlation.tolist())
 
 
 def play_sum(problem, best, plausible, variance) -> Estimate:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
@@ -165,14 +165,18 @@ IDENTIFIED = 'sled_identification'  # the section of an identified sled's file: 
 
 
 def identified_yaml(nominal: str | Path | None, cfg: Mapping[str, Any], intervals: Mapping[str, tuple[float, float]],
-                    source: str) -> str:
+                    source: str, correlation: Sequence[Sequence[float]] = ()) -> str:
     """The nominal parameter file with the identified configuration `cfg` in its sled_params and
-    a section `sled_identification` beside it: `source` (the bag), `fitted` (the names), and for
-    each its 95 % interval as `<name>.ci95: [lo, hi]` (a ROS parameter file: nodes ignore it)."""
+    a section `sled_identification` beside it: `source` (the bag), `fitted` (the names), for
+    each its 95 % interval as `<name>.ci95: [lo, hi]`, and the estimates' `correlation`, row by
+    row in the order of `fitted` (a ROS parameter file: nodes ignore it; a parameter is at most
+    a list, so the matrix is flat)."""
     doc = (load_yaml(read_text(nominal)) or {}) if nominal is not None else {}  # (its other nodes' sections kept)
     doc = {key: value for key, value in doc.items() if key not in (NODE_NAME, f'/{NODE_NAME}', f'/**/{NODE_NAME}')}
     section = {'source': str(source), 'fitted': list(intervals),
                **nested({f'{name}.ci95': [float(low), float(high)] for name, (low, high) in intervals.items()})}
+    if len(correlation):
+        section['correlation'] = [float(r) for row in correlation for r in row]
     return yaml.safe_dump(_plain({NODE_NAME: {'ros__parameters': nested({n: cfg[n] for n in names(cfg)})}, **doc,
                                   IDENTIFIED: {'ros__parameters': section}}), sort_keys=False)
 
@@ -198,13 +202,15 @@ def _plain(value):
     return value
 
 
-def read_intervals(path: str | Path) -> dict[str, tuple[float, float]]:
-    """{parameter: its 95 % interval (lo, hi)} of an identified sled's file (`sled identify
-    --save`); {} for a file without them. ConfigError for intervals that cannot be used."""
+def read_identified(path: str | Path) -> tuple[dict[str, tuple[float, float]], np.ndarray | None]:
+    """({parameter: its 95 % interval (lo, hi)}, their correlation matrix in that order, or None
+    where the file records none) of an identified sled's file (`sled identify --save`); ({},
+    None) for a file without them. ConfigError for what cannot be used."""
+    import numpy as np
     text = read_text(path)
     doc = load_yaml(text)
     if not isinstance(doc, Mapping) or IDENTIFIED not in doc:
-        return {}
+        return {}, None
     values = parse_parameters(text, IDENTIFIED, str(path))
     out = {}
     for name in values.get('fitted') or []:
@@ -214,7 +220,18 @@ def read_intervals(path: str | Path) -> dict[str, tuple[float, float]]:
                                       and interval[0] <= interval[1]):
             raise ConfigError(f'{path}: {IDENTIFIED}: {name}: expected a known parameter with ci95 [lo, hi]')
         out[name] = (float(interval[0]), float(interval[1]))
-    return out
+    flat = values.get('correlation')
+    if flat is None:
+        return out, None
+    r = np.array(flat, dtype=float) if isinstance(flat, list) and all(
+        isinstance(v, (int, float)) for v in flat) else np.zeros(0)
+    if r.size != len(out) ** 2 or not np.all(np.isfinite(r)):
+        raise ConfigError(f'{path}: {IDENTIFIED}: correlation: expected {len(out)} x {len(out)} numbers, row by row')
+    r = r.reshape(len(out), len(out))
+    if not (np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0) and np.linalg.eigvalsh(r).min() > -1e-9):
+        raise ConfigError(f'{path}: {IDENTIFIED}: correlation: not a correlation matrix (symmetric, ones on '
+                          'its diagonal, no negative eigenvalue)')
+    return out, r
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
