@@ -204,13 +204,14 @@ def run_with_stations(sim, names: tuple[str, ...]) -> tuple[dict[str, Any], tupl
     run_to_bag writes it: the same sensors fed in the same blocks (a bias walk sums by blocks)."""
     import numpy as np
 
-    from .model.instruments import specific_force, station_sensors
+    from .model.instruments import cg_motion, specific_force, station_sensors
     sensors = station_sensors(sim.cfg, sim.rate_hz)
     outputs = {station.name: [] for station, _ in sensors}
 
     def measure(block) -> None:
+        motion = cg_motion(block)
         for station, sensor in sensors:
-            outputs[station.name].append(sensor(specific_force(block, station)))
+            outputs[station.name].append(sensor(specific_force(block, station, motion)))
     data = sim.run_channels(names, BLOCK_SAMPLES, measure)
     return data, (sim.stamp_ns(np.arange(len(data['phase']))),
                   {name: np.concatenate(out) if out else np.zeros((0, 3)) for name, out in outputs.items()})

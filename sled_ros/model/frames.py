@@ -40,43 +40,64 @@ def fixed_frames(cfg: Mapping) -> dict[str, tuple[float, float, float]]:
     return out
 
 
+class Attitude:
+    """R = Rz(psi) Ry(theta) of a run's samples, elementwise, its sines and cosines taken once
+    (a block's stations share them)."""
+
+    def __init__(self, psi, theta):
+        self.cp, self.sp, self.ct, self.st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
+
+    def to_body(self, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """R^T (x, y, z): a track-axis vector in body axes."""
+        bx, by = self.cp * x + self.sp * y, -self.sp * x + self.cp * y  # Rz^T, then Ry^T
+        return self.ct * bx - self.st * z, by, self.st * bx + self.ct * z
+
+    def to_track(self, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """R (x, y, z): a body-axis vector in track axes."""
+        tx, tz = self.ct * x + self.st * z, -self.st * x + self.ct * z  # Ry, then Rz
+        return self.cp * tx - self.sp * y, self.sp * tx + self.cp * y, tz
+
+    def angular_velocity(self, theta_rate, psi_rate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """omega in body axes [rad/s]: (-psid sin theta, thetad, psid cos theta)."""
+        return -psi_rate * self.st, np.asarray(theta_rate, dtype=float), psi_rate * self.ct
+
+    def angular_acceleration(self, theta_rate, psi_rate, theta_accel, psi_accel):
+        """alpha = d omega / dt in body axes [rad/s^2] (the same vector as in the track frame's
+        derivative, for omega x omega = 0)."""
+        return (-psi_accel * self.st - psi_rate * theta_rate * self.ct, np.asarray(theta_accel, dtype=float),
+                psi_accel * self.ct - psi_rate * theta_rate * self.st)
+
+
 def to_body(psi, theta, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R^T (x, y, z): a track-axis vector in body axes, elementwise."""
-    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
-    bx, by = cp * x + sp * y, -sp * x + cp * y  # Rz^T, then Ry^T
-    return ct * bx - st * z, by, st * bx + ct * z
+    return Attitude(psi, theta).to_body(x, y, z)
 
 
 def to_track(psi, theta, x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R (x, y, z): a body-axis vector in track axes, elementwise."""
-    cp, sp, ct, st = np.cos(psi), np.sin(psi), np.cos(theta), np.sin(theta)
-    tx, tz = ct * x + st * z, -st * x + ct * z  # Ry, then Rz
-    return cp * tx - sp * y, sp * tx + cp * y, tz
+    return Attitude(psi, theta).to_track(x, y, z)
 
 
 def angular_velocity(theta, theta_rate, psi_rate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """omega in body axes [rad/s]: (-psid sin theta, thetad, psid cos theta)."""
-    return -psi_rate * np.sin(theta), np.asarray(theta_rate, dtype=float), psi_rate * np.cos(theta)
+    return Attitude(0.0, theta).angular_velocity(theta_rate, psi_rate)
 
 
 def angular_acceleration(theta, theta_rate, psi_rate, theta_accel, psi_accel):
-    """alpha = d omega / dt in body axes [rad/s^2] (the same vector as in the track frame's
-    derivative, for omega x omega = 0)."""
-    ct, st = np.cos(theta), np.sin(theta)
-    return (-psi_accel * st - psi_rate * theta_rate * ct, np.asarray(theta_accel, dtype=float),
-            psi_accel * ct - psi_rate * theta_rate * st)
+    """alpha = d omega / dt in body axes [rad/s^2] (Attitude.angular_acceleration)."""
+    return Attitude(0.0, theta).angular_acceleration(theta_rate, psi_rate, theta_accel, psi_accel)
 
 
 def body_motion(channels: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """TWIST and ACCEL from a run's track-axis channels (psi, theta with their rates and
     accelerations; u, y_rate, z_rate; accel, y_accel, z_accel)."""
     get = lambda key: np.asarray(channels[key], dtype=float)  # noqa: E731
-    psi, theta = get('psi'), get('theta')
-    out = dict(zip(TWIST[:3], to_body(psi, theta, get('u'), get('y_rate'), get('z_rate'))))
-    out.update(zip(TWIST[3:], angular_velocity(theta, get('theta_rate'), get('psi_rate'))))
-    out.update(zip(ACCEL[:3], to_body(psi, theta, get('accel'), get('y_accel'), get('z_accel'))))
-    out.update(zip(ACCEL[3:], angular_acceleration(theta, get('theta_rate'), get('psi_rate'), get('theta_accel'),
-                                                   get('psi_accel'))))
+    r = Attitude(get('psi'), get('theta'))
+    out = dict(zip(TWIST[:3], r.to_body(get('u'), get('y_rate'), get('z_rate'))))
+    out.update(zip(TWIST[3:], r.angular_velocity(get('theta_rate'), get('psi_rate'))))
+    out.update(zip(ACCEL[:3], r.to_body(get('accel'), get('y_accel'), get('z_accel'))))
+    out.update(zip(ACCEL[3:], r.angular_acceleration(get('theta_rate'), get('psi_rate'), get('theta_accel'),
+                                                     get('psi_accel'))))
     return out
 
 
@@ -84,13 +105,13 @@ def track_channels(fields: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The track-axis channels (TRACK_RATES, TRACK_ACCELS) from psi, theta and the body motion:
     the inverse of body_motion. Only the groups whose fields are present."""
     get = lambda key: np.asarray(fields[key], dtype=float)  # noqa: E731
-    psi, theta = get('psi'), get('theta')
+    r = Attitude(get('psi'), get('theta'))
     out: dict[str, np.ndarray] = {}
     if all(k in fields for k in TWIST):
-        out['u'], out['y_rate'], out['z_rate'] = to_track(psi, theta, get('vx'), get('vy'), get('vz'))
-        out['theta_rate'], out['psi_rate'] = get('wy'), get('wz') / np.cos(theta)
+        out['u'], out['y_rate'], out['z_rate'] = r.to_track(get('vx'), get('vy'), get('vz'))
+        out['theta_rate'], out['psi_rate'] = get('wy'), get('wz') / r.ct
     if all(k in fields for k in ACCEL) and 'psi_rate' in out:
-        out['accel'], out['y_accel'], out['z_accel'] = to_track(psi, theta, get('ax'), get('ay'), get('az'))
+        out['accel'], out['y_accel'], out['z_accel'] = r.to_track(get('ax'), get('ay'), get('az'))
         out['theta_accel'] = get('alpha_y')
-        out['psi_accel'] = (get('alpha_z') + out['psi_rate'] * out['theta_rate'] * np.sin(theta)) / np.cos(theta)
+        out['psi_accel'] = (get('alpha_z') + out['psi_rate'] * out['theta_rate'] * r.st) / r.ct
     return out

@@ -56,18 +56,26 @@ class Station:
         return np.array([self.x, self.y, self.z])
 
 
-def station_acceleration(channels, station: Station) -> np.ndarray:
-    """(n, 3) kinematic acceleration of the station in body axes (along, lateral, vertical)
-    [m/s^2], from a run's channels (accel, y_accel, z_accel, psi, theta with their rates and
-    accelerations): a_body = R^T a_cg + alpha x r + omega x (omega x r), with the body's
-    angular velocity omega = (-psid sin theta, thetad, psid cos theta) for R = Rz(psi) Ry(theta)
-    and alpha its derivative, all elementwise (the same as R^T (a_cg + Rdd r))."""
+def cg_motion(channels) -> tuple:
+    """What every station's acceleration in a block shares: (the frames.Attitude, the c.g.'s
+    acceleration in body axes (n, 3) [m/s^2], omega and alpha in body axes [rad/s, rad/s^2]),
+    from a run's channels (accel, y_accel, z_accel, psi, theta with their rates and accelerations)."""
     get = lambda key: np.asarray(channels[key], dtype=float)  # noqa: E731
-    psi, dpsi, ddpsi, th, dth, ddth = map(get, ('psi', 'psi_rate', 'psi_accel', 'theta', 'theta_rate', 'theta_accel'))
-    out = np.empty((len(psi), 3))
-    out[:, 0], out[:, 1], out[:, 2] = frames.to_body(psi, th, get('accel'), get('y_accel'), get('z_accel'))
-    w = frames.angular_velocity(th, dth, dpsi)
-    alpha = frames.angular_acceleration(th, dth, dpsi, ddth, ddpsi)
+    dpsi, ddpsi, dth, ddth = map(get, ('psi_rate', 'psi_accel', 'theta_rate', 'theta_accel'))
+    attitude = frames.Attitude(get('psi'), get('theta'))
+    a = np.empty((len(dpsi), 3))
+    a[:, 0], a[:, 1], a[:, 2] = attitude.to_body(get('accel'), get('y_accel'), get('z_accel'))
+    return attitude, a, attitude.angular_velocity(dth, dpsi), attitude.angular_acceleration(dth, dpsi, ddth, ddpsi)
+
+
+def station_acceleration(channels, station: Station, motion: tuple | None = None) -> np.ndarray:
+    """(n, 3) kinematic acceleration of the station in body axes (along, lateral, vertical)
+    [m/s^2], from a run's channels (cg_motion, or its `motion` taken already): a_body = R^T a_cg
+    + alpha x r + omega x (omega x r), with the body's angular velocity omega = (-psid sin theta,
+    thetad, psid cos theta) for R = Rz(psi) Ry(theta) and alpha its derivative, all elementwise
+    (the same as R^T (a_cg + Rdd r))."""
+    _, a, w, alpha = motion or cg_motion(channels)
+    out = a.copy()
     r = station.position
     wr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])  # omega x r
     out[:, 0] += alpha[1] * r[2] - alpha[2] * r[1] + w[1] * wr[2] - w[2] * wr[1]
@@ -83,13 +91,14 @@ def body_rates(channels) -> np.ndarray:
     return np.column_stack(frames.angular_velocity(get('theta'), get('theta_rate'), get('psi_rate')))
 
 
-def specific_force(channels, station: Station) -> np.ndarray:
+def specific_force(channels, station: Station, motion: tuple | None = None) -> np.ndarray:
     """(n, 3) specific force at the station in body axes [m/s^2]: the station's acceleration
-    less gravity, what an accelerometer reads (REP-145: +G on z at rest)."""
-    theta = np.asarray(channels['theta'], dtype=float)
-    out = station_acceleration(channels, station)
-    out[:, 0] -= G * np.sin(theta)
-    out[:, 2] += G * np.cos(theta)
+    less gravity, what an accelerometer reads (REP-145: +G on z at rest). `motion`: the
+    block's cg_motion, where several stations share it."""
+    motion = motion or cg_motion(channels)
+    out = station_acceleration(channels, station, motion)
+    out[:, 0] -= G * motion[0].st
+    out[:, 2] += G * motion[0].ct
     return out
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import cdr, diagnostics as diag, topics
 from .faults import Faults, configured, fault_values
-from ..model.instruments import GYRO_INDEX, SensorModel, body_rates, specific_force, station_sensors
+from ..model.instruments import GYRO_INDEX, SensorModel, cg_motion, specific_force, station_sensors
 from ..model.profile import PHASE_NAMES, STOPPED
 from ..model.simulation import Block, Simulation, Status
 
@@ -85,10 +85,11 @@ class TelemetryStream:
         faults = self.faults()
         if len(block):
             t = stamps / 1e9
-            rates = body_rates(block)
+            motion = cg_motion(block)  # (its omega: the body rates the gyros read)
+            rates = np.column_stack(motion[2])
             outputs = {}
             for station, sensor, gyro, imu in zip(self.stations, self.sensors, self.gyros, self.imu):
-                output = sensor(specific_force(block, station))
+                output = sensor(specific_force(block, station, motion))
                 if faults is not None:
                     output = outputs[station.name] = faults.sensor(station.name, block.k0, output)
                 chunk.messages[imu.topic] = imu.encode(output, gyro(rates), block.data, stamps, sensor.variance(t),
