@@ -329,6 +329,23 @@ def test_without_sled_params_the_reference_configuration_runs(ros):
     ros.wait_for(lambda: any(d.get('config_source') == 'reference' for d in diagnostics(probe)), 5, 'diagnostics')
 
 
+def test_sled_params_declaring_its_parameters_starts_no_run_before_its_whole_configuration(ros):
+    """A starting sled_params declares its parameters one /parameter_events message at a time
+    and publishes /sled/config only then: a simulator started with it waits for the whole (it
+    once ran the file's constant speed for the default's 15 s, 15001 samples, not 2001)."""
+    probe = ros.probe(topics.PARAMETER_EVENTS)
+    sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=30.0)
+    declaring = ros.add(Node(topics.PARAMS, context=ros.context))  # a sled_params half-way through its start-up
+    ros.wait_for(lambda: all(node.count_publishers(topics.PARAMETER_EVENTS) >= 3 for node in (sim, probe)), 10,
+                 'the declaring node in the graph')
+    for name, value in (('profile.u0', 300.0), ('profile.u_max', 300.0)):
+        declaring.declare_parameter(name, value)
+    ros.wait_for(lambda: sum(m.node == f'/{topics.PARAMS}' for m in probe.decoded(topics.PARAMETER_EVENTS)) >= 2, 10,
+                 'the declarations on /parameter_events')
+    time.sleep(0.5)  # (the simulator's subscription had as long as the probe's)
+    assert (sim.config_source, sim.run_id) == ('reference', '')
+
+
 def test_a_run_at_time_scale_0_waits_for_a_first_subscriber_and_gives_it_every_sample(ros):
     sim = ros.start(SimulatorNode, time_scale=0.0, config_wait_s=0.0, rate_hz=100.0)
     ros.wait_for(lambda: sim.run_id, 10, 'the run to be made')

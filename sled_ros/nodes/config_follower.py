@@ -1,7 +1,10 @@
 """ConfigFollower: a node's copy of the sled configuration, kept in step with sled_params.
 
-The whole configuration comes from /sled/config (latched), each change from
-/parameter_events; the simulator and the analyzer follow sled_params this way.
+The whole configuration comes from /sled/config (latched), each change after it from
+/parameter_events; the simulator and the analyzer follow sled_params this way. Events before
+the first /sled/config are not followed: a starting sled_params declares its parameters one
+event at a time and publishes the whole only then, so a node that took the first events for
+it would run a configuration half the file's and half the defaults.
 """
 
 from __future__ import annotations
@@ -61,9 +64,10 @@ class ConfigFollower:
         self._apply({k: v for k, v in cfg.items() if self.config.get(k) != v}, always=first)
 
     def _on_event(self, event) -> None:
+        if not self.heard:
+            return  # (sled_params declaring: the whole comes on /sled/config)
         changes = {k: v for k, v in parameter_changes(event, self._names).items() if spec_of(k) is not None}
         if changes:
-            self.heard = True
             self._apply({k: v for k, v in changes.items() if self.config.get(k) != v})
 
     def _apply(self, changes: dict, always: bool = False) -> None:
