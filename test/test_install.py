@@ -69,8 +69,11 @@ def test_sled_command_is_installed():
     assert 'n1 =' in result.stdout
 
 
-@pytest.mark.skipif(shutil.which('colcon', path=str(PREFIX / 'bin')) is None, reason='colcon is not installed')
-def test_colcon_build_gives_the_same_layout(tmp_path):
+def colcon_workspace(tmp_path: Path) -> Path:
+    """A colcon workspace of this checkout, built: the one this suite runs in under `colcon test`
+    (scripts/test builds it; its install is on AMENT_PREFIX_PATH), else one built here."""
+    if not INSTALLED and PACKAGE_PREFIX is not None and PACKAGE_PREFIX.parent.name == 'install':
+        return PACKAGE_PREFIX.parent.parent
     src = tmp_path / 'src' / 'sled_ros'
     for name in repository_files():
         if (REPO / name).is_file():
@@ -79,7 +82,13 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
     env = dict(os.environ, PATH=f'{PREFIX / "bin"}{os.pathsep}{os.environ["PATH"]}')
     build = subprocess.run(['colcon', 'build'], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
     assert build.returncode == 0, build.stdout + build.stderr
-    prefix = tmp_path / 'install' / 'sled_ros'
+    return tmp_path
+
+
+@pytest.mark.skipif(shutil.which('colcon', path=str(PREFIX / 'bin')) is None, reason='colcon is not installed')
+def test_colcon_build_gives_the_same_layout(tmp_path):
+    workspace = colcon_workspace(tmp_path)
+    prefix = workspace / 'install' / 'sled_ros'
     check_layout(prefix)
     assert os.access(prefix / 'lib/sled_ros/sled', os.X_OK)
     assert os.access(prefix / 'lib/sled_ros/warmup', os.X_OK)
@@ -87,9 +96,10 @@ def test_colcon_build_gives_the_same_layout(tmp_path):
     assert list(prefix.glob('lib/python*/site-packages/sled_ros/model/__pycache__/sled_kernel_*'))
     assert list(prefix.glob('lib/python*/site-packages/sled_ros/analysis/__pycache__/sled_srs_*'))
     # the workspace's setup script puts the package on AMENT_PREFIX_PATH and PYTHONPATH
+    env = dict(os.environ, PATH=f'{PREFIX / "bin"}{os.pathsep}{os.environ["PATH"]}')
     probe = subprocess.run(['bash', '-c', 'source install/setup.bash && python -c "import sled_ros, os; '
                             'print(sled_ros.__file__); print(os.environ[\'AMENT_PREFIX_PATH\'])"'],
-                           cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120)
+                           cwd=workspace, capture_output=True, text=True, env=env, timeout=120)
     assert probe.returncode == 0, probe.stderr
     module, ament = probe.stdout.split()
     assert module.startswith(str(prefix))
