@@ -5,7 +5,7 @@ Both routes give the layout `ros2 run` uses: the ament index marker, share/sled_
 are small shell scripts installed as data files (pip would put console scripts in bin/),
 each starting its node with the Python of the installation.
 
-An install by `setup.py install` (colcon's route) ends by building the integrator ahead of
+An install by `setup.py install` (colcon's route) ends by building the kernels ahead of
 time into the installed package (sled_ros.warmup), where numba is importable, so that a
 node's first start does not compile for a minute; pip's route builds a wheel instead, and
 scripts/bootstrap builds it after. SLED_ROS_AOT_BUILD=0 skips it (`ros2 run sled_ros warmup`
@@ -25,7 +25,7 @@ NODES = ['simulator', 'params', 'analyzer', 'recorder', 'foxglove', 'bringup', '
 
 
 class InstallAndBuild(install):
-    """install, then the ahead-of-time build of the integrator into the installed package."""
+    """install, then the ahead-of-time build of the kernels (integrator, SRS) into the installed package."""
 
     def run(self):
         super().run()

@@ -84,20 +84,23 @@ class Template:
             cache[names] = runs
         return cache[names]
 
-    def matches(self, raw: bytes | memoryview) -> bool:
-        """True if `raw` has this template's layout (same length and same fixed bytes)."""
-        if len(raw) != self.size:
-            return False
-        mask = self._fixed_mask()
-        return bool(np.array_equal(np.frombuffer(raw, dtype=np.uint8)[mask], self.data[mask]))
+    def matches(self, raw: bytes | memoryview | np.ndarray) -> bool:
+        """True if `raw` (bytes, or a uint8 row of Bag.arrays) has this template's layout (same
+        length and same fixed bytes)."""
+        view = memoryview(raw)
+        return len(view) == self.size and all(view[a:b] == want for a, b, want in self._fixed_spans())
 
-    def _fixed_mask(self) -> np.ndarray:
-        if not hasattr(self, '_mask'):
-            mask = np.ones(self.size, bool)
+    def _fixed_spans(self) -> list[tuple[int, int, bytes]]:
+        """(start, end, bytes) of each run of the bytes no field sets (a message's own header
+        and lengths): compared as slices, a message a microsecond."""
+        if not hasattr(self, '_spans'):
+            fixed = np.ones(self.size, bool)
             for offset, dtype in self.fields.values():
-                mask[offset:offset + np.dtype(dtype).itemsize] = False
-            self._mask = mask
-        return self._mask
+                fixed[offset:offset + np.dtype(dtype).itemsize] = False
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], fixed.astype(np.int8), [0]])))
+            data = self.data.tobytes()
+            self._spans = [(int(a), int(b), data[a:b]) for a, b in zip(edges[::2], edges[1::2])]
+        return self._spans
 
     def decode(self, messages: Sequence[bytes] | np.ndarray) -> dict[str, np.ndarray]:
         """Field arrays from messages of this layout (check with `matches` first): bytes, or an
