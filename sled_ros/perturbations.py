@@ -118,7 +118,7 @@ def identified_draws(config, cfg: Mapping[str, Any], given: set[str]
     2 z_0.975), unless a --vary draws it: ({name: (its Vary, what the summary says of it)},
     and where the file records the estimates' correlation, the draw of them together (of the
     rest's correlation where a --vary draws some); else None: drawn independently)."""
-    from .model.parameter_files import read_identified
+    from .model.parameter_files import CORRELATION_SLACK, read_identified
     if isinstance(config, Mapping):
         return {}, None
     intervals, correlation = read_identified(config)
@@ -131,13 +131,15 @@ def identified_draws(config, cfg: Mapping[str, Any], given: set[str]
             except ConfigError as exc:  # (an interval too wide for the parameter's range, say)
                 raise ConfigError(f'{config}: the identified {name}: {exc}') from None
             out[name] = (v, f'normal:{cfg[name]:.6g}:{sd:.4g}, identified (95 % interval [{low:.6g}, {high:.6g}])')
-    if correlation is None or len(out) < 2:
-        how = 'drawn independently: the identification records no correlation' if correlation is None else ''
-        return {name: (v, f'{said}; {how}' if how else said) for name, (v, said) in out.items()}, None
+    if correlation is None:
+        return {name: (v, f'{said}; drawn independently: the identification records no correlation')
+                for name, (v, said) in out.items()}, None
+    if len(out) < 2:
+        return out, None
     kept = [i for i, name in enumerate(intervals) if name in out]
+    names = [list(intervals)[i] for i in kept]
     r = correlation[np.ix_(kept, kept)]
-    factor = np.linalg.cholesky(r + 1e-12 * np.eye(len(kept)))  # (a singular one, the plays' sum pinned, say)
-    names = [name for name in intervals if name in out]
+    factor = np.linalg.cholesky(r + 2 * CORRELATION_SLACK * np.eye(len(kept)))  # (a singular one: a sum pinned)
     for i, name in enumerate(names):
         others = ', '.join(f'{other} {r[i, j]:+.3f}' for j, other in enumerate(names) if j != i)
         out[name] = (out[name][0], f'{out[name][1]}; drawn together with the identification\'s correlation ({others})')

@@ -202,6 +202,9 @@ def _plain(value):
     return value
 
 
+CORRELATION_SLACK = 1e-9  # a recorded correlation's eigenvalues may be this far below 0 (rounding)
+
+
 def read_identified(path: str | Path) -> tuple[dict[str, tuple[float, float]], np.ndarray | None]:
     """({parameter: its 95 % interval (lo, hi)}, their correlation matrix in that order, or None
     where the file records none) of an identified sled's file (`sled identify --save`); ({},
@@ -228,7 +231,7 @@ def read_identified(path: str | Path) -> tuple[dict[str, tuple[float, float]], n
     if r.size != len(out) ** 2 or not np.all(np.isfinite(r)):
         raise ConfigError(f'{path}: {IDENTIFIED}: correlation: expected {len(out)} x {len(out)} numbers, row by row')
     r = r.reshape(len(out), len(out))
-    if not (np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0) and np.linalg.eigvalsh(r).min() > -1e-9):
+    if not (np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0) and np.linalg.eigvalsh(r).min() > -CORRELATION_SLACK):
         raise ConfigError(f'{path}: {IDENTIFIED}: correlation: not a correlation matrix (symmetric, ones on '
                           'its diagonal, no negative eigenvalue)')
     return out, r
