@@ -82,7 +82,8 @@ def test_twelfth_octave_frequencies():
                                          (dict(frequencies_hz=[FS / 2]), 'frequencies must lie in'),
                                          (dict(q=0.5), 'Q must be more than 0.5'),
                                          (dict(frequencies_hz=[]), 'frequencies must lie in'),
-                                         (dict(accel=np.ones(1)), 'at least two samples')])
+                                         (dict(accel=np.ones(1)), 'at least two samples'),
+                                         (dict(accel=np.array([0.0, np.nan, 1.0])), 'NaN or inf')])
 def test_bad_input_is_refused_with_a_reason(bad, reason):
     args = dict(accel=np.ones(10), fs=FS, frequencies_hz=[100.0], q=10.0) | bad
     with pytest.raises(ValueError, match=reason):

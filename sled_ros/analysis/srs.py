@@ -100,6 +100,8 @@ def shock_response_spectrum(accel, fs: float, frequencies_hz, q: float = 10.0, k
     f = np.asarray(frequencies_hz, dtype=float)
     if x.ndim != 1 or len(x) < 2:
         raise ValueError('the record must be one signal of at least two samples')
+    if not np.all(np.isfinite(x)):
+        raise ValueError('the record has NaN or inf samples: no response of them is a number')
     if q <= 0.5:
         raise ValueError(f'Q must be more than 0.5 (an underdamped oscillator), not {q}')
     if f.size == 0 or f.min() <= 0 or f.max() >= fs / 2:
