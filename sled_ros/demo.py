@@ -17,7 +17,7 @@ START_GRACE_S = 20.0  # beyond config_wait_s, for the nodes to find each other a
 CLOSE_WAIT_S = 30.0  # after the run, for the recorder to close its bag [s]
 FOXGLOVE_WAIT_S = 30.0  # with --foxglove, for a client to connect before the run starts [s]
 IDENTIFY_WAIT_S = 600.0  # with --identify, for the analyzer's identification of the run [s]
-ENSEMBLE_RUNS = 64  # the small ensemble the run's peaks are set beside (in this process: about 2 s)
+ENSEMBLE_RUNS = 64  # the small ensemble the run's peaks are set beside (on every core, once the nodes are gone)
 
 
 def watch(sim, recorder, start_wait_s: float) -> str:
@@ -183,7 +183,7 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     gaps, _ = read_gaps(Bag(bag))
     whole, missing = verdict(gaps), sum(entry['missing'] for entry in gaps.values())
     print(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration to set it beside (sled ensemble)', file=sys.stderr)
-    report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS, workers=1)
+    report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS)  # (on every core: the nodes are gone)
     add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(json_safe(report['ensemble']))})
     if identify:
         report['identification'] = analyzer.identification
