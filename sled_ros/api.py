@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from .analysis.srs_conventions import FMIN_HZ, PER_OCTAVE, Q
 from .runs import configuration
 
 PathLike = str | Path
@@ -115,8 +116,8 @@ def compare(bag: PathLike, ensemble: PathLike | None = None, *, config: Config |
     return compare_bag(bag, ensemble, config, n, seed, plot, workers)
 
 
-def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmin: float = 5.0,
-        fmax: float | None = None, per_octave: int = 12, plot: PathLike | None = None, keep_static: bool = False,
+def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = Q, fmin: float = FMIN_HZ,
+        fmax: float | None = None, per_octave: int = PER_OCTAVE, plot: PathLike | None = None, keep_static: bool = False,
         pseudo_velocity: bool = False) -> dict[str, Any]:
     """The absolute-acceleration shock response spectrum of a station's recorded acceleration.
 
@@ -131,7 +132,7 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = 10.0, fmi
     fmin, fmax : float
         Lowest and highest natural frequency [Hz]; fmax below half the sample rate (default a fifth).
     per_octave : int
-        Natural frequencies per octave, 1 to 96.
+        Natural frequencies per octave, 1 to 96 (srs_conventions.MAX_PER_OCTAVE).
     plot : path, optional
         A log-log plot of the spectrum (tripartite with `pseudo_velocity`).
     keep_static, pseudo_velocity : bool

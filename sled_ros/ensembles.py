@@ -24,7 +24,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .analysis.distribution import STATISTICS, describe, runs_needed
-from .analysis.station_srs import Q, run_spectra, spectrum_frequencies
+from .analysis.srs_conventions import Q
+from .analysis.station_srs import run_spectra, spectrum_frequencies
 from .model.channels import MOVED_AXES, analysed_for
 from .model.parameters import ConfigError
 from .model.rail import ignores_seed

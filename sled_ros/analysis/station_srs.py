@@ -18,10 +18,9 @@ from ..model.units import ConfigError
 from ..outputs import PLOT_SUFFIXES, check_output
 from .recorded import read_station, recorded_model
 from .srs import octave_frequencies, shock_response_spectrum
+from .srs_conventions import FMAX_OF_RATE, FMIN_HZ, MAX_PER_OCTAVE, PER_OCTAVE, Q
 from .summary import sample_rate
 
-MAX_PER_OCTAVE = 96  # SRS frequencies per octave at most (test practice: 1/3 to 1/24 octave)
-Q, FMIN_HZ, PER_OCTAVE, FMAX_OF_RATE = 10.0, 5.0, 12, 0.2  # `sled srs`'s defaults: fmax a fifth of the rate
 
 
 def station_srs(bag: str | Path, station: str, axis: str = 'lateral', q: float = Q, fmin: float = FMIN_HZ,

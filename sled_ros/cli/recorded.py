@@ -8,6 +8,7 @@ import sys
 import time
 
 from .. import api
+from ..analysis.srs_conventions import FMIN_HZ, PER_OCTAVE, Q
 from ..interrupt import exit_status
 from ..model.channels import STATION_AXES
 from .common import UsageError, bad_input, emit_json, interrupted, warn_cut
@@ -86,10 +87,10 @@ def add_srs(sub) -> None:
     srs.add_argument('bag')
     srs.add_argument('--station', required=True, help='an accelerometer station (/sled/imu/<station> in the bag)')
     srs.add_argument('--axis', choices=STATION_AXES, default='lateral')
-    srs.add_argument('--q', type=float, default=10.0, help='quality factor of the oscillators (default 10)')
-    srs.add_argument('--fmin', type=float, default=5.0, help='lowest natural frequency [Hz] (default 5)')
+    srs.add_argument('--q', type=float, default=Q, help=f'quality factor of the oscillators (default {Q:g})')
+    srs.add_argument('--fmin', type=float, default=FMIN_HZ, help=f'lowest natural frequency [Hz] (default {FMIN_HZ:g})')
     srs.add_argument('--fmax', type=float, help='highest [Hz] (default: a fifth of the sample rate)')
-    srs.add_argument('--per-octave', type=int, default=12, help='frequencies per octave (default 12)')
+    srs.add_argument('--per-octave', type=int, default=PER_OCTAVE, help=f'frequencies per octave (default {PER_OCTAVE})')
     srs.add_argument('--keep-static', action='store_true',
                      help="count the record's first level (gravity, a steady acceleration) in the response")
     srs.add_argument('--pseudo-velocity', action='store_true',
