@@ -29,13 +29,11 @@ def run(config: Config, out: PathLike | None = None, *, model: str | None = None
         A ROS parameter file (``sled_params``; ``sled_simulator``: model, rate) or a mapping.
     out : path, optional
         The bag folder to create (never an existing one). Default ``bags/<config>_<date-time>``.
-    model : {'lateral', 'vertical', 'both'}, optional
-    rate_hz : float, optional
-        Sample rate [Hz]. Defaults: the file's, else 'both' and 1000.
+    model, rate_hz : {'lateral', 'vertical', 'both'}, float, optional
+        The model and sample rate [Hz]. Defaults: the file's, else 'both' and 1000.
     overrides : mapping, optional
         Parameters set on top of the file's.
-    storage : {'mcap', 'sqlite3'}
-    compress : bool
+    storage, compress : {'mcap', 'sqlite3'}, bool
 
     Returns
     -------
@@ -53,12 +51,11 @@ def modes(config: Config, speed: float | None = None, thrust: float | None = Non
 
     Parameters
     ----------
-    config : path or mapping
-    speed : float, optional
-        U [m/s], from 0 to the fastest a profile may reach (3000). Default: ``profile.u_max``.
-    thrust : float, optional
-        The thrust surplus T* [N], within +-1e10. Default: the drag at that speed (coasting).
-    overrides : mapping, optional
+    config, overrides : path or mapping, mapping
+        As for `run`.
+    speed, thrust : float, optional
+        U [m/s], 0 to 3000 (the fastest a profile may reach), default ``profile.u_max``; the
+        thrust surplus T* [N], within +-1e10, default the drag at that speed (coasting).
 
     Returns
     -------
@@ -79,10 +76,9 @@ def analyze(bag: PathLike, plot: PathLike | None = None, ensemble: int = 0,
         A bag folder from `run` or the recorder; a cut-short one is read as far as it goes.
     plot : path, optional
         A PNG, PDF or SVG to draw the run into (as Fig. 11 of the 1961 paper).
-    ensemble : int
-        Runs of an ensemble of its configuration to set its peaks beside (0: the bag's, if any).
-    workers : int, optional
-        Processes for the ensemble (default: every core).
+    ensemble, workers : int
+        Runs of an ensemble of its configuration to set its peaks beside (0: the bag's, if any),
+        on this many processes (default: every core).
 
     Returns
     -------
@@ -99,13 +95,11 @@ def compare(bag: PathLike, ensemble: PathLike | None = None, *, config: Config |
 
     Parameters
     ----------
-    bag : path
-        A bag with stations (from `run`, the recorder or `import_recording`).
-    ensemble : path, optional
-        An ensemble's folder (`ensemble`'s `out`, made with its spectra).
-    config, n, seed, workers : optional
-        Instead: a configuration whose ensemble of `n` runs is made there and then.
-    plot : path, optional
+    bag, ensemble : path, path or None
+        A bag with stations (from `run`, the recorder or `import_recording`); an ensemble's
+        folder (`ensemble`'s `out`, made with its spectra).
+    config, n, seed, workers, plot : optional
+        Instead: a configuration whose ensemble of `n` runs is made there and then; a plot.
 
     Returns
     -------
@@ -123,20 +117,14 @@ def srs(bag: PathLike, station: str, axis: str = 'lateral', q: float = Q, fmin: 
 
     Parameters
     ----------
-    bag : path
-    station : str
-        The station (``/sled/imu/<station>`` in the bag).
-    axis : {'along', 'lateral', 'vertical'}
-    q : float
-        Quality factor of the oscillators, more than 0.5.
-    fmin, fmax : float
-        Lowest and highest natural frequency [Hz]; fmax below half the sample rate (default a fifth).
-    per_octave : int
-        Natural frequencies per octave, 1 to 96 (srs_conventions.MAX_PER_OCTAVE).
-    plot : path, optional
-        A log-log plot of the spectrum (tripartite with `pseudo_velocity`).
-    keep_static, pseudo_velocity : bool
-        Count the record's first level in the response; add ``pseudo_velocity`` [m/s].
+    bag, station, axis : path, str, {'along', 'lateral', 'vertical'}
+        The station's ``/sled/imu/<station>`` in the bag, and its axis.
+    q, fmin, fmax, per_octave : float, float, float, int
+        The oscillators' quality factor (above 0.5); lowest and highest natural frequency [Hz],
+        fmax below half the sample rate (default a fifth); frequencies an octave, 1 to 96.
+    plot, keep_static, pseudo_velocity : path or None, bool, bool
+        A log-log plot of the spectrum (tripartite with `pseudo_velocity`); count the record's
+        first level in the response; add ``pseudo_velocity`` [m/s].
 
     Returns
     -------
@@ -160,14 +148,12 @@ def sweep(config: Config, axes: Sequence[str], out: PathLike | None = None, *, f
         ``NAME=START:STOP:COUNT`` or ``NAME=V1,V2,...``; the last varies fastest.
     out : path, optional
         The CSV (default ``sweeps/<config>_<date-time>.csv``); ``<out>.sweep.json`` beside it.
-    fix, model, rate_hz : optional
-        Parameters held at other values than the file's; as for `run`.
-    seeds : int, optional
-        Every case on this many rails (rail.seed, rail.seed + 1, ...).
-    workers, scheduler : int, str, optional
-        Processes on this machine (default: every core), or a Dask scheduler (``tcp://HOST:PORT``).
-    resume, plot : bool
-        Continue the interrupted sweep in `out`; draw its plots beside the CSV.
+    fix, model, rate_hz, seeds : optional
+        Parameters held at other values than the file's; as for `run`; every case on `seeds`
+        rails (rail.seed, rail.seed + 1, ...).
+    workers, scheduler, resume, plot : int, str, bool, bool
+        Processes on this machine (default: every core), or a Dask scheduler (``tcp://HOST:PORT``);
+        continue the interrupted sweep in `out`; draw its plots beside the CSV.
     on_start, progress : callable, optional
         ``on_start(first, total, csv)`` before the first case (`first` are in the CSV already);
         ``progress(done, total)`` as cases finish.
@@ -186,32 +172,29 @@ def ensemble(config: Config, n: int, out: PathLike | None = None, *, seed: int |
              model: str | None = None, rate_hz: float | None = None, overrides: Mapping[str, Any] | None = None,
              workers: int | None = None, scheduler: str | None = None, resume: bool = False,
              until_p95: float | None = None, plot: PathLike | None = None, spectra: bool = True,
-             spec_margin_db: float | None = None, on_start: OnStart = None,
-             progress: Progress = None) -> dict[str, Any]:
+             spec_margin_db: float | None = None, on_start: OnStart = None, progress: Progress = None) -> dict[str, Any]:
     """N runs of one configuration, each perturbed in what is uncertain: loads and environments.
 
     Parameters
     ----------
     config : path or mapping
         As for `run`; its ``ensemble.*`` parameters set the default perturbation.
-    n : int
-        Runs, 1 to ensembles.MAX_RUNS (with `until_p95`, the most runs).
+    n, until_p95 : int, float, optional
+        Runs, 1 to ensembles.MAX_RUNS; with `until_p95`, the most runs: stop once every
+        channel's peak p95 is known within +-until_p95 (a fraction).
     out : path, optional
         The folder to create (default ``ensembles/<config>_<date-time>``).
     seed, model, rate_hz, overrides : optional
         The perturbations' seed (default ``ensemble.seed``); as for `run`.
     vary : sequence of str
-        ``NAME=normal:MEAN:SD``, ``uniform:LO:HI`` or ``lognormal:MEDIAN:SIGMA``, drawn as well.
+        Also drawn: ``NAME=normal:MEAN:SD``, ``uniform:LO:HI`` or ``lognormal:MEDIAN:SIGMA``.
     workers, scheduler, resume, on_start, progress
         As for `sweep` (`on_start` gets the folder).
-    until_p95 : float, optional
-        Stop once every channel's peak p95 is known within +-until_p95 (a fraction), or at `n`.
     plot : path, optional
         Exceedance curves of the peak forces, each force's envelope over time, the stations' bands.
-    spectra : bool
-        Each station's SRS in every run (`sled srs`'s defaults), and their environments.
-    spec_margin_db : float, optional
-        A test specification: the MPE plus this margin [dB], and its straight-line envelope.
+    spectra, spec_margin_db : bool, float
+        Each station's SRS in every run (`sled srs`'s defaults), and their environments; with a
+        margin [dB], a test specification: the MPE plus it, and its straight-line envelope.
 
     Returns
     -------
@@ -232,22 +215,18 @@ def identify(bag: PathLike, config: Config, *, fit: Sequence[str] | None = None,
 
     Parameters
     ----------
-    bag : path
-        A bag with /sled/imu/<station> messages; nothing else in it is read.
-    config : path or mapping
-        The nominal parameter file (and the fitted parameters' starting values).
+    bag, config : path, path or mapping
+        A bag with /sled/imu/<station> messages (nothing else in it is read); the nominal
+        parameter file (and the fitted parameters' starting values).
     fit, stations : sequence of str, optional
         Default: the plays and the beams' stiffness (identify.windows.FIT_DEFAULT); every station.
-    workers, scheduler
-        As for `sweep`.
+    workers, scheduler, progress
+        As for `sweep`; ``progress(done, total, round, rounds)`` as fits finish.
     plot : path, optional
         Measured and identified accelerations, residual spectrum, cost (a failed write: ``plot_error``).
-    progress : callable, optional
-        ``progress(done, total, round, rounds)`` as fits finish.
-    rail_from_seed : bool
-        The run's rails are the nominal file's generated ones; otherwise straight (or ``rail.file``).
-    save : path, optional
-        A YAML file to create: the nominal with the estimates and their intervals, for every command.
+    rail_from_seed, save : bool, path
+        The run's rails are the nominal file's generated ones (else straight, or ``rail.file``);
+        a YAML file to create: the nominal with the estimates and intervals, for every command.
 
     Returns
     -------
