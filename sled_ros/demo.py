@@ -86,115 +86,142 @@ def run_demo(config: str, real_time: bool = False, root: str = 'bags', json_out:
     shown at the end."""
     ros_env.keep_dds_local()
     ros_env.use_project_dds_profile()
+    real_time = real_time or foxglove_port is not None  # at time_scale 0 the 27-s run is over in 2 s: nothing to watch
+    say = (lambda *a, **k: print(*a, **k, file=sys.stderr)) if json_out else print
+    with ros_env.DomainLease() as domain:
+        say(f'sled demo: {config}, {"real time" if real_time else "as fast as it goes"}; DDS on loopback, '
+            f'domain {domain}')
+        ran = _run_nodes(domain, config, root, _simulator_parameters(config, real_time), foxglove_port, identify, say)
+    if ran is None:  # no viewer on that port
+        return 2
+    if ran.interrupted is not None:
+        kept = ran.recorder.closed if ran.recorder else []
+        if kept:
+            print(f'sled demo: the run so far is in {kept[-1]}, marked as interrupted (sled bag info, sled analyze '
+                  'read it)', file=sys.stderr)
+        raise ran.interrupted
+    if ran.failure:
+        print(f'error: {ran.failure}', file=sys.stderr)
+        return 1
+    if not ran.recorder.closed:
+        print('error: nothing was recorded', file=sys.stderr)
+        return 1
+    return _report(ran, identify, json_out)
+
+
+def _simulator_parameters(config: str, real_time: bool) -> dict:
+    """The simulator's parameters: the file's `sled_simulator` section, at real time or as fast
+    as it goes, waiting for the recorder and the analyzer on /sled/slippers and every station's
+    /sled/imu topic (not for a viewer, which takes only the topics its client watches)."""
+    from .model.parameter_files import read_parameter_file
+    from .model.parameters import ConfigError
+    try:
+        simulator = read_parameter_file(config, 'sled_simulator')
+    except ConfigError:
+        simulator = {}
+    simulator.update(time_scale=1.0 if real_time else 0.0, min_subscribers=2, min_station_subscribers=2,
+                     config_wait_s=10.0)
+    return {k: v for k, v in simulator.items() if k != 'use_sim_time'}
+
+
+class _Ran:
+    """What the nodes left: the recorder, analyzer and simulator, why the run could not go on
+    ('' if it could), and a Ctrl-C or SIGTERM that stopped it (None)."""
+    recorder = analyzer = sim = interrupted = None
+    failure = ''
+
+
+def _run_nodes(domain: int, config: str, root: str, simulator: dict, foxglove_port: int | None, identify: bool,
+               say) -> _Ran | None:
+    """The demo's nodes in this process until the bag is closed (and the identification is in);
+    every node closed and destroyed, whatever stopped them. None: the viewer's port is taken."""
     import rclpy
     from rclpy.context import Context
     from rclpy.logging import LoggingSeverity
     from rclpy.parameter import Parameter
 
-    from . import api
-    from .analysis.report import format_report
-    from .analysis.recorded import read_gaps
-    from .bag import Bag, add_custom_data
-    from .telemetry.completeness import verdict
-    from .model.parameters import ConfigError
-    from .model.parameter_files import read_parameter_file
-
-    from .nodes.spinner import Spinner
-    from .telemetry import topics
     from .nodes.analyzer import AnalyzerNode
     from .nodes.foxglove import FoxgloveNode
     from .nodes.params import ParamsNode
     from .nodes.recorder import RecorderNode
     from .nodes.simulator import SimulatorNode
+    from .nodes.spinner import Spinner
+    from .telemetry import topics
 
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    for name in (topics.PARAMS, topics.RECORDER, topics.ANALYZER, topics.SIMULATOR, topics.FOXGLOVE):
+        # the summary at the end says what matters; warnings and errors still show
+        rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
+    nodes, ran, spinner = [], _Ran(), None
+
+    def start(cls, **params):
+        node = cls(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+        nodes.append(node)
+        return node
     try:
-        simulator = read_parameter_file(config, 'sled_simulator')
-    except ConfigError:
-        simulator = {}
-    # the recorder and the analyzer take /sled/slippers and every station's /sled/imu topic
-    viewer_wanted = foxglove_port is not None
-    real_time = real_time or viewer_wanted  # at time_scale 0 the 27-s run is over in 2 s: nothing to watch
-    # the run waits for the recorder and the analyzer, not for a viewer (which takes only the
-    # topics its client watches, once it subscribes: before the simulator starts, below)
-    simulator.update(time_scale=1.0 if real_time else 0.0, min_subscribers=2, min_station_subscribers=2,
-                     config_wait_s=10.0)
-    with ros_env.DomainLease() as domain:
-        say = (lambda *a, **k: print(*a, **k, file=sys.stderr)) if json_out else print
-        say(f'sled demo: {config}, {"real time" if real_time else "as fast as it goes"}; DDS on loopback, '
-            f'domain {domain}')
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        nodes = []
-        for name in (topics.PARAMS, topics.RECORDER, topics.ANALYZER, topics.SIMULATOR, topics.FOXGLOVE):
-            # the summary below says what matters; warnings and errors still show
-            rclpy.logging.get_logger(name).set_level(LoggingSeverity.WARN)
-        interrupted = None
-        try:
-            def start(cls, **params):
-                node = cls(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-                nodes.append(node)
-                return node
-            start(ParamsNode, config_file=config)
-            recorder = start(RecorderNode, root=root)
-            analyzer = start(AnalyzerNode, identify=identify)
-            spinner = Spinner(context, nodes).start()
-            if viewer_wanted:
-                try:
-                    viewer = start(FoxgloveNode, port=foxglove_port)
-                except RuntimeError as exc:  # the port is taken, say: no demo without its viewer
-                    print(f'error: {exc}', file=sys.stderr)
-                    return 2
-                spinner.add(viewer)
-                say(f'  Foxglove: {viewer.url} (in the Foxglove app: Open connection, Foxglove WebSocket; layout '
-                    f"{ros_env.config_file('foxglove_layout.json')}); the run starts when a client "
-                    f'subscribes, or in {FOXGLOVE_WAIT_S:g} s', flush=True)
-                deadline = time.monotonic() + FOXGLOVE_WAIT_S
-                while not viewer.client_subscriptions and time.monotonic() < deadline and context.ok():
-                    time.sleep(0.1)
-            sim = start(SimulatorNode, **{k: v for k, v in simulator.items() if k != 'use_sim_time'})
-            spinner.add(sim)
-            failure = watch(sim, recorder, start_wait_s=simulator['config_wait_s'] + START_GRACE_S)
-            if identify and not failure:
-                failure = wait_identification(analyzer)
-        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: said once the nodes have closed the bag
-            interrupted = exc
-        finally:
-            for node in reversed(nodes):
-                if hasattr(node, 'close'):
-                    node.close()
-            if 'spinner' in locals():
-                spinner.shutdown()
-            for node in nodes:
-                node.destroy_node()
-            context.try_shutdown()
-    if interrupted is not None:
-        kept = [path for node in nodes if isinstance(node, RecorderNode) for path in node.closed]
-        if kept:
-            print(f'sled demo: the run so far is in {kept[-1]}, marked as interrupted (sled bag info, sled analyze '
-                  'read it)', file=sys.stderr)
-        raise interrupted
-    if failure:
-        print(f'error: {failure}', file=sys.stderr)
-        return 1
-    if not recorder.closed:
-        print('error: nothing was recorded', file=sys.stderr)
-        return 1
-    bag = recorder.closed[-1]
+        start(ParamsNode, config_file=config)
+        ran.recorder = start(RecorderNode, root=root)
+        ran.analyzer = start(AnalyzerNode, identify=identify)
+        spinner = Spinner(context, nodes).start()
+        if foxglove_port is not None:
+            try:
+                viewer = start(FoxgloveNode, port=foxglove_port)
+            except RuntimeError as exc:  # the port is taken, say: no demo without its viewer
+                print(f'error: {exc}', file=sys.stderr)
+                return None
+            spinner.add(viewer)
+            say(f'  Foxglove: {viewer.url} (in the Foxglove app: Open connection, Foxglove WebSocket; layout '
+                f"{ros_env.config_file('foxglove_layout.json')}); the run starts when a client "
+                f'subscribes, or in {FOXGLOVE_WAIT_S:g} s', flush=True)
+            deadline = time.monotonic() + FOXGLOVE_WAIT_S
+            while not viewer.client_subscriptions and time.monotonic() < deadline and context.ok():
+                time.sleep(0.1)
+        ran.sim = start(SimulatorNode, **simulator)
+        spinner.add(ran.sim)
+        ran.failure = watch(ran.sim, ran.recorder, start_wait_s=simulator['config_wait_s'] + START_GRACE_S)
+        if identify and not ran.failure:
+            ran.failure = wait_identification(ran.analyzer)
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: said once the nodes have closed the bag
+        ran.interrupted = exc
+    finally:
+        for node in reversed(nodes):
+            if hasattr(node, 'close'):
+                node.close()
+        if spinner is not None:
+            spinner.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+    return ran
+
+
+def _report(ran: _Ran, identify: bool, json_out: bool) -> int:
+    """The recorded run analysed beside a small ensemble, plotted and printed; 0 if the run
+    finished and the bag holds every sample."""
+    from . import api
+    from .analysis.recorded import read_gaps
+    from .analysis.report import format_report
+    from .bag import Bag, add_custom_data
+    from .telemetry import topics
+    from .telemetry.completeness import verdict
+
+    bag = ran.recorder.closed[-1]
     gaps, _ = read_gaps(Bag(bag))
     whole, missing = verdict(gaps), sum(entry['missing'] for entry in gaps.values())
     print(f'  {ENSEMBLE_RUNS} perturbed runs of the configuration to set it beside (sled ensemble)', file=sys.stderr)
     report = api.analyze(bag, bag.with_suffix('.png'), ensemble=ENSEMBLE_RUNS)  # (on every core: the nodes are gone)
     add_custom_data(bag, {topics.ENSEMBLE_KEY: json.dumps(json_safe(report['ensemble']))})
     if identify:
-        report['identification'] = analyzer.identification
+        report['identification'] = ran.analyzer.identification
     if json_out:
         print(json.dumps(json_safe(report), default=float))
     else:
         print(format_report(report))
         if identify:
-            print(format_identification(analyzer.identification))
+            print(format_identification(ran.analyzer.identification))
         print(f'bag:  {bag}')
         print(f'plot: {report["plot"]}')
     if missing:
         print(f'error: {bag}: {whole}', file=sys.stderr)
-    return 0 if sim.run_status == 'finished' and not missing else 1
+    return 0 if ran.sim.run_status == 'finished' and not missing else 1

@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import shutil
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -37,6 +38,7 @@ FIRST_ROUND = 32  # --until-p95: the runs of the first round
 ENVELOPE_S = 0.2  # s: the envelope's bins
 QUANTITIES = ('peak', 'rms', 'dominant_hz')
 SPECTRA_FILE = 'runs.srs.f8'  # each run's stations' maximax SRS, float64, a record a run
+ENVELOPE_FILE = 'runs.envelope.f4'  # each run's envelope (ENVELOPE_S bins), float32, a record a run
 MAX_MARGIN_DB = 40.0  # a test specification's margin over the MPE at most [dB]
 
 
@@ -160,13 +162,10 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                  on_start: Callable[[int, int, Path], None] | None = None,
                  progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """sled_ros.ensemble: its parameters and result (sled_ros.api.ensemble)."""
-    import json
-    import shutil
-
     from . import __version__
     from .engine import check_engine, check_reachable
-    from .grids import SweepFile, run_grid
-    from .outputs import PLOT_SUFFIXES, check_name, check_output, check_room, json_safe, writing
+    from .grids import SweepFile
+    from .outputs import PLOT_SUFFIXES, check_output, check_room
     from .runs import configuration, simulator_settings
 
     cfg = configuration(config, overrides)
@@ -177,6 +176,51 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
     model, rate_hz = simulator_settings(config, model, rate_hz)
     check_engine(workers, scheduler)
     seed = int(cfg['ensemble.seed']) if seed is None else seed
+    spectra = _checked_options(cfg, seed, spectra, spec_margin_db, until_p95, resume, out)
+    stem = 'ensemble' if isinstance(config, Mapping) else Path(config).stem
+    folder = _folder(out, stem, resume)
+    if plot is not None:
+        check_output(plot, PLOT_SUFFIXES, 'plot')
+    _check_runs_at_rate(config, cfg, model, rate_hz)
+    sizes = (4 * len(force_channels(model)) * envelope_bins(cfg),  # a run's envelope and spectra [bytes]
+             8 * math.prod(spectra_shape(cfg, model, rate_hz)) if spectra else 0)
+    if scheduler:
+        check_reachable(scheduler)
+    if not resume:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        check_room(folder / 'runs.csv', n * (sum(sizes) + 1000), 'the ensemble\'s records')  # a row: < 1 kB
+    record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
+                                              'seed': seed, 'vary': [v.text() for v in varies],
+                                              'configuration': dict(sorted(cfg.items())), 'spectra': spectra},
+                       case_names(varies), model)
+    cases = members(cfg, n, seed, varies, together=together)
+    first = _opened(record, folder, resume, cases)
+    start = time.monotonic()
+    _run_members(record, folder, cfg, cases, first, sizes, model=model, rate_hz=rate_hz, workers=workers,
+                 scheduler=scheduler, seed=seed, until_p95=until_p95, created=not resume, on_start=on_start,
+                 progress=progress)
+    rows = read_rows(record.path)
+    summary = {'config': str(config) if not isinstance(config, Mapping) else None, 'model': model, 'rate_hz': rate_hz,
+               'seed': seed, 'perturbation': _perturbation(cfg, varies, identified),
+               **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
+    if spectra:
+        summary['station_spectra'] = station_environments(folder, rows, cfg, model, rate_hz, spec_margin_db)
+    summary_path = _write_summary(folder, summary)
+    result = {'dir': str(folder), 'csv': str(record.path), 'summary': str(summary_path), 'first': first,
+              'seconds': time.monotonic() - start, **summary}
+    if plot:
+        from .analysis.plot_ensemble import plot_ensemble
+        forces = force_channels(model)
+        env = np.fromfile(folder / ENVELOPE_FILE, dtype=np.float32).reshape(-1, len(forces), envelope_bins(cfg))
+        bands = summary.get('station_spectra', {})
+        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot, f'{stem}: {len(rows)} runs',
+                                           bands.get('stations'), bands.get('frequencies_hz', ())))
+    return result
+
+
+def _checked_options(cfg: Mapping[str, Any], seed: int, spectra: bool, spec_margin_db: float | None,
+                     until_p95: float | None, resume: bool, out: PathLike | None) -> bool:
+    """ConfigError for an ensemble's options that do not go together; whether it takes spectra."""
     if not 0 <= seed <= 2**31 - 1:
         raise ConfigError(f'seed {seed}: must be 0 to 2147483647')
     if spec_margin_db is not None and not (math.isfinite(spec_margin_db) and 0 <= spec_margin_db <= MAX_MARGIN_DB):
@@ -189,60 +233,70 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
         raise ConfigError(f'until_p95 {until_p95:g}: must be a fraction between 0 and 1 (0.05 for 5 %)')
     if resume and not out:
         raise ConfigError('resume needs out: the folder of the interrupted ensemble')
+    return spectra
+
+
+def _folder(out: PathLike | None, stem: str, resume: bool) -> Path:
+    """The ensemble's folder: `out`, else ensembles/<stem>_<date-time>; new, or there to resume."""
+    from .outputs import check_name
     from .telemetry.topics import timestamp
-    stem = 'ensemble' if isinstance(config, Mapping) else Path(config).stem
     folder = Path(out) if out else Path('ensembles') / f'{stem}_{timestamp()}'
-    check_name(folder, 'runs.envelope.f4')
+    check_name(folder, ENVELOPE_FILE)
     if not resume and folder.exists():
         raise ConfigError(f'{folder}: exists already; an ensemble is never overwritten (--resume continues it)')
     if resume and not folder.is_dir():
         raise ConfigError(f'--resume {folder}: no such ensemble folder')
-    if plot is not None:
-        check_output(plot, PLOT_SUFFIXES, 'plot')
-    try:  # a configuration that cannot run at this rate (its sensors, say) is refused before any file
-        from .model.simulation import Simulation
+    return folder
+
+
+def _check_runs_at_rate(config, cfg: Mapping[str, Any], model: str, rate_hz: float) -> None:
+    """A configuration that cannot run at this rate (its sensors, say) is refused before any file."""
+    from .model.simulation import Simulation
+    try:
         Simulation(cfg, model=model, rate_hz=rate_hz)
     except ValueError as exc:
         raise ConfigError(f'{config if not isinstance(config, Mapping) else "configuration"}: {exc}') from None
-    forces, bins = force_channels(model), envelope_bins(cfg)
-    record_bytes = 4 * len(forces) * bins
-    shape = spectra_shape(cfg, model, rate_hz) if spectra else (0, 0, 0)
-    spectra_bytes = 8 * math.prod(shape)
-    if scheduler:
-        check_reachable(scheduler)
-    if not resume:
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        check_room(folder / 'runs.csv', n * (record_bytes + spectra_bytes + 1000), 'the ensemble\'s records')  # a row: < 1 kB
-    replaced = {v.name for v in varies}  # (a --vary or an identified draw replaces the default's)
+
+
+def _perturbation(cfg: Mapping[str, Any], varies: Sequence, identified: Mapping[str, tuple]) -> dict[str, str]:
+    """What each run draws, in words: the default's draws that no --vary or identified draw replaces, then those."""
+    replaced = {v.name for v in varies}
     plays = ', '.join(p for p in ('slipper.play_inner', 'slipper.play_outer') if p not in replaced)
     default = {'initial.y': f'uniform within +-{cfg["ensemble.offset"]:g} x the smaller play',
                plays: f'normal, {cfg["ensemble.play_tolerance"]:g} relative standard deviation',
                'rail.seed': 'drawn' if cfg['ensemble.rails'] and not ignores_seed(cfg) else 'fixed'}
-    perturbation = {**{k: v for k, v in default.items() if k and k not in replaced},
-                    **{v.name: v.text().partition('=')[2] for v in varies},
-                    **{name: said for name, (_, said) in identified.items()}}
-    record = SweepFile(folder / 'runs.csv', {'sled_ros': __version__, 'model': model, 'rate_hz': rate_hz, 'runs': n,
-                                              'seed': seed, 'vary': [v.text() for v in varies],
-                                              'configuration': dict(sorted(cfg.items())), 'spectra': spectra},
-                       case_names(varies), model)
-    envelope_path, spectra_path = folder / 'runs.envelope.f4', folder / SPECTRA_FILE
-    cases = members(cfg, n, seed, varies, together=together)
-    created = not resume
-    if created:
-        folder.mkdir()
+    return {**{k: v for k, v in default.items() if k and k not in replaced},
+            **{v.name: v.text().partition('=')[2] for v in varies},
+            **{name: said for name, (_, said) in identified.items()}}
+
+
+def _opened(record, folder: Path, resume: bool, cases: list) -> int:
+    """The runs already in the record: 0 for a new one (its folder made), else those of the one resumed."""
+    if resume:
+        return record.resume(cases)
+    folder.mkdir()
     try:
-        first = record.resume(cases) if resume else record.create()
+        return record.create()
     except ConfigError:
-        if created:
-            shutil.rmtree(folder, ignore_errors=True)
+        shutil.rmtree(folder, ignore_errors=True)
         raise
-    start = time.monotonic()
-    done = first
+
+
+def _run_members(record, folder: Path, cfg: Mapping[str, Any], cases: list, first: int, sizes: tuple[int, int], *,
+                 model: str, rate_hz: float, workers, scheduler, seed: int, until_p95: float | None, created: bool,
+                 on_start, progress) -> int:
+    """Run the cases from `first`, each run's envelope and spectra (`sizes` [bytes]) written
+    before its row; with `until_p95`, in rounds until the p95s are known well enough. The runs
+    done; a new folder in which no run finished is removed, whatever stopped it."""
+    from .grids import run_grid
+    from .outputs import writing
+    envelope_path, spectra_path = folder / ENVELOPE_FILE, folder / SPECTRA_FILE
+    n, done = len(cases), first
     try:
-        with envelope_path.open('ab') as envelopes, open(spectra_path if spectra else os.devnull, 'ab') as spectrums:
-            envelopes.truncate(first * record_bytes)  # a record is written before its row: cut to the rows
-            if spectra:
-                spectrums.truncate(first * spectra_bytes)
+        with envelope_path.open('ab') as envelopes, open(spectra_path if sizes[1] else os.devnull, 'ab') as spectrums:
+            envelopes.truncate(first * sizes[0])  # a record is written before its row: cut to the rows
+            if sizes[1]:
+                spectrums.truncate(first * sizes[1])
             target = n if until_p95 is None else min(n, max(first, FIRST_ROUND))
             if on_start:
                 on_start(first, target, folder)
@@ -250,8 +304,8 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                 while True:
                     for row in run_grid(cfg, cases[:target], model=model, rate_hz=rate_hz, workers=workers,
                                         scheduler=scheduler, first=done, progress=progress,
-                                        task=functools.partial(run_member, spectra=spectra)):
-                        if spectra:
+                                        task=functools.partial(run_member, spectra=bool(sizes[1]))):
+                        if sizes[1]:
                             with writing(spectra_path):
                                 spectrums.write(row.pop('_spectra').tobytes())
                                 spectrums.flush()
@@ -262,42 +316,32 @@ def run_ensemble(config: PathLike | Mapping[str, Any], n: int, out: PathLike | N
                             append(row)
                         done += 1
                     if until_p95 is None or done >= n:
-                        break
+                        return done
                     more = still_needed(summarize(read_rows(record.path), model, seed, until_p95))
                     if more == 0:
-                        break
+                        return done
                     target = min(n, done + max(more, FIRST_ROUND // 4))
     except BaseException:
         if created and done == 0:
             shutil.rmtree(folder, ignore_errors=True)  # nothing was run: nothing is left
         raise
-    rows = read_rows(record.path)
-    summary = {'config': str(config) if not isinstance(config, Mapping) else None, 'model': model, 'rate_hz': rate_hz,
-               'seed': seed, 'perturbation': perturbation,
-               **summarize(rows, model, seed, until_p95 or 0.05), 'p95_within': until_p95 or 0.05}
-    if spectra:
-        summary['station_spectra'] = station_environments(folder, rows, cfg, model, rate_hz,
-                                                   spec_margin_db)
-    summary_path = folder / 'summary.json'
-    tmp = summary_path.with_suffix('.json.part')
+
+
+def _write_summary(folder: Path, summary: Mapping[str, Any]) -> Path:
+    """summary.json, whole or not at all."""
+    import json
+
+    from .outputs import json_safe, writing
+    path = folder / 'summary.json'
+    tmp = path.with_suffix('.json.part')
     try:
         with writing(tmp):
             tmp.write_text(json.dumps(json_safe(summary), indent=1) + '\n')
     except BaseException:
         tmp.unlink(missing_ok=True)  # no part of a summary left beside the runs
         raise
-    tmp.replace(summary_path)
-    result = {'dir': str(folder), 'csv': str(record.path), 'summary': str(summary_path), 'first': first,
-              'seconds': time.monotonic() - start, **summary}
-    if plot:
-        import numpy as np
-
-        from .analysis.plot_ensemble import plot_ensemble
-        env = np.fromfile(envelope_path, dtype=np.float32).reshape(-1, len(forces), bins)
-        spectra = summary.get('station_spectra', {})
-        result['plot'] = str(plot_ensemble(rows, env, forces, ENVELOPE_S, plot, f'{stem}: {len(rows)} runs',
-                                           spectra.get('stations'), spectra.get('frequencies_hz', ())))
-    return result
+    tmp.replace(path)
+    return path
 
 
 def station_environments(folder: Path, rows: Sequence[Mapping[str, Any]], cfg: Mapping[str, Any], model: str,

@@ -94,45 +94,10 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
     if out.exists() or out.is_symlink():
         raise ConfigError(f'{out}: exists already; a bag is never overwritten')
     kind = formats.format_of(source, fmt)
-    if map_path:
-        mapping = load_map(map_path)
-        recording = formats.read(source, mapping.channels, time=mapping.time, fmt=kind, pcm=mapping.pcm,
-                                 csv=mapping.layout, skip_bad=skip_bad_packets)
-    else:  # the names `sled export` writes: every channel read, the map made from their names
-        recording = formats.read(source, fmt=kind, skip_bad=skip_bad_packets)
-        try:
-            mapping = default_map(list(recording.channels))
-        except ConfigError as exc:
-            raise ConfigError(f'{source}: {exc}') from None
+    recording, mapping = _read(source, kind, map_path, skip_bad_packets)
     channels = recording.channels
     cfg = resolve(load_config(config)) if config else None
-    stations = {s.name: _station_series(s, channels, source, common=bool(recording.skipped)) for s in mapping.stations}
-    for station in mapping.stations:
-        if not len(stations[station.name][0]):
-            raise ConfigError(f'{source}: station {station.name}: its channels hold no samples '
-                              f'({", ".join(station.axes[axis].channel for axis in AXES)})')
-    start = t0_s if t0_s is not None else min(float(t[0]) for t, _, _ in stations.values() if len(t))
-    problems: list[str] = []
-    for name, (t, accel, clipped) in list(stations.items()):
-        keep = t >= start - 1e-12
-        if not keep.all():
-            problems.append(f'station {name}: {int((~keep).sum())} samples before t0 {start:g} s left out')
-            t, accel, clipped = t[keep], accel[keep], clipped[keep]
-        t = t - start if start else t
-        if not len(t):
-            raise ConfigError(f'{source}: station {name}: no sample at or after t0 {start:g} s')
-        if t[-1] > MAX_TIME_S:
-            raise ConfigError(f'{source}: station {name}: {t[-1]:.3g} s from t0: more than a ROS stamp holds '
-                              f'({MAX_TIME_S:.4g} s)')
-        problems += _problems(name, t, accel, clipped)
-        if clipped.any():
-            accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
-        if resample_hz:
-            t, accel = _resampled(name, t, accel, resample_hz)
-        stations[name] = (t, accel)
-    for name, (t, accel) in stations.items():
-        if len(t) < 2:
-            raise ConfigError(f'{source}: station {name}: {len(t)} sample: too little to be a run')
+    start, stations, problems = _stations_from_t0(source, recording, mapping, t0_s, resample_hz)
     if recording.cut_short:
         problems.append(f'the file is {recording.cut_short}: imported to where it is whole')
     if recording.skipped:
@@ -159,6 +124,55 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
             'config': str(config) if config else None, 'run_topics': sorted(run),
             'stations': {name: {'samples': len(t), 'rate_hz': round(sample_rate(t), 6), 'duration_s': float(t[-1] - t[0])}
                          for name, (t, _) in stations.items()}}
+
+
+def _read(source, kind: str, map_path, skip_bad: bool):
+    """(the recording, its map): read through the map given, else every channel read and the
+    map made from the names `sled export` writes."""
+    if map_path:
+        mapping = load_map(map_path)
+        return formats.read(source, mapping.channels, time=mapping.time, fmt=kind, pcm=mapping.pcm, csv=mapping.layout,
+                            skip_bad=skip_bad), mapping
+    recording = formats.read(source, fmt=kind, skip_bad=skip_bad)
+    try:
+        return recording, default_map(list(recording.channels))
+    except ConfigError as exc:
+        raise ConfigError(f'{source}: {exc}') from None
+
+
+def _stations_from_t0(source, recording, mapping, t0_s: float | None, resample_hz: float | None):
+    """(t0 [s], {station: (t [s] from t0, acceleration [m/s^2])}, problems): each station's
+    samples from t0 on, full-scale readings as NaN, resampled if asked; ConfigError for a
+    station with too little."""
+    channels = recording.channels
+    stations = {s.name: _station_series(s, channels, source, common=bool(recording.skipped)) for s in mapping.stations}
+    for station in mapping.stations:
+        if not len(stations[station.name][0]):
+            raise ConfigError(f'{source}: station {station.name}: its channels hold no samples '
+                              f'({", ".join(station.axes[axis].channel for axis in AXES)})')
+    start = t0_s if t0_s is not None else min(float(t[0]) for t, _, _ in stations.values() if len(t))
+    problems: list[str] = []
+    for name, (t, accel, clipped) in list(stations.items()):
+        keep = t >= start - 1e-12
+        if not keep.all():
+            problems.append(f'station {name}: {int((~keep).sum())} samples before t0 {start:g} s left out')
+            t, accel, clipped = t[keep], accel[keep], clipped[keep]
+        t = t - start if start else t
+        if not len(t):
+            raise ConfigError(f'{source}: station {name}: no sample at or after t0 {start:g} s')
+        if t[-1] > MAX_TIME_S:
+            raise ConfigError(f'{source}: station {name}: {t[-1]:.3g} s from t0: more than a ROS stamp holds '
+                              f'({MAX_TIME_S:.4g} s)')
+        problems += _problems(name, t, accel, clipped)
+        if clipped.any():
+            accel = np.where(clipped, np.nan, accel)  # a reading at full scale is not the acceleration
+        if resample_hz:
+            t, accel = _resampled(name, t, accel, resample_hz)
+        stations[name] = (t, accel)
+    for name, (t, _) in stations.items():
+        if len(t) < 2:
+            raise ConfigError(f'{source}: station {name}: {len(t)} sample: too little to be a run')
+    return start, stations, problems
 
 
 def _run_from(channels: Mapping[str, Series], start: float) -> dict[str, Series]:

@@ -54,6 +54,43 @@ class PlayProgress(NamedTuple):
 class PlayerNode(wiring.SledNode):
     def __init__(self, **kwargs):
         super().__init__(topics.PLAYER, **kwargs)
+        self._declare()
+        value = lambda name: self.get_parameter(name).value  # noqa: E731
+        if not value('bag'):
+            raise ValueError(f'{topics.PLAYER}: give the bag to play: --ros-args -p bag:=PATH')
+        try:
+            self.playback = Playback(value('bag'), value('topics'), value('start'))
+        except BagError as exc:
+            raise ValueError(f'{topics.PLAYER}: {exc}') from None
+        if not value('clock'):
+            self.playback.leave_out([topics.CLOCK])
+        self._make_publishers(value)
+        self._diag = self._pubs.get(topics.DIAGNOSTICS)  # made at a first stall if the bag has none
+        self._flow = FlowControl(self, lambda: value('stall_s'))
+        self._gate = StartGate(lambda: self._pubs.values())  # the subscribers already running first
+        self._cond = threading.Condition()  # guards the control state below
+        self._paused = bool(value('start_paused'))
+        self._seek_to: float | None = None
+        self._rate = float(value('rate'))
+        self._reanchor = True
+        self._changed = True  # the control state changed: the playback looks at it before the next message
+        self._closing = False
+        self.progress = PlayProgress(offset_s=value('start'))
+        self.finished = threading.Event()
+        self.summary = ''  # what was played, once finished
+        self.failure: Exception | None = None  # what ended the playback before the bag's end (a damaged bag, say)
+        self.play_seconds = 0.0  # wall time spent publishing (each pass's first read of the bag not counted)
+        self.late_s = 0.0  # how long after its due time the last paced message was published
+        self._met_at: float | None = None  # when min_subscribers was first met
+        self._status_wall = 0.0  # monotonic time of the last stall status
+        self.add_on_set_parameters_callback(self._on_set)
+        self.create_service(Trigger, '~/pause', self._srv_pause)
+        self.create_service(Trigger, '~/resume', self._srv_resume)
+        self.create_service(SetParameters, '~/seek', self._srv_seek)
+        self._thread = threading.Thread(target=self._loop, name='sled_player', daemon=True)
+        self._thread.start()
+
+    def _declare(self) -> None:
         d, fixed = wiring.simple_descriptor, {'read_only': True}
         self.declare_parameter('bag', '', d(str, 'the bag folder (or storage file) to play', **fixed))
         self.declare_parameter('rate', 1.0, d(float, 'bag seconds per wall second: 1 the recorded pace, 0.125 the '
@@ -72,15 +109,11 @@ class PlayerNode(wiring.SledNode):
                                               **fixed))
         self.declare_parameter('stall_s', 10.0, d(float, 'at rate 0, a playback that waits this long for an '
                                                   'acknowledgement is reported as stalled (ERROR) [s]', 0.1, 3600.0))
-        value = lambda name: self.get_parameter(name).value  # noqa: E731
-        if not value('bag'):
-            raise ValueError(f'{topics.PLAYER}: give the bag to play: --ros-args -p bag:=PATH')
-        try:
-            self.playback = Playback(value('bag'), value('topics'), value('start'))
-        except BagError as exc:
-            raise ValueError(f'{topics.PLAYER}: {exc}') from None
-        if not value('clock'):
-            self.playback.leave_out([topics.CLOCK])
+
+    def _make_publishers(self, value) -> None:
+        """A publisher for each topic played whose type is installed here (in the node's
+        namespace), /clock where the bag has none, /sled/faults for a faults file; ValueError
+        when none is left to play."""
         self._pubs, skipped = {}, []
         for name, topic in self.playback.topics.items():
             try:
@@ -111,30 +144,6 @@ class PlayerNode(wiring.SledNode):
             except ConfigError as exc:
                 raise ValueError(f'{topics.PLAYER}: {exc}') from None
             self._pubs.setdefault(topics.FAULTS, wiring.publisher(self, topics.FAULTS))
-        self._diag = self._pubs.get(topics.DIAGNOSTICS)  # made at a first stall if the bag has none
-        self._flow = FlowControl(self, lambda: value('stall_s'))
-        self._gate = StartGate(lambda: self._pubs.values())  # the subscribers already running first
-        self._cond = threading.Condition()  # guards the control state below
-        self._paused = bool(value('start_paused'))
-        self._seek_to: float | None = None
-        self._rate = float(value('rate'))
-        self._reanchor = True
-        self._changed = True  # the control state changed: the playback looks at it before the next message
-        self._closing = False
-        self.progress = PlayProgress(offset_s=value('start'))
-        self.finished = threading.Event()
-        self.summary = ''  # what was played, once finished
-        self.failure: Exception | None = None  # what ended the playback before the bag's end (a damaged bag, say)
-        self.play_seconds = 0.0  # wall time spent publishing (each pass's first read of the bag not counted)
-        self.late_s = 0.0  # how long after its due time the last paced message was published
-        self._met_at: float | None = None  # when min_subscribers was first met
-        self._status_wall = 0.0  # monotonic time of the last stall status
-        self.add_on_set_parameters_callback(self._on_set)
-        self.create_service(Trigger, '~/pause', self._srv_pause)
-        self.create_service(Trigger, '~/resume', self._srv_resume)
-        self.create_service(SetParameters, '~/seek', self._srv_seek)
-        self._thread = threading.Thread(target=self._loop, name='sled_player', daemon=True)
-        self._thread.start()
 
     # ---- control -----------------------------------------------------------------------
     def _on_set(self, parameters) -> SetParametersResult:
