@@ -227,20 +227,32 @@ def test_nan_and_inf_samples_are_named_and_left_out_of_the_fit(windy_bag):
 
 
 @pytest.fixture(scope='module')
-def another_sled(windy_bag):
-    """The run identified against another sled's nominal file (config/monorail_damper.yaml)."""
-    from helpers import MONORAIL
-    _, _, bag = windy_bag
-    return sled('identify', bag, '--config', MONORAIL, '--fit', 'slipper.front.stiffness', '--workers', '1')
+def no_sled(windy_bag, tmp_path_factory):
+    """A logger's recording that no sled made: the windy run's two stations as white noise of
+    their own size (a CSV with `sled export`'s names, imported), identified against the run's
+    nominal file."""
+    from sled_ros.analysis.recorded import read_station
+    nominal, _, bag = windy_bag
+    tmp = tmp_path_factory.mktemp('no_sled')
+    rng = np.random.default_rng(3)
+    columns, names = [], ['t [s]']
+    for station in ('nose', 'payload'):
+        t, accel = read_station(bag, station)
+        columns.append(rng.normal(0.0, accel.std(axis=0), accel.shape))
+        names += [f'{station}.a{axis} [m/s^2]' for axis in 'xyz']
+    recording = tmp / 'noise.csv'
+    np.savetxt(recording, np.column_stack([t, *columns]), delimiter=',', header=','.join(names), comments='')
+    api.import_recording(recording, tmp / 'noise')
+    return sled('identify', tmp / 'noise', '--config', nominal, '--fit', 'slipper.front.stiffness', '--workers', '1')
 
 
-def test_a_fit_that_does_not_explain_the_record_ends_with_status_1(another_sled):
-    assert another_sled.returncode == 1
+def test_a_fit_that_does_not_explain_the_record_ends_with_status_1(no_sled):
+    assert no_sled.returncode == 1, no_sled.stderr
 
 
-def test_a_fit_that_does_not_explain_the_record_says_so_and_prints_no_estimates(another_sled):
-    assert 'error: the fit does not explain the record' in another_sled.stderr
-    assert not [line for line in another_sled.stdout.splitlines() if line.startswith('slipper.front.stiffness')]
+def test_a_fit_that_does_not_explain_the_record_says_so_and_prints_no_estimates(no_sled):
+    assert 'error: the fit does not explain the record' in no_sled.stderr
+    assert not [line for line in no_sled.stdout.splitlines() if line.startswith('slipper.front.stiffness')]
 
 
 @pytest.fixture(scope='module')

@@ -66,7 +66,9 @@ def cluster(tmp_path):
                                     '--no-dashboard'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         yield address, workers
     finally:
-        end_processes(*[p for p in (workers, scheduler) if p])
+        for proc in (workers, scheduler):  # the workers first: they leave a scheduler still there at once
+            if proc:
+                end_processes(proc)
 
 
 def worker_pids(address: str) -> list[int]:
