@@ -13,6 +13,30 @@ from sled_ros.bag import Bag
 ACCELERATING = {'profile.hold_s': 1.0, 'profile.u_max': 300.0}  # from u0, up to 300 m/s, 1 s there, down
 
 
+def test_sled_help_prints_each_commands_summary_as_written():
+    """argparse takes a bare % in a help text for a format directive (a dict's repr printed there)."""
+    result = sled('--help')
+    assert result.returncode == 0, result.stderr
+    listing = ' '.join(result.stdout.split())
+    assert "inside the ensemble's 95 % range or not srs a station's shock response spectrum" in listing
+
+
+def parsers(parser):
+    """A parser and every parser below it (commands, and their own commands: `sled bag info`)."""
+    import argparse
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield from parsers(sub)
+
+
+def test_no_help_of_any_command_prints_a_python_object():
+    from sled_ros.cli import build_parser
+    helps = [parser.format_help() for parser in parsers(build_parser())]
+    assert [text for text in helps if "'option_strings'" in text] == []
+
+
 def test_run_writes_a_bag_and_reports_json(tmp_path):
     config = config_file(tmp_path, ACCELERATING)
     out = tmp_path / 'bag'

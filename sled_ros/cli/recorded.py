@@ -40,7 +40,7 @@ def cmd_analyze(args) -> int:
 
 def add_compare(sub) -> None:
     comp = sub.add_parser('compare', help="a recorded run against an ensemble's prediction: each channel's peak, RMS "
-                          "and frequency, each station's SRS, inside the ensemble's 95 % range or not")
+                          "and frequency, each station's SRS, inside the ensemble's 95 %% range or not")
     comp.add_argument('bag', help='a bag with /sled/imu/<station> topics (sled run, the recorder, sled import)')
     comp.add_argument('--ensemble', metavar='DIR', help="an ensemble's folder (sled ensemble --out, with its spectra)")
     comp.add_argument('--config', help='instead: make the ensemble of this parameter file there and then (with -n)')
