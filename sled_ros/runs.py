@@ -78,13 +78,20 @@ def run_to_bag(config: PathLike | Mapping[str, Any], out: PathLike | None = None
                rate_hz: float | None = None, overrides: Mapping[str, Any] | None = None, storage: str = 'mcap',
                compress: bool = False) -> dict[str, Any]:
     """sled_ros.run: its parameters and result (sled_ros.api.run)."""
+    from .bag.paths import check_bag_path
+
+    cfg = configuration(config, overrides)  # bad input refused before the rest is even imported
+    model, rate_hz = simulator_settings(config, model, rate_hz)
+    named = not isinstance(config, Mapping)
+    out = Path(out) if out else default_bag_path(Path(config).stem if named else 'run')
+    check_bag_path(out, storage)
+
     import json
 
     import numpy as np
 
     from .analysis.summary import summarize, telemetry_from_block
     from .bag import BagWriter
-    from .bag.writer import check_bag_path
     from .model.parameter_files import to_parameter_yaml
     from .model.predictability import analysed_channels, predictability
     from .model.simulation import Block, Simulation
@@ -96,11 +103,6 @@ def run_to_bag(config: PathLike | Mapping[str, Any], out: PathLike | None = None
     from .telemetry.completeness import grid_gaps, interruption
     from .telemetry.stream import TelemetryStream
 
-    cfg = configuration(config, overrides)
-    model, rate_hz = simulator_settings(config, model, rate_hz)
-    named = not isinstance(config, Mapping)
-    out = Path(out) if out else default_bag_path(Path(config).stem if named else 'run')
-    check_bag_path(out, storage)
     try:  # before the bag: a run or a sensor that cannot be leaves none
         sim = Simulation(cfg, model=model, rate_hz=rate_hz)
         stream = TelemetryStream(sim, out.name)

@@ -4,8 +4,9 @@
 
 `writer.py` writes (split files, flush, QoS metadata) through `fast_storage.py`, the one
 module that relies on rosbags' internals; `reader.py` reads complete and cut-short bags;
-`repair.py` completes a cut-short one. Every name but BagError loads with its first use:
-catching BagError imports no numpy, and reading a bag does not import rosbags' writer.
+`repair.py` completes a cut-short one; `paths.py` checks a new bag's path. Every name but
+BagError loads with its first use: catching BagError imports no numpy, and reading a bag does
+not import rosbags' writer.
 """
 
 from .errors import BagError

@@ -19,12 +19,12 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
-from ..outputs import check_name
 from ..telemetry.typestore import for_type
 from ..telemetry.qos import TOPIC_QOS, TopicQos
 from ..telemetry.topics import TOPIC_TYPES
 from .errors import BagError
 from .fast_storage import FastWriter
+from .paths import check_bag_path
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 FLUSH_INTERVAL_S = 0.5  # at most this much is lost when the writer is killed
@@ -36,12 +36,6 @@ def rosbag_qos(qos: TopicQos) -> list[Qos]:
                 QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
                 QosDurability.TRANSIENT_LOCAL if qos.transient_local else QosDurability.VOLATILE,
                 _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)]
-
-
-def check_bag_path(path: Path, storage: str) -> None:
-    """BagError, before anything is made, for a path whose folder or files the file system would
-    refuse (a bag's files are named after its folder: <name>_<n>.<ext>)."""
-    check_name(path, f'{path.name}_9999.{"db3" if storage == "sqlite3" else storage}', BagError)
 
 
 class BagWriter:

@@ -25,13 +25,13 @@ def add_analyze(sub) -> None:
 
 
 def cmd_analyze(args) -> int:
-    from ..analysis.report import format_report
     with bad_input():
         report = api.analyze(args.bag, args.plot, ensemble=args.ensemble)
     warn_cut(report)
     if args.json:
         emit_json(report)
     else:
+        from ..analysis.report import format_report
         print(format_report(report))
         if args.plot:
             print(f'plot: {report["plot"]}')

@@ -26,14 +26,14 @@ def add_run(sub) -> None:
 
 
 def cmd_run(args) -> int:
-    from ..analysis.report import format_channels, format_predictability
-    from ..telemetry.completeness import verdict
     with bad_input():
         result = api.run(args.config, args.out, model=args.model, rate_hz=args.rate_hz, overrides=parse_set(args.set),
                          storage=args.storage, compress=args.compress)
     if args.json:
         emit_json(result)
     else:
+        from ..analysis.report import format_channels, format_predictability
+        from ..telemetry.completeness import verdict
         sim_s, wall, integration = result['sim_s'], result['wall_s'], result['integration_wall_s']
         print(f'sled run: {args.config} (model {result["model"]}, {result["rate_hz"]:g} Hz)')
         print(f'  bag      {result["bag"]} ({result["storage"]}, {result["samples"]} samples, '

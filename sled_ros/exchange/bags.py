@@ -83,7 +83,7 @@ def import_recording(source: str | Path, out: str | Path, map_path: str | Path |
         anything that cannot be imported, before anything is written.
     """
     from ..bag import BagWriter
-    from ..bag.writer import check_bag_path
+    from ..bag.paths import check_bag_path
     from ..interrupt import deferred
     from .run_channels import messages_of_run
 
