@@ -45,7 +45,8 @@ NOT_NEEDED = [('modes', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy', 'r
              [('srs', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy')] + \
              [('run', m) for m in ('rclpy', 'matplotlib', 'numba', 'scipy')] + \
              [('help', m) for m in ('numpy', 'rclpy', 'yaml')] + \
-             [(c, 'rosbags.typesys.stores.ros2_kilted') for c in ('run', 'analyze', 'srs')]
+             [(c, 'rosbags.typesys.stores.ros2_kilted') for c in ('run', 'analyze', 'srs')] + \
+             [(c, 'tempfile') for c in ('modes', 'analyze', 'srs')]  # (only a build or a cache being made)
 
 
 @pytest.mark.parametrize('command, module', NOT_NEEDED)

@@ -9,7 +9,6 @@ import importlib.machinery
 import importlib.util
 import os
 import sys
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Callable, Mapping
@@ -71,6 +70,7 @@ class Build:
         """Build each export from its Python function for this machine's CPU into module()'s
         file, replacing builds of other versions of the source. Raises where no build can be
         made (no C compiler)."""
+        import tempfile  # (here: every command loads a build, only the set-up makes one)
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')  # pycc is pending deprecation since numba 0.57; numba is pinned
             from numba.pycc import CC

@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
-import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -77,6 +76,7 @@ def cached(name: str, make: Callable[[], Any]) -> Any:
     except (OSError, pickle.UnpicklingError, EOFError):
         pass
     value = make()
+    import tempfile  # (here: a process that finds the cache never writes one)
     try:  # whole or not at all: another process may be reading it
         cache.parent.mkdir(exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=cache.parent, delete=False) as part:
