@@ -25,8 +25,10 @@ from ..telemetry.topics import TOPIC_TYPES
 from .errors import BagError
 from .fast_storage import FastWriter
 from .paths import check_bag_path
+from .reader import SAFE_LOADER
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+SAFE_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # libyaml's: 6x faster, the same text
 FLUSH_INTERVAL_S = 0.5  # at most this much is lost when the writer is killed
 _INFINITE = QosTime(2147483647, 4294967295)
 
@@ -191,7 +193,7 @@ class BagWriter:
         if not self.splitting:
             return
         folder = self._part_dir(len(self._parts))
-        info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        info = yaml.load((folder / 'metadata.yaml').read_text(), Loader=SAFE_LOADER)['rosbag2_bagfile_information']
         (old,) = info['relative_file_paths']
         name = f'{self.path.name}_{len(self._parts)}{Path(old).suffix}'
         (folder / old).rename(self.path / name)
@@ -210,8 +212,8 @@ class BagWriter:
         self._close_part()
         if self.splitting:
             merged = {**_merge_metadata(self._parts), 'custom_data': self.custom_data or None}
-            (self.path / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': merged},
-                                                                    sort_keys=False))
+            (self.path / 'metadata.yaml').write_text(yaml.dump({'rosbag2_bagfile_information': merged},
+                                                               Dumper=SAFE_DUMPER, sort_keys=False))
 
     def __enter__(self):
         return self
@@ -248,11 +250,11 @@ def add_custom_data(path: str | Path, items: dict[str, str]) -> None:
     then moved over it: a crash leaves the old one)."""
     meta = Path(path) / 'metadata.yaml'
     try:
-        doc = yaml.safe_load(meta.read_text())
+        doc = yaml.load(meta.read_text(), Loader=SAFE_LOADER)
         info = doc['rosbag2_bagfile_information']
         info['custom_data'] = {**(info.get('custom_data') or {}), **{k: str(v) for k, v in items.items()}}
         part = meta.with_name('.metadata.yaml.part')
-        part.write_text(yaml.safe_dump(doc, sort_keys=False))
+        part.write_text(yaml.dump(doc, Dumper=SAFE_DUMPER, sort_keys=False))
         part.replace(meta)
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise BagError(f'{path}: cannot add to its metadata: {getattr(exc, "strerror", None) or exc}') from None
