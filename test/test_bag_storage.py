@@ -7,7 +7,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2.storage_mcap import McapWriter
 
 from helpers import STORAGE_NAMES
-from sled_ros.bag import BagWriter, fast_storage
+from sled_ros.bag import BagWriter, fast_storage, writer as writer_module
 from sled_ros.telemetry import diagnostics as diag, topics
 
 
@@ -27,37 +27,45 @@ def test_the_rosbags_internals_the_fast_storages_use_are_there(tmp_path, storage
                 assert hasattr(writer.storage.chunk, name), f'rosbags PendingChunk.{name}'
 
 
+def written(tmp_path, name, storage, blocks, monkeypatch) -> dict[str, bytes]:
+    """The files of a bag written `name`'s way: 'one', message by message by rosbags itself
+    (its write and close_chunk: the reference; it writes no chunk CRC, so ours is left out of
+    the others); 'rec', message by message as a recorder writes (held, then a block a topic);
+    'all', each block by write_many. Names of one length found nowhere else in a bag: its name is
+    inside its file."""
+    if name == 'one':
+        monkeypatch.setattr(writer_module, 'HELD_MESSAGES', 1)
+        monkeypatch.setattr(fast_storage.McapStorage, 'close_chunk', McapWriter.close_chunk)
+    else:
+        monkeypatch.setattr(fast_storage.zlib, 'crc32', lambda data: 0)
+    # no timed flush: when a sqlite3 transaction commits must not depend on the machine's speed
+    with BagWriter(tmp_path / name, storage=storage, flush_interval_s=float('inf')) as bag:
+        bag.write(topics.CONFIG, 0, diag.string_message('cfg'))
+        for topic, stamps, rows in blocks:
+            if name == 'all':
+                bag.write_many(topic, stamps, rows)
+            else:
+                for stamp, row in zip(stamps.tolist(), rows):
+                    bag.write(topic, stamp, row.tobytes())
+    monkeypatch.undo()
+    return {f.name.replace(name, '*'): f.read_bytes().replace(name.encode(), b'*') for f in (tmp_path / name).iterdir()}
+
+
 @pytest.mark.parametrize('storage', STORAGE_NAMES)
-def test_a_block_written_at_once_is_the_same_bag_as_its_messages_one_by_one(tmp_path, monkeypatch, storage):
-    """write_many writes numpy rows, not message by message: the file must not differ by a
-    byte from rosbags' own writing (its close_chunk for the reference, which writes no chunk
-    CRC: ours is left out here), across chunk limits."""
+@pytest.mark.parametrize('way', ['all', 'rec'])
+def test_a_block_or_held_messages_make_the_same_bag_as_rosbags_message_by_message(tmp_path, monkeypatch, storage,
+                                                                                   way):
+    """write_many writes numpy rows, and write() holds messages to write them so: the file must
+    not differ by a byte from rosbags' own writing, across chunk limits."""
     rng = np.random.default_rng(3)
     blocks = [(topics.ODOM, np.arange(9000) * 1_000_000, rng.integers(0, 256, (9000, 300), dtype=np.uint8)),
               (topics.SLIPPERS, np.arange(3000) * 1_000_000 + 5, rng.integers(0, 256, (3000, 90), dtype=np.uint8)),
               (topics.ODOM, 9_000_000_000 + np.arange(5000) * 1_000_000, rng.integers(0, 256, (5000, 300), dtype=np.uint8))]
-    files = {}
-    for name in ('one', 'all'):  # equal lengths: the bag's name is inside its file
-        if name == 'one':
-            monkeypatch.setattr(fast_storage.McapStorage, 'close_chunk', McapWriter.close_chunk)
-        else:
-            monkeypatch.setattr(fast_storage.zlib, 'crc32', lambda data: 0)
-        # no timed flush: when a sqlite3 transaction commits must not depend on the machine's speed
-        with BagWriter(tmp_path / name, storage=storage, flush_interval_s=float('inf')) as bag:
-            bag.write(topics.CONFIG, 0, diag.string_message('cfg'))
-            for topic, stamps, rows in blocks:
-                if name == 'one':
-                    for stamp, row in zip(stamps.tolist(), rows):
-                        bag.write(topic, stamp, row.tobytes())
-                else:
-                    bag.write_many(topic, stamps, rows)
-        monkeypatch.undo()
-        files[name] = {f.name.replace(name, '*'): f.read_bytes().replace(name.encode(), b'*')
-                       for f in (tmp_path / name).iterdir()}
-    assert files['one'] == files['all']
+    files = written(tmp_path, way, storage, blocks, monkeypatch)
+    assert files == written(tmp_path, 'one', storage, blocks, monkeypatch)
     if storage == 'mcap':
-        assert len(files['all']['*.mcap']) > 4 * 2**20  # several chunks
-    with AnyReader([tmp_path / 'all']) as reader:
+        assert len(files['*.mcap']) > 4 * 2**20  # several chunks
+    with AnyReader([tmp_path / way]) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == {topics.CONFIG: 1, topics.ODOM: 14000, topics.SLIPPERS: 3000}
         got = [(t, raw) for c, t, raw in reader.messages() if c.topic == topics.SLIPPERS]
     assert [t for t, _ in got] == blocks[1][1].tolist()

@@ -30,6 +30,7 @@ from .reader import SAFE_LOADER
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 SAFE_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # libyaml's: 6x faster, the same text
 FLUSH_INTERVAL_S = 0.5  # at most this much is lost when the writer is killed
+HELD_MESSAGES = 2000  # messages written one by one, held to go to the storage as a block a topic
 _INFINITE = QosTime(2147483647, 4294967295)
 
 
@@ -49,6 +50,11 @@ class BagWriter:
     With split_duration_s or split_size_bytes the bag is written as several files (one
     folder, one metadata.yaml listing them all, as rosbag2 splits): each file is written by
     its own rosbags Writer in a hidden sub-folder, moved beside the metadata when it closes.
+
+    Messages written one at a time (a recorder's) are held, up to HELD_MESSAGES, and go to the
+    storage as one block a topic (write_many's path: a fraction of the cost a message), at the
+    latest with the next flush; a file is then grouped by topic within each block, as `sled
+    run`'s are, and every reader orders by log time.
     """
 
     def __init__(self, path: str | Path, storage: str = 'mcap', flush_interval_s: float = FLUSH_INTERVAL_S,
@@ -73,6 +79,8 @@ class BagWriter:
         self.count = 0
         self.bytes = 0
         self.closed = False
+        self._held: dict[str, tuple[list[int], list[bytes]]] = {}  # topic -> (log times, messages) not written yet
+        self._held_count = 0
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             if self.splitting:
@@ -121,21 +129,54 @@ class BagWriter:
         timestamp_ns = int(timestamp_ns)
         if not 0 <= timestamp_ns < 2**63:
             raise BagError(f'{self.path}: {topic}: a stamp of {timestamp_ns} ns: a bag\'s log times are 0 to 2^63 ns')
-        if self.splitting:
+        if topic not in self._connections:
+            self._write_held()  # (a new topic's records follow what was written before it)
+            self.add_topic(topic)
+        if self.splitting:  # a split may fall at any message: each written at once
             self._maybe_split(timestamp_ns)
-        connection = self._connections.get(topic) or self.add_topic(topic)
-        try:
-            self._writer.write(connection, timestamp_ns, data)
-        except OSError as exc:
-            raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
+            self._write_one(topic, timestamp_ns, data)
+        else:
+            held = self._held.get(topic)
+            if held is not None and (len(data) != len(held[1][0]) or timestamp_ns < held[0][-1]):
+                self._write_held(topic)  # a block is of one size, oldest first
+                held = None
+            if held is None:
+                held = self._held[topic] = ([], [])
+            held[0].append(timestamp_ns)
+            held[1].append(data)
+            self._held_count += 1
+            if self._held_count >= HELD_MESSAGES:
+                self._write_held()
         self.count += 1
         self.bytes += len(data)
         self._part_bytes += len(data)
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
+    def _write_one(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        try:
+            self._writer.write(self._connections[topic], timestamp_ns, data)
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
+
+    def _write_held(self, topic: str | None = None) -> None:
+        """The held messages (of `topic`, else all) to the storage: a block a topic."""
+        for name in [topic] if topic is not None else list(self._held):
+            stamps, messages = self._held.pop(name, ((), ()))
+            self._held_count -= len(stamps)
+            if len(stamps) == 1 or (stamps and not len(messages[0])):
+                for stamp, data in zip(stamps, messages):
+                    self._write_one(name, stamp, data)
+            elif stamps:
+                rows = np.frombuffer(b''.join(messages), dtype=np.uint8).reshape(len(stamps), -1)
+                try:
+                    self._writer.write_block(self._connections[name], np.array(stamps, dtype=np.int64), rows)
+                except OSError as exc:
+                    raise BagError(f'{self.path}: cannot write: {exc.strerror or exc}') from None
+
     def write_many(self, topic: str, timestamps_ns: Sequence[int], messages: np.ndarray) -> None:
         """Messages as rows of a uint8 array (TelemetryEncoder output), oldest first."""
+        self._write_held()  # (what was written one by one before goes first)
         stamps = np.asarray(timestamps_ns, dtype=np.int64)
         if self.splitting:  # a split may fall inside the block: message by message
             for stamp, row in zip(stamps.tolist(), messages):
@@ -168,6 +209,7 @@ class BagWriter:
 
     def flush(self) -> None:
         """Hand every message written so far to the operating system."""
+        self._write_held()
         try:
             self._writer.flush()
         except (OSError, sqlite3.Error) as exc:
@@ -184,6 +226,7 @@ class BagWriter:
         self.custom_data[key] = str(value)
 
     def _close_part(self) -> None:
+        self._write_held()
         for key, value in self.custom_data.items():
             self._writer.set_custom_data(key, value)
         try:
