@@ -284,10 +284,10 @@ def _opened(record, folder: Path, resume: bool, cases: list) -> int:
 
 def _run_members(record, folder: Path, cfg: Mapping[str, Any], cases: list, first: int, sizes: tuple[int, int], *,
                  model: str, rate_hz: float, workers, scheduler, seed: int, until_p95: float | None, created: bool,
-                 on_start, progress) -> int:
+                 on_start, progress) -> None:
     """Run the cases from `first`, each run's envelope and spectra (`sizes` [bytes]) written
-    before its row; with `until_p95`, in rounds until the p95s are known well enough. The runs
-    done; a new folder in which no run finished is removed, whatever stopped it."""
+    before its row; with `until_p95`, in rounds until the p95s are known well enough. A new
+    folder in which no run finished is removed, whatever stopped it."""
     from .grids import run_grid
     from .outputs import writing
     envelope_path, spectra_path = folder / ENVELOPE_FILE, folder / SPECTRA_FILE
@@ -316,10 +316,10 @@ def _run_members(record, folder: Path, cfg: Mapping[str, Any], cases: list, firs
                             append(row)
                         done += 1
                     if until_p95 is None or done >= n:
-                        return done
+                        return
                     more = still_needed(summarize(read_rows(record.path), model, seed, until_p95))
                     if more == 0:
-                        return done
+                        return
                     target = min(n, done + max(more, FIRST_ROUND // 4))
     except BaseException:
         if created and done == 0:
