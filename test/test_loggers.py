@@ -13,7 +13,8 @@ import yaml
 from helpers import SHORT, config_file, sled_here
 from sled_ros.analysis.recorded import read_station
 from sled_ros.bag import Bag
-from sled_ros.exchange.bags import IMPORT_KEY, import_recording
+from sled_ros.exchange.bags import import_recording
+from sled_ros.telemetry.topics import IMPORT_KEY
 from sled_ros.model.units import ConfigError
 from test_exchange import EXPECTED, G, MAP, SOURCE, T, map_file, write_ch10, write_ch10_pcm, pcm_map
 

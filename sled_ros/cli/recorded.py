@@ -143,12 +143,11 @@ def cmd_bag(args) -> int:
             print(f'{args.bag}: repaired ({sum(t.count for t in Bag(args.bag).topics.values())} messages); '
                   f'the original is kept at {original}')
         else:
+            bag = Bag(args.bag)  # (a bag that is not there is said before the rest is imported)
             from ..analysis.recorded import decoding, read_gaps
-            from ..exchange.bags import IMPORT_KEY
             from ..telemetry.cdr import header_stamps
             from ..telemetry.completeness import checked, describe, describe_interruption
-            from ..telemetry.topics import INTERRUPTED_KEY
-            bag = Bag(args.bag)
+            from ..telemetry.topics import IMPORT_KEY, INTERRUPTED_KEY
             found = bag.arrays(bag.topics)  # every chunk read: one that fails its CRC is damage, said here
             with decoding(args.bag):  # (the sample topics' stamps from that same read)
                 gaps, source = read_gaps(bag, {topic: header_stamps(raws) for topic, (_, raws) in found.items()

@@ -38,7 +38,6 @@ from .maps import AXES, default_map, load_map
 from .series import MAX_TIME_S, Series, even_step, iso_utc
 
 GAP_FACTOR = 1.5  # a step this many times the median is a gap
-IMPORT_KEY = 'sled_ros.import'  # the bag's custom data: where it came from
 
 
 def import_recording(source: str | Path, out: str | Path, map_path: str | Path | None = None,
@@ -202,7 +201,7 @@ def _write_import(writer, cfg, stations: Mapping[str, tuple], run: Mapping[str, 
         for topic, (stamps, rows) in run.items():
             writer.add_topic(topic)
             writer.write_many(topic, stamps, rows)
-        writer.set_custom_data(IMPORT_KEY, json.dumps(summary))
+        writer.set_custom_data(topics.IMPORT_KEY, json.dumps(summary))
 
 
 def _station_series(station, channels: Mapping[str, Series], source,
@@ -336,7 +335,7 @@ def export_bag(bag: str | Path, out: str | Path, topic_names: Sequence[str] | No
     if not groups:
         raise ConfigError(f'{bag}: nothing to export (no /sled/imu/<station>, /sled/odom, /sled/accel or '
                           '/sled/slippers)')
-    imported = json.loads(recorded.custom_data.get(IMPORT_KEY, '{}'))
+    imported = json.loads(recorded.custom_data.get(topics.IMPORT_KEY, '{}'))
     _check_room(out, kind, groups)
     try:
         with writing(out):

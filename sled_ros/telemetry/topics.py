@@ -30,6 +30,7 @@ FRAMES_KEY, FRAMES_BODY = 'frames', 'rep103'
 PREDICTABILITY_KEY, ENSEMBLE_KEY = 'sled_ros.predictability', 'sled_ros.ensemble'
 GAPS_KEY = 'sled_ros.gaps'  # the samples a recorder did not get, per topic
 INTERRUPTED_KEY = 'sled_ros.interrupted'  # the recording ended before its run (completeness.interruption)
+IMPORT_KEY = 'sled_ros.import'  # where an imported bag came from (sled import's summary)
 
 
 # ROS's conventions keep these absolute: a namespace moves every other topic of the suite
