@@ -120,6 +120,7 @@ class BagWriter:
     def add_topic(self, topic: str, msgtype: str | None = None, qos: TopicQos | None = None):
         """Register a topic (its type and offered QoS go into the bag's metadata)."""
         if topic not in self._topics:
+            self._write_held()  # (a new topic's records follow what was written before it)
             self._topics[topic] = (msgtype or TOPIC_TYPES[topic],
                                    qos or TOPIC_QOS.get(topic, TopicQos(reliable=True, depth=10)))
             self._connect(topic, *self._topics[topic])
@@ -130,7 +131,6 @@ class BagWriter:
         if not 0 <= timestamp_ns < 2**63:
             raise BagError(f'{self.path}: {topic}: a stamp of {timestamp_ns} ns: a bag\'s log times are 0 to 2^63 ns')
         if topic not in self._connections:
-            self._write_held()  # (a new topic's records follow what was written before it)
             self.add_topic(topic)
         if self.splitting:  # a split may fall at any message: each written at once
             self._maybe_split(timestamp_ns)
