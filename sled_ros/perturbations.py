@@ -136,8 +136,9 @@ def identified_draws(config, cfg: Mapping[str, Any], given: set[str]
                 for name, (v, said) in out.items()}, None
     if len(out) < 2:
         return out, None
-    kept = [i for i, name in enumerate(intervals) if name in out]
-    names = [list(intervals)[i] for i in kept]
+    order = list(intervals)  # (the correlation's rows and columns)
+    kept = [i for i, name in enumerate(order) if name in out]
+    names = [order[i] for i in kept]
     r = correlation[np.ix_(kept, kept)]
     factor = np.linalg.cholesky(r + 2 * CORRELATION_SLACK * np.eye(len(kept)))  # (a singular one: a sum pinned)
     for i, name in enumerate(names):

@@ -417,7 +417,7 @@ def test_the_set_up_built_the_kernels_ahead_of_time(build):
 @installed_build
 def test_a_run_uses_the_ahead_of_time_build():
     Simulation(SAME_RUN).advance(1)
-    assert dynamics.advance.__module__ == dynamics.ahead_of_time_module()[0]
+    assert dynamics.advance.__module__ == dynamics.BUILD.module()[0]
 
 
 def test_sled_ros_jit_asks_for_numbas_compiler(numbas_run):

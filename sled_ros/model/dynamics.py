@@ -51,7 +51,6 @@ load neither numba nor scipy (see `njit`).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
@@ -91,11 +90,6 @@ def _compiled() -> dict:
 ADVANCE_SIGNATURE = ('UniTuple(i8, 2)(f8[::1], f8[::1], i8, i8, f8, i8, f8[::1], f8[:, ::1], f8[:, ::1], '
                      'f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], i8[::1], f8[::1])')
 BUILD = Build('sled_kernel', __file__, {'advance': ADVANCE_SIGNATURE})
-
-
-def ahead_of_time_module() -> tuple[str, Path]:
-    """(module name, file) of the ahead-of-time build of this source (ahead_of_time.Build)."""
-    return BUILD.module()
 
 
 def built_ahead_of_time() -> bool:
